@@ -63,7 +63,9 @@
         <geom type="box" size="0.017 0.01225 0.1" pos="0 0 -0.1" material="leg"/>
       </default>
       <default class="calf">
-        <geom type="box" size="0.008 0.008 0.1" pos="0 0 -0.1" material="leg"/>
+        <!-- ends 3 cm above the foot centre, so a foot planted at a shallow
+             shank angle is a foot contact, not a calf contact -->
+        <geom type="box" size="0.008 0.008 0.085" pos="0 0 -0.085" material="leg"/>
       </default>
       <default class="foot">
         <geom type="sphere" size="0.02" material="rubber" friction="0.8 0.02 0.01"/>
@@ -108,6 +110,7 @@
             <inertial pos="0.006435 0 -0.107388" mass="0.166" fullinertia="0.002997972 0.003014022 3.2426e-05 0 -0.000141163 0"/>
             <joint name="FR_calf_joint" class="knee"/>
             <geom class="calf" name="FR_calf"/>
+            <geom class="visual" type="capsule" fromto="0 0 -0.17 0 0 -0.2" size="0.007" material="leg"/>
             <body name="FR_foot" pos="0 0 -0.2">
               <inertial pos="0 0 0" mass="0.06" diaginertia="9.6e-06 9.6e-06 9.6e-06"/>
               <geom class="foot" name="FR_foot"/>
@@ -129,6 +132,7 @@
             <inertial pos="0.006435 0 -0.107388" mass="0.166" fullinertia="0.002997972 0.003014022 3.2426e-05 0 -0.000141163 0"/>
             <joint name="FL_calf_joint" class="knee"/>
             <geom class="calf" name="FL_calf"/>
+            <geom class="visual" type="capsule" fromto="0 0 -0.17 0 0 -0.2" size="0.007" material="leg"/>
             <body name="FL_foot" pos="0 0 -0.2">
               <inertial pos="0 0 0" mass="0.06" diaginertia="9.6e-06 9.6e-06 9.6e-06"/>
               <geom class="foot" name="FL_foot"/>
@@ -150,6 +154,7 @@
             <inertial pos="0.006435 0 -0.107388" mass="0.166" fullinertia="0.002997972 0.003014022 3.2426e-05 0 -0.000141163 0"/>
             <joint name="RR_calf_joint" class="knee"/>
             <geom class="calf" name="RR_calf"/>
+            <geom class="visual" type="capsule" fromto="0 0 -0.17 0 0 -0.2" size="0.007" material="leg"/>
             <body name="RR_foot" pos="0 0 -0.2">
               <inertial pos="0 0 0" mass="0.06" diaginertia="9.6e-06 9.6e-06 9.6e-06"/>
               <geom class="foot" name="RR_foot"/>
@@ -171,6 +176,7 @@
             <inertial pos="0.006435 0 -0.107388" mass="0.166" fullinertia="0.002997972 0.003014022 3.2426e-05 0 -0.000141163 0"/>
             <joint name="RL_calf_joint" class="knee"/>
             <geom class="calf" name="RL_calf"/>
+            <geom class="visual" type="capsule" fromto="0 0 -0.17 0 0 -0.2" size="0.007" material="leg"/>
             <body name="RL_foot" pos="0 0 -0.2">
               <inertial pos="0 0 0" mass="0.06" diaginertia="9.6e-06 9.6e-06 9.6e-06"/>
               <geom class="foot" name="RL_foot"/>
@@ -255,6 +261,20 @@
     <touch name="FL_foot_touch" site="FL_foot"/>
     <touch name="RR_foot_touch" site="RR_foot"/>
     <touch name="RL_foot_touch" site="RL_foot"/>
+    <!-- contacts of each non-foot body with the floor (body-ground contact) -->
+    <contact name="trunk_floor" body1="trunk" geom2="floor" num="1" data="found"/>
+    <contact name="FR_hip_floor" body1="FR_hip" geom2="floor" num="1" data="found"/>
+    <contact name="FR_thigh_floor" body1="FR_thigh" geom2="floor" num="1" data="found"/>
+    <contact name="FR_calf_floor" body1="FR_calf" geom2="floor" num="1" data="found"/>
+    <contact name="FL_hip_floor" body1="FL_hip" geom2="floor" num="1" data="found"/>
+    <contact name="FL_thigh_floor" body1="FL_thigh" geom2="floor" num="1" data="found"/>
+    <contact name="FL_calf_floor" body1="FL_calf" geom2="floor" num="1" data="found"/>
+    <contact name="RR_hip_floor" body1="RR_hip" geom2="floor" num="1" data="found"/>
+    <contact name="RR_thigh_floor" body1="RR_thigh" geom2="floor" num="1" data="found"/>
+    <contact name="RR_calf_floor" body1="RR_calf" geom2="floor" num="1" data="found"/>
+    <contact name="RL_hip_floor" body1="RL_hip" geom2="floor" num="1" data="found"/>
+    <contact name="RL_thigh_floor" body1="RL_thigh" geom2="floor" num="1" data="found"/>
+    <contact name="RL_calf_floor" body1="RL_calf" geom2="floor" num="1" data="found"/>
   </sensor>
 
   <keyframe>

@@ -1,0 +1,97 @@
+"""Validated, frozen configs built from dicts, YAML files and keyword overrides.
+
+Every config is a frozen dataclass whose fields carry a `help` text and a
+validity check in their metadata; `build(cls, mapping)` rejects unknown keys
+(naming the valid ones) and out-of-range values with one `SkillswitchError`.
+"""
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any, Callable, Mapping, TypeVar
+
+import yaml
+
+from skillswitch.errors import SkillswitchError
+
+T = TypeVar("T")
+
+
+def field(default: Any, help: str, check: Callable[[Any], bool] | None = None, valid: str = "") -> Any:
+    """A dataclass field with documentation and a validity check (`valid` says what is valid)."""
+    meta = {"help": help, "check": check, "valid": valid}
+    if isinstance(default, (dict, list)):
+        return dataclasses.field(default_factory=lambda: type(default)(default), metadata=meta)
+    return dataclasses.field(default=default, metadata=meta)
+
+
+def positive(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and x > 0
+
+
+def non_negative(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and x >= 0
+
+
+def validate(config) -> None:
+    """Raise SkillswitchError naming the first field whose value is out of range."""
+    for f in dataclasses.fields(config):
+        check = f.metadata.get("check")
+        value = getattr(config, f.name)
+        if check is not None and not check(value):
+            raise SkillswitchError(
+                f"{type(config).__name__}.{f.name} = {value!r} is out of range; valid: {f.metadata['valid']}"
+            )
+
+
+def build(cls: type[T], mapping: Mapping[str, Any] | None = None, base: T | None = None) -> T:
+    """`cls` from `mapping`, on top of `base` (or the class defaults)."""
+    mapping = dict(mapping or {})
+    names = [f.name for f in dataclasses.fields(cls)]
+    unknown = sorted(set(mapping) - set(names))
+    if unknown:
+        raise SkillswitchError(
+            f"unknown {cls.__name__} key(s) {', '.join(map(repr, unknown))}; valid keys: {', '.join(names)}"
+        )
+    values = dataclasses.asdict(base) if base is not None else {}
+    for name, value in mapping.items():
+        if isinstance(value, list):
+            value = tuple(value)
+        values[name] = value
+    return cls(**values)
+
+
+def to_dict(config) -> dict[str, Any]:
+    """Plain-Python form for YAML/JSON: tuples become lists."""
+    def plain(v):
+        if isinstance(v, tuple):
+            return [plain(x) for x in v]
+        if isinstance(v, dict):
+            return {k: plain(x) for k, x in v.items()}
+        return v
+    return {k: plain(v) for k, v in dataclasses.asdict(config).items()}
+
+
+def load_yaml(path: str | Path) -> dict[str, Any]:
+    """A YAML mapping from `path`, with a one-line error when missing or malformed."""
+    path = Path(path)
+    if not path.is_file():
+        raise SkillswitchError(f"config file {str(path)!r} does not exist")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as err:
+        raise SkillswitchError(f"config file {str(path)!r} is not valid YAML: {str(err).splitlines()[0]}") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise SkillswitchError(f"config file {str(path)!r} must hold a mapping of keys to values")
+    return data
+
+
+def describe(cls) -> str:
+    """One line per field: name, default and help; for `--help` texts and docs."""
+    lines = []
+    for f in dataclasses.fields(cls):
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        lines.append(f"  {f.name} (default {default!r}): {f.metadata.get('help', '')}")
+    return "\n".join(lines)

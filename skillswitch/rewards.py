@@ -1,0 +1,167 @@
+"""Reward terms of the paper's Table 1, the weights of Table 2, and the goal-tracking terms.
+
+Every term is a function of a batched RobotState (and task references) that
+returns one value per robot, shape (N,).  Continuous terms use the RBF kernel
+phi(x, xhat, alpha) = exp(alpha * |xhat - x|^2) with Table 1's (negative)
+alpha: 1 at the reference, falling off with the squared error summed over the
+quantity's components.  Tasks compose the terms; none is written twice.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from skillswitch.sim.physics import RobotState
+
+# Table 1 shape parameters.
+ALPHA_ORIENTATION = -2.35
+ALPHA_HEIGHT = -51.16
+ALPHA_VELOCITY = -18.42
+ALPHA_TORQUE = -0.004
+ALPHA_JOINT_VELOCITY = -0.032
+ALPHA_FOOT_PLACEMENT = -51.16
+ALPHA_SWING_STANCE = -460.50
+ALPHA_YAW_RATE = -7.47
+# Goal-tracking shape parameters (paper, Sec. 2.2.4).
+ALPHA_GOAL_POSITION = -0.74
+ALPHA_GOAL_HEADING = -2.35
+
+UPRIGHT_GRAVITY = np.array([0.0, 0.0, -1.0])
+
+# Table 2 columns, in order: the names of the single-skill reward components.
+TERM_NAMES = (
+    "orientation",     # w_phi
+    "height",          # w_h
+    "velocity",        # w_v
+    "torque",          # w_tau
+    "joint_velocity",  # w_qdot
+    "body_contact",    # w_bg
+    "foot_contact",    # w_fg
+    "foot_placement",  # w_pf
+    "swing_stance",    # w_hf
+    "yaw_rate",        # w_psidot
+    "reference_contact",  # w_f
+)
+
+# Table 2 rows.
+RECOVERY_WEIGHTS = dict(zip(TERM_NAMES, (0.189, 0.189, 0.114, 0.076, 0.076, 0.083, 0.083, 0.189, 0.000, 0.000, 0.000)))
+GAIT_WEIGHTS = dict(zip(TERM_NAMES, (0.068, 0.068, 0.170, 0.017, 0.017, 0.048, 0.000, 0.034, 0.034, 0.068, 0.476)))
+
+
+def rbf(x, ref, alpha: float) -> np.ndarray:
+    """phi(x, xhat, alpha) = exp(alpha * |xhat - x|^2) for x of shape (N,) or
+    (N, D): the squared error is summed over the last axis."""
+    err = np.subtract(ref, x)
+    return np.exp(alpha * (err * err if err.ndim == 1 else np.vecdot(err, err)))
+
+
+# ---------------------------------------------------------------- Table 1 terms
+def orientation(s: RobotState) -> np.ndarray:
+    """Gravity vector in the base frame against straight down."""
+    return rbf(s.gravity_base, UPRIGHT_GRAVITY, ALPHA_ORIENTATION)
+
+
+def height(s: RobotState, target: float) -> np.ndarray:
+    """Trunk height against its target."""
+    return rbf(s.base_pos[:, 2], target, ALPHA_HEIGHT)
+
+
+def velocity_tracking(s: RobotState, target: np.ndarray) -> np.ndarray:
+    """World-frame base velocity against a target velocity (trot, pace, bound, recovery)."""
+    return rbf(s.lin_vel_world, target, ALPHA_VELOCITY)
+
+
+def velocity_maximizing(s: RobotState, cap: float) -> np.ndarray:
+    """Table 1's gallop case v_x^2, with v_x clipped to [0, cap]: the printed term
+    also pays for running backwards and grows without bound."""
+    return np.clip(s.lin_vel_world[:, 0], 0.0, cap) ** 2
+
+
+def torque(s: RobotState) -> np.ndarray:
+    return rbf(s.joint_torque, 0.0, ALPHA_TORQUE)
+
+
+def joint_velocity(s: RobotState) -> np.ndarray:
+    return rbf(s.joint_vel, 0.0, ALPHA_JOINT_VELOCITY)
+
+
+def body_contact(s: RobotState) -> np.ndarray:
+    """1 while no non-foot part of the robot touches the floor."""
+    return (~s.body_contact).astype(float)
+
+
+def foot_contact(s: RobotState) -> np.ndarray:
+    """1 while at least one foot touches the floor."""
+    return s.foot_contact.any(axis=1).astype(float)
+
+
+def foot_placement_recovery(s: RobotState, nominal_feet_base: np.ndarray) -> np.ndarray:
+    """Feet in the base frame against their nominal-pose positions (4, 3)."""
+    rel = s.foot_pos - s.base_pos[:, None, :]
+    feet_base = np.einsum("nji,nkj->nki", s.base_rot, rel)
+    return rbf(feet_base.reshape(s.num, 12), nominal_feet_base.reshape(12), ALPHA_FOOT_PLACEMENT)
+
+
+def foot_placement_gait(s: RobotState) -> np.ndarray:
+    """Mean foot position under the trunk, on the floor plane (x, y): with
+    heights included the term would carry a constant standing-height offset."""
+    mean_xy = np.add.reduce(s.foot_pos[:, :, :2], axis=1) * 0.25
+    return rbf(mean_xy, s.base_pos[:, :2], ALPHA_FOOT_PLACEMENT)
+
+
+def swing_stance(s: RobotState, swing_height: float) -> np.ndarray:
+    """phi(h v, hhat v): a foot moving over the floor at speed v should be at the
+    swing height hhat; a foot at rest (stance) may be anywhere, so a slipping
+    stance foot is penalised too.  Summed over the four feet."""
+    v_xy = s.foot_vel[:, :, :2]
+    v = np.sqrt(np.vecdot(v_xy, v_xy))
+    return rbf(s.foot_pos[:, :, 2] * v, swing_height * v, ALPHA_SWING_STANCE)
+
+
+def yaw_rate(s: RobotState) -> np.ndarray:
+    return rbf(s.yaw_rate, 0.0, ALPHA_YAW_RATE)
+
+
+def reference_contact(contact: np.ndarray, desired: np.ndarray, per_foot: bool = False) -> np.ndarray:
+    """1 when all four feet match the desired contact pattern (Table 1); with
+    `per_foot`, the fraction of feet that match (a denser variant)."""
+    match = contact == desired
+    return match.mean(axis=1) if per_foot else match.all(axis=1).astype(float)
+
+
+def weight_vector(weights: dict[str, float]) -> np.ndarray:
+    """Table 2 row as an array in TERM_NAMES order."""
+    return np.array([weights[name] for name in TERM_NAMES])
+
+
+# ---------------------------------------------------------------- goal tracking
+def goal_position(s: RobotState, goal_xy: np.ndarray) -> np.ndarray:
+    """r_pg: horizontal distance to the goal."""
+    return rbf(goal_xy, s.base_pos[:, :2], ALPHA_GOAL_POSITION)
+
+
+def _goal_direction(s: RobotState, goal_xy: np.ndarray) -> np.ndarray:
+    delta = goal_xy - s.base_pos[:, :2]
+    return delta / np.maximum(np.linalg.norm(delta, axis=1, keepdims=True), 1e-6)
+
+
+def goal_velocity(s: RobotState, goal_xy: np.ndarray, cap: float) -> np.ndarray:
+    """r_vg = v^2, v the horizontal speed towards the goal clipped to [0, cap]:
+    unclipped, v^2 is unbounded and also pays for running away."""
+    v = (s.lin_vel_world[:, :2] * _goal_direction(s, goal_xy)).sum(axis=1)
+    return np.clip(v, 0.0, cap) ** 2
+
+
+def goal_heading(s: RobotState, goal_xy: np.ndarray) -> np.ndarray:
+    """r_phig: unit vector from base to goal, in the base frame, against the base x axis."""
+    direction = np.zeros((s.num, 3))
+    direction[:, :2] = _goal_direction(s, goal_xy)
+    in_base = np.einsum("nji,nj->ni", s.base_rot, direction)
+    return rbf(in_base, np.array([1.0, 0.0, 0.0]), ALPHA_GOAL_HEADING)
+
+
+def goal_tracking(s: RobotState, goal_xy: np.ndarray, height_target: float, speed_cap: float) -> np.ndarray:
+    """r_g = r_hz r_phi (8 r_pg + 4 r_vg + 4 r_phig): tracking counts more the
+    closer the trunk is to its nominal height and orientation."""
+    return height(s, height_target) * orientation(s) * (
+        8.0 * goal_position(s, goal_xy) + 4.0 * goal_velocity(s, goal_xy, speed_cap) + 4.0 * goal_heading(s, goal_xy)
+    )

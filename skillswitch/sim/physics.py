@@ -1,0 +1,271 @@
+"""Batched A1 physics: N robots, PD inside the physics step, one snapshot per policy step.
+
+Each robot owns its MjModel copy, so floor friction (and later masses or gains)
+can differ per robot.  A policy step writes desired joint positions to the
+position actuators and calls `mj_step(nstep=40)`: MuJoCo computes
+tau = Kp (qhat - q) - Kd qdot, clamped to +-33.5 N m, at every 1 ms step.
+
+The RobotState is read from the model's sensor block.  MuJoCo evaluates sensors
+at the start of each physics step, so after a policy step the snapshot (poses,
+velocities, torques, contacts) describes the state 1 ms before the final
+integration: one consistent instant, 1/40 of a policy step old.  That is far
+below anything the rewards resolve, and reading it costs one array copy
+instead of an extra `mj_forward`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from skillswitch.errors import SkillswitchError
+from skillswitch.robot.constants import (
+    FOOT_NAMES,
+    JOINT_LOWER,
+    JOINT_UPPER,
+    LEGS,
+    NOMINAL_POSE,
+    NUM_JOINTS,
+    SUBSTEPS,
+    load_model,
+)
+
+# A foot is in contact when the floor pushes on it with more than this (N);
+# a height test would call a foot hovering 1 mm above the floor "in contact".
+FOOT_CONTACT_FORCE_N = 1.0
+
+
+@dataclass(frozen=True)
+class RobotState:
+    """What the robots look like now; every array has the batch as first axis.
+
+    Frames: `world`; `base` (the trunk); `heading` (world rotated by the
+    trunk's yaw only).  Leg order FR, FL, RR, RL.  Fields are views into one
+    snapshot array; derived quantities are computed on first use.
+    """
+
+    base_pos: np.ndarray          # (N, 3) world
+    base_quat: np.ndarray         # (N, 4) w, x, y, z; base -> world
+    base_rot: np.ndarray          # (N, 3, 3) rotation base -> world (columns = base axes in world)
+    lin_vel_world: np.ndarray     # (N, 3)
+    ang_vel_base: np.ndarray      # (N, 3)
+    joint_pos: np.ndarray         # (N, 12)
+    joint_vel: np.ndarray         # (N, 12)
+    joint_torque: np.ndarray      # (N, 12) actuator torque actually applied, N m
+    foot_pos: np.ndarray          # (N, 4, 3) world
+    foot_vel: np.ndarray          # (N, 4, 3) world
+    foot_force: np.ndarray        # (N, 4) floor normal force on each foot, N
+    foot_contact: np.ndarray      # (N, 4) bool
+    body_contact: np.ndarray      # (N,) bool: a non-foot geom touches the floor
+
+    gravity_base: np.ndarray      # (N, 3) unit gravity direction in the base frame: (0, 0, -1) when level
+    lin_vel_heading: np.ndarray   # (N, 3) base linear velocity in the heading frame
+    yaw_rate: np.ndarray          # (N,) world-frame z component of the base angular velocity, rad/s
+
+    @property
+    def num(self) -> int:
+        return self.base_pos.shape[0]
+
+    @property
+    def rpy(self) -> np.ndarray:
+        """(N, 3) roll, pitch, yaw (ZYX Euler angles), rad."""
+        r = self.base_rot
+        return np.stack((np.arctan2(r[:, 2, 1], r[:, 2, 2]),
+                         -np.arcsin(np.clip(r[:, 2, 0], -1.0, 1.0)),
+                         np.arctan2(r[:, 1, 0], r[:, 0, 0])), axis=-1)
+
+    @property
+    def tilt(self) -> np.ndarray:
+        """(N,) angle between the trunk's z axis and world up, rad."""
+        return np.arccos(np.clip(self.base_rot[:, 2, 2], -1.0, 1.0))
+
+
+def _unit_quaternions(rng: np.random.Generator, n: int) -> np.ndarray:
+    q = rng.normal(size=(n, 4))
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+class A1Batch:
+    """N simulated A1 robots stepped together at the policy rate."""
+
+    def __init__(self, num: int, friction: float | np.ndarray = 1.0):
+        if int(num) < 1:
+            raise SkillswitchError(f"number of robots must be >= 1, got {num}")
+        self.num = int(num)
+        self.models = [load_model() for _ in range(self.num)]
+        self.datas = [mujoco.MjData(m) for m in self.models]
+        model = self.models[0]
+        self._trunk_id = model.body("trunk").id
+        self._floor_id = model.geom("floor").id
+        self._slices = {
+            model.sensor(i).name: slice(model.sensor_adr[i], model.sensor_adr[i] + model.sensor_dim[i])
+            for i in range(model.nsensor)
+        }
+        # per-joint and per-foot sensors are contiguous blocks in a1.xml
+        first, last = LEGS[0], LEGS[-1]
+        for key, start, stop in (
+            ("joint_pos", f"q_{first}_hip", f"q_{last}_calf"),
+            ("joint_vel", f"qd_{first}_hip", f"qd_{last}_calf"),
+            ("joint_torque", f"tau_{first}_hip", f"tau_{last}_calf"),
+            ("foot_pos", f"{first}_foot_pos", f"{last}_foot_pos"),
+            ("foot_vel", f"{first}_foot_vel", f"{last}_foot_vel"),
+            ("foot_force", f"{first}_foot_touch", f"{last}_foot_touch"),
+            ("base_axes", "base_xaxis", "base_zaxis"),
+            ("body_floor", "trunk_floor", f"{last}_calf_floor"),
+        ):
+            self._slices[key] = slice(self._slices[start].start, self._slices[stop].stop)
+        self._sensors = np.zeros((self.num, model.nsensordata))
+        self._push_force = np.zeros((self.num, 3))
+        self._push_left = np.zeros(self.num, dtype=np.int64)  # physics steps of push remaining
+        self.stand_height = self._standing_trunk_height(model)
+        self.set_friction(np.arange(self.num), friction)
+        for i in range(self.num):
+            self._place_standing(i, None, 0.0)
+        self.state = self._refresh(np.arange(self.num))
+
+    # ------------------------------------------------------------------ setup
+    @staticmethod
+    def _standing_trunk_height(model: mujoco.MjModel) -> float:
+        """Trunk height at which the nominal pose's lowest foot just touches the floor."""
+        data = mujoco.MjData(model)
+        data.qpos[2] = 0.0
+        data.qpos[3] = 1.0
+        data.qpos[7:] = NOMINAL_POSE
+        mujoco.mj_kinematics(model, data)
+        foot_z = min(data.geom(name).xpos[2] for name in FOOT_NAMES)
+        return float(-foot_z + model.geom(FOOT_NAMES[0]).size[0] + 1e-3)
+
+    def set_friction(self, idx, friction) -> None:
+        """Set the floor's sliding friction coefficient for robots `idx`."""
+        idx = np.atleast_1d(idx)
+        values = np.broadcast_to(np.asarray(friction, dtype=float), idx.shape)
+        if not np.all(np.isfinite(values)) or np.any(values <= 0):
+            raise SkillswitchError(f"floor friction must be > 0, got {values.tolist()}")
+        for i, f in zip(idx, values):
+            self.models[i].geom_friction[self._floor_id, 0] = f
+
+    def friction(self) -> np.ndarray:
+        return np.array([m.geom_friction[self._floor_id, 0] for m in self.models])
+
+    # ------------------------------------------------------------------ resets
+    def _place_standing(self, i: int, rng: np.random.Generator | None, joint_noise: float) -> None:
+        model, data = self.models[i], self.datas[i]
+        mujoco.mj_resetData(model, data)
+        q = NOMINAL_POSE.copy()
+        if rng is not None and joint_noise > 0:
+            q += rng.uniform(-joint_noise, joint_noise, size=NUM_JOINTS)
+        data.qpos[:3] = (0.0, 0.0, self.stand_height)
+        data.qpos[3:7] = (1.0, 0.0, 0.0, 0.0)
+        data.qpos[7:] = np.clip(q, JOINT_LOWER, JOINT_UPPER)
+        data.ctrl[:] = data.qpos[7:]
+        self._clear_push(i)
+        mujoco.mj_forward(model, data)
+
+    def reset_standing(self, idx, rng: np.random.Generator, joint_noise: float = 0.05) -> RobotState:
+        """Put robots `idx` at the origin, standing in the nominal pose with
+        uniform joint noise of +-`joint_noise` rad, at rest."""
+        for i in np.atleast_1d(idx):
+            self._place_standing(int(i), rng, joint_noise)
+        return self._refresh(idx)
+
+    def reset_fallen(self, idx, rng: np.random.Generator, drop_height: float = 0.5,
+                     settle_s: float = 1.0, max_tries: int = 10) -> RobotState:
+        """Drop robots `idx` from `drop_height` m with a uniformly random
+        orientation and random joint angles (held by the PD), and let them land
+        for `settle_s` s.  A landing that happens to be upright and standing is
+        redrawn, so every recovery episode starts on the ground."""
+        settle_steps = max(1, int(round(settle_s / self.models[0].opt.timestep)))
+        for i in np.atleast_1d(idx):
+            i = int(i)
+            model, data = self.models[i], self.datas[i]
+            for _ in range(max_tries):
+                mujoco.mj_resetData(model, data)
+                data.qpos[:3] = (0.0, 0.0, drop_height)
+                data.qpos[3:7] = _unit_quaternions(rng, 1)[0]
+                data.qpos[7:] = rng.uniform(JOINT_LOWER, JOINT_UPPER)
+                data.ctrl[:] = data.qpos[7:]
+                self._clear_push(i)
+                mujoco.mj_step(model, data, nstep=settle_steps)
+                mujoco.mj_forward(model, data)
+                zaxis_z = data.xmat[self._trunk_id][8]
+                if not (zaxis_z > np.cos(np.deg2rad(30.0)) and data.qpos[2] > 0.2):
+                    break
+        return self._refresh(idx)
+
+    # ------------------------------------------------------------------ pushes
+    def push(self, idx, force, duration_s: float) -> None:
+        """Apply a constant world-frame force (N) at the trunk's centre of mass of
+        robots `idx` for `duration_s` s of physics time, starting with the next step."""
+        idx = np.atleast_1d(idx)
+        self._push_force[idx] = np.broadcast_to(np.asarray(force, dtype=float), (len(idx), 3))
+        self._push_left[idx] = int(round(duration_s / self.models[0].opt.timestep))
+
+    def _clear_push(self, i: int) -> None:
+        self._push_left[i] = 0
+        self._push_force[i] = 0.0
+        self.datas[i].xfrc_applied[self._trunk_id, :3] = 0.0
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, joint_targets: np.ndarray) -> RobotState:
+        """Advance every robot one policy step (40 physics steps) towards the
+        desired joint positions `joint_targets` (N, 12); MuJoCo clamps them to
+        the joint ranges (actuator ctrlrange)."""
+        for i, (model, data) in enumerate(zip(self.models, self.datas)):
+            data.ctrl[:] = joint_targets[i]
+            left = self._push_left[i]
+            if left:
+                data.xfrc_applied[self._trunk_id, :3] = self._push_force[i]
+                if left >= SUBSTEPS:
+                    mujoco.mj_step(model, data, nstep=SUBSTEPS)
+                    self._push_left[i] = left - SUBSTEPS
+                    if left == SUBSTEPS:
+                        self._clear_push(i)
+                else:
+                    mujoco.mj_step(model, data, nstep=int(left))
+                    self._clear_push(i)
+                    mujoco.mj_step(model, data, nstep=SUBSTEPS - int(left))
+            else:
+                mujoco.mj_step(model, data, nstep=SUBSTEPS)
+            self._sensors[i] = data.sensordata
+        self.state = self._snapshot()
+        return self.state
+
+    def _refresh(self, idx) -> RobotState:
+        for i in np.atleast_1d(idx):
+            data = self.datas[int(i)]
+            self._sensors[i] = data.sensordata
+        self.state = self._snapshot()
+        return self.state
+
+    def _snapshot(self) -> RobotState:
+        s, sl, n = self._sensors.copy(), self._slices, self.num
+        foot_force = s[:, sl["foot_force"]]
+        # rows of the reshaped block are the base axes; transposed, they are columns
+        rot = s[:, sl["base_axes"]].reshape(n, 3, 3).transpose(0, 2, 1)
+        v, w = s[:, sl["base_linvel"]], s[:, sl["base_angvel"]]
+        # heading frame: rotate the floor-plane velocity by minus the yaw
+        hx, hy = rot[:, 0, 0], rot[:, 1, 0]
+        inv_norm = 1.0 / np.maximum(np.sqrt(hx * hx + hy * hy), 1e-9)
+        v_heading = np.empty_like(v)
+        v_heading[:, 0] = (hx * v[:, 0] + hy * v[:, 1]) * inv_norm
+        v_heading[:, 1] = (hx * v[:, 1] - hy * v[:, 0]) * inv_norm
+        v_heading[:, 2] = v[:, 2]
+        return RobotState(
+            base_pos=s[:, sl["base_pos"]],
+            base_quat=s[:, sl["base_quat"]],
+            base_rot=rot,
+            lin_vel_world=v,
+            ang_vel_base=w,
+            joint_pos=s[:, sl["joint_pos"]],
+            joint_vel=s[:, sl["joint_vel"]],
+            joint_torque=s[:, sl["joint_torque"]],
+            foot_pos=s[:, sl["foot_pos"]].reshape(n, 4, 3),
+            foot_vel=s[:, sl["foot_vel"]].reshape(n, 4, 3),
+            foot_force=foot_force,
+            foot_contact=foot_force > FOOT_CONTACT_FORCE_N,
+            body_contact=s[:, sl["body_floor"]].any(axis=1),
+            gravity_base=-rot[:, 2, :],
+            lin_vel_heading=v_heading,
+            yaw_rate=np.vecdot(rot[:, 2, :], w),
+        )

@@ -1,0 +1,114 @@
+"""The single-skill task config, with each reference value's source.
+
+The paper's tables fix the reward terms and weights; the references they do
+not give are chosen here, each with a comment saying where the number comes
+from.  Every field can be overridden by keyword in `skillswitch.make` or in a
+YAML file.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from skillswitch.config import field, non_negative, positive, validate
+from skillswitch.errors import SkillswitchError
+from skillswitch.gaits import PATTERNS
+from skillswitch.rewards import GAIT_WEIGHTS, RECOVERY_WEIGHTS, TERM_NAMES
+
+
+def _is_scale(x) -> bool:
+    return isinstance(x, tuple) and len(x) == 3 and all(positive(v) for v in x)
+
+
+def _is_range(x) -> bool:
+    return x is None or (isinstance(x, tuple) and len(x) == 2 and 0 < x[0] <= x[1])
+
+
+def _is_weights(x) -> bool:
+    return isinstance(x, dict) and set(x) == set(TERM_NAMES) and all(non_negative(v) for v in x.values())
+
+
+TASK_NAMES = ("recovery", "trot", "pace", "bound", "gallop")
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    name: str = field("trot", "task name", lambda x: x in TASK_NAMES, "one of " + ", ".join(TASK_NAMES))
+    gait: str | None = field("trot", "reference contact pattern (None for recovery)",
+                             lambda x: x is None or x in PATTERNS, "None or one of " + ", ".join(PATTERNS))
+    # DESIGN.md: stride periods of 0.35-0.5 s for a ~12 kg robot; 0.4 s is 10 policy steps.
+    gait_period: float = field(0.4, "stride period of the phase clock, s", positive, "> 0")
+    gait_duty: float | None = field(None, "duty factor override (None: the pattern's own)",
+                                    lambda x: x is None or (positive(x) and x < 1), "None or in (0, 1)")
+    random_initial_phase: bool = field(True, "start each episode at a random clock phase", lambda x: isinstance(x, bool), "true/false")
+    episode_steps: int = field(250, "policy steps per episode (250 = 10 s at 25 Hz)",
+                               lambda x: isinstance(x, int) and x >= 1, "integer >= 1")
+    reset: str = field("standing", "initial state: standing (nominal pose + noise) or fallen (dropped, random pose)",
+                       lambda x: x in ("standing", "fallen"), "standing or fallen")
+    reset_joint_noise: float = field(0.05, "standing reset: uniform joint noise, rad", non_negative, ">= 0")
+    drop_height: float = field(0.5, "fallen reset: drop height of the trunk, m", positive, "> 0")
+    settle_s: float = field(1.0, "fallen reset: time the dropped robot is left to land, s", positive, "> 0")
+    terminate_on_fall: bool = field(True, "end the episode when the robot falls", lambda x: isinstance(x, bool), "true/false")
+    # A fall: any non-foot part on the floor, or the trunk tilted past this angle.
+    fall_tilt_deg: float = field(60.0, "tilt beyond which the robot counts as fallen, deg", lambda x: positive(x) and x <= 180, "in (0, 180]")
+    friction: float = field(1.0, "floor friction coefficient", positive, "> 0")
+    friction_range: tuple[float, float] | None = field(None, "if set, floor friction drawn uniformly per episode from [lo, hi]", _is_range, "None or [lo, hi] with 0 < lo <= hi")
+    push_force: float = field(0.0, "random horizontal pushes on the trunk, N (0: none)", non_negative, ">= 0")
+    push_duration_s: float = field(0.1, "duration of each push, s", positive, "> 0")
+    push_interval_s: float = field(2.0, "mean time between pushes, s (drawn uniformly in [0.5, 1.5] x)", positive, "> 0")
+    # Desired joint position = nominal pose + action_scale * action (per leg: abduction, hip, knee);
+    # MuJoCo clamps it to the joint range.  Offsets around the nominal pose keep early SAC
+    # exploration near a standing posture (DESIGN.md: constrained action spaces learn fast).
+    action_scale: tuple[float, float, float] = field((0.4, 0.8, 0.8), "per-leg action scale (abduction, hip, knee), rad", _is_scale, "three values > 0")
+    # Trunk height the nominal pose settles at under the PD (`skillswitch info`: standing_height_m).
+    base_height_target: float = field(0.25, "reference trunk height, m", positive, "> 0")
+    # Foot sphere centre 8 cm up = 6 cm of clearance, a usual A1 swing height.
+    foot_swing_height: float = field(0.08, "reference swing height of the foot centre, m", positive, "> 0")
+    # Trot/pace 0.8 m/s and bound 1.6 m/s: the middles of the ranges the skills issue sets.
+    target_speed: float | None = field(0.8, "forward speed target, m/s (None: maximise v_x^2, the gallop case)",
+                                       lambda x: x is None or non_negative(x), "None or >= 0")
+    # DESIGN.md: a physical maximum of ~4 m/s for the A1.
+    speed_cap: float = field(4.0, "cap on the speed in v^2 rewards, m/s", positive, "> 0")
+    per_foot_contact_reward: bool = field(False, "reference contact reward as the fraction of matching feet (default: all four must match, Table 1)",
+                                          lambda x: isinstance(x, bool), "true/false")
+    weights: dict = field(dict(GAIT_WEIGHTS), "reward weights by term (Table 2)", _is_weights, "a weight >= 0 for each of " + ", ".join(TERM_NAMES))
+
+    def __post_init__(self):
+        validate(self)
+        if (self.gait is None) != (self.name == "recovery"):
+            raise SkillswitchError(f"task {self.name!r} needs {'no gait' if self.name == 'recovery' else 'a gait'}, got gait={self.gait!r}")
+
+
+
+_RECOVERY = dict(
+    name="recovery", gait=None, reset="fallen", terminate_on_fall=False, target_speed=0.0,
+    # recovery must fold and unfold the legs: a wider action range than the gaits
+    action_scale=(0.8, 1.6, 1.0), weights=dict(RECOVERY_WEIGHTS),
+)
+TASK_DEFAULTS: dict[str, dict] = {
+    "recovery": _RECOVERY,
+    "trot": dict(name="trot", gait="trot", target_speed=0.8),
+    "pace": dict(name="pace", gait="pace", target_speed=0.8),
+    "bound": dict(name="bound", gait="bound", target_speed=1.6),
+    # gallop: stride 0.36 s, faster than the trot's, within DESIGN.md's 0.35-0.5 s
+    "gallop": dict(name="gallop", gait="gallop", target_speed=None, gait_period=0.36),
+}
+
+
+def task_config(name: str, **overrides) -> TaskConfig:
+    """The default config of task `name` with `overrides` applied and validated."""
+    from skillswitch.config import build
+
+    if name not in TASK_DEFAULTS:
+        raise SkillswitchError(f"unknown task {name!r}; valid tasks: {', '.join(TASK_NAMES)}")
+    if "name" in overrides and overrides["name"] != name:
+        raise SkillswitchError(f"override name={overrides['name']!r} contradicts task {name!r}")
+    defaults = TaskConfig(**TASK_DEFAULTS[name])
+    if "weights" in overrides and isinstance(overrides["weights"], dict):
+        unknown = sorted(set(overrides["weights"]) - set(TERM_NAMES))
+        if unknown:
+            raise SkillswitchError(f"unknown reward term(s) {', '.join(map(repr, unknown))}; valid terms: {', '.join(TERM_NAMES)}")
+        overrides = {**overrides, "weights": {**defaults.weights, **overrides["weights"]}}
+    return build(TaskConfig, overrides, base=defaults)
+
+
+__all__ = ["TASK_DEFAULTS", "TASK_NAMES", "TaskConfig", "task_config"]

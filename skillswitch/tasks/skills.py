@@ -1,0 +1,155 @@
+"""The five single-skill tasks as one batched core: observation, reward,
+termination and resets for N robots, each a function of RobotState + task state.
+
+The gymnasium adapters in `skillswitch.tasks.envs` wrap this core; the learner
+uses it directly (N robots in one object).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from skillswitch import rewards
+from skillswitch.gaits import PhaseClock, pattern, phase_features
+from skillswitch.robot.constants import CONTROL_HZ, NOMINAL_POSE, NUM_JOINTS
+from skillswitch.sim.physics import A1Batch, RobotState
+from skillswitch.tasks.config import TaskConfig
+
+DT = 1.0 / CONTROL_HZ
+OBS_DIM = 21  # without the clock
+
+
+def observe(s: RobotState, phase: np.ndarray | None) -> np.ndarray:
+    """The paper's actor input: gravity in the base frame (3), base angular
+    velocity in the base frame (3), base linear velocity in the heading frame
+    (3), joint positions relative to the nominal pose (12), and for periodic
+    skills the clock (sin 2 pi phi, cos 2 pi phi) (2)."""
+    obs = np.empty((s.num, OBS_DIM if phase is None else OBS_DIM + 2), dtype=np.float32)
+    obs[:, 0:3] = s.gravity_base
+    obs[:, 3:6] = s.ang_vel_base
+    obs[:, 6:9] = s.lin_vel_heading
+    obs[:, 9:21] = s.joint_pos - NOMINAL_POSE
+    if phase is not None:
+        phase_features(phase, out=obs[:, 21:23])
+    return obs
+
+
+def observation_layout(periodic: bool) -> list[tuple[str, int]]:
+    """(name, size) of each observation block, in order (for saved-policy metadata)."""
+    layout = [("gravity_base", 3), ("ang_vel_base", 3), ("lin_vel_heading", 3), ("joint_pos_minus_nominal", 12)]
+    return layout + [("phase_sin_cos", 2)] if periodic else layout
+
+
+class SkillTask:
+    """N robots doing one single-skill task."""
+
+    def __init__(self, config: TaskConfig, num: int = 1, seed: int | None = None):
+        self.config = config
+        self.num = int(num)
+        self.rng = np.random.default_rng(seed)
+        self.sim = A1Batch(self.num, friction=config.friction)
+        self.pattern = pattern(config.gait, config.gait_duty) if config.gait else None
+        self.clock = PhaseClock(self.num, config.gait_period, DT) if self.pattern else None
+        self.action_scale = np.tile(np.asarray(config.action_scale), 4)
+        self.weights = rewards.weight_vector(config.weights)
+        self.target_velocity = None if config.target_speed is None else np.array([config.target_speed, 0.0, 0.0])
+        self.nominal_feet_base = self._nominal_feet_base()
+        self.cos_fall_tilt = np.cos(np.deg2rad(config.fall_tilt_deg))
+        self.obs_dim = OBS_DIM + (2 if self.pattern else 0)
+        self.act_dim = NUM_JOINTS
+        self.steps = np.zeros(self.num, dtype=np.int64)
+        self.next_push = np.full(self.num, np.inf)
+        self.desired_contact = np.zeros((self.num, 4), dtype=bool)
+        self._never = np.zeros(self.num, dtype=bool)
+        self._never.setflags(write=False)
+
+    def _nominal_feet_base(self) -> np.ndarray:
+        s = self.sim.state  # robots start standing in the nominal pose
+        return (s.foot_pos[0] - s.base_pos[0]) @ s.base_rot[0]
+
+    # ---------------------------------------------------------------- resets
+    def reset(self, idx=None) -> np.ndarray:
+        """Reset robots `idx` (default: all) and return every robot's observation."""
+        idx = np.arange(self.num) if idx is None else np.atleast_1d(idx)
+        c = self.config
+        if c.friction_range is not None:
+            self.sim.set_friction(idx, self.rng.uniform(*c.friction_range, size=len(idx)))
+        if c.reset == "fallen":
+            self.sim.reset_fallen(idx, self.rng, drop_height=c.drop_height, settle_s=c.settle_s)
+        else:
+            self.sim.reset_standing(idx, self.rng, joint_noise=c.reset_joint_noise)
+        if self.clock is not None:
+            self.clock.reset(idx, self.rng.uniform(size=len(idx)) if c.random_initial_phase else 0.0)
+            self.desired_contact[idx] = self.pattern.desired_contact(self.clock.phase[idx])
+        self.steps[idx] = 0
+        if c.push_force > 0:
+            self.next_push[idx] = self._draw_push_interval(len(idx))
+        return observe(self.sim.state, None if self.clock is None else self.clock.phase)
+
+    def _draw_push_interval(self, n: int) -> np.ndarray:
+        return np.round(self.rng.uniform(0.5, 1.5, size=n) * self.config.push_interval_s / DT)
+
+    def _apply_pushes(self) -> None:
+        due = np.flatnonzero(self.steps >= self.next_push)
+        if len(due):
+            angle = self.rng.uniform(-np.pi, np.pi, size=len(due))
+            force = self.config.push_force * np.stack((np.cos(angle), np.sin(angle), np.zeros_like(angle)), axis=1)
+            self.sim.push(due, force, self.config.push_duration_s)
+            self.next_push[due] = self.steps[due] + self._draw_push_interval(len(due))
+
+    # ---------------------------------------------------------------- stepping
+    def joint_targets(self, actions: np.ndarray) -> np.ndarray:
+        """Desired joint positions: nominal pose + action_scale * clip(action, -1, 1)."""
+        return NOMINAL_POSE + self.action_scale * np.minimum(np.maximum(actions, -1.0), 1.0)
+
+    def reward_terms(self, s: RobotState) -> np.ndarray:
+        """(N, 11) Table 1 terms in rewards.TERM_NAMES order, unweighted."""
+        c = self.config
+        if self.target_velocity is None:
+            velocity = rewards.velocity_maximizing(s, c.speed_cap)
+        else:
+            velocity = rewards.velocity_tracking(s, self.target_velocity)
+        if self.pattern is None:
+            placement = rewards.foot_placement_recovery(s, self.nominal_feet_base)
+            contact = np.zeros(s.num)
+        else:
+            placement = rewards.foot_placement_gait(s)
+            contact = rewards.reference_contact(s.foot_contact, self.desired_contact, c.per_foot_contact_reward)
+        terms = np.empty((s.num, len(rewards.TERM_NAMES)))
+        terms[:, 0] = rewards.orientation(s)
+        terms[:, 1] = rewards.height(s, c.base_height_target)
+        terms[:, 2] = velocity
+        terms[:, 3] = rewards.torque(s)
+        terms[:, 4] = rewards.joint_velocity(s)
+        terms[:, 5] = rewards.body_contact(s)
+        terms[:, 6] = rewards.foot_contact(s)
+        terms[:, 7] = placement
+        terms[:, 8] = rewards.swing_stance(s, c.foot_swing_height)
+        terms[:, 9] = rewards.yaw_rate(s)
+        terms[:, 10] = contact
+        return terms
+
+    def fallen(self, s: RobotState) -> np.ndarray:
+        """(N,) bool: a non-foot part touches the floor or the trunk tilts past fall_tilt_deg."""
+        return s.body_contact | (s.base_rot[:, 2, 2] < self.cos_fall_tilt)
+
+    def step(self, actions: np.ndarray):
+        """One policy step for all robots.  Returns obs (N, obs_dim), reward (N,),
+        terminated (N,), truncated (N,), reward terms (N, 11).  The contact
+        reward compares the feet with the pattern at the phase the action was
+        taken for; the clock then advances for the next observation."""
+        if self.config.push_force > 0:
+            self._apply_pushes()
+        s = self.sim.step(self.joint_targets(actions))
+        self.steps += 1
+        terms = self.reward_terms(s)
+        phase = None
+        if self.clock is not None:
+            phase = self.clock.advance()
+            self.desired_contact = self.pattern.desired_contact(phase)
+        truncated = self.steps >= self.config.episode_steps
+        if self.config.terminate_on_fall:
+            terminated = self.fallen(s)
+            truncated &= ~terminated
+        else:
+            terminated = self._never
+        return observe(s, phase), terms @ self.weights, terminated, truncated, terms
