@@ -85,18 +85,26 @@ def phase_features(phase: np.ndarray, out: np.ndarray | None = None) -> np.ndarr
 
 
 class PhaseClock:
-    """One phase per robot, advancing by dt / period each policy step."""
+    """One phase per robot, advancing by dt / period each policy step.
+
+    The phase is computed from an integer step count, (phi0 + k dt / period)
+    mod 1, so it does not drift by accumulated rounding over long episodes."""
 
     def __init__(self, num: int, period: float, dt: float):
         if not period > 0.0:
             raise SkillswitchError(f"gait period must be > 0 s, got {period}")
         self.period = float(period)
-        self.increment = float(dt) / self.period
+        self.dt = float(dt)
+        self.start = np.zeros(int(num))
+        self.count = np.zeros(int(num), dtype=np.int64)
         self.phase = np.zeros(int(num))
 
     def reset(self, idx, phase) -> None:
-        self.phase[idx] = np.mod(phase, 1.0)
+        self.start[idx] = np.mod(phase, 1.0)
+        self.count[idx] = 0
+        self.phase[idx] = self.start[idx]
 
     def advance(self) -> np.ndarray:
-        self.phase = np.mod(self.phase + self.increment, 1.0)
+        self.count += 1
+        self.phase = np.mod(self.start + self.count * self.dt / self.period, 1.0)
         return self.phase

@@ -63,7 +63,7 @@ def test_fallen_reset_starts_on_the_ground():
         assert not upright_standing.any()
         assert np.all(s.base_pos[:, 2] < 0.3)
         # something other than the feet rests on the floor, or the trunk is tipped over
-        assert np.all(s.body_contact | (np.rad2deg(s.tilt) > 30))
+        assert np.all(s.body_contact | (np.rad2deg(s.tilt) > 45))
 
 
 def test_standing_reset_noise_and_independence():

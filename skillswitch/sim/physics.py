@@ -170,12 +170,15 @@ class A1Batch:
         return self._refresh(idx)
 
     def reset_fallen(self, idx, rng: np.random.Generator, drop_height: float = 0.5,
-                     settle_s: float = 1.0, max_tries: int = 10) -> RobotState:
+                     settle_s: float = 1.0, max_tries: int = 20) -> RobotState:
         """Drop robots `idx` from `drop_height` m with a uniformly random
         orientation and random joint angles (held by the PD), and let them land
-        for `settle_s` s.  A landing that happens to be upright and standing is
-        redrawn, so every recovery episode starts on the ground."""
+        for `settle_s` s.  A landing is kept only if the robot is down: a
+        non-foot part rests on the floor or the trunk is tilted past 45 deg;
+        anything else (e.g. landing on its feet) is redrawn."""
         settle_steps = max(1, int(round(settle_s / self.models[0].opt.timestep)))
+        cos_down = np.cos(np.deg2rad(45.0))
+        body_floor = self._slices["body_floor"]
         for i in np.atleast_1d(idx):
             i = int(i)
             model, data = self.models[i], self.datas[i]
@@ -188,8 +191,7 @@ class A1Batch:
                 self._clear_push(i)
                 mujoco.mj_step(model, data, nstep=settle_steps)
                 mujoco.mj_forward(model, data)
-                zaxis_z = data.xmat[self._trunk_id][8]
-                if not (zaxis_z > np.cos(np.deg2rad(30.0)) and data.qpos[2] > 0.2):
+                if data.sensordata[body_floor].any() or data.xmat[self._trunk_id][8] < cos_down:
                     break
         return self._refresh(idx)
 

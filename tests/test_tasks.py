@@ -1,0 +1,127 @@
+"""The five skill tasks through skillswitch.make / make_vec."""
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import skillswitch
+from skillswitch.errors import SkillswitchError
+from skillswitch.rewards import GAIT_WEIGHTS, TERM_NAMES, weight_vector
+from skillswitch.tasks import TASK_NAMES, observation_layout
+
+GAITS = ("trot", "pace", "bound", "gallop")
+
+
+@pytest.mark.parametrize("name", TASK_NAMES)
+def test_env_passes_gymnasium_checker(name):
+    env = skillswitch.make(name)
+    check_env(env, skip_render_check=True)
+    periodic = name != "recovery"
+    assert env.observation_space.shape == (sum(n for _, n in observation_layout(periodic)),)
+    assert env.action_space.shape == (12,) and env.action_space.low.min() == -1.0
+
+
+@pytest.mark.parametrize("name", TASK_NAMES)
+def test_random_rollout_of_250_steps_has_no_nans(name):
+    env = skillswitch.make(name)
+    obs, _ = env.reset(seed=3)
+    weights = weight_vector(env.config.weights)
+    rng = np.random.default_rng(0)
+    for _ in range(250):
+        obs, reward, terminated, truncated, info = env.step(rng.uniform(-1, 1, 12).astype(np.float32))
+        terms = info["reward_terms"]
+        assert np.all(np.isfinite(obs)) and np.isfinite(reward) and np.all(np.isfinite(terms))
+        assert reward == pytest.approx(float(terms @ weights))
+        assert np.all(terms >= 0) and np.all(np.delete(terms, TERM_NAMES.index("velocity")) <= 1.0)
+        if terminated or truncated:
+            obs, _ = env.reset()
+
+
+def test_recovery_starts_on_the_ground_and_never_terminates():
+    env = skillswitch.make("recovery")
+    for seed in range(5):
+        env.reset(seed=seed)
+        s = env.task.sim.state
+        assert s.base_pos[0, 2] < 0.3
+        assert s.body_contact[0] or np.rad2deg(s.tilt[0]) > 45
+    steps = 0
+    truncated = terminated = False
+    while not (terminated or truncated):
+        _, _, terminated, truncated, _ = env.step(np.zeros(12, np.float32))
+        steps += 1
+    assert truncated and not terminated and steps == 250
+
+
+def test_gait_episode_is_10_s_and_ends_on_a_fall():
+    env = skillswitch.make("trot")
+    obs, _ = env.reset(seed=0)
+    np.testing.assert_allclose(obs[:3], [0, 0, -1], atol=0.01)
+    for step in range(1, 251):
+        _, _, terminated, truncated, _ = env.step(np.zeros(12, np.float32))
+        assert not terminated
+        if truncated:
+            break
+    assert step == 250
+    # legs folded under the trunk: the body hits the floor and the episode ends
+    env.reset(seed=0)
+    fold = np.tile([0.0, 1.0, 1.0], 4).astype(np.float32)
+    ended = [env.step(fold)[2] for _ in range(25)]
+    assert any(ended)
+
+
+def test_reference_contact_follows_the_phase_clock():
+    env = skillswitch.make("trot", random_initial_phase=False)
+    env.reset(seed=0)
+    desired = []
+    for _ in range(10):
+        desired.append(env.task.desired_contact[0].copy())
+        env.step(np.zeros(12, np.float32))
+    desired = np.array(desired)
+    assert np.array_equal(desired[:, 0], desired[:, 3]) and np.array_equal(desired[:, 1], desired[:, 2])
+    assert desired[:, 0].sum() == 5  # half of a 10-step stride
+
+
+def test_vector_env_autoresets_with_final_obs_and_is_seeded():
+    def run(seed):
+        vec = skillswitch.make_vec("bound", num_envs=3, episode_steps=5)
+        obs, _ = vec.reset(seed=seed)
+        trace = [obs]
+        for _ in range(5):
+            obs, reward, terminated, truncated, infos = vec.step(np.zeros((3, 12), np.float32))
+            trace.append(obs)
+        return np.array(trace), truncated, infos
+
+    trace, truncated, infos = run(7)
+    assert truncated.all() and "final_obs" in infos and infos["_final_obs"].all()
+    assert not np.allclose(infos["final_obs"], trace[-1])  # obs is the new episode's first
+    assert infos["reward_terms"].shape == (3, len(TERM_NAMES))
+    again, _, _ = run(7)
+    np.testing.assert_array_equal(trace, again)
+    assert not np.array_equal(trace, run(8)[0])
+
+
+def test_overrides_reach_the_simulation():
+    env = skillswitch.make("pace", friction_range=(0.5, 0.6), push_force=200.0, push_interval_s=0.2,
+                           weights={"torque": 0.5})
+    env.reset(seed=0)
+    assert 0.5 <= env.task.sim.friction()[0] <= 0.6
+    assert env.config.weights["torque"] == 0.5 and env.config.weights["orientation"] == GAIT_WEIGHTS["orientation"]
+    speeds = []
+    for _ in range(20):
+        env.step(np.zeros(12, np.float32))
+        speeds.append(np.linalg.norm(env.task.sim.state.lin_vel_world[0, :2]))
+    assert max(speeds) > 0.3  # the pushes moved the robot
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(name="walk"), "unknown task 'walk'; valid tasks: recovery, trot, pace, bound, gallop"),
+    (dict(name="trot", frcition=0.5), "unknown TaskConfig key(s) 'frcition'; valid keys: name, gait"),
+    (dict(name="trot", friction=-0.2), "TaskConfig.friction = -0.2 is out of range; valid: > 0"),
+    (dict(name="bound", gait_period=0.0), "TaskConfig.gait_period = 0.0 is out of range; valid: > 0"),
+    (dict(name="gallop", gait="canter"), "TaskConfig.gait = 'canter' is out of range; valid: None or one of trot"),
+    (dict(name="trot", weights={"speed": 1.0}), "unknown reward term(s) 'speed'; valid terms: orientation"),
+    (dict(name="trot", action_scale=(0.3, 0.3)), "TaskConfig.action_scale = (0.3, 0.3) is out of range"),
+])
+def test_bad_input_names_the_problem(kwargs, message):
+    with pytest.raises(SkillswitchError) as err:
+        skillswitch.make(**kwargs)
+    assert message in str(err.value) and "\n" not in str(err.value)
