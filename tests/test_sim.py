@@ -91,3 +91,21 @@ def test_friction_is_per_robot_and_validated():
     np.testing.assert_allclose(sim.friction(), [0.5, 1.0])
     with pytest.raises(SkillswitchError, match="friction must be > 0"):
         sim.set_friction([0], -0.1)
+
+
+@pytest.mark.parametrize("duration_s", [0.1, 0.04, 0.013])
+def test_push_delivers_its_impulse_exactly(duration_s):
+    """In the air (no contacts), a push of F newtons for t seconds adds F t / m to the velocity."""
+    sim = A1Batch(1)
+    data = sim.datas[0]
+    data.qpos[2] = 3.0
+    mujoco.mj_forward(sim.models[0], data)
+    sim.push([0], [100.0, 0.0, 0.0], duration_s=duration_s)
+    for _ in range(4):
+        s = sim.step(NOMINAL_POSE[None])
+    model = sim.models[0]
+    mujoco.mj_forward(model, data)
+    mujoco.mj_subtreeVel(model, data)
+    com_velocity_x = data.subtree_linvel[model.body("trunk").id, 0]
+    assert com_velocity_x == pytest.approx(100.0 * duration_s / model.body_mass.sum(), rel=1e-3)
+    assert not data.xfrc_applied.any()

@@ -35,6 +35,8 @@ from skillswitch.robot.constants import (
 # a height test would call a foot hovering 1 mm above the floor "in contact".
 FOOT_CONTACT_FORCE_N = 1.0
 
+_SENSORS_OFF = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+
 
 @dataclass(frozen=True)
 class RobotState:
@@ -212,26 +214,33 @@ class A1Batch:
     def step(self, joint_targets: np.ndarray) -> RobotState:
         """Advance every robot one policy step (40 physics steps) towards the
         desired joint positions `joint_targets` (N, 12); MuJoCo clamps them to
-        the joint ranges (actuator ctrlrange)."""
+        the joint ranges (actuator ctrlrange).  Sensors are read once per
+        policy step, so they are switched off for the first 39 physics steps."""
         for i, (model, data) in enumerate(zip(self.models, self.datas)):
             data.ctrl[:] = joint_targets[i]
-            left = self._push_left[i]
-            if left:
-                data.xfrc_applied[self._trunk_id, :3] = self._push_force[i]
-                if left >= SUBSTEPS:
-                    mujoco.mj_step(model, data, nstep=SUBSTEPS)
-                    self._push_left[i] = left - SUBSTEPS
-                    if left == SUBSTEPS:
-                        self._clear_push(i)
-                else:
-                    mujoco.mj_step(model, data, nstep=int(left))
-                    self._clear_push(i)
-                    mujoco.mj_step(model, data, nstep=SUBSTEPS - int(left))
-            else:
-                mujoco.mj_step(model, data, nstep=SUBSTEPS)
+            model.opt.disableflags |= _SENSORS_OFF
+            self._advance(i, SUBSTEPS - 1)
+            model.opt.disableflags &= ~_SENSORS_OFF
+            self._advance(i, 1)
             self._sensors[i] = data.sensordata
         self.state = self._snapshot()
         return self.state
+
+    def _advance(self, i: int, nstep: int) -> None:
+        """`nstep` physics steps of robot i, ending its push when it runs out."""
+        model, data = self.models[i], self.datas[i]
+        left = int(self._push_left[i])
+        if not left:
+            mujoco.mj_step(model, data, nstep=nstep)
+            return
+        pushed = min(left, nstep)
+        data.xfrc_applied[self._trunk_id, :3] = self._push_force[i]
+        mujoco.mj_step(model, data, nstep=pushed)
+        self._push_left[i] = left - pushed
+        if left == pushed:
+            self._clear_push(i)
+            if nstep > pushed:
+                mujoco.mj_step(model, data, nstep=nstep - pushed)
 
     def _refresh(self, idx) -> RobotState:
         for i in np.atleast_1d(idx):
