@@ -1,0 +1,1 @@
+"""Evaluation: gait classification, rollout metrics, figures and video."""
