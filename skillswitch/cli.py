@@ -42,6 +42,37 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_train(args: argparse.Namespace) -> int:
+    from skillswitch.learn.train import run_config, train
+
+    config = run_config(args.skill, args.config, steps=args.steps, seed=args.seed)
+    out = args.out or f"runs/{args.skill}-seed{config.train.seed}"
+    summary = train(config, out, resume=args.resume, progress_bar=not args.quiet)
+    print(json.dumps({"out": str(out), **{k: v for k, v in summary.items() if not k.startswith("reward_terms/")}}))
+    return 0
+
+
+def _cmd_eval(args: argparse.Namespace) -> int:
+    from skillswitch.evaluate.rollout import evaluate
+    from skillswitch.policies.saved import check_compatible, load_policy
+    from skillswitch.tasks import observation_layout, task_config
+
+    policy = load_policy(args.policy)
+    check_compatible(policy, args.skill, observation_layout(args.skill != "recovery"))
+    trained = dict(policy.metadata.get("task_config") or {})
+    trained.pop("name", None)
+    # evaluate under the trained settings, on a fixed floor, with the pushes asked for
+    overrides = {**trained, "friction_range": None, "friction": args.friction, "push_force": args.push}
+    result = evaluate(task_config(args.skill, **overrides), policy.act, episodes=args.episodes, seed=args.seed)
+    result["policy"] = str(args.policy)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        for key, value in result.items():
+            print(f"{key:>24}: {value}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="skillswitch",
@@ -52,6 +83,30 @@ def build_parser() -> argparse.ArgumentParser:
     info = sub.add_parser("info", help="print the robot model's facts (mass, joints, standing height, rates)")
     info.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     info.set_defaults(func=_cmd_info)
+
+    skills = ["recovery", "trot", "pace", "bound", "gallop"]
+    train = sub.add_parser("train", help="train one single skill with SAC",
+                           description="Train SKILL with SAC. The run directory gets config.yaml, TensorBoard logs (tb/), "
+                                       "atomic checkpoints every epoch (checkpoint/) and the exported policy (policy.npz + policy.json).")
+    train.add_argument("skill", help="recovery, trot, pace, bound or gallop")
+    train.add_argument("--config", help="YAML run config with sections train, task, sac (see configs/)")
+    train.add_argument("--steps", type=int, help="total env steps (overrides train.steps)")
+    train.add_argument("--out", help="run directory (default: runs/SKILL-seedS)")
+    train.add_argument("--seed", type=int, help="seed (overrides train.seed)")
+    train.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+    train.add_argument("--quiet", action="store_true", help="no progress bar")
+    train.set_defaults(func=_cmd_train)
+
+    ev = sub.add_parser("eval", help="evaluate a trained single-skill policy with deterministic rollouts",
+                        description="Deterministic (mean-action) rollouts of a saved policy on seeds training never uses.")
+    ev.add_argument("skill", help="the skill the policy was trained for: " + ", ".join(skills))
+    ev.add_argument("--policy", required=True, help="policy directory, or its policy.npz / policy.json")
+    ev.add_argument("--episodes", type=int, default=20, help="episodes of 10 s (default: 20)")
+    ev.add_argument("--seed", type=int, default=1_000_000, help="evaluation seed (default: 1000000, unused by training)")
+    ev.add_argument("--push", type=float, default=0.0, metavar="N", help="random horizontal pushes of N newtons for 0.1 s, every ~2 s (default: none)")
+    ev.add_argument("--friction", type=float, default=1.0, metavar="F", help="floor friction coefficient (default: 1.0)")
+    ev.add_argument("--json", action="store_true", help="print one JSON object")
+    ev.set_defaults(func=_cmd_eval)
 
     bench = sub.add_parser("bench", help="measure throughput (env: our env vs raw MuJoCo; learner: our SAC vs SB3)")
     bench.add_argument("what", choices=["env", "learner"], help="what to benchmark")

@@ -8,9 +8,12 @@ quantity's components.  Tasks compose the terms; none is written twice.
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
-from skillswitch.sim.physics import RobotState
+if TYPE_CHECKING:  # rewards need numpy only; the state comes from skillswitch.sim
+    from skillswitch.sim.physics import RobotState
 
 # Table 1 shape parameters.
 ALPHA_ORIENTATION = -2.35

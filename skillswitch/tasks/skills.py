@@ -153,3 +153,38 @@ class SkillTask:
         else:
             terminated = self._never
         return observe(s, phase), terms @ self.weights, terminated, truncated, terms
+
+
+def policy_metadata(task: SkillTask, run_config: dict | None = None) -> dict:
+    """What a saved policy of this task needs to run without skillswitch's
+    learner: observation layout, action mapping, gait clock, simulator."""
+    from skillswitch import __version__
+    from skillswitch.config import to_dict
+    from skillswitch.robot.constants import JOINT_LOWER, JOINT_NAMES, JOINT_UPPER, KD, KP, PHYSICS_HZ, TORQUE_LIMIT
+
+    c = task.config
+    return {
+        "skill": c.name,
+        "obs_dim": task.obs_dim,
+        "act_dim": task.act_dim,
+        "observation_layout": observation_layout(task.pattern is not None),
+        "action": {
+            "mapping": "q_desired = clip(nominal + scale * clip(action, -1, 1), joint_lower, joint_upper)",
+            "joint_names": list(JOINT_NAMES),
+            "nominal": NOMINAL_POSE.tolist(),
+            "scale": task.action_scale.tolist(),
+            "joint_lower": JOINT_LOWER.tolist(),
+            "joint_upper": JOINT_UPPER.tolist(),
+            "squash": "tanh",
+        },
+        "gait": None if task.pattern is None else {
+            "pattern": task.pattern.name, "offsets_fr_fl_rr_rl": list(task.pattern.offsets),
+            "duty": task.pattern.duty, "period_s": c.gait_period,
+            "phase_features": "(sin 2 pi phi, cos 2 pi phi), phi advancing dt / period per policy step",
+        },
+        "sim": {"control_hz": CONTROL_HZ, "physics_hz": PHYSICS_HZ, "kp": float(KP[0]), "kd": float(KD[0]),
+                "torque_limit_nm": float(TORQUE_LIMIT[0])},
+        "task_config": to_dict(c),
+        "run_config": run_config,
+        "code_version": __version__,
+    }

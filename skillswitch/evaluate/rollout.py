@@ -1,0 +1,139 @@
+"""Deterministic evaluation rollouts of a single-skill policy and their metrics.
+
+All episodes run as one batch of robots (one episode per robot, no autoreset),
+on seeds the training never uses, so `skillswitch eval` is reproducible and
+cheap.  Metrics skip the first `warmup_s` seconds (the start from standstill)
+except the return, the fall rate and the recovery figures.
+"""
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from skillswitch.evaluate.gait_classifier import classify_gait
+from skillswitch.robot.constants import CONTROL_HZ
+from skillswitch.tasks.config import TaskConfig
+from skillswitch.tasks.skills import SkillTask
+
+DT = 1.0 / CONTROL_HZ
+GRAVITY = 9.81
+# Recovered: upright within 15 deg, trunk above 0.22 m, held 0.5 s, complete within 3 s.
+RECOVERY_TILT_DEG = 15.0
+RECOVERY_HEIGHT_M = 0.22
+RECOVERY_HOLD_S = 0.5
+RECOVERY_DEADLINE_S = 3.0
+
+Policy = Callable[[np.ndarray], np.ndarray]
+
+
+@dataclass
+class Rollout:
+    """Per-step records, arrays of shape (T, N, ...); `alive` is False after an episode ended."""
+
+    alive: np.ndarray
+    fell: np.ndarray            # (N,) the episode ended by a fall / the robot is down at the end (recovery)
+    reward: np.ndarray
+    forward_speed: np.ndarray   # heading-frame forward velocity
+    foot_contact: np.ndarray
+    desired_contact: np.ndarray | None
+    power: np.ndarray           # sum_j |tau_j qdot_j|, W
+    base_xy: np.ndarray         # (T + 1, N, 2), including the start
+    tilt_deg: np.ndarray
+    height: np.ndarray
+    mass: float
+
+
+def run_episodes(config: TaskConfig, policy: Policy, episodes: int, seed: int) -> Rollout:
+    task = SkillTask(config, num=episodes, seed=seed)
+    obs = task.reset()
+    T = config.episode_steps
+    alive = np.ones(episodes, dtype=bool)
+    rec = {k: [] for k in ("alive", "reward", "forward_speed", "foot_contact", "desired", "power", "xy", "tilt", "height")}
+    rec["xy"].append(task.sim.state.base_pos[:, :2].copy())
+    fell = np.zeros(episodes, dtype=bool)
+    for _ in range(T):
+        desired = task.desired_contact.copy()
+        obs, reward, terminated, truncated, _ = task.step(policy(obs))
+        s = task.sim.state
+        rec["alive"].append(alive.copy())
+        rec["reward"].append(reward)
+        rec["forward_speed"].append(s.lin_vel_heading[:, 0].copy())
+        rec["foot_contact"].append(s.foot_contact.copy())
+        rec["desired"].append(desired)
+        rec["power"].append(np.abs(s.joint_torque * s.joint_vel).sum(axis=1))
+        rec["xy"].append(s.base_pos[:, :2].copy())
+        rec["tilt"].append(np.rad2deg(s.tilt))
+        rec["height"].append(s.base_pos[:, 2].copy())
+        fell |= terminated & alive
+        alive &= ~terminated
+    if not config.terminate_on_fall:
+        fell = task.fallen(task.sim.state)
+    stack = {k: np.array(v) for k, v in rec.items()}
+    return Rollout(
+        alive=stack["alive"], fell=fell, reward=stack["reward"], forward_speed=stack["forward_speed"],
+        foot_contact=stack["foot_contact"], desired_contact=stack["desired"] if task.pattern else None,
+        power=stack["power"], base_xy=stack["xy"], tilt_deg=stack["tilt"], height=stack["height"],
+        mass=float(task.sim.models[0].body_mass.sum()),
+    )
+
+
+def recovery_times(tilt_deg: np.ndarray, height: np.ndarray) -> np.ndarray:
+    """(N,) time at which each robot began a 0.5 s upright hold completed within
+    3 s of the start, NaN where it did not recover."""
+    upright = (tilt_deg < RECOVERY_TILT_DEG) & (height > RECOVERY_HEIGHT_M)
+    hold = int(round(RECOVERY_HOLD_S / DT))
+    last_start = int(round(RECOVERY_DEADLINE_S / DT)) - hold
+    times = np.full(upright.shape[1], np.nan)
+    for n in range(upright.shape[1]):
+        for start in range(0, last_start + 1):
+            if upright[start:start + hold, n].all():
+                times[n] = (start + 1) * DT  # records are taken after each step
+                break
+    return times
+
+
+def metrics(config: TaskConfig, r: Rollout, warmup_s: float = 1.0) -> dict:
+    warm = int(round(warmup_s / DT))
+    alive = r.alive[warm:]
+    n_alive = max(int(alive.sum()), 1)
+    out = {
+        "fall_rate": float(r.fell.mean()),
+        "mean_episode_return": float((r.reward * r.alive).sum(axis=0).mean()),
+        "mean_forward_speed": float((r.forward_speed[warm:] * alive).sum() / n_alive),
+        "speed_target": config.target_speed if config.target_speed is not None else "max",
+    }
+    if r.desired_contact is not None:
+        match = (r.foot_contact == r.desired_contact).all(axis=2)[warm:]
+        out["contact_match"] = float((match * alive).sum() / n_alive)
+    else:
+        out["contact_match"] = None
+    votes = Counter()
+    for n in range(r.alive.shape[1]):
+        steps = np.flatnonzero(r.alive[:, n])
+        steps = steps[steps >= warm]
+        votes[classify_gait(r.foot_contact[steps, n], DT).gait if len(steps) > 2 * CONTROL_HZ else "none"] += 1
+    out["gait"] = votes.most_common(1)[0][0]
+    out["gait_votes"] = dict(votes)
+    # mechanical cost of transport: positive and negative joint work over weight x distance
+    end = np.array([np.flatnonzero(r.alive[:, n])[-1] + 1 if r.alive[:, n].any() else 0 for n in range(r.alive.shape[1])])
+    distance = np.array([np.linalg.norm(r.base_xy[end[n], n] - r.base_xy[0, n]) for n in range(len(end))])
+    work = (r.power * r.alive).sum(axis=0) * DT
+    moved = distance > 0.5
+    out["cost_of_transport"] = float(np.mean(work[moved] / (r.mass * GRAVITY * distance[moved]))) if moved.any() else None
+    if config.name == "recovery":
+        times = recovery_times(r.tilt_deg, r.height)
+        ok = ~np.isnan(times)
+        out["recovery_success_rate"] = float(ok.mean())
+        out["mean_recovery_time_s"] = float(times[ok].mean()) if ok.any() else None
+    out["warmup_s"] = warmup_s
+    return out
+
+
+def evaluate(config: TaskConfig, policy: Policy, episodes: int = 20, seed: int = 1_000_000) -> dict:
+    """Roll out `episodes` deterministic episodes of `policy` and return the metrics."""
+    rollout = run_episodes(config, policy, episodes, seed)
+    return {"skill": config.name, "episodes": episodes, "seed": seed,
+            "push_n": config.push_force, "friction": config.friction, **metrics(config, rollout)}

@@ -1,0 +1,265 @@
+"""`skillswitch train SKILL`: SAC on one single-skill task, with logs, checkpoints and export.
+
+A run directory holds:
+  config.yaml          the resolved run config (skill, train, task, sac)
+  tb/                  TensorBoard logs
+  checkpoint/          `latest` names the newest complete checkpoint folder
+  policy.npz, .json    the exported actor (framework-free, numpy only)
+
+Epochs are `epoch_steps` env steps; every epoch starts with all robots reset,
+so a checkpoint at an epoch boundary is the learner, the replay buffer and the
+random generators' states, and `--resume` continues exactly as an uninterrupted
+run would.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from skillswitch.config import build, field, load_yaml, positive, to_dict, validate
+from skillswitch.errors import SkillswitchError
+from skillswitch.npzio import load_npz, save_npz_atomic, write_text_atomic
+from skillswitch.rewards import TERM_NAMES
+from skillswitch.tasks.config import TASK_NAMES, TaskConfig, task_config
+
+RECOVERY_GAMMA = 0.995  # paper: discount 0.995 for fall recovery, 0.955 for gaits
+
+
+def _is_int(minimum: int):
+    return lambda x: isinstance(x, int) and not isinstance(x, bool) and x >= minimum
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    steps: int = field(200_000, "total env steps (all robots together)", _is_int(1), "integer >= 1")
+    num_envs: int = field(4, "robots stepped together", _is_int(1), "integer >= 1")
+    # paper: 5000 steps per epoch = 20 episodes of 10 s
+    epoch_steps: int = field(5000, "env steps per epoch (log, checkpoint, export)", _is_int(1), "integer >= 1")
+    warmup_steps: int = field(5000, "env steps of uniform random actions before learning starts", _is_int(0), "integer >= 0")
+    updates_per_step: float = field(1.0, "SAC updates per env step (update-to-data ratio)", positive, "> 0")
+    updates_per_call: int = field(50, "SAC updates per jitted call (lax.scan length)", _is_int(1), "integer >= 1")
+    replay_size: int = field(1_000_000, "replay buffer capacity, transitions", _is_int(1), "integer >= 1")
+    save_replay: bool = field(True, "store the replay buffer with each checkpoint (exact resume)", lambda x: isinstance(x, bool), "true/false")
+    seed: int = field(0, "seed of everything random in the run", _is_int(0), "integer >= 0")
+
+    def __post_init__(self):
+        validate(self)
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    skill: str
+    train: TrainConfig
+    task: TaskConfig
+    sac: "SACConfig"  # noqa: F821 (jax is imported lazily)
+
+    def to_dict(self) -> dict:
+        return {"skill": self.skill, "train": to_dict(self.train), "task": to_dict(self.task), "sac": self.sac.to_dict()}
+
+
+def run_config(skill: str, path: str | os.PathLike | None = None, steps: int | None = None, seed: int | None = None) -> RunConfig:
+    """The run config for `skill`: defaults, then the YAML file at `path`, then `steps`/`seed`."""
+    from skillswitch.learn.sac import SACConfig
+
+    if skill not in TASK_NAMES:
+        raise SkillswitchError(f"unknown skill {skill!r}; valid skills: {', '.join(TASK_NAMES)}")
+    data = load_yaml(path) if path is not None else {}
+    unknown = sorted(set(data) - {"skill", "train", "task", "sac"})
+    if unknown:
+        raise SkillswitchError(f"unknown run config section(s) {', '.join(map(repr, unknown))} in {path}; valid: skill, train, task, sac")
+    if data.get("skill", skill) != skill:
+        raise SkillswitchError(f"config {path} is for skill {data['skill']!r}, not {skill!r}")
+    for section in ("train", "task", "sac"):
+        if not isinstance(data.get(section, {}), dict):
+            raise SkillswitchError(f"config section {section!r} in {path} must be a mapping")
+    train_values = dict(data.get("train", {}))
+    if steps is not None:
+        train_values["steps"] = steps
+    if seed is not None:
+        train_values["seed"] = seed
+    sac_values = {"gamma": RECOVERY_GAMMA if skill == "recovery" else SACConfig().gamma, **data.get("sac", {})}
+    return RunConfig(
+        skill=skill,
+        train=build(TrainConfig, train_values),
+        task=task_config(skill, **data.get("task", {})),
+        sac=SACConfig.from_dict(sac_values),
+    )
+
+
+# ---------------------------------------------------------------- checkpoints
+def _write_checkpoint(out: Path, epoch: int, state, replay, progress: dict, save_replay: bool) -> None:
+    """Write checkpoint folder `epoch-N`, then point `latest` at it: a crash
+    mid-write leaves `latest` on the previous complete checkpoint."""
+    from skillswitch.learn.sac import save_state
+
+    root = out / "checkpoint"
+    folder = root / f"epoch-{epoch:05d}"
+    if folder.exists():
+        shutil.rmtree(folder)
+    save_state(folder / "learner.npz", state)
+    if save_replay:
+        save_npz_atomic(folder / "replay.npz", replay.state_dict())
+    write_text_atomic(folder / "progress.json", json.dumps(progress))
+    write_text_atomic(root / "latest", folder.name)
+    for old in root.glob("epoch-*"):
+        if old.name != folder.name:
+            shutil.rmtree(old, ignore_errors=True)
+
+
+def _read_checkpoint(out: Path, template, replay):
+    from skillswitch.learn.sac import load_state
+
+    root = out / "checkpoint"
+    latest = root / "latest"
+    if not latest.is_file():
+        raise SkillswitchError(f"nothing to resume: no checkpoint in {out}")
+    folder = root / latest.read_text().strip()
+    try:
+        progress = json.loads((folder / "progress.json").read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        raise SkillswitchError(f"corrupt checkpoint {folder}: {err}") from None
+    state = load_state(folder / "learner.npz", template)
+    if progress["replay_saved"]:
+        replay.load_state_dict(load_npz(folder / "replay.npz"))
+    return state, progress
+
+
+# ---------------------------------------------------------------- training
+class EpochStats:
+    """Running sums over one epoch for the logs."""
+
+    def __init__(self):
+        self.returns, self.lengths = [], []
+        self.terms = np.zeros(len(TERM_NAMES))
+        self.match = self.speed = 0.0
+        self.steps = 0
+        self.learn: dict[str, list] = {}
+
+    def summary(self) -> dict[str, float]:
+        n = max(self.steps, 1)
+        out = {f"reward_terms/{name}": float(v / n) for name, v in zip(TERM_NAMES, self.terms)}
+        out["gait/contact_match"] = self.match / n
+        out["gait/forward_speed"] = self.speed / n
+        if self.returns:
+            out["episode/return"] = float(np.mean(self.returns))
+            out["episode/length"] = float(np.mean(self.lengths))
+        out.update({f"train/{k}": float(np.mean(v)) for k, v in self.learn.items()})
+        return out
+
+
+def train(config: RunConfig, out: str | os.PathLike, resume: bool = False, progress_bar: bool = True) -> dict:
+    """Train `config.skill` into run directory `out`; returns the last epoch's summary."""
+    import jax
+    from tensorboardX import SummaryWriter
+    from tqdm import tqdm
+
+    from skillswitch.learn import sac
+    from skillswitch.learn.replay import ReplayBuffer
+    from skillswitch.policies.saved import save_policy
+    from skillswitch.tasks.skills import SkillTask, policy_metadata
+
+    out = Path(out)
+    tc = config.train
+    config_path = out / "config.yaml"
+    if resume:
+        if not config_path.is_file():
+            raise SkillswitchError(f"nothing to resume: {config_path} does not exist")
+        saved, wanted = yaml.safe_load(config_path.read_text()), config.to_dict()
+        saved["train"].pop("steps", None)  # a resumed run may be extended
+        if saved != {**wanted, "train": {k: v for k, v in wanted["train"].items() if k != "steps"}}:
+            raise SkillswitchError(f"--resume with settings that differ from {config_path} (only --steps may change)")
+    elif (out / "checkpoint" / "latest").exists():
+        raise SkillswitchError(f"{out} already holds a run; pass --resume to continue it or choose another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(config_path, yaml.safe_dump(config.to_dict(), sort_keys=False))
+
+    task = SkillTask(config.task, num=tc.num_envs, seed=tc.seed)
+    rng = np.random.default_rng([tc.seed, 1])
+    replay = ReplayBuffer(tc.replay_size, task.obs_dim, task.act_dim, component_names=TERM_NAMES)
+    state = sac.init(jax.random.PRNGKey(tc.seed), task.obs_dim, task.act_dim, config.sac)
+    act_key = jax.random.PRNGKey(tc.seed + 1_000_003)
+    env_steps = updates = epoch = 0
+    pending_updates = 0.0
+    if resume:
+        state, prog = _read_checkpoint(out, state, replay)
+        env_steps, updates, epoch, pending_updates = prog["env_steps"], prog["updates"], prog["epoch"], prog["pending_updates"]
+        task.rng.bit_generator.state = prog["task_rng"]
+        rng.bit_generator.state = prog["sample_rng"]
+        if not prog["replay_saved"]:
+            pending_updates = 0.0  # the buffer refills from the restored actor before updates resume
+    writer = SummaryWriter(str(out / "tb"), purge_step=env_steps if resume else None)
+    policy_meta = policy_metadata(task, config.to_dict())
+    bar = tqdm(total=tc.steps, initial=env_steps, unit="step", disable=not progress_bar, dynamic_ncols=True,
+               desc=f"train {config.skill}")
+    summary: dict = {}
+    while env_steps < tc.steps:
+        obs = task.reset()
+        stats = EpochStats()
+        ep_return = np.zeros(tc.num_envs)
+        ep_length = np.zeros(tc.num_envs, dtype=np.int64)
+        epoch_end = min((epoch + 1) * tc.epoch_steps, tc.steps)
+        t0, updates0 = time.perf_counter(), updates
+        while env_steps < epoch_end:
+            if env_steps < tc.warmup_steps:
+                actions = rng.uniform(-1.0, 1.0, size=(tc.num_envs, task.act_dim)).astype(np.float32)
+            else:
+                key = jax.random.fold_in(act_key, env_steps)
+                actions = np.asarray(sac.act(state, obs, key, deterministic=False))
+            desired = task.desired_contact.copy()
+            next_obs, reward, terminated, truncated, terms = task.step(actions)
+            replay.add_batch(obs, actions, reward, next_obs, terminated, reward_components=terms)
+            s = task.sim.state
+            stats.steps += tc.num_envs
+            stats.terms += terms.sum(axis=0)
+            stats.match += float((s.foot_contact == desired).all(axis=1).sum()) if task.pattern else 0.0
+            stats.speed += float(s.lin_vel_heading[:, 0].sum())
+            ep_return += reward
+            ep_length += 1
+            done = np.flatnonzero(terminated | truncated)
+            if len(done):
+                stats.returns.extend(ep_return[done].tolist())
+                stats.lengths.extend(ep_length[done].tolist())
+                ep_return[done] = 0.0
+                ep_length[done] = 0
+                next_obs = task.reset(done)
+            obs = next_obs
+            env_steps += tc.num_envs
+            bar.update(tc.num_envs)
+            if env_steps >= tc.warmup_steps and len(replay) >= config.sac.batch_size:
+                pending_updates += tc.num_envs * tc.updates_per_step
+                while pending_updates >= tc.updates_per_call:
+                    batches = replay.sample(rng, config.sac.batch_size, tc.updates_per_call)
+                    state, metrics = sac.update_many(state, batches)
+                    for k, v in metrics.items():
+                        stats.learn.setdefault(k, []).append(float(v))
+                    updates += tc.updates_per_call
+                    pending_updates -= tc.updates_per_call
+        epoch += 1
+        elapsed = time.perf_counter() - t0
+        summary = stats.summary()
+        summary["perf/env_steps_per_s_incl_learning"] = stats.steps / elapsed
+        summary["perf/updates_per_s"] = (updates - updates0) / elapsed
+        summary["train/updates"] = updates
+        for k, v in summary.items():
+            writer.add_scalar(k, v, env_steps)
+        writer.flush()
+        if "episode/return" in summary:
+            bar.set_postfix(ret=f"{summary['episode/return']:.1f}", match=f"{summary['gait/contact_match']:.2f}",
+                            v=f"{summary['gait/forward_speed']:.2f}")
+        save_policy(out, sac.export_actor(state), {**policy_meta, "env_steps": env_steps, "epoch": epoch})
+        _write_checkpoint(out, epoch, state, replay, {
+            "env_steps": env_steps, "updates": updates, "epoch": epoch, "pending_updates": pending_updates,
+            "task_rng": task.rng.bit_generator.state, "sample_rng": rng.bit_generator.state,
+            "replay_saved": tc.save_replay, "summary": summary,
+        }, tc.save_replay)
+    bar.close()
+    writer.close()
+    return summary
