@@ -1,0 +1,1 @@
+"""Learning: SAC in JAX and its replay buffer."""

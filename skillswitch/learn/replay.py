@@ -1,0 +1,129 @@
+"""Ring replay buffer in numpy, with reward components kept for relabelling.
+
+Besides the SAC fields (obs, action, reward, next_obs, terminated) every
+transition stores a float32 row of named reward components, so rewards can be
+recomputed later with other weights or thresholds (CMA-ES relabelling), and
+any number of named float32 scalar extras (e.g. the goal distance).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from skillswitch.errors import SkillswitchError
+
+CORE_FIELDS = ("obs", "action", "reward", "next_obs", "terminated")
+
+
+class ReplayBuffer:
+    """Fixed-capacity FIFO of transitions; the oldest are overwritten first."""
+
+    def __init__(self, capacity: int, obs_dim: int, act_dim: int,
+                 component_names: Sequence[str] = (), extra_names: Sequence[str] = ()):
+        if not 1 <= capacity <= 10_000_000:
+            raise SkillswitchError(f"replay capacity must be in [1, 1e7], got {capacity}")
+        names = [*CORE_FIELDS, "reward_components", *extra_names]
+        if len(set(names)) != len(names):
+            raise SkillswitchError(
+                f"replay extra field names must be unique and not one of {names[:6]}, "
+                f"got {list(extra_names)}")
+        self.capacity = int(capacity)
+        self.obs_dim = int(obs_dim)
+        self.act_dim = int(act_dim)
+        self.component_names = tuple(component_names)
+        self.extra_names = tuple(extra_names)
+        # np.zeros maps pages lazily: a 1e6 buffer costs memory only as it fills.
+        self._shapes = {"obs": (obs_dim,), "action": (act_dim,), "reward": (),
+                        "next_obs": (obs_dim,), "terminated": (),
+                        "reward_components": (len(self.component_names),),
+                        **{name: () for name in self.extra_names}}
+        self._data = {name: np.zeros((self.capacity, *shape), np.float32)
+                      for name, shape in self._shapes.items()}
+        self._ptr = 0
+        self._size = 0
+
+    def __len__(self) -> int:
+        return self._size
+
+    def add_batch(self, obs: np.ndarray, action: np.ndarray, reward: np.ndarray,
+                  next_obs: np.ndarray, terminated: np.ndarray,
+                  reward_components: np.ndarray | None = None, **extras: np.ndarray) -> None:
+        """Append N transitions (leading axis N), e.g. one step of N vectorized envs.
+
+        `terminated` is true only for real episode ends, not time-limit
+        truncations. `reward_components` is (N, n_components) and may be
+        omitted only when the buffer has no components; every extra named at
+        construction must be given, shape (N,).
+        """
+        if set(extras) != set(self.extra_names):
+            raise SkillswitchError(
+                f"replay extras must be exactly {list(self.extra_names)}, got {sorted(extras)}")
+        if reward_components is None:
+            if self.component_names:
+                raise SkillswitchError(
+                    f"replay needs reward_components {list(self.component_names)}")
+            reward_components = np.zeros((len(reward), 0), np.float32)
+        columns = {"obs": obs, "action": action, "reward": reward, "next_obs": next_obs,
+                   "terminated": terminated, "reward_components": reward_components, **extras}
+        n = len(reward)
+        arrays = {}
+        for name, value in columns.items():
+            array = np.asarray(value, np.float32)
+            if array.shape != (n, *self._shapes[name]):
+                raise SkillswitchError(f"replay field {name!r} has shape {array.shape}, "
+                                       f"expected {(n, *self._shapes[name])}")
+            # More than a buffer's worth: only the newest `capacity` survive anyway.
+            arrays[name] = array[-self.capacity:]
+        n = min(n, self.capacity)
+        index = (self._ptr + np.arange(n)) % self.capacity
+        for name, array in arrays.items():
+            self._data[name][index] = array
+        self._ptr = (self._ptr + n) % self.capacity
+        self._size = min(self._size + n, self.capacity)
+
+    def sample(self, rng: np.random.Generator, batch_size: int,
+               n_batches: int = 1) -> dict[str, np.ndarray]:
+        """Uniformly sampled transitions (with replacement), each field shaped (n_batches, batch_size, ...).
+
+        Feed the result to `skillswitch.learn.sac.update_many`.
+        """
+        if self._size == 0:
+            raise SkillswitchError("cannot sample from an empty replay buffer")
+        index = rng.integers(0, self._size, size=(n_batches, batch_size))
+        return {name: array[index] for name, array in self._data.items()}
+
+    def _chronological(self) -> np.ndarray:
+        """Row indices of the stored transitions, oldest first."""
+        start = self._ptr if self._size == self.capacity else 0
+        return (start + np.arange(self._size)) % self.capacity
+
+    def state_dict(self) -> dict[str, np.ndarray]:
+        """The filled part, oldest first, plus the layout; save it with `np.savez`."""
+        index = self._chronological()
+        state = {name: array[index] for name, array in self._data.items()}
+        state["layout"] = np.asarray(json.dumps(self._layout()))
+        return state
+
+    def load_state_dict(self, state: Mapping[str, np.ndarray]) -> None:
+        """Replace the contents with a `state_dict()` from a buffer of the same layout.
+
+        The capacity may differ; if the saved transitions do not fit, the
+        newest `capacity` are kept.
+        """
+        if "layout" not in state:
+            raise SkillswitchError("not a replay buffer state: no 'layout' entry")
+        saved = json.loads(str(state["layout"]))
+        if saved != self._layout():
+            raise SkillswitchError(
+                f"replay buffer layout differs: saved {saved}, this buffer {self._layout()}")
+        self._ptr = 0
+        self._size = 0
+        self.add_batch(**{name: state[name] for name in self._data})
+
+    def _layout(self) -> dict:
+        return {"obs_dim": self.obs_dim, "act_dim": self.act_dim,
+                "component_names": list(self.component_names),
+                "extra_names": list(self.extra_names)}

@@ -1,0 +1,393 @@
+"""Soft Actor-Critic (Haarnoja et al. 2018) in JAX, optax and flax.linen.
+
+All learner state is one pytree, `SACState`: network parameters, target critic
+parameters, the three optimizer states, the log-temperature, the update counter
+and the PRNG key. The hyperparameters and network sizes ride along as static
+(non-array) fields of that pytree, so `update_many(state, batches)` needs no
+other argument and `jax.jit` specialises on them.
+
+One SAC update, in order: critic step towards the soft Bellman target of the
+target critics, actor step against the freshly updated critics, temperature
+step towards the target entropy, Polyak update of the target critics.
+`update_many` runs K such updates in one jitted call with `jax.lax.scan`.
+
+The state passed to `update_many` is donated: its buffers are reused for the
+result, so keep only the returned state (use `copy_state` to branch one).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+from collections.abc import Mapping
+from functools import partial
+from typing import Any, NamedTuple
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from flax import struct
+
+from skillswitch.errors import SkillswitchError
+from skillswitch.npzio import load_npz, save_npz_atomic
+
+
+@dataclasses.dataclass(frozen=True)
+class SACConfig:
+    """SAC hyperparameters; the defaults are the paper's (gait skills).
+
+    Recovery uses `gamma=0.995`. `target_entropy=None` means `-act_dim`.
+    """
+
+    hidden: tuple[int, ...] = (256, 256)
+    batch_size: int = 128
+    lr: float = 3e-4
+    weight_decay: float = 1e-6
+    tau: float = 0.001
+    gamma: float = 0.955
+    init_alpha: float = 1.0
+    target_entropy: float | None = None
+    critic_layernorm: bool = False
+    log_std_min: float = -5.0
+    log_std_max: float = 2.0
+
+    def __post_init__(self) -> None:
+        # YAML gives lists; a tuple keeps the config hashable (it is a jit static).
+        hidden = self.hidden
+        if not (isinstance(hidden, (list, tuple)) and hidden
+                and all(_is_int(h) and h >= 1 for h in hidden)):
+            _bad("hidden", hidden, "a non-empty list of positive integers")
+        object.__setattr__(self, "hidden", tuple(int(h) for h in hidden))
+        if not _is_int(self.batch_size) or self.batch_size < 1:
+            _bad("batch_size", self.batch_size, "an integer >= 1")
+        _check_range("lr", self.lr, 0.0, 1.0, lo_open=True)
+        _check_range("weight_decay", self.weight_decay, 0.0, 1.0, hi_open=True)
+        _check_range("tau", self.tau, 0.0, 1.0, lo_open=True)
+        _check_range("gamma", self.gamma, 0.0, 1.0, hi_open=True)
+        _check_range("init_alpha", self.init_alpha, 0.0, math.inf, lo_open=True, hi_open=True)
+        if self.target_entropy is not None:
+            _check_range("target_entropy", self.target_entropy, -math.inf, math.inf,
+                         lo_open=True, hi_open=True)
+        if not isinstance(self.critic_layernorm, bool):
+            _bad("critic_layernorm", self.critic_layernorm, "true or false")
+        _check_range("log_std_min", self.log_std_min, -20.0, 5.0)
+        _check_range("log_std_max", self.log_std_max, self.log_std_min, 5.0, lo_open=True)
+
+    @classmethod
+    def from_dict(cls, values: Mapping[str, Any]) -> SACConfig:
+        """Build a config from a mapping (e.g. a YAML section); unknown keys raise."""
+        valid = [f.name for f in dataclasses.fields(cls)]
+        for key in values:
+            if key not in valid:
+                raise SkillswitchError(
+                    f"unknown sac config key {key!r}; valid keys: {', '.join(valid)}")
+        return cls(**values)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The config as plain Python values (JSON-serialisable)."""
+        values = dataclasses.asdict(self)
+        values["hidden"] = list(self.hidden)
+        return values
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+
+
+def _bad(key: str, value: Any, valid: str) -> None:
+    raise SkillswitchError(f"sac.{key} must be {valid}, got {value!r}")
+
+
+def _check_range(key: str, value: Any, lo: float, hi: float, *,
+                 lo_open: bool = False, hi_open: bool = False) -> None:
+    is_number = isinstance(value, (int, float, np.number)) and not isinstance(value, bool)
+    inside = is_number and not math.isnan(value) and (
+        (lo < value if lo_open else lo <= value) and (value < hi if hi_open else value <= hi))
+    if not inside:
+        _bad(key, value, f"a number in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}")
+
+
+class Actor(nn.Module):
+    """MLP from observation to the pre-tanh Gaussian's mean and clipped log-std."""
+
+    hidden: tuple[int, ...]
+    act_dim: int
+    log_std_min: float
+    log_std_max: float
+
+    @nn.compact
+    def __call__(self, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
+        x = obs
+        for width in self.hidden:
+            x = nn.relu(nn.Dense(width)(x))
+        mean, log_std = jnp.split(nn.Dense(2 * self.act_dim)(x), 2, axis=-1)
+        return mean, jnp.clip(log_std, self.log_std_min, self.log_std_max)
+
+
+class QNetwork(nn.Module):
+    """MLP from (observation, action) to one Q value, optionally LayerNorm after each Dense."""
+
+    hidden: tuple[int, ...]
+    layernorm: bool
+
+    @nn.compact
+    def __call__(self, obs: jax.Array, action: jax.Array) -> jax.Array:
+        x = jnp.concatenate([obs, action], axis=-1)
+        for width in self.hidden:
+            x = nn.Dense(width)(x)
+            if self.layernorm:
+                x = nn.LayerNorm()(x)
+            x = nn.relu(x)
+        return nn.Dense(1)(x)[..., 0]
+
+
+# Both critics as one module with stacked parameters: one batched matmul per
+# layer instead of two small ones. Output shape (2, batch).
+TwinQ = nn.vmap(QNetwork, variable_axes={"params": 0}, split_rngs={"params": True},
+                in_axes=None, out_axes=0, axis_size=2)
+
+
+@struct.dataclass
+class SACState:
+    """The whole learner as one pytree; `config`, `obs_dim`, `act_dim` are static."""
+
+    actor_params: Any
+    critic_params: Any
+    target_critic_params: Any
+    actor_opt_state: Any
+    critic_opt_state: Any
+    alpha_opt_state: Any
+    log_alpha: jax.Array
+    step: jax.Array
+    key: jax.Array
+    config: SACConfig = struct.field(pytree_node=False)
+    obs_dim: int = struct.field(pytree_node=False)
+    act_dim: int = struct.field(pytree_node=False)
+
+
+class Batch(NamedTuple):
+    """Transitions for SAC, leading axes (K, batch) in `update_many`.
+
+    `terminated` is 1.0 only where the episode truly ended (fall, goal);
+    time-limit truncations are 0.0 so the target bootstraps through them.
+    """
+
+    obs: jax.Array
+    action: jax.Array
+    reward: jax.Array
+    next_obs: jax.Array
+    terminated: jax.Array
+
+
+def _actor(state: SACState) -> Actor:
+    c = state.config
+    return Actor(c.hidden, state.act_dim, c.log_std_min, c.log_std_max)
+
+
+def _critic(config: SACConfig) -> nn.Module:
+    return TwinQ(config.hidden, config.critic_layernorm)
+
+
+def _optimizers(config: SACConfig) -> tuple[optax.GradientTransformation, ...]:
+    """Actor, critic and temperature optimizers.
+
+    The temperature gets plain Adam: weight decay would pull log-alpha towards
+    alpha = 1, which is not a regulariser of anything.
+    """
+    net = optax.adamw(config.lr, weight_decay=config.weight_decay)
+    return net, net, optax.adam(config.lr)
+
+
+def target_entropy(state: SACState) -> float:
+    """The entropy the temperature steers the policy towards."""
+    c = state.config
+    return -float(state.act_dim) if c.target_entropy is None else c.target_entropy
+
+
+def squashed_gaussian_log_prob(u: jax.Array, mean: jax.Array, log_std: jax.Array) -> jax.Array:
+    """Log-density of `a = tanh(u)` where `u ~ N(mean, exp(log_std)^2)`, summed over the last axis.
+
+    Change of variables: log p(a) = log N(u) - sum log(1 - tanh(u)^2), with
+    log(1 - tanh(u)^2) = 2 (log 2 - u - softplus(-2u)) to stay finite for large |u|.
+    """
+    z = (u - mean) * jnp.exp(-log_std)
+    gaussian = -0.5 * jnp.square(z) - log_std - 0.5 * jnp.log(2.0 * jnp.pi)
+    log_det = 2.0 * (jnp.log(2.0) - u - jax.nn.softplus(-2.0 * u))
+    return jnp.sum(gaussian - log_det, axis=-1)
+
+
+def _sample_action(actor: Actor, params: Any, obs: jax.Array,
+                   key: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """A reparameterised squashed-Gaussian action and its log-probability."""
+    mean, log_std = actor.apply(params, obs)
+    u = mean + jnp.exp(log_std) * jax.random.normal(key, mean.shape, mean.dtype)
+    return jnp.tanh(u), squashed_gaussian_log_prob(u, mean, log_std)
+
+
+def init(key: jax.Array, obs_dim: int, act_dim: int,
+         config: SACConfig = SACConfig()) -> SACState:
+    """A fresh learner: random networks, target critics equal to the critics, alpha = init_alpha."""
+    k_actor, k_critic, k_state = jax.random.split(key, 3)
+    obs = jnp.zeros((1, obs_dim), jnp.float32)
+    action = jnp.zeros((1, act_dim), jnp.float32)
+    actor = Actor(config.hidden, act_dim, config.log_std_min, config.log_std_max)
+    actor_params = actor.init(k_actor, obs)
+    critic_params = _critic(config).init(k_critic, obs, action)
+    log_alpha = jnp.asarray(math.log(config.init_alpha), jnp.float32)
+    actor_tx, critic_tx, alpha_tx = _optimizers(config)
+    state = SACState(
+        actor_params=actor_params,
+        critic_params=critic_params,
+        target_critic_params=critic_params,
+        actor_opt_state=actor_tx.init(actor_params),
+        critic_opt_state=critic_tx.init(critic_params),
+        alpha_opt_state=alpha_tx.init(log_alpha),
+        log_alpha=log_alpha,
+        step=jnp.zeros((), jnp.int32),
+        key=k_state,
+        config=config, obs_dim=obs_dim, act_dim=act_dim)
+    # Every leaf gets its own buffer: `update_many` donates them, and a buffer
+    # shared by two leaves (critic and target here) cannot be donated twice.
+    return copy_state(state)
+
+
+def copy_state(state: SACState) -> SACState:
+    """A deep copy with fresh buffers, independent of `state` under donation."""
+    return jax.tree.map(lambda x: jnp.array(x, copy=True), state)
+
+
+@partial(jax.jit, static_argnames="deterministic")
+def act(state: SACState, obs: jax.Array, key: jax.Array,
+        deterministic: bool = False) -> jax.Array:
+    """Actions in [-1, 1] for `obs` of shape (obs_dim,) or (n, obs_dim).
+
+    Deterministic mode returns tanh of the mean and ignores `key`.
+    """
+    mean, log_std = _actor(state).apply(state.actor_params, obs)
+    if deterministic:
+        return jnp.tanh(mean)
+    return jnp.tanh(mean + jnp.exp(log_std) * jax.random.normal(key, mean.shape, mean.dtype))
+
+
+def _update(state: SACState, batch: Batch) -> tuple[SACState, dict[str, jax.Array]]:
+    """One SAC update (critic, actor, temperature, target critics)."""
+    config = state.config
+    actor, critic = _actor(state), _critic(config)
+    actor_tx, critic_tx, alpha_tx = _optimizers(config)
+    key, k_next, k_pi = jax.random.split(state.key, 3)
+    alpha = jnp.exp(state.log_alpha)
+
+    # Soft Bellman target from the target critics, pessimistic over the twins.
+    next_action, next_logp = _sample_action(actor, state.actor_params, batch.next_obs, k_next)
+    next_q = jnp.min(critic.apply(state.target_critic_params, batch.next_obs, next_action), axis=0)
+    target = batch.reward + config.gamma * (1.0 - batch.terminated) * (next_q - alpha * next_logp)
+    target = jax.lax.stop_gradient(target)
+
+    def critic_loss_fn(params):
+        q = critic.apply(params, batch.obs, batch.action)
+        return jnp.sum(jnp.mean(jnp.square(q - target), axis=-1)), q
+
+    (critic_loss, q), grads = jax.value_and_grad(critic_loss_fn, has_aux=True)(state.critic_params)
+    updates, critic_opt_state = critic_tx.update(grads, state.critic_opt_state, state.critic_params)
+    critic_params = optax.apply_updates(state.critic_params, updates)
+
+    def actor_loss_fn(params):
+        action, logp = _sample_action(actor, params, batch.obs, k_pi)
+        q_pi = jnp.min(critic.apply(critic_params, batch.obs, action), axis=0)
+        return jnp.mean(alpha * logp - q_pi), logp
+
+    (actor_loss, logp), grads = jax.value_and_grad(actor_loss_fn, has_aux=True)(state.actor_params)
+    updates, actor_opt_state = actor_tx.update(grads, state.actor_opt_state, state.actor_params)
+    actor_params = optax.apply_updates(state.actor_params, updates)
+
+    # d/d(log alpha) of -log_alpha * mean(logp + target_entropy).
+    entropy = -jnp.mean(logp)
+    alpha_grad = entropy - target_entropy(state)
+    updates, alpha_opt_state = alpha_tx.update(alpha_grad, state.alpha_opt_state, state.log_alpha)
+    log_alpha = optax.apply_updates(state.log_alpha, updates)
+
+    target_critic_params = optax.incremental_update(
+        critic_params, state.target_critic_params, config.tau)
+
+    new_state = state.replace(
+        actor_params=actor_params, critic_params=critic_params,
+        target_critic_params=target_critic_params, actor_opt_state=actor_opt_state,
+        critic_opt_state=critic_opt_state, alpha_opt_state=alpha_opt_state,
+        log_alpha=log_alpha, step=state.step + 1, key=key)
+    metrics = {"critic_loss": critic_loss, "actor_loss": actor_loss, "alpha": alpha,
+               "entropy": entropy, "mean_q": jnp.mean(q)}
+    return new_state, metrics
+
+
+@partial(jax.jit, donate_argnums=0)
+def _update_many(state: SACState, batches: Batch) -> tuple[SACState, dict[str, jax.Array]]:
+    state, metrics = jax.lax.scan(_update, state, batches)
+    return state, jax.tree.map(jnp.mean, metrics)
+
+
+def update_many(state: SACState, batches: Mapping[str, Any]) -> tuple[SACState, dict[str, jax.Array]]:
+    """Run K SAC updates in one jitted call, one per leading-axis slice of `batches`.
+
+    `batches` maps obs (K, B, obs_dim), action (K, B, act_dim), reward (K, B),
+    next_obs (K, B, obs_dim) and terminated (K, B) to float32 arrays; other
+    keys (e.g. reward components from the replay buffer) are ignored. Returns
+    the new state and the metrics averaged over the K updates. `state` is
+    donated and must not be used afterwards.
+    """
+    return _update_many(state, Batch(*(batches[name] for name in Batch._fields)))
+
+
+def export_actor(state: SACState) -> dict[str, np.ndarray]:
+    """The actor as plain numpy arrays, for `skillswitch.policies.gaussian`.
+
+    Keys `w0, b0, ..., wL, bL` (layer L outputs mean and log-std, concatenated)
+    plus 0-d `log_std_min` and `log_std_max`.
+    """
+    params = state.actor_params["params"]
+    weights = {}
+    for i in range(len(state.config.hidden) + 1):
+        weights[f"w{i}"] = np.asarray(params[f"Dense_{i}"]["kernel"])
+        weights[f"b{i}"] = np.asarray(params[f"Dense_{i}"]["bias"])
+    weights["log_std_min"] = np.asarray(state.config.log_std_min, np.float32)
+    weights["log_std_max"] = np.asarray(state.config.log_std_max, np.float32)
+    return weights
+
+
+def _meta(state: SACState) -> str:
+    return json.dumps({"config": state.config.to_dict(), "obs_dim": state.obs_dim,
+                       "act_dim": state.act_dim}, sort_keys=True)
+
+
+def save_state(path: str | os.PathLike, state: SACState) -> None:
+    """Write the learner to an `.npz` (one array per pytree leaf plus a JSON header), atomically."""
+    arrays = {f"leaf_{i:04d}": np.asarray(leaf) for i, leaf in enumerate(jax.tree.leaves(state))}
+    arrays["meta"] = np.asarray(_meta(state))
+    save_npz_atomic(path, arrays)
+
+
+def load_state(path: str | os.PathLike, template: SACState) -> SACState:
+    """Read a learner saved by `save_state`; `template` (e.g. from `init`) gives the structure.
+
+    Raises `SkillswitchError` if the file is missing or corrupt, or was saved
+    with another config or other network sizes than the template's.
+    """
+    data = load_npz(path)
+    leaves, treedef = jax.tree.flatten(template)
+    if "meta" not in data or len(data) != len(leaves) + 1:
+        raise SkillswitchError(f"{path} is not a SAC learner checkpoint")
+    if str(data["meta"]) != _meta(template):
+        raise SkillswitchError(
+            f"{path} was saved with another SAC setup: {data['meta']} vs expected {_meta(template)}")
+    restored = []
+    for i, leaf in enumerate(leaves):
+        array = data[f"leaf_{i:04d}"]
+        if array.shape != leaf.shape or array.dtype != leaf.dtype:
+            raise SkillswitchError(
+                f"{path}: array {i} has shape {array.shape} {array.dtype}, "
+                f"expected {leaf.shape} {leaf.dtype}")
+        restored.append(jnp.array(array))
+    return jax.tree.unflatten(treedef, restored)

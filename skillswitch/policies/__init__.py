@@ -1,0 +1,1 @@
+"""Framework-free policies: numpy networks, MCP composition, saved-policy format."""
