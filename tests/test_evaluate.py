@@ -1,0 +1,42 @@
+"""Evaluation metrics on known rollouts."""
+import numpy as np
+import pytest
+
+from skillswitch.evaluate.rollout import evaluate, recovery_times
+from skillswitch.tasks import task_config
+
+
+def test_recovery_time_needs_a_half_second_hold_within_three_seconds():
+    T, dt = 250, 0.04
+    tilt = np.full((T, 4), 90.0)
+    height = np.full((T, 4), 0.1)
+    # robot 0 stands up at 1.0 s and stays; robot 1 is up for only 0.4 s;
+    # robot 2 gets up at 2.8 s (hold completes too late); robot 3 never does
+    tilt[24:, 0], height[24:, 0] = 5.0, 0.25
+    tilt[30:40, 1], height[30:40, 1] = 5.0, 0.25
+    tilt[69:, 2], height[69:, 2] = 5.0, 0.25
+    times = recovery_times(tilt, height)
+    assert times[0] == pytest.approx(25 * dt)
+    assert np.isnan(times[1:]).all()
+
+
+def test_standing_still_scores_as_standing():
+    hold = lambda obs: np.zeros((len(obs), 12))  # noqa: E731 - the nominal pose
+    result = evaluate(task_config("trot"), hold, episodes=3, seed=5)
+    assert result["fall_rate"] == 0.0
+    assert abs(result["mean_forward_speed"]) < 0.05
+    assert result["gait"] == "none"  # no footfalls
+    assert result["contact_match"] < 0.01  # all feet down never matches a trot
+    assert result["cost_of_transport"] is None  # it did not move
+    rec = evaluate(task_config("recovery"), hold, episodes=3, seed=5)
+    assert rec["recovery_success_rate"] == 0.0 and rec["fall_rate"] > 0.5
+
+
+def test_evaluation_is_reproducible_and_seeded():
+    rng = np.random.default_rng(0)
+    table = rng.uniform(-0.3, 0.3, size=(23, 12))
+    policy = lambda obs: np.tanh(obs @ table)  # noqa: E731
+    a = evaluate(task_config("pace"), policy, episodes=2, seed=11)
+    b = evaluate(task_config("pace"), policy, episodes=2, seed=11)
+    c = evaluate(task_config("pace"), policy, episodes=2, seed=12)
+    assert a == b and a["mean_episode_return"] != c["mean_episode_return"]

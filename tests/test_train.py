@@ -1,0 +1,101 @@
+"""`skillswitch train` / `eval` end to end on a tiny budget: checkpoint, resume, export, errors."""
+import json
+import shutil
+
+import numpy as np
+import pytest
+import yaml
+
+from skillswitch.cli import main
+from skillswitch.errors import SkillswitchError
+from skillswitch.learn.train import run_config, train
+from skillswitch.policies.saved import load_policy
+
+TINY = {"train": {"epoch_steps": 400, "warmup_steps": 200, "num_envs": 2, "updates_per_call": 10},
+        "sac": {"hidden": [32, 32]}}
+
+
+@pytest.fixture
+def tiny_config(tmp_path):
+    path = tmp_path / "tiny.yaml"
+    path.write_text(yaml.safe_dump(TINY))
+    return path
+
+
+def weights(run):
+    with np.load(run / "policy.npz") as data:
+        return {k: data[k] for k in data.files}
+
+
+def test_train_exports_a_loadable_policy_and_eval_reads_it(tmp_path, tiny_config, capsys):
+    run = tmp_path / "run"
+    summary = train(run_config("trot", tiny_config, steps=800), run, progress_bar=False)
+    assert summary["train/updates"] == 600  # (800 - 200) env steps at 1 update per step
+    assert (run / "config.yaml").is_file() and list((run / "tb").glob("events.out.tfevents.*"))
+    saved = yaml.safe_load((run / "config.yaml").read_text())
+    assert saved["task"]["name"] == "trot" and saved["sac"]["gamma"] == 0.955 and saved["train"]["steps"] == 800
+    policy = load_policy(run)
+    assert policy.skill == "trot" and policy.metadata["obs_dim"] == 23 and policy.metadata["epoch"] == 2
+    assert policy.act(np.zeros((3, 23), np.float32)).shape == (3, 12)
+    assert main(["eval", "trot", "--policy", str(run), "--episodes", "2", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["skill"] == "trot" and result["episodes"] == 2
+    assert set(result) >= {"fall_rate", "mean_forward_speed", "speed_target", "contact_match", "gait",
+                           "mean_episode_return", "cost_of_transport"}
+
+
+def test_resume_continues_exactly_and_survives_a_torn_checkpoint(tmp_path, tiny_config):
+    straight, resumed = tmp_path / "straight", tmp_path / "resumed"
+    train(run_config("trot", tiny_config, steps=1200), straight, progress_bar=False)
+    train(run_config("trot", tiny_config, steps=800), resumed, progress_bar=False)
+    # a crash while writing the next checkpoint leaves a partial folder that `latest` does not name
+    torn = resumed / "checkpoint" / "epoch-00003"
+    torn.mkdir()
+    (torn / "learner.npz").write_bytes(b"half a file")
+    train(run_config("trot", tiny_config, steps=1200), resumed, resume=True, progress_bar=False)
+    a, b = weights(straight), weights(resumed)
+    assert a.keys() == b.keys()
+    for k in a:
+        np.testing.assert_allclose(a[k], b[k], atol=1e-6)
+    assert (resumed / "checkpoint" / "latest").read_text() == "epoch-00003"
+
+
+def test_recovery_uses_its_own_discount():
+    assert run_config("recovery").sac.gamma == 0.995 and run_config("gallop").sac.gamma == 0.955
+
+
+def test_bad_runs_and_configs_are_one_line_errors(tmp_path, tiny_config):
+    with pytest.raises(SkillswitchError, match="unknown skill 'walk'"):
+        run_config("walk")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump({"train": {"epochs": 3}}))
+    with pytest.raises(SkillswitchError, match="unknown TrainConfig key"):
+        run_config("trot", bad)
+    bad.write_text(yaml.safe_dump({"sac": {"lr": -1}}))
+    with pytest.raises(SkillswitchError, match="lr"):
+        run_config("trot", bad)
+    bad.write_text("train: [unclosed")
+    with pytest.raises(SkillswitchError, match="not valid YAML"):
+        run_config("trot", bad)
+    with pytest.raises(SkillswitchError, match="does not exist"):
+        run_config("trot", tmp_path / "missing.yaml")
+    with pytest.raises(SkillswitchError, match="nothing to resume"):
+        train(run_config("trot", tiny_config, steps=400), tmp_path / "empty", resume=True, progress_bar=False)
+
+
+def test_eval_rejects_missing_corrupt_and_foreign_policies(tmp_path, tiny_config, capsys):
+    run = tmp_path / "run"
+    train(run_config("bound", tiny_config, steps=400), run, progress_bar=False)
+    assert main(["eval", "trot", "--policy", str(run)]) == 2
+    assert "trained for 'bound', not 'trot'" in capsys.readouterr().err
+    assert main(["eval", "bound", "--policy", str(tmp_path / "nope")]) == 2
+    assert "policy not found" in capsys.readouterr().err
+    broken = tmp_path / "broken"
+    shutil.copytree(run, broken)
+    (broken / "policy.npz").write_bytes(b"not an archive")
+    assert main(["eval", "bound", "--policy", str(broken)]) == 2
+    err = capsys.readouterr().err
+    assert "corrupt or unreadable .npz" in err and err.count("\n") == 1
+    (broken / "policy.json").write_text("{")
+    assert main(["eval", "bound", "--policy", str(broken)]) == 2
+    assert "corrupt policy metadata" in capsys.readouterr().err
