@@ -99,3 +99,12 @@ def test_eval_rejects_missing_corrupt_and_foreign_policies(tmp_path, tiny_config
     (broken / "policy.json").write_text("{")
     assert main(["eval", "bound", "--policy", str(broken)]) == 2
     assert "corrupt policy metadata" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("skill", ["recovery", "trot", "pace", "bound", "gallop"])
+def test_shipped_configs_load(skill):
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "configs" / f"{skill}.yaml"
+    config = run_config(skill, path)
+    assert config.task.name == skill and config.train.epoch_steps == 5000
