@@ -8,7 +8,7 @@ from __future__ import annotations
 __version__ = "0.1.0"
 
 
-def make(name: str, render_mode: str | None = None, **overrides):
+def make(name: str, /, render_mode: str | None = None, **overrides):
     """A gymnasium.Env for task `name` (recovery, trot, pace, bound, gallop);
     `overrides` replace fields of its TaskConfig (see `skillswitch.tasks.TaskConfig`)."""
     from skillswitch.tasks import SkillEnv, task_config
@@ -16,7 +16,7 @@ def make(name: str, render_mode: str | None = None, **overrides):
     return SkillEnv(task_config(name, **overrides), render_mode=render_mode)
 
 
-def make_vec(name: str, num_envs: int, **overrides):
+def make_vec(name: str, /, num_envs: int, **overrides):
     """N robots of task `name` as a gymnasium VectorEnv with same-step autoreset."""
     from skillswitch.tasks import SkillVecEnv, task_config
 

@@ -94,7 +94,7 @@ TASK_DEFAULTS: dict[str, dict] = {
 }
 
 
-def task_config(name: str, **overrides) -> TaskConfig:
+def task_config(name: str, /, **overrides) -> TaskConfig:
     """The default config of task `name` with `overrides` applied and validated."""
     from skillswitch.config import build
 
