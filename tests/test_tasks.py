@@ -122,6 +122,7 @@ def test_overrides_reach_the_simulation():
     (dict(name="trot", action_scale=(0.3, 0.3)), "TaskConfig.action_scale = (0.3, 0.3) is out of range"),
 ])
 def test_bad_input_names_the_problem(kwargs, message):
+    kwargs = dict(kwargs)
     with pytest.raises(SkillswitchError) as err:
-        skillswitch.make(**kwargs)
+        skillswitch.make(kwargs.pop("name"), **kwargs)
     assert message in str(err.value) and "\n" not in str(err.value)
