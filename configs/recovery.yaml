@@ -32,9 +32,9 @@ task:
   push_duration_s: 0.1
   push_interval_s: 2.0
   action_scale:
-  - 0.8
-  - 1.6
-  - 1.0
+  - 0.6
+  - 1.2
+  - 0.9
   base_height_target: 0.25
   foot_swing_height: 0.08
   target_speed: 0.0

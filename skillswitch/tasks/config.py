@@ -58,7 +58,10 @@ class TaskConfig:
     # Desired joint position = nominal pose + action_scale * action (per leg: abduction, hip, knee);
     # MuJoCo clamps it to the joint range.  Offsets around the nominal pose keep early SAC
     # exploration near a standing posture (DESIGN.md: constrained action spaces learn fast).
-    action_scale: tuple[float, float, float] = field((0.4, 0.8, 0.8), "per-leg action scale (abduction, hip, knee), rad", _is_scale, "three values > 0")
+    # One scale for every skill: the multi-skill policy composes the experts' Gaussians in one
+    # action space, which only means something if an action means the same joint target to all.
+    # Wide enough for recovery: the knee spans its whole range, the hip -0.3..2.1 rad.
+    action_scale: tuple[float, float, float] = field((0.6, 1.2, 0.9), "per-leg action scale (abduction, hip, knee), rad", _is_scale, "three values > 0")
     # Trunk height the nominal pose settles at under the PD (`skillswitch info`: standing_height_m).
     base_height_target: float = field(0.25, "reference trunk height, m", positive, "> 0")
     # Foot sphere centre 8 cm up = 6 cm of clearance, a usual A1 swing height.
@@ -81,8 +84,7 @@ class TaskConfig:
 
 _RECOVERY = dict(
     name="recovery", gait=None, reset="fallen", terminate_on_fall=False, target_speed=0.0,
-    # recovery must fold and unfold the legs: a wider action range than the gaits
-    action_scale=(0.8, 1.6, 1.0), weights=dict(RECOVERY_WEIGHTS),
+    weights=dict(RECOVERY_WEIGHTS),
 )
 TASK_DEFAULTS: dict[str, dict] = {
     "recovery": _RECOVERY,
