@@ -9,10 +9,13 @@ __version__ = "0.1.0"
 
 
 def make(name: str, /, render_mode: str | None = None, **overrides):
-    """A gymnasium.Env for task `name` (recovery, trot, pace, bound, gallop);
-    `overrides` replace fields of its TaskConfig (see `skillswitch.tasks.TaskConfig`)."""
-    from skillswitch.tasks import SkillEnv, task_config
+    """A gymnasium.Env for task `name`: a single skill (recovery, trot, pace,
+    bound, gallop; `overrides` replace fields of its `skillswitch.tasks.TaskConfig`)
+    or "goal", the multi-skill goal task (fields of `skillswitch.tasks.goal.GoalConfig`)."""
+    from skillswitch.tasks import GoalEnv, SkillEnv, goal_config, task_config
 
+    if name == "goal":
+        return GoalEnv(goal_config(**overrides), render_mode=render_mode)
     return SkillEnv(task_config(name, **overrides), render_mode=render_mode)
 
 

@@ -30,4 +30,4 @@ def test_bench_env_cli_json(capsys):
 def test_unknown_task_is_one_error_line():
     out = run("bench", "env", "--task", "walk", "--seconds", "0.1")
     assert out.returncode == 2
-    assert out.stderr.strip() == "skillswitch: error: unknown task 'walk'; valid tasks: recovery, trot, pace, bound, gallop"
+    assert out.stderr.strip() == "skillswitch: error: unknown task 'walk'; valid tasks: recovery, trot, pace, bound, gallop, goal"

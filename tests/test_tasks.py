@@ -113,7 +113,7 @@ def test_overrides_reach_the_simulation():
 
 
 @pytest.mark.parametrize("kwargs, message", [
-    (dict(name="walk"), "unknown task 'walk'; valid tasks: recovery, trot, pace, bound, gallop"),
+    (dict(name="walk"), "unknown task 'walk'; valid tasks: recovery, trot, pace, bound, gallop, goal"),
     (dict(name="trot", frcition=0.5), "unknown TaskConfig key(s) 'frcition'; valid keys: name, gait"),
     (dict(name="trot", friction=-0.2), "TaskConfig.friction = -0.2 is out of range; valid: > 0"),
     (dict(name="bound", gait_period=0.0), "TaskConfig.gait_period = 0.0 is out of range; valid: > 0"),

@@ -101,7 +101,7 @@ def task_config(name: str, /, **overrides) -> TaskConfig:
     from skillswitch.config import build
 
     if name not in TASK_DEFAULTS:
-        raise SkillswitchError(f"unknown task {name!r}; valid tasks: {', '.join(TASK_NAMES)}")
+        raise SkillswitchError(f"unknown task {name!r}; valid tasks: {', '.join(TASK_NAMES)}, goal")
     if "name" in overrides and overrides["name"] != name:
         raise SkillswitchError(f"override name={overrides['name']!r} contradicts task {name!r}")
     defaults = TaskConfig(**TASK_DEFAULTS[name])

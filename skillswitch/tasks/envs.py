@@ -15,23 +15,24 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 
 from skillswitch.robot.constants import CONTROL_HZ
 from skillswitch.tasks.config import TaskConfig
+from skillswitch.tasks.goal import GoalConfig, GoalTask
 from skillswitch.tasks.skills import SkillTask
 
 
-def _spaces(task: SkillTask) -> tuple[spaces.Box, spaces.Box]:
+def _spaces(task: SkillTask | GoalTask) -> tuple[spaces.Box, spaces.Box]:
     obs = spaces.Box(-np.inf, np.inf, shape=(task.obs_dim,), dtype=np.float32)
     act = spaces.Box(-1.0, 1.0, shape=(task.act_dim,), dtype=np.float32)
     return obs, act
 
 
-class SkillEnv(gymnasium.Env):
-    """One A1 robot learning one skill (recovery, trot, pace, bound or gallop)."""
+class _OneRobotEnv(gymnasium.Env):
+    """A gymnasium.Env over a batched task core of one robot."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": CONTROL_HZ}
 
-    def __init__(self, config: TaskConfig, render_mode: str | None = None, width: int = 640, height: int = 480):
-        self.config = config
-        self.task = SkillTask(config, num=1)
+    def __init__(self, task, render_mode: str | None = None, width: int = 640, height: int = 480):
+        self.config = task.config
+        self.task = task
         self.observation_space, self.action_space = _spaces(self.task)
         self.render_mode = render_mode
         self._render_size = (height, width)
@@ -43,11 +44,6 @@ class SkillEnv(gymnasium.Env):
             self.task.rng = np.random.default_rng(seed)
         obs = self.task.reset()
         return obs[0], {}
-
-    def step(self, action):
-        obs, reward, terminated, truncated, terms = self.task.step(np.asarray(action)[None])
-        info = {"reward_terms": terms[0]}
-        return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), info
 
     def render(self):
         if self.render_mode != "rgb_array":
@@ -63,6 +59,33 @@ class SkillEnv(gymnasium.Env):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+class SkillEnv(_OneRobotEnv):
+    """One A1 robot learning one skill (recovery, trot, pace, bound or gallop)."""
+
+    def __init__(self, config: TaskConfig, render_mode: str | None = None, width: int = 640, height: int = 480):
+        super().__init__(SkillTask(config, num=1), render_mode, width, height)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, terms = self.task.step(np.asarray(action)[None])
+        info = {"reward_terms": terms[0]}
+        return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), info
+
+
+class GoalEnv(_OneRobotEnv):
+    """One A1 robot chasing a goal with any gait (the multi-skill task).
+
+    `info` carries the reward components (names in `skillswitch.tasks.goal.COMPONENTS`)
+    and the distance to the goal."""
+
+    def __init__(self, config: GoalConfig, render_mode: str | None = None, width: int = 640, height: int = 480):
+        super().__init__(GoalTask(config, num=1), render_mode, width, height)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, comps, distance = self.task.step(np.asarray(action)[None])
+        info = {"components": comps[0], "distance": float(distance[0])}
+        return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), info
 
 
 class SkillVecEnv(VectorEnv):

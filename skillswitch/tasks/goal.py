@@ -1,0 +1,197 @@
+"""The multi-skill goal task: reach one fixed goal per episode, any gait, getting up after falls.
+
+Goal: d_g ~ U(0, 15) m, theta_g ~ U(-180, 180) deg from the start, fixed for the
+episode.  Episodes last 10 s; falls do not end them.
+
+Observation (one flat vector, sliced by the composite policy):
+  [0:21]   the shared state of every expert (gravity, angular velocity, heading
+           velocity, joint positions; see `skillswitch.tasks.skills.observe`)
+  [21:23]  the goal relative to the trunk in the heading frame, divided by the
+           goal distance range (15 m): the gating network sees [0:23]
+  [23:31]  (sin, cos) of the phase clock of each periodic expert, in
+           PERIODIC_EXPERTS order: expert k sees [0:21] + its two clock entries
+
+Reward: r = 0.6 r_g + 0.2 r_f + 0.2 r_e.  r_g is the goal tracking term
+(`rewards.goal_tracking`); r_f the reference contact match with the pattern
+chosen by the distance to the goal d: trot if d < x1, bound if x1 <= d < x2,
+gallop otherwise, each on its own expert's clock; r_e the remaining Table 1
+terms with the gait weights (velocity, yaw rate and contact excluded: speed and
+heading are the goal's business, contact is r_f), renormalised to sum to one.
+Each transition's components (r_g, r_e, the match under each of trot, bound
+and gallop) and d are returned, so a reward for other thresholds is a cheap
+relabelling (`relabel`), which is what CMA-ES scores candidates with.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from skillswitch import rewards
+from skillswitch.config import build, field, non_negative, positive, validate
+from skillswitch.errors import SkillswitchError
+from skillswitch.gaits import PhaseClock, pattern, phase_features
+from skillswitch.robot.constants import NOMINAL_POSE, NUM_JOINTS
+from skillswitch.sim.physics import A1Batch, RobotState
+from skillswitch.tasks.config import TASK_DEFAULTS, TaskConfig
+from skillswitch.tasks.skills import DT, OBS_DIM, observe
+
+EXPERTS = ("recovery", "trot", "pace", "bound", "gallop")
+PERIODIC_EXPERTS = EXPERTS[1:]
+SWITCH_PATTERNS = ("trot", "bound", "gallop")   # near, mid, far
+COMPONENTS = ("r_g", "r_e", "match_trot", "match_bound", "match_gallop")
+GOAL_OBS = slice(OBS_DIM, OBS_DIM + 2)
+R_E_TERMS = ("orientation", "height", "torque", "joint_velocity", "body_contact", "foot_placement", "swing_stance")
+
+
+def _default_clocks() -> dict:
+    """Each periodic expert's clock as its single-skill task defines it."""
+    out = {}
+    for name in PERIODIC_EXPERTS:
+        c = TaskConfig(**TASK_DEFAULTS[name])
+        out[name] = {"pattern": c.gait, "period": c.gait_period, "duty": pattern(c.gait, c.gait_duty).duty}
+    return out
+
+
+def _is_clocks(x) -> bool:
+    return (isinstance(x, dict) and set(x) == set(PERIODIC_EXPERTS)
+            and all(isinstance(v, dict) and positive(v.get("period")) and 0 < v.get("duty", 0) < 1 for v in x.values()))
+
+
+@dataclass(frozen=True)
+class GoalConfig:
+    goal_distance_max: float = field(15.0, "goals are drawn at d ~ U(0, this) m", positive, "> 0")
+    goal_angle_max_deg: float = field(180.0, "goals are drawn at theta ~ U(-this, this) deg", lambda x: positive(x) and x <= 180, "in (0, 180]")
+    x1: float = field(2.0, "trot -> bound switch distance, m (CMA-ES moves it)", non_negative, ">= 0")
+    x2: float = field(5.0, "bound -> gallop switch distance, m (CMA-ES moves it)", non_negative, ">= 0")
+    episode_steps: int = field(250, "policy steps per episode (250 = 10 s)", lambda x: isinstance(x, int) and x >= 1, "integer >= 1")
+    fallen_start_prob: float = field(0.2, "fraction of episodes that start fallen (exercises recovery)", lambda x: non_negative(x) and x <= 1, "in [0, 1]")
+    reset_joint_noise: float = field(0.05, "standing reset: uniform joint noise, rad", non_negative, ">= 0")
+    friction: float = field(1.0, "floor friction coefficient", positive, "> 0")
+    base_height_target: float = field(0.25, "reference trunk height, m (as the single skills)", positive, "> 0")
+    foot_swing_height: float = field(0.08, "reference swing height of the foot centre, m", positive, "> 0")
+    speed_cap: float = field(4.0, "cap on the speed towards the goal in r_vg, m/s", positive, "> 0")
+    weight_goal: float = field(0.6, "weight of r_g", non_negative, ">= 0")
+    weight_contact: float = field(0.2, "weight of r_f", non_negative, ">= 0")
+    weight_rest: float = field(0.2, "weight of r_e", non_negative, ">= 0")
+    action_scale: tuple[float, float, float] = field((0.6, 1.2, 0.9), "per-leg action scale; must equal the experts'",
+                                                      lambda x: isinstance(x, tuple) and len(x) == 3 and all(positive(v) for v in x), "three values > 0")
+    clocks: dict = field(_default_clocks(), "phase clock of each periodic expert: pattern, period (s), duty", _is_clocks,
+                         "a {pattern, period > 0, duty in (0, 1)} for each of " + ", ".join(PERIODIC_EXPERTS))
+
+    def __post_init__(self):
+        validate(self)
+        if not self.x1 < self.x2:
+            raise SkillswitchError(f"GoalConfig needs x1 < x2, got x1={self.x1}, x2={self.x2}")
+
+
+def goal_config(**overrides) -> GoalConfig:
+    return build(GoalConfig, overrides)
+
+
+def relabel(components: np.ndarray, distance: np.ndarray, x1: float, x2: float,
+            weights: tuple[float, float, float] = (0.6, 0.2, 0.2)) -> np.ndarray:
+    """r = w_g r_g + w_f r_f + w_e r_e with r_f the match under the pattern that
+    thresholds (x1, x2) choose at each transition's distance to the goal."""
+    band = np.where(distance < x1, 0, np.where(distance < x2, 1, 2))
+    r_f = np.take_along_axis(components[..., 2:5], band[..., None], axis=-1)[..., 0]
+    return weights[0] * components[..., 0] + weights[1] * r_f + weights[2] * components[..., 1]
+
+
+class GoalTask:
+    """N robots each chasing its own goal."""
+
+    obs_dim = OBS_DIM + 2 + 2 * len(PERIODIC_EXPERTS)
+    act_dim = NUM_JOINTS
+
+    def __init__(self, config: GoalConfig, num: int = 1, seed: int | None = None):
+        self.config = config
+        self.num = int(num)
+        self.rng = np.random.default_rng(seed)
+        self.sim = A1Batch(self.num, friction=config.friction)
+        self.patterns = {k: pattern(v["pattern"], v["duty"]) for k, v in config.clocks.items()}
+        self.clocks = {k: PhaseClock(self.num, v["period"], DT) for k, v in config.clocks.items()}
+        self.action_scale = np.tile(np.asarray(config.action_scale), 4)
+        w = rewards.GAIT_WEIGHTS
+        total = sum(w[t] for t in R_E_TERMS)
+        self.rest_weights = {t: w[t] / total for t in R_E_TERMS}
+        self.goal_xy = np.zeros((self.num, 2))
+        self.steps = np.zeros(self.num, dtype=np.int64)
+        self.x1, self.x2 = config.x1, config.x2
+        self._never = np.zeros(self.num, dtype=bool)
+        self._never.setflags(write=False)
+
+    def set_thresholds(self, x1: float, x2: float) -> None:
+        """The switch distances the contact reward uses from now on."""
+        if not 0 <= x1 < x2:
+            raise SkillswitchError(f"switch distances need 0 <= x1 < x2, got x1={x1}, x2={x2}")
+        self.x1, self.x2 = float(x1), float(x2)
+
+    # ---------------------------------------------------------------- observation
+    def distance(self, s: RobotState) -> np.ndarray:
+        return np.linalg.norm(self.goal_xy - s.base_pos[:, :2], axis=1)
+
+    def observe(self, s: RobotState) -> np.ndarray:
+        obs = np.empty((self.num, self.obs_dim), dtype=np.float32)
+        obs[:, :OBS_DIM] = observe(s, None)
+        delta = self.goal_xy - s.base_pos[:, :2]
+        c, si = s.base_rot[:, 0, 0], s.base_rot[:, 1, 0]
+        norm = np.maximum(np.hypot(c, si), 1e-9) * self.config.goal_distance_max
+        obs[:, GOAL_OBS.start] = (c * delta[:, 0] + si * delta[:, 1]) / norm
+        obs[:, GOAL_OBS.start + 1] = (c * delta[:, 1] - si * delta[:, 0]) / norm
+        for k, name in enumerate(PERIODIC_EXPERTS):
+            start = GOAL_OBS.stop + 2 * k
+            phase_features(self.clocks[name].phase, out=obs[:, start:start + 2])
+        return obs
+
+    # ---------------------------------------------------------------- episodes
+    def reset(self, idx=None) -> np.ndarray:
+        idx = np.arange(self.num) if idx is None else np.atleast_1d(idx)
+        c = self.config
+        fallen = self.rng.uniform(size=len(idx)) < c.fallen_start_prob
+        if fallen.any():
+            self.sim.reset_fallen(idx[fallen], self.rng)
+        if (~fallen).any():
+            self.sim.reset_standing(idx[~fallen], self.rng, joint_noise=c.reset_joint_noise)
+        d = self.rng.uniform(0.0, c.goal_distance_max, size=len(idx))
+        theta = np.deg2rad(self.rng.uniform(-c.goal_angle_max_deg, c.goal_angle_max_deg, size=len(idx)))
+        start = self.sim.state.base_pos[idx, :2]
+        self.goal_xy[idx] = start + d[:, None] * np.stack((np.cos(theta), np.sin(theta)), axis=1)
+        for clock in self.clocks.values():
+            clock.reset(idx, self.rng.uniform(size=len(idx)))
+        self.steps[idx] = 0
+        return self.observe(self.sim.state)
+
+    def set_goal(self, idx, goal_xy) -> None:
+        """Move the goals of robots `idx` (e.g. a goal that moves away step by step)."""
+        self.goal_xy[np.atleast_1d(idx)] = goal_xy
+
+    # ---------------------------------------------------------------- stepping
+    def components(self, s: RobotState, desired: dict[str, np.ndarray]) -> np.ndarray:
+        """(N, 5): r_g, r_e and the contact match under trot, bound, gallop."""
+        c = self.config
+        out = np.empty((self.num, len(COMPONENTS)))
+        out[:, 0] = rewards.goal_tracking(s, self.goal_xy, c.base_height_target, c.speed_cap)
+        rw = self.rest_weights
+        out[:, 1] = (rw["orientation"] * rewards.orientation(s) + rw["height"] * rewards.height(s, c.base_height_target)
+                     + rw["torque"] * rewards.torque(s) + rw["joint_velocity"] * rewards.joint_velocity(s)
+                     + rw["body_contact"] * rewards.body_contact(s) + rw["foot_placement"] * rewards.foot_placement_gait(s)
+                     + rw["swing_stance"] * rewards.swing_stance(s, c.foot_swing_height))
+        for k, name in enumerate(SWITCH_PATTERNS):
+            out[:, 2 + k] = rewards.reference_contact(s.foot_contact, desired[name])
+        return out
+
+    def step(self, actions: np.ndarray):
+        """Returns obs, reward, terminated (never), truncated, components (N, 5), distance (N,)."""
+        desired = {name: self.patterns[name].desired_contact(self.clocks[name].phase) for name in SWITCH_PATTERNS}
+        targets = NOMINAL_POSE + self.action_scale * np.minimum(np.maximum(actions, -1.0), 1.0)
+        s = self.sim.step(targets)
+        self.steps += 1
+        for clock in self.clocks.values():
+            clock.advance()
+        comps = self.components(s, desired)
+        distance = self.distance(s)
+        c = self.config
+        reward = relabel(comps, distance, self.x1, self.x2, (c.weight_goal, c.weight_contact, c.weight_rest))
+        truncated = self.steps >= c.episode_steps
+        return self.observe(s), reward, self._never, truncated, comps, distance

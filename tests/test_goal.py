@@ -1,0 +1,67 @@
+"""The multi-skill goal task: observation, reward relabelling, episodes."""
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import skillswitch
+from skillswitch.errors import SkillswitchError
+from skillswitch.tasks.goal import COMPONENTS, GOAL_OBS, GoalTask, goal_config, relabel
+
+
+def test_goal_env_passes_the_checker_and_never_terminates():
+    env = skillswitch.make("goal")
+    check_env(env, skip_render_check=True)
+    env.reset(seed=0)
+    fold = np.tile([0.0, 1.0, 1.0], 4).astype(np.float32)  # collapse onto the floor
+    for step in range(1, 251):
+        _, reward, terminated, truncated, info = env.step(fold)
+        assert not terminated and np.isfinite(reward)
+        assert info["components"].shape == (len(COMPONENTS),)
+    assert truncated and step == 250
+
+
+def test_goals_cover_the_training_distribution():
+    task = GoalTask(goal_config(fallen_start_prob=0.0), num=200, seed=1)
+    task.reset()
+    rel = task.goal_xy - task.sim.state.base_pos[:, :2]
+    d, theta = np.linalg.norm(rel, axis=1), np.degrees(np.arctan2(rel[:, 1], rel[:, 0]))
+    assert d.min() >= 0 and d.max() <= 15 and d.max() > 13 and d.min() < 1
+    assert theta.min() < -150 and theta.max() > 150
+
+
+def test_goal_observation_is_in_the_heading_frame():
+    task = GoalTask(goal_config(fallen_start_prob=0.0), num=1, seed=0)
+    task.reset()
+    task.set_goal(0, task.sim.state.base_pos[0, :2] + [0.0, 6.0])  # 6 m to the robot's left
+    obs = task.observe(task.sim.state)
+    np.testing.assert_allclose(obs[0, GOAL_OBS], [0.0, 6.0 / 15.0], atol=0.01)
+
+
+def test_relabel_picks_the_pattern_by_distance():
+    comps = np.array([[1.0, 0.5, 1.0, 0.0, 0.0],   # only the trot pattern matches
+                      [1.0, 0.5, 0.0, 1.0, 0.0],   # only bound
+                      [1.0, 0.5, 0.0, 0.0, 1.0]])  # only gallop
+    d = np.array([1.0, 3.0, 8.0])
+    np.testing.assert_allclose(relabel(comps, d, 2.0, 5.0), 0.6 + 0.2 * 1.0 + 0.1)
+    # with x1 = 4 m the 3 m transition falls in the trot band, where its feet do not match
+    np.testing.assert_allclose(relabel(comps, d, 4.0, 5.0), [0.7 + 0.2, 0.7, 0.7 + 0.2])
+
+
+def test_env_reward_is_the_relabelled_components():
+    task = GoalTask(goal_config(x1=1.5, x2=6.0), num=4, seed=3)
+    task.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        _, reward, _, _, comps, distance = task.step(rng.uniform(-0.3, 0.3, (4, 12)))
+        np.testing.assert_allclose(reward, relabel(comps, distance, 1.5, 6.0))
+    task.set_thresholds(0.5, 1.0)
+    assert task.x1 == 0.5
+    with pytest.raises(SkillswitchError, match="x1 < x2"):
+        task.set_thresholds(3.0, 2.0)
+
+
+def test_bad_goal_config():
+    with pytest.raises(SkillswitchError, match="x1 < x2"):
+        skillswitch.make("goal", x1=5.0, x2=2.0)
+    with pytest.raises(SkillswitchError, match="unknown GoalConfig key"):
+        skillswitch.make("goal", gait="trot")
