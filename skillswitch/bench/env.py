@@ -1,8 +1,9 @@
 """`skillswitch bench env`: our env's policy steps/s against a raw MuJoCo loop.
 
-Both loops run on the same compiled A1 model in one process, interleaved over
-`repeats` rounds so machine noise hits both alike; the median of each is
-reported.  The env loop includes everything a policy step costs: action
+Both loops run on the same compiled A1 model in one process, alternating in
+blocks of 25 steps, so that the machine's speed, which drifts by tens of
+percent over seconds here, is the same for both; each of `repeats` rounds gives
+a rate for each loop, and the medians are reported.  The env loop includes everything a policy step costs: action
 mapping, 40 physics steps, the RobotState snapshot, observation, all reward
 terms and termination (batch of 1, through the gymnasium API).  The raw loop is
 `mj_step(model, data, nstep=40)` and nothing else.
@@ -18,15 +19,21 @@ import numpy as np
 import skillswitch
 
 
-def _rate(step, seconds: float) -> float:
-    n, start = 0, time.perf_counter()
-    while True:
-        for _ in range(50):
-            step()
-        n += 50
-        elapsed = time.perf_counter() - start
-        if elapsed >= seconds:
-            return n / elapsed
+def _interleaved_rates(step_a, step_b, seconds: float, block: int = 25) -> tuple[float, float]:
+    """Steps per second of two loops timed in alternating blocks for `seconds` in all."""
+    time_a = time_b = 0.0
+    n = 0
+    while time_a + time_b < seconds:
+        start = time.perf_counter()
+        for _ in range(block):
+            step_a()
+        middle = time.perf_counter()
+        for _ in range(block):
+            step_b()
+        time_a += middle - start
+        time_b += time.perf_counter() - middle
+        n += block
+    return n / time_a, n / time_b
 
 
 def bench_env(task: str = "trot", seconds: float = 3.0, repeats: int = 3) -> dict:
@@ -50,11 +57,10 @@ def bench_env(task: str = "trot", seconds: float = 3.0, repeats: int = 3) -> dic
     def raw_step():
         mujoco.mj_step(raw_model, raw_data, nstep=40)
 
-    env_rates, raw_rates = [], []
-    for _ in range(max(1, repeats)):
-        env_rates.append(_rate(env_step, seconds))
-        raw_rates.append(_rate(raw_step, seconds))
-    env_rate, raw_rate = statistics.median(env_rates), statistics.median(raw_rates)
+    env_step(), raw_step()  # warm up
+    rounds = [_interleaved_rates(env_step, raw_step, seconds) for _ in range(max(1, repeats))]
+    env_rate = statistics.median(r[0] for r in rounds)
+    raw_rate = statistics.median(r[1] for r in rounds)
     return {
         "task": task,
         "env_steps_per_s": round(env_rate, 1),
