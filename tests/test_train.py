@@ -58,6 +58,9 @@ def test_resume_continues_exactly_and_survives_a_torn_checkpoint(tmp_path, tiny_
     for k in a:
         np.testing.assert_allclose(a[k], b[k], atol=1e-6)
     assert (resumed / "checkpoint" / "latest").read_text() == "epoch-00003"
+    rows = [json.loads(line) for line in (resumed / "metrics.jsonl").read_text().splitlines()]
+    assert [r["env_steps"] for r in rows] == [400, 800, 1200]
+    assert rows[-1]["wall_s"] > rows[1]["wall_s"]
 
 
 def test_recovery_uses_its_own_discount():

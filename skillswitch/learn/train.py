@@ -3,6 +3,7 @@
 A run directory holds:
   config.yaml          the resolved run config (skill, train, task, sac)
   tb/                  TensorBoard logs
+  metrics.jsonl        one line of the same scalars per epoch (for figures and scripts)
   checkpoint/          `latest` names the newest complete checkpoint folder
   policy.npz, .json    the exported actor (framework-free, numpy only)
 
@@ -187,19 +188,24 @@ def train(config: RunConfig, out: str | os.PathLike, resume: bool = False, progr
     state = sac.init(jax.random.PRNGKey(tc.seed), task.obs_dim, task.act_dim, config.sac)
     act_key = jax.random.PRNGKey(tc.seed + 1_000_003)
     env_steps = updates = epoch = 0
-    pending_updates = 0.0
+    pending_updates = wall_before = 0.0
     if resume:
         state, prog = _read_checkpoint(out, state, replay)
         env_steps, updates, epoch, pending_updates = prog["env_steps"], prog["updates"], prog["epoch"], prog["pending_updates"]
+        wall_before = prog["wall_s"]
         task.rng.bit_generator.state = prog["task_rng"]
         rng.bit_generator.state = prog["sample_rng"]
         if not prog["replay_saved"]:
             pending_updates = 0.0  # the buffer refills from the restored actor before updates resume
     writer = SummaryWriter(str(out / "tb"), purge_step=env_steps if resume else None)
+    metrics_path = out / "metrics.jsonl"
+    rows = [json.loads(line) for line in metrics_path.read_text().splitlines()] if resume and metrics_path.exists() else []
+    write_text_atomic(metrics_path, "".join(json.dumps(r) + "\n" for r in rows if r["env_steps"] <= env_steps))
     policy_meta = policy_metadata(task, config.to_dict())
     bar = tqdm(total=tc.steps, initial=env_steps, unit="step", disable=not progress_bar, dynamic_ncols=True,
                desc=f"train {config.skill}")
     summary: dict = {}
+    t_start = time.perf_counter()
     while env_steps < tc.steps:
         obs = task.reset()
         stats = EpochStats()
@@ -251,6 +257,8 @@ def train(config: RunConfig, out: str | os.PathLike, resume: bool = False, progr
         for k, v in summary.items():
             writer.add_scalar(k, v, env_steps)
         writer.flush()
+        with open(metrics_path, "a") as f:
+            f.write(json.dumps({"env_steps": env_steps, "epoch": epoch, "wall_s": wall_before + time.perf_counter() - t_start, **summary}) + "\n")
         if "episode/return" in summary:
             bar.set_postfix(ret=f"{summary['episode/return']:.1f}", match=f"{summary['gait/contact_match']:.2f}",
                             v=f"{summary['gait/forward_speed']:.2f}")
@@ -258,7 +266,7 @@ def train(config: RunConfig, out: str | os.PathLike, resume: bool = False, progr
         _write_checkpoint(out, epoch, state, replay, {
             "env_steps": env_steps, "updates": updates, "epoch": epoch, "pending_updates": pending_updates,
             "task_rng": task.rng.bit_generator.state, "sample_rng": rng.bit_generator.state,
-            "replay_saved": tc.save_replay, "summary": summary,
+            "replay_saved": tc.save_replay, "summary": summary, "wall_s": wall_before + time.perf_counter() - t_start,
         }, tc.save_replay)
     bar.close()
     writer.close()
