@@ -2,6 +2,8 @@
 # Sections: train (the loop), task (skillswitch.tasks.TaskConfig), sac (skillswitch.learn.sac.SACConfig).
 # Paper defaults: batch 128, lr 3e-4, weight decay 1e-6, tau 0.001, gamma 0.955,
 # 5000 env steps per epoch. LayerNorm critics: DESIGN.md (fast SAC on A1).
+# init_alpha 0.05: rewards are at most ~1 per step, so alpha = 1 would let the entropy
+# bonus swamp them for the ~10k updates auto-tuning needs to bring it down.
 skill: trot
 train:
   steps: 300000
@@ -61,7 +63,7 @@ sac:
   weight_decay: 1.0e-06
   tau: 0.001
   gamma: 0.955
-  init_alpha: 1.0
+  init_alpha: 0.05
   target_entropy: null
   critic_layernorm: true
   log_std_min: -5.0

@@ -24,6 +24,7 @@ def state(**overrides) -> RobotState:
         foot_force=np.full((1, 4), 30.0),
         foot_contact=np.ones((1, 4), dtype=bool),
         body_contact=np.zeros(1, dtype=bool),
+        base_contact=np.zeros(1, dtype=bool),
         gravity_base=np.array([[0.0, 0.0, -1.0]]),
         lin_vel_heading=np.zeros((1, 3)),
         yaw_rate=np.zeros(1),

@@ -60,6 +60,7 @@ class RobotState:
     foot_force: np.ndarray        # (N, 4) floor normal force on each foot, N
     foot_contact: np.ndarray      # (N, 4) bool
     body_contact: np.ndarray      # (N,) bool: a non-foot geom touches the floor
+    base_contact: np.ndarray      # (N,) bool: the trunk, a hip or a thigh touches the floor (a fall; calves may brush it)
 
     gravity_base: np.ndarray      # (N, 3) unit gravity direction in the base frame: (0, 0, -1) when level
     lin_vel_heading: np.ndarray   # (N, 3) base linear velocity in the heading frame
@@ -117,6 +118,8 @@ class A1Batch:
             ("body_floor", "trunk_floor", f"{last}_calf_floor"),
         ):
             self._slices[key] = slice(self._slices[start].start, self._slices[stop].stop)
+        self._base_floor = [self._slices[n].start for n in self._slices
+                            if n.endswith("_floor") and not n.endswith("calf_floor") and n != "body_floor"]
         self._sensors = np.zeros((self.num, model.nsensordata))
         self._push_force = np.zeros((self.num, 3))
         self._push_left = np.zeros(self.num, dtype=np.int64)  # physics steps of push remaining
@@ -276,6 +279,7 @@ class A1Batch:
             foot_force=foot_force,
             foot_contact=foot_force > FOOT_CONTACT_FORCE_N,
             body_contact=s[:, sl["body_floor"]].any(axis=1),
+            base_contact=s[:, self._base_floor].any(axis=1),
             gravity_base=-rot[:, 2, :],
             lin_vel_heading=v_heading,
             yaw_rate=np.vecdot(rot[:, 2, :], w),

@@ -129,8 +129,10 @@ class SkillTask:
         return terms
 
     def fallen(self, s: RobotState) -> np.ndarray:
-        """(N,) bool: a non-foot part touches the floor or the trunk tilts past fall_tilt_deg."""
-        return s.body_contact | (s.base_rot[:, 2, 2] < self.cos_fall_tilt)
+        """(N,) bool: the trunk, a hip or a thigh touches the floor, or the trunk
+        tilts past fall_tilt_deg.  A calf brushing the floor is no fall (it costs
+        the body-contact reward), so early exploration is not cut short by it."""
+        return s.base_contact | (s.base_rot[:, 2, 2] < self.cos_fall_tilt)
 
     def step(self, actions: np.ndarray):
         """One policy step for all robots.  Returns obs (N, obs_dim), reward (N,),
