@@ -73,6 +73,17 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_report(args: argparse.Namespace) -> int:
+    import os
+
+    os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering, read when mujoco is imported
+    from skillswitch.evaluate.report import skill_report
+
+    result = skill_report(args.skill, args.run, args.out or f"policies/{args.skill}", episodes=args.episodes)
+    print(json.dumps(result))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="skillswitch",
@@ -107,6 +118,15 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--friction", type=float, default=1.0, metavar="F", help="floor friction coefficient (default: 1.0)")
     ev.add_argument("--json", action="store_true", help="print one JSON object")
     ev.set_defaults(func=_cmd_eval)
+
+    rep = sub.add_parser("report", help="ship a trained skill: policy, config, eval.json, learning curve, footfalls, video",
+                         description="Copy a run's policy and config into a folder and add eval.json, learning_curve.png, "
+                                     "footfalls.png and video.mp4.")
+    rep.add_argument("skill", help="the skill the run trained: " + ", ".join(skills))
+    rep.add_argument("--run", required=True, help="run directory of `skillswitch train`")
+    rep.add_argument("--out", help="destination folder (default: policies/SKILL)")
+    rep.add_argument("--episodes", type=int, default=20, help="evaluation episodes (default: 20)")
+    rep.set_defaults(func=_cmd_report)
 
     bench = sub.add_parser("bench", help="measure throughput (env: our env vs raw MuJoCo; learner: our SAC vs SB3)")
     bench.add_argument("what", choices=["env", "learner"], help="what to benchmark")

@@ -111,3 +111,21 @@ def test_shipped_configs_load(skill):
     path = Path(__file__).resolve().parents[1] / "configs" / f"{skill}.yaml"
     config = run_config(skill, path)
     assert config.task.name == skill and config.train.epoch_steps == 5000
+
+
+def test_report_ships_a_self_describing_folder(tmp_path, tiny_config):
+    import os
+    import subprocess
+    import sys
+
+    run = tmp_path / "run"
+    train(run_config("pace", tiny_config, steps=400), run, progress_bar=False)
+    out = tmp_path / "shipped"
+    env = {**os.environ, "MUJOCO_GL": "egl"}
+    done = subprocess.run([sys.executable, "-m", "skillswitch.cli", "report", "pace", "--run", str(run),
+                           "--out", str(out), "--episodes", "2"], capture_output=True, text=True, env=env)
+    assert done.returncode == 0, done.stderr
+    for name in ("policy.npz", "policy.json", "config.yaml", "eval.json", "learning_curve.png", "footfalls.png", "video.mp4"):
+        assert (out / name).stat().st_size > 0, name
+    assert json.loads((out / "eval.json").read_text())["skill"] == "pace"
+    assert load_policy(out).skill == "pace"

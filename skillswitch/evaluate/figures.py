@@ -1,0 +1,77 @@
+"""Figures (matplotlib, PNG) and videos (MuJoCo offscreen rendering, MP4 via imageio-ffmpeg)."""
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from skillswitch.robot.constants import CONTROL_HZ, LEGS
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")  # headless: files only
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def learning_curve(metrics_jsonl: str | os.PathLike, png: str | os.PathLike, title: str = "") -> Path:
+    """Episode return, contact match and forward speed against env steps, from a run's metrics.jsonl."""
+    plt = _pyplot()
+    rows = [json.loads(line) for line in Path(metrics_jsonl).read_text().splitlines() if line.strip()]
+    steps = np.array([r["env_steps"] for r in rows])
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    for ax, key, label in zip(axes, ("episode/return", "gait/contact_match", "gait/forward_speed"),
+                              ("episode return", "contact match (all four feet)", "forward speed, m/s")):
+        values = np.array([r.get(key, np.nan) for r in rows], dtype=float)
+        ax.plot(steps, values, color="tab:blue")
+        ax.set_xlabel("env steps")
+        ax.set_title(label)
+        ax.grid(alpha=0.3)
+    if rows:
+        fig.suptitle(f"{title}  ({rows[-1]['env_steps']:,} steps, {rows[-1].get('wall_s', 0) / 60:.0f} min)")
+    fig.tight_layout()
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+    return Path(png)
+
+
+def footfall_diagram(contact: np.ndarray, png: str | os.PathLike, title: str = "",
+                     desired: np.ndarray | None = None, dt: float = 1.0 / CONTROL_HZ) -> Path:
+    """Gait diagram: one row per foot (FR, FL, RR, RL), a bar while the foot is in stance;
+    the reference pattern, if given, as a pale band under each row."""
+    plt = _pyplot()
+    contact = np.asarray(contact, dtype=bool)
+    T = len(contact)
+    fig, ax = plt.subplots(figsize=(10, 2.4))
+    for row, leg in enumerate(LEGS):
+        y = len(LEGS) - 1 - row
+        for series, color, height in ((desired, "#c9d8f0", 0.8), (contact, "#1f3b73", 0.5)):
+            if series is None:
+                continue
+            on = np.asarray(series, dtype=bool)[:, row]
+            edges = np.flatnonzero(np.diff(np.concatenate(([0], on.astype(int), [0]))))
+            ax.broken_barh([(a * dt, (b - a) * dt) for a, b in zip(edges[::2], edges[1::2])],
+                           (y - height / 2, height), facecolors=color)
+    ax.set_yticks(range(len(LEGS)), list(reversed(LEGS)))
+    ax.set_xlim(0, T * dt)
+    ax.set_xlabel("time, s")
+    ax.set_title(title or "footfalls (dark: stance; pale: reference)")
+    fig.tight_layout()
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+    return Path(png)
+
+
+def write_video(frames, mp4: str | os.PathLike, fps: int = CONTROL_HZ) -> Path:
+    """Encode RGB frames (H, W, 3) uint8 as H.264 MP4."""
+    import imageio.v2 as imageio
+
+    with imageio.get_writer(str(mp4), fps=fps, codec="libx264", quality=7, macro_block_size=8) as writer:
+        for frame in frames:
+            writer.append_data(frame)
+    return Path(mp4)

@@ -1,0 +1,60 @@
+"""`skillswitch report`: ship a trained single skill as a small, self-describing folder.
+
+The folder gets the policy (policy.npz + policy.json), the run's config.yaml,
+eval.json (what `skillswitch eval --episodes N --json` prints), the learning
+curve, a footfall diagram and a short MP4 of one deterministic episode.
+"""
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from skillswitch.errors import SkillswitchError
+
+
+def _episode(env, policy, seconds: float, render: bool):
+    obs, _ = env.reset(seed=2_000_000)
+    contacts, desired, frames = [], [], []
+    for _ in range(int(seconds * env.metadata["render_fps"])):
+        desired.append(env.task.desired_contact[0].copy())
+        obs, _, terminated, truncated, _ = env.step(policy(obs[None])[0])
+        contacts.append(env.task.sim.state.foot_contact[0].copy())
+        if render:
+            frames.append(env.render())
+        if terminated or truncated:
+            break
+    return np.array(contacts), np.array(desired), frames
+
+
+def skill_report(skill: str, run: str | Path, out: str | Path, episodes: int = 20, video_s: float = 8.0) -> dict:
+    from skillswitch.evaluate.figures import footfall_diagram, learning_curve, write_video
+    from skillswitch.evaluate.rollout import evaluate
+    from skillswitch.policies.saved import check_compatible, load_policy
+    from skillswitch.tasks import SkillEnv, observation_layout, task_config
+
+    run, out = Path(run), Path(out)
+    if not (run / "policy.json").is_file():
+        raise SkillswitchError(f"no trained policy in {run} (policy.json missing)")
+    out.mkdir(parents=True, exist_ok=True)
+    for name in ("policy.npz", "policy.json", "config.yaml"):
+        if (run / name).resolve() != (out / name).resolve():
+            shutil.copyfile(run / name, out / name)
+    policy = load_policy(out)
+    check_compatible(policy, skill, observation_layout(skill != "recovery"))
+    trained = {k: v for k, v in policy.metadata["task_config"].items() if k != "name"}
+    config = task_config(skill, **{**trained, "friction_range": None, "push_force": 0.0})
+    result = evaluate(config, policy.act, episodes=episodes)
+    result["policy"] = str(out)
+    (out / "eval.json").write_text(json.dumps(result, indent=2) + "\n")
+    if (run / "metrics.jsonl").is_file():
+        learning_curve(run / "metrics.jsonl", out / "learning_curve.png", title=f"{skill}")
+    env = SkillEnv(config, render_mode="rgb_array", width=480, height=360)
+    contact, desired, frames = _episode(env, policy.act, video_s, render=True)
+    env.close()
+    footfall_diagram(contact, out / "footfalls.png", title=f"{skill}: footfalls of one deterministic episode",
+                     desired=desired if config.gait else None)
+    write_video(frames, out / "video.mp4")
+    return result
