@@ -14,14 +14,21 @@ from collections.abc import Mapping
 import numpy as np
 
 
-def numpy_actor_forward(weights: Mapping[str, np.ndarray],
-                        obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Pre-tanh mean and clipped log-std for `obs` of shape (obs_dim,) or (n, obs_dim)."""
+def mlp_forward(weights: Mapping[str, np.ndarray], x, xp=np):
+    """ReLU MLP with layers w0, b0, ..., wL, bL (no activation after the last).
+
+    `xp` is the array module: numpy here; jax.numpy where a frozen expert runs
+    inside the multi-skill policy's jitted learner."""
     n_layers = sum(1 for name in weights if name.startswith("w"))
-    x = np.asarray(obs, np.float32)
     for i in range(n_layers):
         x = x @ weights[f"w{i}"] + weights[f"b{i}"]
         if i < n_layers - 1:
-            x = np.maximum(x, 0.0)
-    mean, log_std = np.split(x, 2, axis=-1)
-    return mean, np.clip(log_std, weights["log_std_min"], weights["log_std_max"])
+            x = xp.maximum(x, 0.0)
+    return x
+
+
+def numpy_actor_forward(weights: Mapping[str, np.ndarray],
+                        obs: np.ndarray, xp=np) -> tuple[np.ndarray, np.ndarray]:
+    """Pre-tanh mean and clipped log-std for `obs` of shape (obs_dim,) or (n, obs_dim)."""
+    mean, log_std = xp.split(mlp_forward(weights, xp.asarray(obs, np.float32), xp), 2, axis=-1)
+    return mean, xp.clip(log_std, weights["log_std_min"], weights["log_std_max"])

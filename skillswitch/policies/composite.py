@@ -1,0 +1,92 @@
+"""The multi-skill policy: a gating network over frozen experts, composed by MCP.
+
+    w = softmax(gating_mlp(obs[:23]))                     2 x 256 ReLU, one weight per expert
+    (mu_k, log sigma_k) = expert_k(its own slice of obs)  frozen single-skill actors
+    (mu, log sigma) = compose(mu_k, log sigma_k, w)       skillswitch.policies.mcp
+    a = tanh(mu + sigma * eps)
+
+Observation slices follow `skillswitch.tasks.goal`.  The numpy functions are
+the deployment runtime (numpy only); `CompositeActor` is the same computation
+as a flax module whose only parameters are the gating network's, so the SAC
+learner trains the gating network while the experts, passed in as a
+non-trainable argument, stay frozen.
+"""
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from skillswitch.policies.gaussian import mlp_forward, numpy_actor_forward
+from skillswitch.policies.mcp import compose
+from skillswitch.tasks.goal import EXPERTS, GOAL_OBS, PERIODIC_EXPERTS
+from skillswitch.tasks.skills import OBS_DIM
+
+GATING_INPUT = GOAL_OBS.stop  # the gating network sees the shared state and the goal
+
+
+def expert_inputs() -> tuple[tuple[int, ...], ...]:
+    """Goal-task observation indices each expert reads, in EXPERTS order."""
+    base = tuple(range(OBS_DIM))
+    out = []
+    for name in EXPERTS:
+        if name in PERIODIC_EXPERTS:
+            start = GOAL_OBS.stop + 2 * PERIODIC_EXPERTS.index(name)
+            out.append(base + (start, start + 1))
+        else:
+            out.append(base)
+    return tuple(out)
+
+
+def softmax(x, xp=np):
+    z = xp.exp(x - x.max(axis=-1, keepdims=True))
+    return z / z.sum(axis=-1, keepdims=True)
+
+
+def composite_gaussian(gating: Mapping[str, np.ndarray], experts: Sequence[Mapping[str, np.ndarray]], obs,
+                       weighting: str = "product", xp=np):
+    """(mean, log_std, expert weights) of the composite for goal-task `obs` (..., 31)."""
+    weights = softmax(mlp_forward(gating, obs[..., :GATING_INPUT], xp), xp)
+    means, log_stds = [], []
+    for expert, idx in zip(experts, expert_inputs()):
+        mean, log_std = numpy_actor_forward(expert, obs[..., np.asarray(idx)], xp)
+        means.append(mean)
+        log_stds.append(log_std)
+    mean, log_std = compose(xp.stack(means), xp.stack(log_stds), weights, weighting, xp)
+    return mean, log_std, weights
+
+
+def make_composite_actor(hidden: tuple[int, ...] = (256, 256), weighting: str = "product"):
+    """A flax module `actor(obs, experts) -> (mean, log_std)` with the gating network's parameters only."""
+    import flax.linen as nn
+    import jax.numpy as jnp
+
+    class CompositeActor(nn.Module):
+        hidden: tuple[int, ...]
+        weighting: str
+
+        @nn.compact
+        def __call__(self, obs, experts):
+            x = obs[..., :GATING_INPUT]
+            for width in self.hidden:
+                x = nn.relu(nn.Dense(width)(x))
+            weights = nn.softmax(nn.Dense(len(EXPERTS))(x))
+            self.sow("intermediates", "expert_weights", weights)
+            means, log_stds = [], []
+            for expert, idx in zip(experts, expert_inputs()):
+                mean, log_std = numpy_actor_forward(expert, obs[..., jnp.asarray(idx)], jnp)
+                means.append(mean)
+                log_stds.append(log_std)
+            return compose(jnp.stack(means), jnp.stack(log_stds), weights, self.weighting, jnp)
+
+    return CompositeActor(tuple(hidden), weighting)
+
+
+def export_gating(params) -> dict[str, np.ndarray]:
+    """Flax gating parameters as numpy `w0, b0, ...` for `composite_gaussian`."""
+    layers = sorted(params["params"], key=lambda name: int(name.split("_")[1]))
+    out = {}
+    for i, name in enumerate(layers):
+        out[f"w{i}"] = np.asarray(params["params"][name]["kernel"])
+        out[f"b{i}"] = np.asarray(params["params"][name]["bias"])
+    return out
