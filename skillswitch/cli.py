@@ -13,16 +13,19 @@ import sys
 from skillswitch.errors import SkillswitchError
 
 
+def _print_result(result: dict, as_json: bool) -> int:
+    if as_json:
+        print(json.dumps(result))
+    else:
+        for key, value in result.items():
+            print(f"{key:>24}: {value}")
+    return 0
+
+
 def _cmd_info(args: argparse.Namespace) -> int:
     from skillswitch.robot.facts import model_facts
 
-    facts = model_facts()
-    if args.json:
-        print(json.dumps(facts, indent=2))
-    else:
-        for key, value in facts.items():
-            print(f"{key:>20}: {value}")
-    return 0
+    return _print_result(model_facts(), args.json)
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
@@ -34,12 +37,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         from skillswitch.bench.learner import bench_learner
 
         result = bench_learner(seconds=args.seconds, repeats=args.repeats)
-    if args.json:
-        print(json.dumps(result))
-    else:
-        for key, value in result.items():
-            print(f"{key:>20}: {value}")
-    return 0
+    return _print_result(result, args.json)
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
@@ -53,24 +51,13 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def _cmd_eval(args: argparse.Namespace) -> int:
-    from skillswitch.evaluate.rollout import evaluate
-    from skillswitch.policies.saved import check_compatible, load_policy
-    from skillswitch.tasks import observation_layout, task_config
+    from skillswitch.evaluate.rollout import evaluate, evaluation_config
+    from skillswitch.policies.saved import load_policy
 
     policy = load_policy(args.policy)
-    check_compatible(policy, args.skill, observation_layout(args.skill != "recovery"))
-    trained = dict(policy.metadata.get("task_config") or {})
-    trained.pop("name", None)
-    # evaluate under the trained settings, on a fixed floor, with the pushes asked for
-    overrides = {**trained, "friction_range": None, "friction": args.friction, "push_force": args.push}
-    result = evaluate(task_config(args.skill, **overrides), policy.act, episodes=args.episodes, seed=args.seed)
-    result["policy"] = str(args.policy)
-    if args.json:
-        print(json.dumps(result))
-    else:
-        for key, value in result.items():
-            print(f"{key:>24}: {value}")
-    return 0
+    config = evaluation_config(policy, args.skill, friction=args.friction, push=args.push)
+    result = evaluate(config, policy.act, episodes=args.episodes, seed=args.seed)
+    return _print_result({**result, "policy": str(args.policy)}, args.json)
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
@@ -80,8 +67,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
     from skillswitch.evaluate.report import skill_report
 
     result = skill_report(args.skill, args.run, args.out or f"policies/{args.skill}", episodes=args.episodes)
-    print(json.dumps(result))
-    return 0
+    return _print_result(result, True)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -31,9 +31,9 @@ def _episode(env, policy, seconds: float, render: bool):
 
 def skill_report(skill: str, run: str | Path, out: str | Path, episodes: int = 20, video_s: float = 8.0) -> dict:
     from skillswitch.evaluate.figures import footfall_diagram, learning_curve, write_video
-    from skillswitch.evaluate.rollout import evaluate
-    from skillswitch.policies.saved import check_compatible, load_policy
-    from skillswitch.tasks import SkillEnv, observation_layout, task_config
+    from skillswitch.evaluate.rollout import evaluate, evaluation_config
+    from skillswitch.policies.saved import load_policy
+    from skillswitch.tasks import SkillEnv
 
     run, out = Path(run), Path(out)
     if not (run / "policy.json").is_file():
@@ -43,9 +43,7 @@ def skill_report(skill: str, run: str | Path, out: str | Path, episodes: int = 2
         if (run / name).resolve() != (out / name).resolve():
             shutil.copyfile(run / name, out / name)
     policy = load_policy(out)
-    check_compatible(policy, skill, observation_layout(skill != "recovery"))
-    trained = {k: v for k, v in policy.metadata["task_config"].items() if k != "name"}
-    config = task_config(skill, **{**trained, "friction_range": None, "push_force": 0.0})
+    config = evaluation_config(policy, skill)
     result = evaluate(config, policy.act, episodes=episodes)
     result["policy"] = str(out)
     (out / "eval.json").write_text(json.dumps(result, indent=2) + "\n")

@@ -132,6 +132,18 @@ def metrics(config: TaskConfig, r: Rollout, warmup_s: float = 1.0) -> dict:
     return out
 
 
+def evaluation_config(policy, skill: str, friction: float = 1.0, push: float = 0.0) -> TaskConfig:
+    """The task a saved `policy` was trained on, on a fixed floor of `friction`,
+    with random pushes of `push` newtons; raises if the policy is for another
+    skill or observation layout."""
+    from skillswitch.policies.saved import check_compatible
+    from skillswitch.tasks import observation_layout, task_config
+
+    check_compatible(policy, skill, observation_layout(skill != "recovery"))
+    trained = {k: v for k, v in (policy.metadata.get("task_config") or {}).items() if k != "name"}
+    return task_config(skill, **{**trained, "friction_range": None, "friction": friction, "push_force": push})
+
+
 def evaluate(config: TaskConfig, policy: Policy, episodes: int = 20, seed: int = 1_000_000) -> dict:
     """Roll out `episodes` deterministic episodes of `policy` and return the metrics."""
     rollout = run_episodes(config, policy, episodes, seed)
