@@ -1,10 +1,10 @@
 """SAC update throughput: ours (JAX) against Stable-Baselines3, on the trot task's sizes.
 
-Both learners use 256x256 MLPs, batch 128 and a replay buffer pre-filled with
-random transitions; their timing windows are interleaved over the repeats so
-load from other processes hits both alike, and the medians are reported.
-SB3 samples its minibatches inside `train`, ours are sampled beforehand, as
-the trainer does while the previous `update_many` call runs.
+All learners use 256x256 MLPs, batch 128 and a replay buffer pre-filled with
+random transitions. Their timing windows are interleaved over the repeats, so
+load from other processes hits them alike, and the medians are reported.
+SB3 samples its minibatches inside `train`; ours are sampled beforehand, as a
+trainer can do while the previous `update_many` call runs.
 """
 
 from __future__ import annotations
@@ -31,7 +31,13 @@ def _rate(run_chunk: Callable[[], int], seconds: float) -> float:
     return done / (time.perf_counter() - start)
 
 
-def _ours(updates_per_call: int, seed: int) -> Callable[[], int]:
+def _random_transitions(rng: np.random.Generator, n: int) -> dict[str, np.ndarray]:
+    return {"obs": rng.normal(size=(n, OBS_DIM)), "action": rng.uniform(-1, 1, (n, ACT_DIM)),
+            "reward": rng.normal(size=n), "next_obs": rng.normal(size=(n, OBS_DIM)),
+            "terminated": rng.random(n) < 0.01}
+
+
+def _ours(matmul_dtype: str, updates_per_call: int, seed: int) -> Callable[[], int]:
     import jax
 
     from skillswitch.learn import sac
@@ -39,13 +45,11 @@ def _ours(updates_per_call: int, seed: int) -> Callable[[], int]:
 
     rng = np.random.default_rng(seed)
     buffer = ReplayBuffer(FILL, OBS_DIM, ACT_DIM)
-    buffer.add_batch(rng.normal(size=(FILL, OBS_DIM)), rng.uniform(-1, 1, (FILL, ACT_DIM)),
-                     rng.normal(size=FILL), rng.normal(size=(FILL, OBS_DIM)),
-                     rng.random(FILL) < 0.01)
+    buffer.add_batch(**_random_transitions(rng, FILL))
     # A few distinct stacks, already on the device, cycled through.
     stacks = [jax.device_put(buffer.sample(rng, BATCH, updates_per_call)) for _ in range(4)]
-    holder = {"state": sac.init(jax.random.PRNGKey(seed), OBS_DIM, ACT_DIM,
-                                sac.SACConfig(batch_size=BATCH)), "calls": 0}
+    config = sac.SACConfig(batch_size=BATCH, matmul_dtype=matmul_dtype)
+    holder = {"state": sac.init(jax.random.PRNGKey(seed), OBS_DIM, ACT_DIM, config), "calls": 0}
 
     def run_chunk() -> int:
         batches = stacks[holder["calls"] % len(stacks)]
@@ -56,32 +60,6 @@ def _ours(updates_per_call: int, seed: int) -> Callable[[], int]:
         return updates_per_call
 
     run_chunk()  # compile
-    return run_chunk
-
-
-def _sb3(gradient_steps: int, seed: int) -> Callable[[], int]:
-    import torch
-    from stable_baselines3 import SAC
-    from stable_baselines3.common.logger import configure
-
-    torch.set_num_threads(os.cpu_count() or 1)
-    model = SAC("MlpPolicy", _dummy_env(), batch_size=BATCH, buffer_size=FILL, learning_starts=0,
-                policy_kwargs={"net_arch": [256, 256]}, device="cpu", seed=seed)
-    model.set_logger(configure(folder=None, format_strings=[]))
-    rng = np.random.default_rng(seed)
-    buffer = model.replay_buffer
-    buffer.observations[:] = rng.normal(size=buffer.observations.shape)
-    buffer.next_observations[:] = rng.normal(size=buffer.next_observations.shape)
-    buffer.actions[:] = rng.uniform(-1, 1, buffer.actions.shape)
-    buffer.rewards[:] = rng.normal(size=buffer.rewards.shape)
-    buffer.dones[:] = rng.random(buffer.dones.shape) < 0.01
-    buffer.full = True
-
-    def run_chunk() -> int:
-        model.train(gradient_steps=gradient_steps, batch_size=BATCH)
-        return gradient_steps
-
-    run_chunk()  # first-call setup
     return run_chunk
 
 
@@ -103,16 +81,62 @@ def _dummy_env():
     return DummyEnv()
 
 
+def _sb3(gradient_steps: int, seed: int, thread_counts: list[int]) -> dict[int, Callable[[], int]]:
+    """One SB3 SAC learner; a chunk runner per torch thread count."""
+    import torch
+    from stable_baselines3 import SAC
+    from stable_baselines3.common.logger import configure
+
+    model = SAC("MlpPolicy", _dummy_env(), batch_size=BATCH, buffer_size=FILL, learning_starts=0,
+                policy_kwargs={"net_arch": [256, 256]}, device="cpu", seed=seed)
+    model.set_logger(configure(folder=None, format_strings=[]))
+    buffer = model.replay_buffer
+    # SB3 keeps arrays shaped (size, n_envs, ...); fill them in place.
+    for name, values in _random_transitions(np.random.default_rng(seed), FILL).items():
+        target = {"obs": buffer.observations, "action": buffer.actions, "reward": buffer.rewards,
+                  "next_obs": buffer.next_observations, "terminated": buffer.dones}[name]
+        target[:] = values.reshape(target.shape)
+    buffer.full = True
+
+    def runner(threads: int) -> Callable[[], int]:
+        def run_chunk() -> int:
+            if torch.get_num_threads() != threads:
+                torch.set_num_threads(threads)
+            model.train(gradient_steps=gradient_steps, batch_size=BATCH)
+            return gradient_steps
+        return run_chunk
+
+    runners = {threads: runner(threads) for threads in thread_counts}
+    for run_chunk in runners.values():
+        run_chunk()  # first-call setup
+    return runners
+
+
 def bench_learner(seconds: float = 3.0, repeats: int = 3, updates_per_call: int = 50) -> dict:
-    """Median SAC updates/s of ours and of SB3 over `repeats` interleaved windows of `seconds`."""
-    ours = _ours(updates_per_call, seed=0)
-    sb3 = _sb3(gradient_steps=updates_per_call, seed=0)
-    ours_rates, sb3_rates = [], []
+    """Median SAC updates/s of ours (float32 and bfloat16 products) and of SB3.
+
+    Each repeat times every learner for `seconds`, one after the other. SB3 is
+    timed with torch on all cores and on one: when another process holds a
+    core, torch's OpenMP threads wait on each other and the all-core rate
+    collapses (~2 updates/s seen here), so `sb3_updates_per_s` is the better
+    of the two and the ratios are against it.
+    """
+    cores = os.cpu_count() or 1
+    thread_counts = sorted({1, cores})
+    learners = {"updates_per_s": _ours("float32", updates_per_call, seed=0),
+                "updates_per_s_bf16": _ours("bfloat16", updates_per_call, seed=0)}
+    # SB3 runs 10 steps per call: a window overshoots `seconds` by at most one call.
+    for threads, run_chunk in _sb3(10, seed=0, thread_counts=thread_counts).items():
+        learners[f"sb3_updates_per_s_{threads}_threads"] = run_chunk
+    rates: dict[str, list[float]] = {name: [] for name in learners}
     for _ in range(repeats):
-        ours_rates.append(_rate(ours, seconds))
-        sb3_rates.append(_rate(sb3, seconds))
-    ours_median = statistics.median(ours_rates)
-    sb3_median = statistics.median(sb3_rates)
-    return {"updates_per_s": ours_median, "sb3_updates_per_s": sb3_median,
-            "ratio": ours_median / sb3_median, "updates_per_call": updates_per_call,
-            "batch_size": BATCH, "obs_dim": OBS_DIM, "act_dim": ACT_DIM}
+        for name, run_chunk in learners.items():
+            rates[name].append(_rate(run_chunk, seconds))
+    result = {name: statistics.median(values) for name, values in rates.items()}
+    result["sb3_updates_per_s"] = max(result[f"sb3_updates_per_s_{t}_threads"] for t in thread_counts)
+    result["ratio"] = result["updates_per_s"] / result["sb3_updates_per_s"]
+    result["ratio_bf16"] = result["updates_per_s_bf16"] / result["sb3_updates_per_s"]
+    # Other processes skew every number here: say how busy the machine was.
+    result.update(updates_per_call=updates_per_call, batch_size=BATCH, obs_dim=OBS_DIM,
+                  act_dim=ACT_DIM, cpu_count=cores, load_avg_1min=os.getloadavg()[0])
+    return result

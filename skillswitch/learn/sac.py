@@ -10,6 +10,7 @@ One SAC update, in order: critic step towards the soft Bellman target of the
 target critics, actor step against the freshly updated critics, temperature
 step towards the target entropy, Polyak update of the target critics.
 `update_many` runs K such updates in one jitted call with `jax.lax.scan`.
+The twin critics are one `nn.vmap`-ed module (parameters stacked on axis 0).
 
 The state passed to `update_many` is donated: its buffers are reused for the
 result, so keep only the returned state (use `copy_state` to branch one).
@@ -36,11 +37,19 @@ from skillswitch.errors import SkillswitchError
 from skillswitch.npzio import load_npz, save_npz_atomic
 
 
+MATMUL_DTYPES = ("float32", "bfloat16")
+
+
 @dataclasses.dataclass(frozen=True)
 class SACConfig:
     """SAC hyperparameters; the defaults are the paper's (gait skills).
 
     Recovery uses `gamma=0.995`. `target_entropy=None` means `-act_dim`.
+    `matmul_dtype="bfloat16"` runs the learner's hidden-layer products in
+    bfloat16 with float32 sums (parameters, optimizer state, first layers and
+    acting stay float32): ~1.5x the updates/s on CPUs with AVX512-BF16/AMX,
+    same learning on Pendulum; float32 is the default because other CPUs may
+    lack fast (or any) XLA kernels for it.
     """
 
     hidden: tuple[int, ...] = (256, 256)
@@ -54,6 +63,7 @@ class SACConfig:
     critic_layernorm: bool = False
     log_std_min: float = -5.0
     log_std_max: float = 2.0
+    matmul_dtype: str = "float32"
 
     def __post_init__(self) -> None:
         # YAML gives lists; a tuple keeps the config hashable (it is a jit static).
@@ -76,6 +86,8 @@ class SACConfig:
             _bad("critic_layernorm", self.critic_layernorm, "true or false")
         _check_range("log_std_min", self.log_std_min, -20.0, 5.0)
         _check_range("log_std_max", self.log_std_max, self.log_std_min, 5.0, lo_open=True)
+        if self.matmul_dtype not in MATMUL_DTYPES:
+            _bad("matmul_dtype", self.matmul_dtype, f"one of {', '.join(MATMUL_DTYPES)}")
 
     @classmethod
     def from_dict(cls, values: Mapping[str, Any]) -> SACConfig:
@@ -111,6 +123,61 @@ def _check_range(key: str, value: Any, lo: float, hi: float, *,
         _bad(key, value, f"a number in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}")
 
 
+@jax.custom_vjp
+def bf16_matmul(x: jax.Array, w: jax.Array) -> jax.Array:
+    """`x @ w` (last axis of x with first of w) from bfloat16 products summed in float32.
+
+    With AVX512-BF16/AMX the forward and input-gradient products run ~3.5x
+    faster than float32 (XLA:CPU, 128x256 @ 256x256). The weight gradient
+    contracts over the batch axis of both operands, a layout XLA:CPU's bfloat16
+    kernels do not take (XLA upcasts such a dot or rejects it), so it stays float32.
+    """
+    return _bf16_dot(x, w, x.ndim - 1, 0)
+
+
+def _bf16_dot(a: jax.Array, b: jax.Array, a_axis: int, b_axis: int) -> jax.Array:
+    return jax.lax.dot_general(a.astype(jnp.bfloat16), b.astype(jnp.bfloat16),
+                               (((a_axis,), (b_axis,)), ((), ())),
+                               preferred_element_type=jnp.float32)
+
+
+def _bf16_matmul_fwd(x, w):
+    return bf16_matmul(x, w), (x, w)
+
+
+def _bf16_matmul_bwd(residuals, g):
+    x, w = residuals
+    dx = _bf16_dot(g, w, g.ndim - 1, 1)
+    dw = jnp.tensordot(x.reshape(-1, x.shape[-1]), g.reshape(-1, g.shape[-1]), axes=(0, 0))
+    return dx, dw
+
+
+bf16_matmul.defvjp(_bf16_matmul_fwd, _bf16_matmul_bwd)
+
+
+def _bf16_dot_general(lhs, rhs, dimension_numbers, precision=None, preferred_element_type=None):
+    """`nn.Dense`'s dot_general hook routed to `bf16_matmul` (Dense only contracts last-with-first)."""
+    assert dimension_numbers == (((lhs.ndim - 1,), (0,)), ((), ())), dimension_numbers
+    return bf16_matmul(lhs, rhs)
+
+
+def _dense(width: int, matmul_dtype: str) -> nn.Dense:
+    """A Dense layer; float32 parameters either way, only the products change precision."""
+    if matmul_dtype == "bfloat16":
+        return nn.Dense(width, dot_general=_bf16_dot_general)
+    return nn.Dense(width)
+
+
+def _layer_dtype(index: int, matmul_dtype: str) -> str:
+    """The first layer stays float32 whatever `matmul_dtype` says.
+
+    bfloat16 keeps 8 significant bits: raw observations (a joint angle near
+    0.9 rad would move in 0.004 rad steps) would be quantised, and the first
+    layer is a small share of the work anyway.
+    """
+    return "float32" if index == 0 else matmul_dtype
+
+
 class Actor(nn.Module):
     """MLP from observation to the pre-tanh Gaussian's mean and clipped log-std."""
 
@@ -118,13 +185,14 @@ class Actor(nn.Module):
     act_dim: int
     log_std_min: float
     log_std_max: float
+    matmul_dtype: str = "float32"
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
         x = obs
-        for width in self.hidden:
-            x = nn.relu(nn.Dense(width)(x))
-        mean, log_std = jnp.split(nn.Dense(2 * self.act_dim)(x), 2, axis=-1)
+        for i, width in enumerate(self.hidden):
+            x = nn.relu(_dense(width, _layer_dtype(i, self.matmul_dtype))(x))
+        mean, log_std = jnp.split(_dense(2 * self.act_dim, self.matmul_dtype)(x), 2, axis=-1)
         return mean, jnp.clip(log_std, self.log_std_min, self.log_std_max)
 
 
@@ -133,16 +201,17 @@ class QNetwork(nn.Module):
 
     hidden: tuple[int, ...]
     layernorm: bool
+    matmul_dtype: str = "float32"
 
     @nn.compact
     def __call__(self, obs: jax.Array, action: jax.Array) -> jax.Array:
         x = jnp.concatenate([obs, action], axis=-1)
-        for width in self.hidden:
-            x = nn.Dense(width)(x)
+        for i, width in enumerate(self.hidden):
+            x = _dense(width, _layer_dtype(i, self.matmul_dtype))(x)
             if self.layernorm:
                 x = nn.LayerNorm()(x)
             x = nn.relu(x)
-        return nn.Dense(1)(x)[..., 0]
+        return _dense(1, self.matmul_dtype)(x)[..., 0]
 
 
 # Both critics as one module with stacked parameters: one batched matmul per
@@ -183,13 +252,13 @@ class Batch(NamedTuple):
     terminated: jax.Array
 
 
-def _actor(state: SACState) -> Actor:
+def _actor(state: SACState, matmul_dtype: str = "float32") -> Actor:
     c = state.config
-    return Actor(c.hidden, state.act_dim, c.log_std_min, c.log_std_max)
+    return Actor(c.hidden, state.act_dim, c.log_std_min, c.log_std_max, matmul_dtype)
 
 
 def _critic(config: SACConfig) -> nn.Module:
-    return TwinQ(config.hidden, config.critic_layernorm)
+    return TwinQ(config.hidden, config.critic_layernorm, config.matmul_dtype)
 
 
 def _optimizers(config: SACConfig) -> tuple[optax.GradientTransformation, ...]:
@@ -261,11 +330,11 @@ def copy_state(state: SACState) -> SACState:
 
 
 @partial(jax.jit, static_argnames="deterministic")
-def act(state: SACState, obs: jax.Array, key: jax.Array,
+def act(state: SACState, obs: jax.Array, key: jax.Array | None,
         deterministic: bool = False) -> jax.Array:
-    """Actions in [-1, 1] for `obs` of shape (obs_dim,) or (n, obs_dim).
+    """Actions in [-1, 1] for `obs` of shape (obs_dim,) or (n, obs_dim), in float32.
 
-    Deterministic mode returns tanh of the mean and ignores `key`.
+    Deterministic mode returns tanh of the mean and ignores `key` (None is fine).
     """
     mean, log_std = _actor(state).apply(state.actor_params, obs)
     if deterministic:
@@ -276,7 +345,7 @@ def act(state: SACState, obs: jax.Array, key: jax.Array,
 def _update(state: SACState, batch: Batch) -> tuple[SACState, dict[str, jax.Array]]:
     """One SAC update (critic, actor, temperature, target critics)."""
     config = state.config
-    actor, critic = _actor(state), _critic(config)
+    actor, critic = _actor(state, config.matmul_dtype), _critic(config)
     actor_tx, critic_tx, alpha_tx = _optimizers(config)
     key, k_next, k_pi = jax.random.split(state.key, 3)
     alpha = jnp.exp(state.log_alpha)
@@ -357,31 +426,45 @@ def export_actor(state: SACState) -> dict[str, np.ndarray]:
     return weights
 
 
-def _meta(state: SACState) -> str:
-    return json.dumps({"config": state.config.to_dict(), "obs_dim": state.obs_dim,
-                       "act_dim": state.act_dim}, sort_keys=True)
+def _meta(state: SACState) -> dict[str, Any]:
+    return {"config": state.config.to_dict(), "obs_dim": state.obs_dim, "act_dim": state.act_dim}
+
+
+def _layout(meta: Mapping[str, Any]) -> dict[str, Any]:
+    """The part of a checkpoint header that fixes array shapes.
+
+    The other hyperparameters (lr, gamma, matmul_dtype, ...) may differ on
+    resume: the restored state takes the template's.
+    """
+    return {"obs_dim": meta["obs_dim"], "act_dim": meta["act_dim"],
+            "hidden": list(meta["config"]["hidden"]),
+            "critic_layernorm": meta["config"]["critic_layernorm"]}
 
 
 def save_state(path: str | os.PathLike, state: SACState) -> None:
     """Write the learner to an `.npz` (one array per pytree leaf plus a JSON header), atomically."""
     arrays = {f"leaf_{i:04d}": np.asarray(leaf) for i, leaf in enumerate(jax.tree.leaves(state))}
-    arrays["meta"] = np.asarray(_meta(state))
+    arrays["meta"] = np.asarray(json.dumps(_meta(state), sort_keys=True))
     save_npz_atomic(path, arrays)
 
 
 def load_state(path: str | os.PathLike, template: SACState) -> SACState:
     """Read a learner saved by `save_state`; `template` (e.g. from `init`) gives the structure.
 
-    Raises `SkillswitchError` if the file is missing or corrupt, or was saved
-    with another config or other network sizes than the template's.
+    The result carries the template's config. Raises `SkillswitchError` if the
+    file is missing or corrupt, or holds other network sizes than the template.
     """
     data = load_npz(path)
     leaves, treedef = jax.tree.flatten(template)
-    if "meta" not in data or len(data) != len(leaves) + 1:
+    try:
+        saved = _layout(json.loads(str(data["meta"])))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise SkillswitchError(f"{path} is not a SAC learner checkpoint") from exc
+    if len(data) != len(leaves) + 1:
         raise SkillswitchError(f"{path} is not a SAC learner checkpoint")
-    if str(data["meta"]) != _meta(template):
+    if saved != _layout(_meta(template)):
         raise SkillswitchError(
-            f"{path} was saved with another SAC setup: {data['meta']} vs expected {_meta(template)}")
+            f"{path} holds another SAC network layout: {saved}, expected {_layout(_meta(template))}")
     restored = []
     for i, leaf in enumerate(leaves):
         array = data[f"leaf_{i:04d}"]

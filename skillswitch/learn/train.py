@@ -173,9 +173,12 @@ def train(config: RunConfig, out: str | os.PathLike, resume: bool = False, progr
     if resume:
         if not config_path.is_file():
             raise SkillswitchError(f"nothing to resume: {config_path} does not exist")
-        saved, wanted = yaml.safe_load(config_path.read_text()), config.to_dict()
-        saved["train"].pop("steps", None)  # a resumed run may be extended
-        if saved != {**wanted, "train": {k: v for k, v in wanted["train"].items() if k != "steps"}}:
+        # the saved run read back through today's defaults, so keys added since compare equal
+        saved = run_config(config.skill, config_path).to_dict()
+        wanted = config.to_dict()
+        saved["train"].pop("steps")  # a resumed run may be extended
+        wanted["train"].pop("steps")
+        if saved != wanted:
             raise SkillswitchError(f"--resume with settings that differ from {config_path} (only --steps may change)")
     elif (out / "checkpoint" / "latest").exists():
         raise SkillswitchError(f"{out} already holds a run; pass --resume to continue it or choose another --out")

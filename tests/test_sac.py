@@ -1,0 +1,308 @@
+"""SAC learner, replay buffer and numpy actor: unit checks, then Pendulum-v1 must be solved."""
+import gymnasium as gym
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from skillswitch.errors import SkillswitchError
+from skillswitch.learn import sac
+from skillswitch.learn.replay import ReplayBuffer
+from skillswitch.policies.gaussian import numpy_actor_forward
+
+OBS, ACT, K, B = 5, 3, 4, 16
+# One small config (and K of 4 or 1) for all unit tests, so they share compiled updates.
+SMALL = sac.SACConfig(hidden=(32, 32), batch_size=B, tau=0.3)
+
+
+def random_batches(seed=0, k=K, terminated=0.0):
+    rng = np.random.default_rng(seed)
+    return {"obs": rng.normal(size=(k, B, OBS)).astype(np.float32),
+            "action": rng.uniform(-1, 1, (k, B, ACT)).astype(np.float32),
+            "reward": rng.normal(size=(k, B)).astype(np.float32),
+            "next_obs": rng.normal(size=(k, B, OBS)).astype(np.float32),
+            "terminated": np.full((k, B), terminated, np.float32)}
+
+
+def leaves(state):
+    return [np.array(x) for x in jax.tree.leaves(state)]
+
+
+def test_soft_update_moves_targets_tau_of_the_way():
+    state = sac.init(jax.random.PRNGKey(0), OBS, ACT, SMALL)
+    # Make the target differ from the critic first, so the check is not trivial.
+    state, _ = sac.update_many(state, random_batches())
+    old_target = leaves(state.target_critic_params)
+    state, _ = sac.update_many(state, random_batches(seed=1, k=1))
+    for new, old, critic in zip(leaves(state.target_critic_params), old_target,
+                                leaves(state.critic_params)):
+        np.testing.assert_allclose(new, 0.3 * critic + 0.7 * old, rtol=1e-5, atol=1e-6)
+    assert not np.allclose(old_target[0], leaves(state.critic_params)[0])
+
+
+def test_squashed_log_prob_matches_change_of_variables_numerically():
+    mean, log_std = 0.4, np.log(0.9)
+    # Finite-difference |d tanh/du| in float64, down to where it is 1e-7.
+    u = np.linspace(-8.0, 8.0, 401)
+    h = 1e-5
+    jacobian = (np.tanh(u + h) - np.tanh(u - h)) / (2 * h)
+    gaussian = -0.5 * ((u - mean) / np.exp(log_std)) ** 2 - log_std - 0.5 * np.log(2 * np.pi)
+    expected = gaussian - np.log(jacobian)
+    got = sac.squashed_gaussian_log_prob(jnp.asarray(u[:, None], jnp.float32),
+                                         jnp.float32(mean), jnp.float32(log_std))
+    np.testing.assert_allclose(np.asarray(got), expected, rtol=1e-4, atol=2e-3)
+    # And it is a density over actions: it integrates to 1 on (-1, 1).
+    a = np.linspace(-1 + 1e-7, 1 - 1e-7, 400_001)
+    density = np.exp(np.asarray(sac.squashed_gaussian_log_prob(
+        jnp.asarray(np.arctanh(a)[:, None], jnp.float32), jnp.float32(mean), jnp.float32(log_std))))
+    assert abs(np.trapezoid(density, a) - 1.0) < 1e-3
+    # Independent dimensions add.
+    two = sac.squashed_gaussian_log_prob(jnp.array([[0.3, -1.2]]), jnp.array([0.1, 0.2]), jnp.array([0.0, -0.5]))
+    one = [sac.squashed_gaussian_log_prob(jnp.array([[x]]), jnp.array([m]), jnp.array([s]))
+           for x, m, s in [(0.3, 0.1, 0.0), (-1.2, 0.2, -0.5)]]
+    np.testing.assert_allclose(np.asarray(two), np.asarray(one[0] + one[1]), rtol=1e-6)
+
+
+def soft_target(state, batch):
+    """The soft Bellman target written out independently of `sac._update`.
+
+    r + gamma (1 - terminated) (min_i Q'_i(s', a') - alpha log pi(a'|s')), with
+    a' drawn with the key `_update` uses for it (second of three splits).
+    """
+    config = state.config
+    _, k_next, _ = jax.random.split(state.key, 3)
+    mean, log_std = sac.Actor(config.hidden, ACT, config.log_std_min, config.log_std_max).apply(
+        state.actor_params, batch["next_obs"])
+    u = mean + jnp.exp(log_std) * jax.random.normal(k_next, mean.shape)
+    gaussian = jax.scipy.stats.norm.logpdf(u, mean, jnp.exp(log_std))
+    logp = jnp.sum(gaussian - jnp.log1p(-jnp.tanh(u) ** 2), axis=-1)
+    next_q = sac.TwinQ(config.hidden, config.critic_layernorm).apply(
+        state.target_critic_params, batch["next_obs"], jnp.tanh(u))
+    soft_value = jnp.minimum(next_q[0], next_q[1]) - jnp.exp(state.log_alpha) * logp
+    return batch["reward"] + config.gamma * (1.0 - batch["terminated"]) * soft_value
+
+
+@pytest.mark.parametrize("terminated", [0.0, 1.0])
+def test_critic_loss_is_against_the_soft_bellman_target(terminated):
+    """Terminated transitions do not bootstrap; the others (truncations too) do, through the min of the twins."""
+    state = sac.init(jax.random.PRNGKey(3), OBS, ACT, SMALL)
+    batches = random_batches(seed=4, k=1, terminated=terminated)
+    batch = {name: value[0] for name, value in batches.items()}
+    target = soft_target(state, batch)
+    if terminated:
+        np.testing.assert_array_equal(np.asarray(target), batch["reward"])
+    q = sac.TwinQ(SMALL.hidden, SMALL.critic_layernorm).apply(state.critic_params, batch["obs"], batch["action"])
+    expected = float(jnp.sum(jnp.mean((q - target) ** 2, axis=-1)))
+    _, metrics = sac.update_many(state, batches)
+    np.testing.assert_allclose(float(metrics["critic_loss"]), expected, rtol=1e-4)
+
+
+def test_save_load_roundtrip_restores_everything(tmp_path):
+    state = sac.init(jax.random.PRNGKey(0), OBS, ACT, SMALL)
+    state, _ = sac.update_many(state, random_batches())
+    sac.save_state(tmp_path / "learner.npz", state)
+    loaded = sac.load_state(tmp_path / "learner.npz", sac.init(jax.random.PRNGKey(9), OBS, ACT, SMALL))
+    for a, b in zip(leaves(state), leaves(loaded)):
+        np.testing.assert_array_equal(a, b)
+    assert int(loaded.step) == K
+    # Both continue identically (same PRNG key, same parameters, same optimizer moments).
+    _, m1 = sac.update_many(state, random_batches(seed=1))
+    _, m2 = sac.update_many(loaded, random_batches(seed=1))
+    assert {k: float(v) for k, v in m1.items()} == {k: float(v) for k, v in m2.items()}
+
+
+def test_load_errors_are_one_line_skillswitch_errors(tmp_path):
+    template = sac.init(jax.random.PRNGKey(0), OBS, ACT, SMALL)
+    with pytest.raises(SkillswitchError, match="not found"):
+        sac.load_state(tmp_path / "missing.npz", template)
+    (tmp_path / "junk.npz").write_bytes(b"not a zip file")
+    with pytest.raises(SkillswitchError, match="corrupt"):
+        sac.load_state(tmp_path / "junk.npz", template)
+    sac.save_state(tmp_path / "ok.npz", template)
+    (tmp_path / "torn.npz").write_bytes((tmp_path / "ok.npz").read_bytes()[:5000])
+    with pytest.raises(SkillswitchError):
+        sac.load_state(tmp_path / "torn.npz", template)
+    bigger = sac.init(jax.random.PRNGKey(0), OBS, ACT, sac.SACConfig(hidden=(64, 64)))
+    with pytest.raises(SkillswitchError, match="layout"):
+        sac.load_state(tmp_path / "ok.npz", bigger)
+    # Hyperparameters that do not change shapes may differ: the template's win.
+    resumed = sac.load_state(tmp_path / "ok.npz", sac.init(jax.random.PRNGKey(1), OBS, ACT,
+                                                           sac.SACConfig(hidden=(32, 32), lr=1e-3)))
+    assert resumed.config.lr == 1e-3
+    assert not list(tmp_path.glob(".*tmp")), "atomic writes leave no temporary files"
+
+
+def test_copy_is_independent_of_the_donated_original():
+    state = sac.init(jax.random.PRNGKey(0), OBS, ACT, SMALL)
+    before = leaves(state)
+    branch = sac.copy_state(state)
+    state, _ = sac.update_many(state, random_batches())  # donates the original buffers
+    for a, b in zip(before, leaves(branch)):
+        np.testing.assert_array_equal(a, b)
+    branch, _ = sac.update_many(branch, random_batches(seed=5))
+    assert int(branch.step) == int(state.step) == K
+    assert not np.array_equal(leaves(branch.actor_params)[0], leaves(state.actor_params)[0])
+
+
+def test_numpy_actor_equals_jax_actor():
+    state = sac.init(jax.random.PRNGKey(2), OBS, ACT, SMALL)
+    state, _ = sac.update_many(state, random_batches())
+    obs = np.random.default_rng(0).normal(size=(7, OBS)).astype(np.float32) * 3
+    weights = sac.export_actor(state)
+    assert all(isinstance(v, np.ndarray) for v in weights.values())
+    mean, log_std = numpy_actor_forward(weights, obs)
+    jax_mean, jax_log_std = sac.Actor(SMALL.hidden, ACT, SMALL.log_std_min, SMALL.log_std_max).apply(
+        state.actor_params, obs)
+    np.testing.assert_allclose(mean, np.asarray(jax_mean), atol=1e-5)
+    np.testing.assert_allclose(log_std, np.asarray(jax_log_std), atol=1e-5)
+    np.testing.assert_allclose(np.tanh(mean), np.asarray(sac.act(state, obs, None, deterministic=True)),
+                               atol=1e-5)
+    one_mean, _ = numpy_actor_forward(weights, obs[0])
+    np.testing.assert_allclose(one_mean, mean[0], atol=1e-6)
+
+
+def test_bf16_matmul_is_close_to_float32_in_value_and_gradient():
+    kx, kw = jax.random.split(jax.random.PRNGKey(0))
+    x = jax.random.normal(kx, (64, 256))
+    w = jax.random.normal(kw, (256, 128)) / 16
+
+    def loss(matmul, x, w):
+        return jnp.sum(jnp.sin(matmul(x, w)))
+
+    for got, want in zip(jax.value_and_grad(lambda x, w: loss(sac.bf16_matmul, x, w), (0, 1))(x, w)[1],
+                         jax.value_and_grad(lambda x, w: loss(jnp.matmul, x, w), (0, 1))(x, w)[1]):
+        assert float(jnp.linalg.norm(got - want) / jnp.linalg.norm(want)) < 1e-2
+    np.testing.assert_allclose(np.asarray(sac.bf16_matmul(x, w)), np.asarray(x @ w), atol=0.05)
+
+
+def test_replay_wraps_around_and_samples_stacked_batches(tmp_path):
+    buffer = ReplayBuffer(5, 2, 1, component_names=["a", "b"], extra_names=["goal_distance"])
+
+    def add(start, n):
+        i = np.arange(start, start + n, dtype=np.float32)
+        buffer.add_batch(np.stack([i, i], 1), i[:, None], i, np.stack([i, i], 1) + 1, i % 2,
+                         reward_components=np.stack([i, -i], 1), goal_distance=10 * i)
+
+    add(0, 3)
+    assert len(buffer) == 3
+    add(3, 4)  # wraps: keeps transitions 2..6
+    assert len(buffer) == 5
+    state = buffer.state_dict()
+    np.testing.assert_array_equal(state["reward"], [2, 3, 4, 5, 6])
+    np.testing.assert_array_equal(state["goal_distance"], [20, 30, 40, 50, 60])
+    np.testing.assert_array_equal(state["reward_components"][:, 1], [-2, -3, -4, -5, -6])
+
+    batch = buffer.sample(np.random.default_rng(0), batch_size=8, n_batches=3)
+    assert batch["obs"].shape == (3, 8, 2) and batch["action"].shape == (3, 8, 1)
+    assert batch["reward"].shape == (3, 8) and batch["reward_components"].shape == (3, 8, 2)
+    assert batch["goal_distance"].shape == (3, 8) and batch["obs"].dtype == np.float32
+    assert set(np.unique(batch["reward"])) <= {2, 3, 4, 5, 6}
+    np.testing.assert_array_equal(batch["next_obs"][..., 0], batch["reward"] + 1)
+    np.testing.assert_array_equal(batch["terminated"], batch["reward"] % 2)
+    same = buffer.sample(np.random.default_rng(0), batch_size=8, n_batches=3)
+    np.testing.assert_array_equal(same["reward"], batch["reward"])
+
+    # Checkpoint through np.savez into a larger buffer; it continues where it was.
+    np.savez(tmp_path / "replay.npz", **state)
+    with np.load(tmp_path / "replay.npz") as data:
+        restored = ReplayBuffer(8, 2, 1, component_names=["a", "b"], extra_names=["goal_distance"])
+        restored.load_state_dict(dict(data))
+    assert len(restored) == 5
+    np.testing.assert_array_equal(restored.state_dict()["reward"], [2, 3, 4, 5, 6])
+    with pytest.raises(SkillswitchError, match="layout"):
+        ReplayBuffer(8, 2, 1, component_names=["a"]).load_state_dict(state)
+
+    with pytest.raises(SkillswitchError, match="goal_distance"):
+        buffer.add_batch(np.zeros((1, 2)), np.zeros((1, 1)), np.zeros(1), np.zeros((1, 2)),
+                         np.zeros(1), reward_components=np.zeros((1, 2)))
+    with pytest.raises(SkillswitchError, match="obs"):
+        buffer.add_batch(np.zeros((1, 3)), np.zeros((1, 1)), np.zeros(1), np.zeros((1, 2)),
+                         np.zeros(1), reward_components=np.zeros((1, 2)), goal_distance=np.zeros(1))
+    with pytest.raises(SkillswitchError, match="empty"):
+        ReplayBuffer(4, 2, 1).sample(np.random.default_rng(0), 2)
+
+
+@pytest.mark.parametrize("values, match", [
+    ({"tau": 1.5}, r"sac\.tau must be a number in \(0, 1\], got 1\.5"),
+    ({"gamma": 1.0}, r"sac\.gamma must be a number in \[0, 1\)"),
+    ({"lr": 0}, r"sac\.lr"),
+    ({"batch_size": 0}, r"sac\.batch_size must be an integer >= 1"),
+    ({"hidden": []}, r"sac\.hidden must be a non-empty list"),
+    ({"hidden": [256, "x"]}, r"sac\.hidden"),
+    ({"critic_layernorm": "yes"}, r"sac\.critic_layernorm"),
+    ({"log_std_min": 1.0, "log_std_max": 0.0}, r"sac\.log_std_max"),
+    ({"matmul_dtype": "float16"}, r"sac\.matmul_dtype must be one of float32, bfloat16"),
+    ({"taw": 0.01}, r"unknown sac config key 'taw'; valid keys: hidden, batch_size, .*tau"),
+])
+def test_bad_config_values_and_keys_raise(values, match):
+    with pytest.raises(SkillswitchError, match=match):
+        sac.SACConfig.from_dict(values)
+
+
+def test_config_from_yaml_style_dict():
+    config = sac.SACConfig.from_dict({"hidden": [64, 64], "gamma": 0.995, "target_entropy": -3})
+    assert config.hidden == (64, 64) and config.gamma == 0.995
+    assert sac.SACConfig.from_dict(config.to_dict()) == config
+    assert hash(config) == hash(sac.SACConfig.from_dict(config.to_dict()))
+
+
+# ------------------------------------------------------------------ learning
+PENDULUM_STEPS = 10_000
+START_STEPS = 1_000
+EVAL_EVERY = 1_000
+
+
+def evaluate_pendulum(state, episodes=5, seed=1_000):
+    env = gym.make("Pendulum-v1")
+    returns = []
+    for episode in range(episodes):
+        obs, _ = env.reset(seed=seed + episode)
+        total, done = 0.0, False
+        while not done:
+            action = np.asarray(sac.act(state, obs, None, deterministic=True))
+            obs, reward, terminated, truncated, _ = env.step(2.0 * action)
+            total += reward
+            done = terminated or truncated
+        returns.append(total)
+    return float(np.mean(returns))
+
+
+def train_pendulum(config, seed=0):
+    """Train on Pendulum-v1 (actions scaled by 2); the best evaluation and when it came.
+
+    Stops at the first evaluation above -250: the claim is "solved within
+    10k env steps", and stopping keeps the test short.
+    """
+    env = gym.make("Pendulum-v1")
+    rng = np.random.default_rng(seed)
+    key, k_init = jax.random.split(jax.random.PRNGKey(seed))
+    state = sac.init(k_init, 3, 1, config)
+    buffer = ReplayBuffer(PENDULUM_STEPS, 3, 1)
+    obs, _ = env.reset(seed=seed)
+    best = (-np.inf, None)
+    for step in range(1, PENDULUM_STEPS + 1):
+        if step <= START_STEPS:
+            action = rng.uniform(-1, 1, 1).astype(np.float32)
+        else:
+            key, k_act = jax.random.split(key)
+            action = np.asarray(sac.act(state, obs, k_act))
+        next_obs, reward, terminated, truncated, _ = env.step(2.0 * action)
+        # Pendulum only truncates (200 steps): `terminated` stays 0, targets bootstrap.
+        buffer.add_batch(obs[None], action[None], np.array([reward]), next_obs[None],
+                         np.array([terminated]))
+        obs = env.reset()[0] if terminated or truncated else next_obs
+        if step > START_STEPS and step % 50 == 0:
+            state, _ = sac.update_many(state, buffer.sample(rng, config.batch_size, 50))
+        if step > START_STEPS and step % EVAL_EVERY == 0:
+            score = evaluate_pendulum(state)
+            best = max(best, (score, step))
+            if score > -250:
+                break
+    return best
+
+
+@pytest.mark.parametrize("matmul_dtype", sac.MATMUL_DTYPES)
+def test_sac_solves_pendulum_within_10k_steps(matmul_dtype):
+    config = sac.SACConfig(gamma=0.99, tau=0.005, lr=1e-3, matmul_dtype=matmul_dtype)
+    score, step = train_pendulum(config)
+    assert score > -250, f"best mean return {score:.0f} (at step {step}) after {PENDULUM_STEPS} steps"
