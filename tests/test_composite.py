@@ -37,3 +37,8 @@ def test_jax_actor_matches_numpy_runtime_and_trains_only_the_gating():
     # gradients reach the gating parameters; the experts are an argument, not parameters
     grads = jax.grad(lambda p: actor.apply(p, jnp.asarray(obs), jexperts)[0].sum())(params)
     assert all(float(jnp.abs(g).sum()) > 0 for g in jax.tree.leaves(grads))
+
+
+def test_actors_with_equal_settings_are_equal_modules():
+    assert make_composite_actor((32, 32)) == make_composite_actor((32, 32))
+    assert make_composite_actor((32, 32)) != make_composite_actor((32, 32), weighting="paper")

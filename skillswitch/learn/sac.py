@@ -14,6 +14,15 @@ The twin critics are one `nn.vmap`-ed module (parameters stacked on axis 0).
 
 The state passed to `update_many` is donated: its buffers are reused for the
 result, so keep only the returned state (use `copy_state` to branch one).
+
+The actor is a flax module stored as a static field (`state.actor`): by
+default the MLP `Actor` built from the config; `init(..., actor=, frozen=)`
+takes any module called as `actor.apply(params, obs, frozen)` returning the
+pre-tanh (mean, log_std), e.g. the multi-skill composite of
+`skillswitch.policies.composite.make_composite_actor`. `frozen` (e.g. the five
+expert networks) is a pytree of arrays that rides in the state as data: saved,
+copied and passed into the jitted update with it, but never differentiated nor
+given optimizer state (so neither Adam nor weight decay touches it).
 """
 
 from __future__ import annotations
@@ -233,9 +242,15 @@ class SACState:
     log_alpha: jax.Array
     step: jax.Array
     key: jax.Array
+    # Non-trained arrays the actor receives as `actor.apply(params, obs, frozen)`;
+    # None (no leaves) for the default actor, so old checkpoints keep their layout.
+    frozen: Any
     config: SACConfig = struct.field(pytree_node=False)
     obs_dim: int = struct.field(pytree_node=False)
     act_dim: int = struct.field(pytree_node=False)
+    # The actor module (hashable flax dataclass). The default `Actor` is stored
+    # with float32 products; `_update` switches it to `config.matmul_dtype`.
+    actor: nn.Module = struct.field(pytree_node=False)
 
 
 class Batch(NamedTuple):
@@ -252,9 +267,23 @@ class Batch(NamedTuple):
     terminated: jax.Array
 
 
-def _actor(state: SACState, matmul_dtype: str = "float32") -> Actor:
-    c = state.config
-    return Actor(c.hidden, state.act_dim, c.log_std_min, c.log_std_max, matmul_dtype)
+def _default_actor(config: SACConfig, act_dim: int) -> Actor:
+    return Actor(config.hidden, act_dim, config.log_std_min, config.log_std_max)
+
+
+def _actor(state: SACState, matmul_dtype: str = "float32") -> nn.Module:
+    """The state's actor module; the default MLP with `matmul_dtype` products."""
+    if isinstance(state.actor, Actor) and state.actor.matmul_dtype != matmul_dtype:
+        return state.actor.clone(matmul_dtype=matmul_dtype)
+    return state.actor
+
+
+def _apply_actor(actor: nn.Module, params: Any, frozen: Any, obs: jax.Array,
+                 **kwargs: Any) -> Any:
+    """`actor.apply(params, obs[, frozen])`: the frozen pytree is an argument, never differentiated."""
+    if frozen is None:
+        return actor.apply(params, obs, **kwargs)
+    return actor.apply(params, obs, jax.lax.stop_gradient(frozen), **kwargs)
 
 
 def _critic(config: SACConfig) -> nn.Module:
@@ -289,22 +318,48 @@ def squashed_gaussian_log_prob(u: jax.Array, mean: jax.Array, log_std: jax.Array
     return jnp.sum(gaussian - log_det, axis=-1)
 
 
-def _sample_action(actor: Actor, params: Any, obs: jax.Array,
+def _sample_action(actor: nn.Module, params: Any, frozen: Any, obs: jax.Array,
                    key: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """A reparameterised squashed-Gaussian action and its log-probability."""
-    mean, log_std = actor.apply(params, obs)
+    """A reparameterised squashed-Gaussian action and its log-probability.
+
+    `u = mean + std * eps` with `eps = normal(key, mean.shape)`, action `tanh(u)`.
+    """
+    mean, log_std = _apply_actor(actor, params, frozen, obs)
     u = mean + jnp.exp(log_std) * jax.random.normal(key, mean.shape, mean.dtype)
     return jnp.tanh(u), squashed_gaussian_log_prob(u, mean, log_std)
 
 
 def init(key: jax.Array, obs_dim: int, act_dim: int,
-         config: SACConfig = SACConfig()) -> SACState:
-    """A fresh learner: random networks, target critics equal to the critics, alpha = init_alpha."""
+         config: SACConfig = SACConfig(), actor: nn.Module | None = None,
+         frozen: Any = None) -> SACState:
+    """A fresh learner: random networks, target critics equal to the critics, alpha = init_alpha.
+
+    `actor` (default: the MLP `Actor` of `config.hidden`) is any flax module
+    mapping obs (n, obs_dim) to the pre-tanh (mean, log_std), each (n, act_dim);
+    with `frozen` given it is called `actor.apply(params, obs, frozen)`. Only
+    the module's own parameters are trained; `frozen` (a pytree of arrays,
+    copied into float32/int jax arrays) is stored in the state unchanged.
+    `config.hidden` still sizes the critics, and `config.matmul_dtype` applies
+    to the default actor and the critics only. Create a custom module once and
+    reuse it: jit caches (and `load_state` templates) compare it by value.
+    """
+    if actor is None:
+        if frozen is not None:
+            raise SkillswitchError("sac.init: `frozen` arrays need an `actor` module that takes them")
+        actor = _default_actor(config, act_dim)
+    elif not isinstance(actor, nn.Module):
+        raise SkillswitchError(f"sac.init: actor must be a flax.linen Module, got {type(actor).__name__}")
+    if frozen is not None:
+        frozen = jax.tree.map(jnp.asarray, frozen)
     k_actor, k_critic, k_state = jax.random.split(key, 3)
     obs = jnp.zeros((1, obs_dim), jnp.float32)
     action = jnp.zeros((1, act_dim), jnp.float32)
-    actor = Actor(config.hidden, act_dim, config.log_std_min, config.log_std_max)
-    actor_params = actor.init(k_actor, obs)
+    actor_params = _apply_init(actor, k_actor, obs, frozen)
+    mean, log_std = _apply_actor(actor, actor_params, frozen, obs)
+    if mean.shape != (1, act_dim) or log_std.shape != (1, act_dim):
+        raise SkillswitchError(
+            f"sac.init: the actor returns mean {mean.shape} and log_std {log_std.shape} "
+            f"for obs (1, {obs_dim}), expected (1, {act_dim}) each")
     critic_params = _critic(config).init(k_critic, obs, action)
     log_alpha = jnp.asarray(math.log(config.init_alpha), jnp.float32)
     actor_tx, critic_tx, alpha_tx = _optimizers(config)
@@ -318,10 +373,17 @@ def init(key: jax.Array, obs_dim: int, act_dim: int,
         log_alpha=log_alpha,
         step=jnp.zeros((), jnp.int32),
         key=k_state,
-        config=config, obs_dim=obs_dim, act_dim=act_dim)
+        frozen=frozen,
+        config=config, obs_dim=obs_dim, act_dim=act_dim, actor=actor)
     # Every leaf gets its own buffer: `update_many` donates them, and a buffer
     # shared by two leaves (critic and target here) cannot be donated twice.
     return copy_state(state)
+
+
+def _apply_init(actor: nn.Module, key: jax.Array, obs: jax.Array, frozen: Any) -> Any:
+    """The actor's trainable variables only ("params"; sown intermediates are dropped)."""
+    variables = actor.init(key, obs) if frozen is None else actor.init(key, obs, frozen)
+    return {"params": variables["params"]}
 
 
 def copy_state(state: SACState) -> SACState:
@@ -336,10 +398,28 @@ def act(state: SACState, obs: jax.Array, key: jax.Array | None,
 
     Deterministic mode returns tanh of the mean and ignores `key` (None is fine).
     """
-    mean, log_std = _actor(state).apply(state.actor_params, obs)
+    mean, log_std = _apply_actor(_actor(state), state.actor_params, state.frozen, obs)
     if deterministic:
         return jnp.tanh(mean)
     return jnp.tanh(mean + jnp.exp(log_std) * jax.random.normal(key, mean.shape, mean.dtype))
+
+
+@jax.jit
+def actor_distribution(state: SACState, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """The actor's pre-tanh Gaussian (mean, log_std) for `obs` (float32 products)."""
+    return _apply_actor(_actor(state), state.actor_params, state.frozen, obs)
+
+
+@jax.jit
+def actor_intermediates(state: SACState, obs: jax.Array) -> dict[str, Any]:
+    """What the actor `sow`s into "intermediates" for `obs`, as a dict (empty for the default actor).
+
+    Flax sows a tuple per name: the composite's gating weights (n, 5) are
+    `actor_intermediates(state, obs)["expert_weights"][0]`.
+    """
+    _, variables = _apply_actor(_actor(state), state.actor_params, state.frozen, obs,
+                                mutable=["intermediates"])
+    return dict(variables.get("intermediates", {}))
 
 
 def _update(state: SACState, batch: Batch) -> tuple[SACState, dict[str, jax.Array]]:
@@ -351,7 +431,8 @@ def _update(state: SACState, batch: Batch) -> tuple[SACState, dict[str, jax.Arra
     alpha = jnp.exp(state.log_alpha)
 
     # Soft Bellman target from the target critics, pessimistic over the twins.
-    next_action, next_logp = _sample_action(actor, state.actor_params, batch.next_obs, k_next)
+    next_action, next_logp = _sample_action(actor, state.actor_params, state.frozen,
+                                            batch.next_obs, k_next)
     next_q = jnp.min(critic.apply(state.target_critic_params, batch.next_obs, next_action), axis=0)
     target = batch.reward + config.gamma * (1.0 - batch.terminated) * (next_q - alpha * next_logp)
     target = jax.lax.stop_gradient(target)
@@ -365,7 +446,7 @@ def _update(state: SACState, batch: Batch) -> tuple[SACState, dict[str, jax.Arra
     critic_params = optax.apply_updates(state.critic_params, updates)
 
     def actor_loss_fn(params):
-        action, logp = _sample_action(actor, params, batch.obs, k_pi)
+        action, logp = _sample_action(actor, params, state.frozen, batch.obs, k_pi)
         q_pi = jnp.min(critic.apply(critic_params, batch.obs, action), axis=0)
         return jnp.mean(alpha * logp - q_pi), logp
 
@@ -414,8 +495,14 @@ def export_actor(state: SACState) -> dict[str, np.ndarray]:
     """The actor as plain numpy arrays, for `skillswitch.policies.gaussian`.
 
     Keys `w0, b0, ..., wL, bL` (layer L outputs mean and log-std, concatenated)
-    plus 0-d `log_std_min` and `log_std_max`.
+    plus 0-d `log_std_min` and `log_std_max`. Only for the default `Actor`; a
+    custom actor's parameters are `state.actor_params` (for the composite,
+    `skillswitch.policies.composite.export_gating(state.actor_params)`).
     """
+    if not isinstance(state.actor, Actor):
+        raise SkillswitchError(
+            f"export_actor exports the default MLP actor, not {type(state.actor).__name__}; "
+            "export state.actor_params instead (composite: policies.composite.export_gating)")
     params = state.actor_params["params"]
     weights = {}
     for i in range(len(state.config.hidden) + 1):
@@ -427,7 +514,11 @@ def export_actor(state: SACState) -> dict[str, np.ndarray]:
 
 
 def _meta(state: SACState) -> dict[str, Any]:
-    return {"config": state.config.to_dict(), "obs_dim": state.obs_dim, "act_dim": state.act_dim}
+    meta = {"config": state.config.to_dict(), "obs_dim": state.obs_dim, "act_dim": state.act_dim}
+    if not isinstance(state.actor, Actor):  # default-actor headers stay as they were
+        meta["actor"] = type(state.actor).__name__
+        meta["frozen_leaves"] = len(jax.tree.leaves(state.frozen))
+    return meta
 
 
 def _layout(meta: Mapping[str, Any]) -> dict[str, Any]:
@@ -438,7 +529,8 @@ def _layout(meta: Mapping[str, Any]) -> dict[str, Any]:
     """
     return {"obs_dim": meta["obs_dim"], "act_dim": meta["act_dim"],
             "hidden": list(meta["config"]["hidden"]),
-            "critic_layernorm": meta["config"]["critic_layernorm"]}
+            "critic_layernorm": meta["config"]["critic_layernorm"],
+            "actor": meta.get("actor", "Actor"), "frozen_leaves": meta.get("frozen_leaves", 0)}
 
 
 def save_state(path: str | os.PathLike, state: SACState) -> None:
@@ -460,11 +552,13 @@ def load_state(path: str | os.PathLike, template: SACState) -> SACState:
         saved = _layout(json.loads(str(data["meta"])))
     except (KeyError, TypeError, ValueError) as exc:
         raise SkillswitchError(f"{path} is not a SAC learner checkpoint") from exc
-    if len(data) != len(leaves) + 1:
-        raise SkillswitchError(f"{path} is not a SAC learner checkpoint")
     if saved != _layout(_meta(template)):
         raise SkillswitchError(
             f"{path} holds another SAC network layout: {saved}, expected {_layout(_meta(template))}")
+    if len(data) != len(leaves) + 1:
+        raise SkillswitchError(
+            f"{path} holds {len(data) - 1} arrays, expected {len(leaves)}: "
+            "not a checkpoint of this SAC learner (another actor layout?)")
     restored = []
     for i, leaf in enumerate(leaves):
         array = data[f"leaf_{i:04d}"]

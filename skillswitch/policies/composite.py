@@ -14,6 +14,7 @@ non-trainable argument, stay frozen.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from functools import lru_cache
 
 import numpy as np
 
@@ -56,8 +57,10 @@ def composite_gaussian(gating: Mapping[str, np.ndarray], experts: Sequence[Mappi
     return mean, log_std, weights
 
 
-def make_composite_actor(hidden: tuple[int, ...] = (256, 256), weighting: str = "product"):
-    """A flax module `actor(obs, experts) -> (mean, log_std)` with the gating network's parameters only."""
+@lru_cache(maxsize=1)
+def _composite_actor_class():
+    """The flax module class, defined once (flax imported only by the learner): modules
+    built with equal settings then compare equal, so jitted updates compile once."""
     import flax.linen as nn
     import jax.numpy as jnp
 
@@ -79,7 +82,12 @@ def make_composite_actor(hidden: tuple[int, ...] = (256, 256), weighting: str = 
                 log_stds.append(log_std)
             return compose(jnp.stack(means), jnp.stack(log_stds), weights, self.weighting, jnp)
 
-    return CompositeActor(tuple(hidden), weighting)
+    return CompositeActor
+
+
+def make_composite_actor(hidden: tuple[int, ...] = (256, 256), weighting: str = "product"):
+    """A flax module `actor(obs, experts) -> (mean, log_std)` with the gating network's parameters only."""
+    return _composite_actor_class()(tuple(hidden), weighting)
 
 
 def export_gating(params) -> dict[str, np.ndarray]:
