@@ -4,19 +4,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from skillswitch.robot.constants import (
-    CONTROL_HZ,
-    FOOT_NAMES,
-    JOINT_LOWER,
-    JOINT_NAMES,
-    JOINT_UPPER,
-    KD,
-    KP,
-    NOMINAL_POSE,
-    PHYSICS_HZ,
-    TORQUE_LIMIT,
-    load_model,
-)
+from skillswitch.robot import constants as c
 
 
 def standing_height(hold_s: float = 2.0) -> float:
@@ -25,27 +13,27 @@ def standing_height(hold_s: float = 2.0) -> float:
     from skillswitch.sim.physics import A1Batch
 
     sim = A1Batch(1)
-    targets = NOMINAL_POSE[None]
-    for _ in range(int(round(hold_s * CONTROL_HZ))):
+    targets = c.NOMINAL_POSE[None]
+    for _ in range(int(round(hold_s * c.CONTROL_HZ))):
         state = sim.step(targets)
     return float(state.base_pos[0, 2])
 
 
 def model_facts() -> dict:
-    model = load_model()
+    model = c.load_model()
     return {
         "total_mass_kg": round(float(np.sum(model.body_mass)), 4),
-        "joint_names": list(JOINT_NAMES),
-        "nominal_pose": NOMINAL_POSE.tolist(),
+        "joint_names": list(c.JOINT_NAMES),
+        "nominal_pose": c.NOMINAL_POSE.tolist(),
         "standing_height_m": round(standing_height(), 4),
-        "control_hz": CONTROL_HZ,
-        "physics_hz": PHYSICS_HZ,
-        "physics_steps_per_control_step": PHYSICS_HZ // CONTROL_HZ,
-        "joint_lower_rad": np.round(JOINT_LOWER, 4).tolist(),
-        "joint_upper_rad": np.round(JOINT_UPPER, 4).tolist(),
-        "kp": float(KP[0]),
-        "kd": float(KD[0]),
-        "torque_limit_nm": float(TORQUE_LIMIT[0]),
-        "foot_radius_m": float(model.geom(FOOT_NAMES[0]).size[0]),
+        "control_hz": c.CONTROL_HZ,
+        "physics_hz": c.PHYSICS_HZ,
+        "physics_steps_per_control_step": c.PHYSICS_HZ // c.CONTROL_HZ,
+        "joint_lower_rad": np.round(c.JOINT_LOWER, 4).tolist(),
+        "joint_upper_rad": np.round(c.JOINT_UPPER, 4).tolist(),
+        "kp": float(c.KP[0]),
+        "kd": float(c.KD[0]),
+        "torque_limit_nm": float(c.TORQUE_LIMIT[0]),
+        "foot_radius_m": float(model.geom(c.FOOT_NAMES[0]).size[0]),
         "mujoco_version": mujoco.__version__,
     }
