@@ -31,10 +31,10 @@ from skillswitch import rewards
 from skillswitch.config import build, field, non_negative, positive, validate
 from skillswitch.errors import SkillswitchError
 from skillswitch.gaits import PhaseClock, pattern, phase_features
-from skillswitch.robot.constants import NOMINAL_POSE, NUM_JOINTS
+from skillswitch.robot.constants import NUM_JOINTS
 from skillswitch.sim.physics import A1Batch, RobotState
 from skillswitch.tasks.config import TASK_DEFAULTS, TaskConfig
-from skillswitch.tasks.skills import DT, OBS_DIM, observe
+from skillswitch.tasks.skills import DT, OBS_DIM, joint_targets, observe
 
 EXPERTS = ("recovery", "trot", "pace", "bound", "gallop")
 PERIODIC_EXPERTS = EXPERTS[1:]
@@ -184,8 +184,7 @@ class GoalTask:
     def step(self, actions: np.ndarray):
         """Returns obs, reward, terminated (never), truncated, components (N, 5), distance (N,)."""
         desired = {name: self.patterns[name].desired_contact(self.clocks[name].phase) for name in SWITCH_PATTERNS}
-        targets = NOMINAL_POSE + self.action_scale * np.minimum(np.maximum(actions, -1.0), 1.0)
-        s = self.sim.step(targets)
+        s = self.sim.step(joint_targets(actions, self.action_scale))
         self.steps += 1
         for clock in self.clocks.values():
             clock.advance()

@@ -33,6 +33,12 @@ def observe(s: RobotState, phase: np.ndarray | None) -> np.ndarray:
     return obs
 
 
+def joint_targets(actions: np.ndarray, action_scale: np.ndarray) -> np.ndarray:
+    """Desired joint positions: nominal pose + action_scale * clip(action, -1, 1)
+    (MuJoCo then clamps them to the joint ranges)."""
+    return NOMINAL_POSE + action_scale * np.minimum(np.maximum(actions, -1.0), 1.0)
+
+
 def observation_layout(periodic: bool) -> list[tuple[str, int]]:
     """(name, size) of each observation block, in order (for saved-policy metadata)."""
     layout = [("gravity_base", 3), ("ang_vel_base", 3), ("lin_vel_heading", 3), ("joint_pos_minus_nominal", 12)]
@@ -97,10 +103,6 @@ class SkillTask:
             self.next_push[due] = self.steps[due] + self._draw_push_interval(len(due))
 
     # ---------------------------------------------------------------- stepping
-    def joint_targets(self, actions: np.ndarray) -> np.ndarray:
-        """Desired joint positions: nominal pose + action_scale * clip(action, -1, 1)."""
-        return NOMINAL_POSE + self.action_scale * np.minimum(np.maximum(actions, -1.0), 1.0)
-
     def reward_terms(self, s: RobotState) -> np.ndarray:
         """(N, 11) Table 1 terms in rewards.TERM_NAMES order, unweighted."""
         c = self.config
@@ -141,7 +143,7 @@ class SkillTask:
         taken for; the clock then advances for the next observation."""
         if self.config.push_force > 0:
             self._apply_pushes()
-        s = self.sim.step(self.joint_targets(actions))
+        s = self.sim.step(joint_targets(actions, self.action_scale))
         self.steps += 1
         terms = self.reward_terms(s)
         phase = None
