@@ -1,0 +1,630 @@
+"""Switch-criteria discovery: CMA-ES over the gait switch distances (x1, x2).
+
+The reference contact pattern of the goal task is trot if d < x1, bound if
+x1 <= d < x2 and gallop otherwise (d: distance to the goal). `SwitchSearch`
+runs CMA-ES (the `cma` package, ask/tell, box bounds [0, 15] m) on (x1, x2):
+one generation every `rl_iterations_per_generation` RL iterations of the
+multi-skill training loop, which then trains with the generation's thresholds
+(`search.thresholds`).
+
+Candidate fitness is pluggable, `fitness(x1, x2, context) -> float`, lower is
+better. `branch_and_train_fitness` is DESIGN.md's: branch the learner, run K
+SAC updates on replay batches whose reward is relabelled for the candidate's
+thresholds, roll out E evaluation episodes, fitness = -sum r_g. The rollout is
+the caller's `evaluate(state, episodes=E, seed=seed) -> sum r_g` (this module
+does not know the training loop). `synthetic_bowl_fitness` is a cheap stand-in
+with a known optimum, for tests and smoke runs.
+
+Candidates are independent: each gets its inputs and its seed from the driver
+(derived from `config.seed`, the generation and, without common random
+numbers, its index), so the fitness values do not depend on the executor
+(`make_executor("serial" | "process" | "ray")`) that runs them.
+
+Outputs: `cma_history.json` (`{"generations": [record, ...]}`, rewritten
+atomically after every generation; see `SwitchSearch.tell` for the record's
+keys), resumable either from a checkpoint (`state_dict`, holding the pickled
+CMA-ES object) or from the history file alone (`SwitchSearch.resume`, which
+replays the recorded generations); `plot_history` draws the paper's Fig. 4
+(best cost, x1, x2 per generation).
+"""
+from __future__ import annotations
+
+import concurrent.futures
+import json
+import math
+import multiprocessing
+import os
+import pickle
+import tempfile
+import uuid
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from skillswitch.config import build, field, positive, to_dict, validate
+from skillswitch.errors import SkillswitchError
+from skillswitch.npzio import load_npz, save_npz_atomic, write_text_atomic
+
+HISTORY_FILE = "cma_history.json"
+RECORD_KEYS = ("generation", "x1", "x2", "mean", "sigma", "stds", "best_x", "best_cost",
+               "generation_best_cost", "seed", "candidates")
+THRESHOLD_SOURCES = ("mean", "best")
+EXECUTORS = ("serial", "process", "ray")
+
+Fitness = Callable[[float, float, Mapping[str, Any]], float]
+
+
+# ---------------------------------------------------------------------- config
+def _is_int(minimum: int):
+    return lambda x: isinstance(x, int) and not isinstance(x, bool) and x >= minimum
+
+
+def _is_pair(x) -> bool:
+    return (isinstance(x, tuple) and len(x) == 2
+            and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in x))
+
+
+@dataclass(frozen=True)
+class SwitchSearchConfig:
+    # Paper, Sec. switch criteria: population 50, sigma 1, init (2, 5), x in [0, 15] m,
+    # one CMA-ES generation every 20 RL iterations.
+    population: int = field(50, "CMA-ES population size (candidates per generation)", _is_int(2), "integer >= 2")
+    sigma0: float = field(1.0, "initial CMA-ES step size, m", positive, "> 0")
+    x0: tuple[float, float] = field((2.0, 5.0), "initial (x1, x2), m", _is_pair, "two finite numbers")
+    bounds: tuple[float, float] = field((0.0, 15.0), "box bounds of x1 and x2, m (the goal distance range)", _is_pair,
+                                        "two finite numbers")
+    rl_iterations_per_generation: int = field(20, "RL iterations between CMA-ES generations", _is_int(1), "integer >= 1")
+    # Ours (DESIGN.md "CMA-ES fitness"): what a candidate's fitness costs.
+    candidate_updates: int = field(200, "K: SAC updates of a candidate's branched learner", _is_int(1), "integer >= 1")
+    eval_episodes: int = field(2, "E: evaluation episodes of a candidate's branched policy", _is_int(1), "integer >= 1")
+    common_random_numbers: bool = field(
+        True, "all candidates of a generation share one seed (same replay batches, SAC noise and evaluation "
+        "episodes), so their fitness differences come from the thresholds, not from sampling luck",
+        lambda x: isinstance(x, bool), "true/false")
+    min_gap: float = field(0.05, "smallest x2 - x1 a candidate is repaired to, m (keeps x1 < x2 strict)", positive, "> 0")
+    thresholds_from: str = field("mean", "what training uses next: the repaired CMA-ES mean or the best candidate so far",
+                                 lambda x: x in THRESHOLD_SOURCES, " or ".join(THRESHOLD_SOURCES))
+    executor: str = field("serial", "where candidates run: " + ", ".join(EXECUTORS), lambda x: x in EXECUTORS,
+                          " or ".join(EXECUTORS))
+    workers: int = field(2, "process: worker processes; ray: CPUs of a locally started Ray", _is_int(1), "integer >= 1")
+    ray_address: str = field("", "ray: address of a running cluster ('' starts a local Ray)",
+                             lambda x: isinstance(x, str), "a string")
+    seed: int = field(0, "seed of the CMA-ES sampling and of every candidate", _is_int(0), "integer >= 0")
+
+    def __post_init__(self):
+        validate(self)
+        lo, hi = self.bounds
+        if not lo < hi:
+            raise SkillswitchError(f"SwitchSearchConfig.bounds = {self.bounds!r} needs lower < upper")
+        if not self.min_gap < hi - lo:
+            raise SkillswitchError(f"SwitchSearchConfig.min_gap = {self.min_gap!r} must be below the bounds' width {hi - lo:g}")
+        x1, x2 = self.x0
+        if not (lo <= x1 < x2 <= hi):
+            raise SkillswitchError(f"SwitchSearchConfig.x0 = {self.x0!r} needs {lo:g} <= x1 < x2 <= {hi:g}")
+
+    def executor_options(self) -> dict[str, Any]:
+        """`make_executor(config.executor, **config.executor_options())`."""
+        if self.executor == "process":
+            return {"max_workers": self.workers}
+        if self.executor == "ray":
+            return {"ray_address": self.ray_address or None, "num_cpus": self.workers}
+        return {}
+
+
+def switch_search_config(**overrides) -> SwitchSearchConfig:
+    """The config with `overrides` (e.g. from YAML) on the defaults; unknown keys raise."""
+    return build(SwitchSearchConfig, overrides)
+
+
+# ---------------------------------------------------------------------- repair
+def repair(x: Sequence[float], bounds: tuple[float, float], min_gap: float) -> tuple[float, float]:
+    """The (x1, x2) with x1 < x2 that a raw CMA-ES sample (a, b) stands for.
+
+    Repair by sorting, then widening to `min_gap` around the midpoint (kept
+    inside the bounds). Why sorting, not resampling or projection: the fitness
+    CMA-ES then sees, f(sort(x)), is f itself on the feasible side, mirrored on
+    the other and continuous across the diagonal, with no penalty weight to
+    tune against a fitness of unknown scale (RL returns). An optimum inside the
+    feasible set stays the optimum (its mirror image is the same thresholds); an
+    optimum beyond x1 = x2 turns into a V-shaped valley along the diagonal that
+    CMA-ES follows. Resampling until x1 < x2 instead truncates the search
+    distribution and is known to stall the step size near a constraint boundary;
+    projection alone leaves the infeasible side flat, so the mean drifts into it.
+    With `bounds=` set, pycma adapts from its own unrepaired samples whatever is
+    told (a "Darwinian" repair), so we tell it the samples it asked for.
+    """
+    lo, hi = bounds
+    a, b = sorted(min(max(float(v), lo), hi) for v in x)
+    if b - a < min_gap:
+        mid = min(max(0.5 * (a + b), lo + 0.5 * min_gap), hi - 0.5 * min_gap)
+        a, b = mid - 0.5 * min_gap, mid + 0.5 * min_gap
+    return a, b
+
+
+def _seed(*words: int) -> int:
+    """A 32-bit seed from integer words (numpy SeedSequence), the same on every machine."""
+    return int(np.random.SeedSequence([int(w) for w in words]).generate_state(1, np.uint32)[0])
+
+
+# ---------------------------------------------------------------------- the search
+class SwitchSearch:
+    """CMA-ES over (x1, x2) with a per-generation history.
+
+    One generation: `ask()` the repaired candidates, evaluate them (`evaluate`,
+    through an executor), `tell(values)`; or all three with `step(fitness,
+    context, executor)`. Save between generations (`state_dict`, or just the
+    history file with `resume`), not between ask and tell.
+    """
+
+    def __init__(self, config: SwitchSearchConfig | None = None,
+                 history_path: str | os.PathLike | None = None):
+        import cma
+
+        self.config = config = config or SwitchSearchConfig()
+        self.history_path = None if history_path is None else Path(history_path)
+        lo, hi = config.bounds
+        options = {
+            "bounds": [lo, hi],
+            "popsize": config.population,
+            # cma takes seed 0 (and None) as "seed from the clock": never pass 0.
+            "seed": _seed(config.seed, 0x43_4D_41) % (2**32 - 2) + 1,
+            "verbose": -9, "verb_log": 0, "verb_disp": 0,  # no console output, no outcmaes/ files
+            "maxiter": math.inf,  # training decides when to stop, not CMA-ES' default budget
+        }
+        self.es = cma.CMAEvolutionStrategy(list(config.x0), config.sigma0, options)
+        self.history: list[dict[str, Any]] = []
+        self.best_x: tuple[float, float] | None = None
+        self.best_cost = math.inf
+        self._pending: list[np.ndarray] | None = None
+        self._thresholds = repair(config.x0, config.bounds, config.min_gap)
+
+    # ------------------------------------------------------------ state
+    @property
+    def generation(self) -> int:
+        """Completed generations."""
+        return len(self.history)
+
+    @property
+    def thresholds(self) -> tuple[float, float]:
+        """(x1, x2) training uses now: x0 before the first generation, then the last record's."""
+        return self._thresholds
+
+    def due(self, rl_iteration: int) -> bool:
+        """Whether a generation runs after RL iteration `rl_iteration` (counted from 1)."""
+        return rl_iteration > 0 and rl_iteration % self.config.rl_iterations_per_generation == 0
+
+    def generation_seed(self, generation: int | None = None) -> int:
+        """The seed candidates of `generation` (default: the next, 0-based) share under common random numbers."""
+        g = self.generation if generation is None else generation
+        return _seed(self.config.seed, g)
+
+    def candidate_seed(self, index: int, generation: int | None = None) -> int:
+        """Candidate `index`'s seed: the generation's under common random numbers, else its own."""
+        g = self.generation if generation is None else generation
+        if self.config.common_random_numbers:
+            return self.generation_seed(g)
+        return _seed(self.config.seed, g, index + 1)
+
+    # ------------------------------------------------------------ one generation
+    def ask(self) -> list[tuple[float, float]]:
+        """The generation's `population` candidates, each repaired to x1 < x2."""
+        if self._pending is None:
+            self._pending = [np.array(x, dtype=float) for x in self.es.ask()]
+        c = self.config
+        return [repair(x, c.bounds, c.min_gap) for x in self._pending]
+
+    def evaluate(self, fitness: Fitness, candidates: Sequence[tuple[float, float]],
+                 context: Mapping[str, Any] | None = None, executor: Executor | None = None) -> list[float]:
+        """fitness(x1, x2, context_i) of every candidate, through `executor` (default serial).
+
+        context_i is `context` plus `seed` (`candidate_seed`), `generation`,
+        `candidate` (its index), and `updates` / `eval_episodes` from the
+        config unless `context` sets them. `context` travels to the workers
+        once per call (not once per candidate).
+        """
+        c = self.config
+        shared = {"updates": c.candidate_updates, "eval_episodes": c.eval_episodes, **(context or {})}
+        g = self.generation
+        tasks = [(fitness, float(x1), float(x2),
+                  {"seed": self.candidate_seed(i, g), "generation": g, "candidate": i})
+                 for i, (x1, x2) in enumerate(candidates)]
+        executor = executor or SerialExecutor()
+        return [float(v) for v in executor.map(_run_candidate, tasks, shared=shared)]
+
+    def tell(self, values: Sequence[float]) -> dict[str, Any]:
+        """Finish the generation with the asked candidates' fitness; returns its record.
+
+        Non-finite values count as the worst (+inf to CMA-ES, null in JSON).
+        The record (also appended to `history` and written to `history_path`):
+          generation            completed generations, from 1
+          x1, x2                the thresholds training uses next: the repaired
+                                CMA-ES mean (config `thresholds_from="mean"`, the
+                                default: CMA-ES' own estimate of the optimum, a
+                                recombination of the best half) or the best
+                                candidate so far ("best": with a noisy RL fitness
+                                this is the luckiest draw, and it sticks)
+          mean                  the CMA-ES mean before repair (may have x1 >= x2:
+                                the search may sit on the mirrored side)
+          sigma                 the CMA-ES step size
+          stds                  the search distribution's standard deviation per coordinate
+          best_x, best_cost     the best candidate (repaired) and its fitness, so far
+          generation_best_cost  the best fitness of this generation
+          seed                  the generation's seed (`generation_seed`)
+          candidates            [[x1, x2, fitness], ...] as evaluated
+        """
+        if self._pending is None:
+            raise SkillswitchError("SwitchSearch.tell: ask() first")
+        candidates = self.ask()
+        values = [float(v) for v in values]
+        if len(values) != len(candidates):
+            raise SkillswitchError(f"SwitchSearch.tell: {len(values)} fitness values for {len(candidates)} candidates")
+        told = [v if math.isfinite(v) else math.inf for v in values]
+        seed = self.generation_seed()
+        self.es.tell(self._pending, told)
+        self._pending = None
+        i = int(np.argmin(told))
+        if told[i] < self.best_cost:
+            self.best_cost, self.best_x = told[i], candidates[i]
+        mean = [float(v) for v in self.es.result.xfavorite]
+        c = self.config
+        if c.thresholds_from == "best" and self.best_x is not None:
+            self._thresholds = self.best_x
+        else:
+            self._thresholds = repair(mean, c.bounds, c.min_gap)
+        record = {
+            "generation": self.generation + 1,
+            "x1": self._thresholds[0], "x2": self._thresholds[1],
+            "mean": mean, "sigma": float(self.es.sigma),
+            "stds": [float(v) for v in self.es.stds],
+            "best_x": None if self.best_x is None else list(self.best_x),
+            "best_cost": _json_number(self.best_cost),
+            "generation_best_cost": _json_number(told[i]),
+            "seed": seed,
+            "candidates": [[x1, x2, _json_number(v)] for (x1, x2), v in zip(candidates, told)],
+        }
+        self.history.append(record)
+        if self.history_path is not None:
+            self.write_history(self.history_path)
+        return record
+
+    def step(self, fitness: Fitness, context: Mapping[str, Any] | None = None,
+             executor: Executor | None = None) -> dict[str, Any]:
+        """One generation: ask, evaluate, tell; returns the record."""
+        return self.tell(self.evaluate(fitness, self.ask(), context, executor))
+
+    # ------------------------------------------------------------ files
+    def write_history(self, path: str | os.PathLike) -> None:
+        write_text_atomic(path, json.dumps({"generations": self.history}, indent=1) + "\n")
+
+    def state_dict(self) -> dict[str, np.ndarray]:
+        """The search between generations as arrays (for a `.npz` checkpoint).
+
+        `cma_es` is the pickled CMA-ES object (its random generator included),
+        `history` the records as JSON, `config` the config as JSON.
+        """
+        if self._pending is not None:
+            raise SkillswitchError("SwitchSearch.state_dict: a generation is half done (asked, not told)")
+        return {"cma_es": np.frombuffer(pickle.dumps(self.es, protocol=pickle.HIGHEST_PROTOCOL), np.uint8),
+                "history": np.asarray(json.dumps(self.history)),
+                "config": np.asarray(json.dumps(to_dict(self.config), sort_keys=True))}
+
+    def load_state_dict(self, state: Mapping[str, np.ndarray]) -> None:
+        """Continue from a `state_dict()` of a search with the same config.
+
+        The CMA-ES object is unpickled: load only checkpoints you wrote.
+        """
+        try:
+            saved = json.loads(str(state["config"]))
+            history = json.loads(str(state["history"]))
+            es = pickle.loads(np.asarray(state["cma_es"], np.uint8).tobytes())
+        except (KeyError, ValueError, pickle.UnpicklingError, EOFError, AttributeError) as exc:
+            raise SkillswitchError(f"not a switch-search state: {exc}") from None
+        if saved != to_dict(self.config):
+            raise SkillswitchError(f"switch-search state has another config: saved {saved}, this {to_dict(self.config)}")
+        self.es, self._pending = es, None
+        self._restore(history)
+
+    def save(self, path: str | os.PathLike) -> None:
+        save_npz_atomic(path, self.state_dict())
+
+    @classmethod
+    def load(cls, path: str | os.PathLike, config: SwitchSearchConfig | None = None,
+             history_path: str | os.PathLike | None = None) -> SwitchSearch:
+        search = cls(config, history_path)
+        search.load_state_dict(load_npz(path))
+        return search
+
+    @classmethod
+    def resume(cls, config: SwitchSearchConfig | None, history_path: str | os.PathLike) -> SwitchSearch:
+        """Continue the search whose `cma_history.json` is at `history_path` (or start one if absent).
+
+        Rebuilds the CMA-ES state by replaying the recorded generations: the
+        same config and seed ask the same candidates, which are checked against
+        the record, and are told the recorded fitness. Needs no pickle; fails
+        with a SkillswitchError if the config or the cma version differs from
+        the run that wrote the file.
+        """
+        search = cls(config)
+        path = search.history_path = Path(history_path)
+        if not path.is_file():
+            return search
+        search.history_path = None  # do not rewrite the file while replaying it
+        try:
+            history = json.loads(path.read_text())["generations"]
+        except (ValueError, KeyError, TypeError) as exc:
+            raise SkillswitchError(f"{path} is not a CMA-ES history: {exc}") from None
+        for record in history:
+            recorded = np.array([row[:2] for row in record["candidates"]], dtype=float)
+            asked = np.array(search.ask(), dtype=float)
+            if asked.shape != recorded.shape or not np.allclose(asked, recorded, rtol=0, atol=1e-9):
+                raise SkillswitchError(
+                    f"{path}: generation {record['generation']} does not replay (another config, seed or cma "
+                    "version?); resume from a checkpoint (SwitchSearch.load) instead")
+            search.tell([math.inf if row[2] is None else row[2] for row in record["candidates"]])
+        search.history_path = path
+        return search
+
+    def _restore(self, history: list[dict[str, Any]]) -> None:
+        self.history = history
+        self.best_x, self.best_cost = None, math.inf
+        self._thresholds = repair(self.config.x0, self.config.bounds, self.config.min_gap)
+        if history:
+            last = history[-1]
+            self._thresholds = (last["x1"], last["x2"])
+            if last["best_x"] is not None:
+                self.best_x, self.best_cost = tuple(last["best_x"]), last["best_cost"]
+
+
+def _json_number(v: float) -> float | None:
+    return v if math.isfinite(v) else None
+
+
+def _run_candidate(fitness: Fitness, x1: float, x2: float, own: Mapping[str, Any],
+                   shared: Mapping[str, Any]) -> float:
+    return float(fitness(x1, x2, {**shared, **own}))
+
+
+# ---------------------------------------------------------------------- fitness
+def branch_and_train_fitness(x1: float, x2: float, context: Mapping[str, Any]) -> float:
+    """DESIGN.md's fitness: what K SAC updates with (x1, x2)'s reward make of the learner.
+
+    context:
+      state          the shared SACState (gating + critics + optimizers); never modified
+      replay         a ReplayBuffer whose components include `tasks.goal.COMPONENTS` and
+                     with an extra named "distance"; or instead
+      batches        pre-drawn `replay.sample(...)` (K, B, ...) with "reward_components"
+                     and "distance" (with common random numbers all candidates may share one
+                     draw, ~8 MB instead of the buffer), and optionally "component_names"
+      evaluate       callable(state, episodes=E, seed=seed) -> sum of r_g over E episodes
+                     of `state`'s policy in the goal task (with thresholds (x1, x2), though
+                     r_g does not depend on them)
+      updates (K), eval_episodes (E), seed: from the driver
+      batch_size     default state.config.batch_size
+      weights        (w_g, w_f, w_e) of the goal reward, default (0.6, 0.2, 0.2)
+
+    The branch is `copy_state(state)` with its PRNG key folded with `seed`, so
+    the same context gives the same fitness anywhere. Returns -sum r_g.
+    """
+    import jax
+
+    from skillswitch.learn import sac
+    from skillswitch.tasks.goal import COMPONENTS, relabel
+
+    seed = int(context["seed"])
+    updates = int(context["updates"])
+    rng = np.random.default_rng(seed)
+    if "batches" in context:
+        batches = context["batches"]
+        names = tuple(context.get("component_names", COMPONENTS))
+    else:
+        replay = context["replay"]
+        names = replay.component_names
+        if "distance" not in replay.extra_names:
+            raise SkillswitchError("branch_and_train_fitness: the replay buffer needs a 'distance' extra")
+        batch_size = int(context.get("batch_size", context["state"].config.batch_size))
+        batches = replay.sample(rng, batch_size, updates)
+    missing = [n for n in COMPONENTS if n not in names]
+    if missing:
+        raise SkillswitchError(f"branch_and_train_fitness: reward components {missing} missing; have {list(names)}")
+    if len(batches["reward"]) != updates:
+        raise SkillswitchError(f"branch_and_train_fitness: {len(batches['reward'])} batches for K={updates} updates")
+    components = np.asarray(batches["reward_components"])[..., [names.index(n) for n in COMPONENTS]]
+    weights = tuple(context.get("weights", (0.6, 0.2, 0.2)))
+    batches = {**batches, "reward": relabel(components, np.asarray(batches["distance"]), x1, x2, weights)
+               .astype(np.float32)}
+    state = sac.copy_state(context["state"])
+    state = state.replace(key=jax.random.fold_in(state.key, seed % 2**31))
+    state, _ = sac.update_many(state, batches)
+    sum_r_g = context["evaluate"](state, episodes=int(context["eval_episodes"]), seed=seed)
+    return -float(sum_r_g)
+
+
+def synthetic_bowl_fitness(x1: float, x2: float, context: Mapping[str, Any]) -> float:
+    """A quadratic bowl with its minimum 0 at context["optimum"] (default the paper's (2.2, 4.3)).
+
+    context["noise"] (default 0) adds Gaussian noise of that std, drawn from
+    context["seed"]: a stand-in for the RL fitness in tests and smoke runs.
+    """
+    o1, o2 = context.get("optimum", (2.2, 4.3))
+    cost = (x1 - o1) ** 2 + (x2 - o2) ** 2
+    noise = float(context.get("noise", 0.0))
+    if noise:
+        cost += noise * float(np.random.default_rng(int(context["seed"])).normal())
+    return cost
+
+
+# ---------------------------------------------------------------------- executors
+class Executor:
+    """`map(fn, list_of_args, shared=None) -> [fn(*args) ...]` in order; `close()` when done.
+
+    With `shared`, each call is `fn(*args, shared)`, and `shared` travels to
+    the workers once per `map`, not once per call. `fn` and the arguments must
+    pickle for "process" (plain pickle: module-level functions, no lambdas) and
+    "ray" (cloudpickle).
+    """
+
+    kind = ""
+
+    def map(self, fn: Callable, list_of_args: Sequence[Sequence[Any]], shared: Any = None) -> list:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def _call(fn, args, has_shared, shared):
+    return fn(*args, shared) if has_shared else fn(*args)
+
+
+class SerialExecutor(Executor):
+    kind = "serial"
+
+    def map(self, fn, list_of_args, shared=None):
+        return [_call(fn, tuple(args), shared is not None, shared) for args in list_of_args]
+
+
+_worker_shared: tuple[str, Any] = ("", None)  # a process worker's cached shared object: (file, value)
+
+
+def _process_call(fn, args, shared_file):
+    global _worker_shared
+    if shared_file is None:
+        return fn(*args)
+    if _worker_shared[0] != shared_file:
+        with open(shared_file, "rb") as f:
+            _worker_shared = (shared_file, pickle.load(f))
+    return fn(*args, _worker_shared[1])
+
+
+class ProcessExecutor(Executor):
+    """Local worker processes (spawn: no forked JAX/MuJoCo state); `shared` goes through a temp file."""
+
+    kind = "process"
+
+    def __init__(self, max_workers: int | None = None):
+        if max_workers is not None and not (isinstance(max_workers, int) and max_workers >= 1):
+            raise SkillswitchError(f"process executor: max_workers must be an integer >= 1, got {max_workers!r}")
+        self._pool = concurrent.futures.ProcessPoolExecutor(
+            max_workers=max_workers, mp_context=multiprocessing.get_context("spawn"))
+
+    def map(self, fn, list_of_args, shared=None):
+        path = None
+        try:
+            if shared is not None:
+                fd, path = tempfile.mkstemp(prefix=f"skillswitch-shared-{uuid.uuid4().hex}-", suffix=".pkl")
+                with os.fdopen(fd, "wb") as f:
+                    pickle.dump(shared, f, protocol=pickle.HIGHEST_PROTOCOL)
+            futures = [self._pool.submit(_process_call, fn, tuple(args), path) for args in list_of_args]
+            return [f.result() for f in futures]
+        finally:
+            if path is not None:
+                os.unlink(path)
+
+    def close(self):
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+class RayExecutor(Executor):
+    """Ray tasks on a cluster (`ray_address`) or a local Ray started with `num_cpus`.
+
+    `shared` is `ray.put` once per map; a Ray started here is shut down by `close()`.
+    """
+
+    kind = "ray"
+
+    def __init__(self, ray_address: str | None = None, num_cpus: int | None = None,
+                 num_cpus_per_task: float = 1):
+        try:
+            import ray
+        except ImportError:
+            raise SkillswitchError("the ray executor needs ray: pip install 'skillswitch[ray]'") from None
+        self._ray = ray
+        self._started = False
+        if not ray.is_initialized():
+            if ray_address:
+                ray.init(address=ray_address)  # a cluster's resources are its own: no num_cpus
+            else:
+                ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
+                self._started = True
+        self._remote = ray.remote(num_cpus=num_cpus_per_task)(_call)
+
+    def map(self, fn, list_of_args, shared=None):
+        # A top-level ObjectRef argument reaches the task as its value.
+        ref = None if shared is None else self._ray.put(shared)
+        return self._ray.get([self._remote.remote(fn, tuple(args), shared is not None, ref)
+                              for args in list_of_args])
+
+    def close(self):
+        if self._started and self._ray.is_initialized():
+            self._ray.shutdown()
+        self._started = False
+
+
+_EXECUTOR_CLASSES = {"serial": SerialExecutor, "process": ProcessExecutor, "ray": RayExecutor}
+_EXECUTOR_OPTIONS = {"serial": (), "process": ("max_workers",), "ray": ("ray_address", "num_cpus", "num_cpus_per_task")}
+
+
+def make_executor(kind: str, **options) -> Executor:
+    """An executor: "serial"; "process" (max_workers); "ray" (ray_address, num_cpus, num_cpus_per_task)."""
+    if kind not in _EXECUTOR_CLASSES:
+        raise SkillswitchError(f"unknown executor {kind!r}; valid executors: {', '.join(EXECUTORS)}")
+    unknown = sorted(set(options) - set(_EXECUTOR_OPTIONS[kind]))
+    if unknown:
+        valid = ", ".join(_EXECUTOR_OPTIONS[kind]) or "none"
+        raise SkillswitchError(f"unknown {kind} executor option(s) {', '.join(unknown)}; valid: {valid}")
+    return _EXECUTOR_CLASSES[kind](**options)
+
+
+# ---------------------------------------------------------------------- figure
+def plot_history(history_json: str | os.PathLike | Mapping[str, Any], png: str | os.PathLike) -> Path:
+    """The paper's Fig. 4 from a `cma_history.json` (path or loaded dict): best cost, x1, x2 per generation.
+
+    Each generation's candidates are the grey dots behind the x1 and x2 curves.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")  # headless: files only
+    import matplotlib.pyplot as plt
+
+    if isinstance(history_json, Mapping):
+        data = history_json
+    else:
+        try:
+            data = json.loads(Path(history_json).read_text())
+        except (OSError, ValueError) as exc:
+            raise SkillswitchError(f"cannot read CMA-ES history {history_json}: {exc}") from None
+    rows = data.get("generations", [])
+    gen = np.array([r["generation"] for r in rows], dtype=float)
+
+    def column(key):
+        return np.array([np.nan if r[key] is None else r[key] for r in rows], dtype=float)
+
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    axes[0].plot(gen, column("best_cost"), color="tab:blue", label="best so far")
+    axes[0].plot(gen, column("generation_best_cost"), ".", color="tab:blue", alpha=0.4, label="generation best")
+    axes[0].set_title("best cost")
+    axes[0].legend(fontsize=8)
+    for ax, key, k, color in ((axes[1], "x1", 0, "tab:orange"), (axes[2], "x2", 1, "tab:green")):
+        for r in rows:
+            ax.plot([r["generation"]] * len(r["candidates"]), [c[k] for c in r["candidates"]], ".",
+                    color="0.75", markersize=2, zorder=1)
+        ax.plot(gen, column(key), color=color, zorder=2)
+        ax.set_title(f"{key}, m")
+        if len(gen):
+            ax.annotate(f"{column(key)[-1]:.2f}", (gen[-1], column(key)[-1]), fontsize=8)
+    for ax in axes:
+        ax.set_xlabel("generation")
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+    return Path(png)

@@ -1,0 +1,292 @@
+"""CMA-ES switch-criteria discovery: convergence, the x1 < x2 constraint, the branch-and-train
+fitness, executors (serial / process / ray give the same values), resume, config errors, figure."""
+import json
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from skillswitch.errors import SkillswitchError
+from skillswitch.learn import sac
+from skillswitch.learn.replay import ReplayBuffer
+from skillswitch.learn.switching import (
+    EXECUTORS, RECORD_KEYS, SwitchSearch, branch_and_train_fitness, make_executor, plot_history, repair,
+    switch_search_config, synthetic_bowl_fitness)
+from skillswitch.tasks.goal import COMPONENTS
+
+
+def run(search, generations, fitness=synthetic_bowl_fitness, context=None, executor=None):
+    return [search.step(fitness, context, executor) for _ in range(generations)]
+
+
+def assert_feasible(records, min_gap=0.05, bounds=(0.0, 15.0)):
+    for r in records:
+        assert bounds[0] <= r["x1"] < r["x2"] <= bounds[1]
+        assert r["x2"] - r["x1"] >= min_gap - 1e-12
+        for x1, x2, _ in r["candidates"]:
+            assert bounds[0] <= x1 < x2 <= bounds[1] and x2 - x1 >= min_gap - 1e-12
+
+
+# ---------------------------------------------------------------------- CMA-ES on known optima
+def test_converges_to_the_bowl_minimum_and_writes_the_history(tmp_path):
+    path = tmp_path / "cma_history.json"
+    search = SwitchSearch(switch_search_config(seed=0), history_path=path)  # paper settings: population 50
+    assert search.thresholds == (2.0, 5.0)
+    records = run(search, 12, context={"optimum": (2.2, 4.3)})
+    assert_feasible(records)
+    errors = [math.hypot(r["x1"] - 2.2, r["x2"] - 4.3) for r in records]
+    assert errors[-1] < 1e-3, errors
+    assert min(g for g, e in enumerate(errors, 1) if e < 0.05) <= 6  # measured: 2-3 generations
+    costs = [r["best_cost"] for r in records]
+    assert all(b <= a for a, b in zip(costs, costs[1:])) and costs[-1] < 1e-4
+    assert search.thresholds == (records[-1]["x1"], records[-1]["x2"])
+    data = json.loads(path.read_text())
+    assert list(data) == ["generations"] and len(data["generations"]) == 12
+    for g, r in enumerate(data["generations"], 1):
+        assert set(RECORD_KEYS) <= set(r) and r["generation"] == g
+        assert len(r["candidates"]) == 50 and all(len(c) == 3 for c in r["candidates"])
+        assert min(c[2] for c in r["candidates"]) == r["generation_best_cost"] >= r["best_cost"]
+        assert len(r["mean"]) == 2 and r["sigma"] > 0 and len(r["best_x"]) == 2
+    assert data["generations"] == search.history
+
+
+def test_an_optimum_beyond_x1_equal_x2_is_approached_along_the_diagonal():
+    # The bowl's minimum (6, 3) has x1 > x2: the best feasible thresholds are the narrowest
+    # bound band at the point of the diagonal nearest to it, (4.5 -+ min_gap / 2).
+    config = switch_search_config(seed=1, population=20)
+    records = run(SwitchSearch(config), 25, context={"optimum": (6.0, 3.0)})
+    assert_feasible(records, config.min_gap)
+    assert abs(records[-1]["x1"] - 4.475) < 0.05 and abs(records[-1]["x2"] - 4.525) < 0.05
+    costs = [r["best_cost"] for r in records]
+    assert all(b <= a for a, b in zip(costs, costs[1:]))
+    assert costs[-1] == pytest.approx(2 * 1.525**2, abs=0.05)
+
+
+def test_thresholds_from_best_follow_the_best_candidate():
+    search = SwitchSearch(switch_search_config(seed=2, population=10, thresholds_from="best"))
+    for r in run(search, 4, context={"noise": 0.3}):
+        assert [r["x1"], r["x2"]] == r["best_x"]
+
+
+def test_repair_sorts_and_keeps_a_minimum_gap_inside_the_bounds():
+    b = (0.0, 15.0)
+    assert repair((6.0, 3.0), b, 0.05) == (3.0, 6.0)
+    assert repair((5.0, 5.0), b, 0.1) == pytest.approx((4.95, 5.05))
+    assert repair((15.0, 15.0), b, 0.1) == pytest.approx((14.9, 15.0))
+    assert repair((0.01, 0.0), b, 0.1) == pytest.approx((0.0, 0.1))
+    assert repair((-1.0, 20.0), b, 0.1) == (0.0, 15.0)
+
+
+def test_non_finite_fitness_counts_as_the_worst():
+    def fitness(x1, x2, context):
+        return math.nan if context["candidate"] % 2 else synthetic_bowl_fitness(x1, x2, context)
+
+    search = SwitchSearch(switch_search_config(seed=3, population=8))
+    r = run(search, 2, fitness)[-1]
+    assert [c[2] is None for c in r["candidates"]] == [i % 2 == 1 for i in range(8)]
+    assert math.isfinite(r["best_cost"])
+    json.loads(json.dumps(search.history, allow_nan=False))
+
+
+# ---------------------------------------------------------------------- branch-and-train fitness
+OBS, ACT, B, K = 31, 12, 32, 20
+TINY = sac.SACConfig(hidden=(16, 16), batch_size=B)
+PROBE = np.random.default_rng(9).normal(size=(8, OBS)).astype(np.float32)
+
+
+def tiny_replay(n=512, seed=0):
+    """Rewards that hang on the thresholds: match_trot = +5, match_bound = -5, match_gallop = 0,
+    r_g = r_e = 0; goal distances spread over [0, 15] m but none in [2.0, 2.5)."""
+    rng = np.random.default_rng(seed)
+    replay = ReplayBuffer(n, OBS, ACT, component_names=COMPONENTS, extra_names=("distance",))
+    distance = rng.uniform(0, 15, n)
+    distance[(distance >= 2.0) & (distance < 2.5)] += 0.5
+    components = np.tile([0.0, 0.0, 5.0, -5.0, 0.0], (n, 1))
+    replay.add_batch(obs=rng.normal(size=(n, OBS)), action=rng.uniform(-1, 1, (n, ACT)),
+                     reward=np.zeros(n), next_obs=rng.normal(size=(n, OBS)), terminated=np.zeros(n),
+                     reward_components=components, distance=distance)
+    return replay
+
+
+def leaves(tree):
+    return [np.array(x) for x in jax.tree.leaves(tree)]
+
+
+def probe_evaluate(branch, episodes, seed):
+    """Stand-in for E goal-task episodes: a deterministic function of the branched policy."""
+    return 1000.0 * float(jnp.sum(sac.act(branch, PROBE, None, deterministic=True)))
+
+
+def test_branch_and_train_fitness_trains_a_branch_on_the_candidates_relabelled_reward():
+    state = sac.init(jax.random.PRNGKey(0), OBS, ACT, TINY)
+    before = leaves(state)
+    seen = []
+
+    def evaluate(branch, episodes, seed):
+        seen.append((leaves(branch.critic_params), episodes, seed))
+        return probe_evaluate(branch, episodes, seed)
+
+    replay = tiny_replay()
+    context = {"state": state, "replay": replay, "evaluate": evaluate, "batch_size": B}
+    search = SwitchSearch(switch_search_config(population=4, candidate_updates=K, eval_episodes=3))
+    candidates = [(1.0, 2.0), (10.0, 14.0), (2.1, 8.0), (2.4, 8.0)]
+    values = search.evaluate(branch_and_train_fitness, candidates, context)
+
+    # Other thresholds, other reward, other learner, other fitness ...
+    assert values[0] != values[1]
+    assert any(not np.array_equal(a, b) for a, b in zip(seen[0][0], seen[1][0]))
+    # ... and nothing else differs: thresholds that band every stored distance alike
+    # (no distance lies in [2.0, 2.5)) train the identical learner.
+    assert values[2] == values[3] != values[0]
+    assert all(np.array_equal(a, b) for a, b in zip(seen[2][0], seen[3][0]))
+    assert {(e, s) for _, e, s in seen} == {(3, search.generation_seed())}  # common random numbers
+
+    # The branch is exactly K SAC updates on the relabelled batches.
+    from skillswitch.tasks.goal import relabel
+    seed = search.generation_seed()
+    batches = replay.sample(np.random.default_rng(seed), B, K)
+    batches["reward"] = relabel(batches["reward_components"], batches["distance"], 10.0, 14.0).astype(np.float32)
+    reference = sac.copy_state(state)
+    reference, _ = sac.update_many(reference.replace(key=jax.random.fold_in(reference.key, seed % 2**31)), batches)
+    assert all(np.array_equal(a, b) for a, b in zip(leaves(reference.critic_params), seen[1][0]))
+    assert values[1] == -1000.0 * float(jnp.sum(sac.act(reference, PROBE, None, deterministic=True)))
+
+    # The shared learner is untouched and still usable (branches are copies, not donated).
+    assert all(np.array_equal(a, b) for a, b in zip(before, leaves(state)))
+    sac.act(state, PROBE, None, deterministic=True).block_until_ready()
+
+
+def test_branch_and_train_fitness_takes_pre_drawn_batches():
+    state = sac.init(jax.random.PRNGKey(1), OBS, ACT, TINY)
+    replay = tiny_replay(seed=1)
+
+    def evaluate(branch, episodes, seed):
+        return float(jnp.sum(sac.act(branch, PROBE, None, deterministic=True)))
+
+    base = {"state": state, "evaluate": evaluate, "updates": K, "eval_episodes": 1, "seed": 7}
+    drawn = replay.sample(np.random.default_rng(7), B, K)
+    for x in ((1.0, 2.0), (10.0, 14.0)):
+        assert (branch_and_train_fitness(*x, {**base, "replay": replay, "batch_size": B})
+                == branch_and_train_fitness(*x, {**base, "batches": drawn}))
+    with pytest.raises(SkillswitchError, match="distance"):
+        bad = ReplayBuffer(8, OBS, ACT, component_names=COMPONENTS)
+        branch_and_train_fitness(1.0, 2.0, {**base, "replay": bad})
+
+
+# ---------------------------------------------------------------------- executors
+# ray.init starts its processes with subprocess (fork + exec at once), which Python flags under JAX.
+@pytest.mark.filterwarnings("ignore:os.fork\\(\\) was called:RuntimeWarning")
+def test_serial_process_and_ray_give_identical_fitness():
+    import ray  # a dev dependency: this test must run (and pass) wherever the dev extra is installed
+
+    # Own seeds per candidate (no common random numbers), so the values differ by seed too.
+    search = SwitchSearch(switch_search_config(seed=4, population=8, common_random_numbers=False))
+    candidates = search.ask()
+    context = {"noise": 1.0, "pad": np.zeros(50_000)}  # > 100 kB: travels by ray.put / temp file
+    results = {}
+    for kind, options in (("serial", {}), ("process", {"max_workers": 2}), ("ray", {"num_cpus": 2})):
+        with make_executor(kind, **options) as executor:
+            results[kind] = search.evaluate(synthetic_bowl_fitness, candidates, context, executor)
+            if kind == "ray":
+                # Plain map without a shared object, too.
+                assert executor.map(pow, [(2, 3), (3, 2)]) == [8, 9]
+    assert not ray.is_initialized()  # the executor shut down the Ray it started
+    assert results["serial"] == results["process"] == results["ray"]
+    assert len(set(results["serial"])) == len(candidates)
+    with make_executor("process", max_workers=1) as executor:
+        assert executor.map(pow, [(2, 3), (3, 2)]) == [8, 9]
+
+
+def test_branch_and_train_fitness_is_the_same_in_a_worker_process():
+    # The learner, the replay buffer and the evaluation travel to a spawned process.
+    state = sac.init(jax.random.PRNGKey(2), OBS, ACT, TINY)
+    context = {"state": state, "replay": tiny_replay(seed=2), "evaluate": probe_evaluate, "batch_size": B}
+    search = SwitchSearch(switch_search_config(population=2, candidate_updates=K, common_random_numbers=False))
+    candidates = [(1.0, 2.0), (10.0, 14.0)]
+    serial = search.evaluate(branch_and_train_fitness, candidates, context)
+    with make_executor("process", max_workers=1) as executor:
+        assert search.evaluate(branch_and_train_fitness, candidates, context, executor) == serial
+
+
+def test_make_executor_names_the_valid_kinds_and_options():
+    with pytest.raises(SkillswitchError, match="serial, process, ray") as err:
+        make_executor("mpi")
+    assert "\n" not in str(err.value)
+    with pytest.raises(SkillswitchError, match="max_workers"):
+        make_executor("serial", max_workers=2)
+    assert EXECUTORS == ("serial", "process", "ray")
+
+
+# ---------------------------------------------------------------------- resume
+def test_resume_from_a_checkpoint_or_the_history_file_continues_identically(tmp_path):
+    config = switch_search_config(seed=5, population=10, common_random_numbers=False)
+    context = {"noise": 0.5}
+    straight = run(SwitchSearch(config), 6, context=context)
+
+    first = SwitchSearch(config, history_path=tmp_path / "a.json")
+    run(first, 3, context=context)
+    first.save(tmp_path / "search.npz")
+    from_checkpoint = SwitchSearch.load(tmp_path / "search.npz", config)
+    assert from_checkpoint.thresholds == first.thresholds and from_checkpoint.generation == 3
+    run(from_checkpoint, 3, context=context)
+    assert from_checkpoint.history == straight
+
+    from_history = SwitchSearch.resume(config, tmp_path / "a.json")
+    assert from_history.best_cost == first.best_cost and from_history.thresholds == first.thresholds
+    run(from_history, 3, context=context)
+    assert json.loads((tmp_path / "a.json").read_text())["generations"] == straight
+
+    fresh = SwitchSearch.resume(config, tmp_path / "missing.json")
+    assert fresh.generation == 0
+    other = switch_search_config(seed=6, population=10, common_random_numbers=False)
+    with pytest.raises(SkillswitchError, match="does not replay"):
+        SwitchSearch.resume(other, tmp_path / "a.json")
+    with pytest.raises(SkillswitchError, match="another config"):
+        SwitchSearch.load(tmp_path / "search.npz", other)
+    half = SwitchSearch(config)
+    half.ask()
+    with pytest.raises(SkillswitchError, match="half done"):
+        half.state_dict()
+
+
+# ---------------------------------------------------------------------- config and figure
+@pytest.mark.parametrize("overrides, match", [
+    ({"popsize": 10}, r"unknown SwitchSearchConfig key\(s\) 'popsize'; valid keys: population, "),
+    ({"population": 1}, "population"),
+    ({"sigma0": 0.0}, "sigma0"),
+    ({"x0": (5.0, 2.0)}, "x0"),
+    ({"x0": (2.0, 16.0)}, "x0"),
+    ({"x0": (2.0,)}, "x0"),
+    ({"bounds": (15.0, 0.0)}, "bounds"),
+    ({"min_gap": 20.0}, "min_gap"),
+    ({"candidate_updates": 0}, "candidate_updates"),
+    ({"eval_episodes": 1.5}, "eval_episodes"),
+    ({"thresholds_from": "median"}, "thresholds_from"),
+    ({"executor": "mpi"}, "executor"),
+    ({"seed": -1}, "seed"),
+])
+def test_bad_config_is_one_line_error(overrides, match):
+    with pytest.raises(SkillswitchError, match=match) as err:
+        switch_search_config(**overrides)
+    assert "\n" not in str(err.value)
+
+
+def test_config_defaults_are_the_papers():
+    c = switch_search_config()
+    assert (c.population, c.sigma0, c.x0, c.bounds, c.rl_iterations_per_generation) == (50, 1.0, (2.0, 5.0), (0.0, 15.0), 20)
+    assert switch_search_config(x0=[1, 3]).x0 == (1, 3)  # YAML lists become tuples
+    search = SwitchSearch(c)
+    assert [i for i in range(1, 61) if search.due(i)] == [20, 40, 60]
+    assert switch_search_config(executor="process", workers=3).executor_options() == {"max_workers": 3}
+
+
+def test_plot_history_draws_the_three_panels(tmp_path):
+    path = tmp_path / "cma_history.json"
+    run(SwitchSearch(switch_search_config(population=10), history_path=path), 3)
+    png = plot_history(path, tmp_path / "cma.png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
+    plot_history(json.loads(path.read_text()), tmp_path / "again.png")
+    with pytest.raises(SkillswitchError, match="cannot read"):
+        plot_history(tmp_path / "missing.json", tmp_path / "x.png")
