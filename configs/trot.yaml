@@ -6,7 +6,7 @@
 # bonus swamp them for the ~10k updates auto-tuning needs to bring it down.
 skill: trot
 train:
-  steps: 300000
+  steps: 400000
   num_envs: 4
   epoch_steps: 5000
   warmup_steps: 5000
