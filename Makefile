@@ -18,9 +18,12 @@ $(STAMP): pyproject.toml
 test: setup
 	$(BIN)/python -m pytest
 
+# Until the multi-skill pipeline lands: the robot's facts, the env benchmark,
+# and the shipped trot expert evaluated on unseen seeds.
 demo: setup
 	$(BIN)/skillswitch info
-	$(BIN)/skillswitch bench env
+	$(BIN)/skillswitch bench env --seconds 2
+	$(BIN)/skillswitch eval trot --policy policies/trot --episodes 10
 
 bench: setup
 	$(BIN)/skillswitch bench env --json
