@@ -30,6 +30,7 @@ task:
   fall_tilt_deg: 60.0
   friction: 1.0
   friction_range: null
+  payload_range: null
   push_force: 0.0
   push_duration_s: 0.1
   push_interval_s: 2.0

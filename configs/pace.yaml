@@ -6,7 +6,7 @@
 # bonus swamp them for the ~10k updates auto-tuning needs to bring it down.
 skill: pace
 train:
-  steps: 300000
+  steps: 400000
   num_envs: 4
   epoch_steps: 5000
   warmup_steps: 5000
@@ -30,6 +30,7 @@ task:
   fall_tilt_deg: 60.0
   friction: 1.0
   friction_range: null
+  payload_range: null
   push_force: 0.0
   push_duration_s: 0.1
   push_interval_s: 2.0

@@ -109,3 +109,12 @@ def test_push_delivers_its_impulse_exactly(duration_s):
     com_velocity_x = data.subtree_linvel[model.body("trunk").id, 0]
     assert com_velocity_x == pytest.approx(100.0 * duration_s / model.body_mass.sum(), rel=1e-3)
     assert not data.xfrc_applied.any()
+
+
+def test_payload_changes_the_weight_on_the_feet():
+    sim = A1Batch(2)
+    sim.set_payload([1], 2.0)
+    s = stand(sim)
+    np.testing.assert_allclose(s.foot_force[1].sum() - s.foot_force[0].sum(), 2.0 * 9.81, rtol=0.1)
+    with pytest.raises(SkillswitchError, match="payload"):
+        sim.set_payload([0], -10.0)

@@ -101,9 +101,10 @@ def test_vector_env_autoresets_with_final_obs_and_is_seeded():
 
 def test_overrides_reach_the_simulation():
     env = skillswitch.make("pace", friction_range=(0.5, 0.6), push_force=200.0, push_interval_s=0.2,
-                           weights={"torque": 0.5})
+                           payload_range=(1.0, 2.0), weights={"torque": 0.5})
     env.reset(seed=0)
     assert 0.5 <= env.task.sim.friction()[0] <= 0.6
+    assert 12.458 + 1.0 <= env.task.sim.models[0].body_mass.sum() <= 12.458 + 2.0
     assert env.config.weights["torque"] == 0.5 and env.config.weights["orientation"] == GAIT_WEIGHTS["orientation"]
     speeds = []
     for _ in range(20):

@@ -141,7 +141,8 @@ def evaluation_config(policy, skill: str, friction: float = 1.0, push: float = 0
 
     check_compatible(policy, skill, observation_layout(skill != "recovery"))
     trained = {k: v for k, v in (policy.metadata.get("task_config") or {}).items() if k != "name"}
-    return task_config(skill, **{**trained, "friction_range": None, "friction": friction, "push_force": push})
+    return task_config(skill, **{**trained, "friction_range": None, "payload_range": None,
+                                 "friction": friction, "push_force": push})
 
 
 def evaluate(config: TaskConfig, policy: Policy, episodes: int = 20, seed: int = 1_000_000) -> dict:

@@ -100,6 +100,8 @@ class A1Batch:
         self.datas = [mujoco.MjData(m) for m in self.models]
         model = self.models[0]
         self._trunk_id = model.body("trunk").id
+        self._trunk_mass = float(model.body_mass[self._trunk_id])
+        self._trunk_inertia = model.body_inertia[self._trunk_id].copy()
         self._floor_id = model.geom("floor").id
         self._slices = {
             model.sensor(i).name: slice(model.sensor_adr[i], model.sensor_adr[i] + model.sensor_dim[i])
@@ -152,6 +154,19 @@ class A1Batch:
 
     def friction(self) -> np.ndarray:
         return np.array([m.geom_friction[self._floor_id, 0] for m in self.models])
+
+    def set_payload(self, idx, payload_kg) -> None:
+        """Add `payload_kg` (may be negative) to the trunk mass of robots `idx`, scaling its
+        inertia with it, as a load carried at the trunk's centre of mass."""
+        idx = np.atleast_1d(idx)
+        values = np.broadcast_to(np.asarray(payload_kg, dtype=float), idx.shape)
+        nominal = self._trunk_mass
+        if not np.all(np.isfinite(values)) or np.any(nominal + values <= 0.1 * nominal):
+            raise SkillswitchError(f"trunk payload must leave more than 10% of the trunk's {nominal:.3f} kg, got {values.tolist()}")
+        for i, extra in zip(idx, values):
+            model = self.models[i]
+            model.body_mass[self._trunk_id] = nominal + extra
+            model.body_inertia[self._trunk_id] = self._trunk_inertia * (nominal + extra) / nominal
 
     # ------------------------------------------------------------------ resets
     def _place_standing(self, i: int, rng: np.random.Generator | None, joint_noise: float) -> None:

@@ -52,6 +52,8 @@ class TaskConfig:
     fall_tilt_deg: float = field(60.0, "tilt beyond which the robot counts as fallen, deg", lambda x: positive(x) and x <= 180, "in (0, 180]")
     friction: float = field(1.0, "floor friction coefficient", positive, "> 0")
     friction_range: tuple[float, float] | None = field(None, "if set, floor friction drawn uniformly per episode from [lo, hi]", _is_range, "None or [lo, hi] with 0 < lo <= hi")
+    payload_range: tuple[float, float] | None = field(None, "if set, a trunk payload drawn uniformly per episode from [lo, hi] kg (lo may be negative)",
+                                                      lambda x: x is None or (isinstance(x, tuple) and len(x) == 2 and x[0] <= x[1]), "None or [lo, hi] with lo <= hi")
     push_force: float = field(0.0, "random horizontal pushes on the trunk, N (0: none)", non_negative, ">= 0")
     push_duration_s: float = field(0.1, "duration of each push, s", positive, "> 0")
     push_interval_s: float = field(2.0, "mean time between pushes, s (drawn uniformly in [0.5, 1.5] x)", positive, "> 0")

@@ -79,6 +79,8 @@ class SkillTask:
         c = self.config
         if c.friction_range is not None:
             self.sim.set_friction(idx, self.rng.uniform(*c.friction_range, size=len(idx)))
+        if c.payload_range is not None:
+            self.sim.set_payload(idx, self.rng.uniform(*c.payload_range, size=len(idx)))
         if c.reset == "fallen":
             self.sim.reset_fallen(idx, self.rng, drop_height=c.drop_height, settle_s=c.settle_s)
         else:
