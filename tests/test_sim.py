@@ -102,7 +102,7 @@ def test_push_delivers_its_impulse_exactly(duration_s):
     mujoco.mj_forward(sim.models[0], data)
     sim.push([0], [100.0, 0.0, 0.0], duration_s=duration_s)
     for _ in range(4):
-        s = sim.step(NOMINAL_POSE[None])
+        sim.step(NOMINAL_POSE[None])
     model = sim.models[0]
     mujoco.mj_forward(model, data)
     mujoco.mj_subtreeVel(model, data)

@@ -14,13 +14,13 @@ run would.
 """
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
 import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import yaml
@@ -30,6 +30,9 @@ from skillswitch.errors import SkillswitchError
 from skillswitch.npzio import load_npz, save_npz_atomic, write_text_atomic
 from skillswitch.rewards import TERM_NAMES
 from skillswitch.tasks.config import TASK_NAMES, TaskConfig, task_config
+
+if TYPE_CHECKING:  # the learner (jax) is imported only when training starts
+    from skillswitch.learn.sac import SACConfig
 
 RECOVERY_GAMMA = 0.995  # paper: discount 0.995 for fall recovery, 0.955 for gaits
 
@@ -60,7 +63,7 @@ class RunConfig:
     skill: str
     train: TrainConfig
     task: TaskConfig
-    sac: "SACConfig"  # noqa: F821 (jax is imported lazily)
+    sac: SACConfig
 
     def to_dict(self) -> dict:
         return {"skill": self.skill, "train": to_dict(self.train), "task": to_dict(self.task), "sac": self.sac.to_dict()}

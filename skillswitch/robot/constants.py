@@ -9,7 +9,6 @@ from functools import lru_cache
 from pathlib import Path
 
 import mujoco
-import numpy as np
 
 A1_XML = Path(__file__).with_name("a1.xml")
 
