@@ -306,3 +306,20 @@ def test_sac_solves_pendulum_within_10k_steps(matmul_dtype):
     config = sac.SACConfig(gamma=0.99, tau=0.005, lr=1e-3, matmul_dtype=matmul_dtype)
     score, step = train_pendulum(config)
     assert score > -250, f"best mean return {score:.0f} (at step {step}) after {PENDULUM_STEPS} steps"
+
+
+def test_wrapped_replay_resumes_with_identical_samples():
+    from skillswitch.learn.replay import ReplayBuffer
+
+    rng = np.random.default_rng(0)
+    buf = ReplayBuffer(10, 2, 1, component_names=("a",))
+    for _ in range(7):  # 14 transitions into 10 rows: wrapped
+        n = 2
+        buf.add_batch(rng.normal(size=(n, 2)), rng.normal(size=(n, 1)), rng.normal(size=n),
+                      rng.normal(size=(n, 2)), np.zeros(n), reward_components=rng.normal(size=(n, 1)))
+    restored = ReplayBuffer(10, 2, 1, component_names=("a",))
+    restored.load_state_dict(buf.state_dict())
+    a = buf.sample(np.random.default_rng(5), 4, 3)
+    b = restored.sample(np.random.default_rng(5), 4, 3)
+    for name in a:
+        np.testing.assert_array_equal(a[name], b[name])

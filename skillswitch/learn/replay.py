@@ -101,10 +101,12 @@ class ReplayBuffer:
         return (start + np.arange(self._size)) % self.capacity
 
     def state_dict(self) -> dict[str, np.ndarray]:
-        """The filled part, oldest first, plus the layout; save it with `np.savez`."""
+        """The filled part, oldest first, plus the layout and the write position;
+        save it with `np.savez`."""
         index = self._chronological()
         state = {name: array[index] for name, array in self._data.items()}
         state["layout"] = np.asarray(json.dumps(self._layout()))
+        state["position"] = np.asarray([self._ptr, self.capacity])
         return state
 
     def load_state_dict(self, state: Mapping[str, np.ndarray]) -> None:
@@ -119,6 +121,16 @@ class ReplayBuffer:
         if saved != self._layout():
             raise SkillswitchError(
                 f"replay buffer layout differs: saved {saved}, this buffer {self._layout()}")
+        ptr, capacity = (int(v) for v in state["position"]) if "position" in state else (0, -1)
+        size = len(state["reward"])
+        if capacity == self.capacity and size == capacity:
+            # a wrapped buffer goes back to the same rows, so sampling after a
+            # resume draws exactly the transitions an uninterrupted run would
+            rows = (ptr + np.arange(size)) % capacity
+            for name in self._data:
+                self._data[name][rows] = state[name]
+            self._ptr, self._size = ptr, size
+            return
         self._ptr = 0
         self._size = 0
         self.add_batch(**{name: state[name] for name in self._data})
