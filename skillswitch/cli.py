@@ -82,9 +82,19 @@ def build_parser() -> argparse.ArgumentParser:
     info.set_defaults(func=_cmd_info)
 
     skills = ["recovery", "trot", "pace", "bound", "gallop"]
+    from skillswitch.config import describe
+    from skillswitch.learn.train import TrainConfig
+    from skillswitch.tasks.config import TaskConfig
+
     train = sub.add_parser("train", help="train one single skill with SAC",
+                           formatter_class=argparse.RawDescriptionHelpFormatter,
                            description="Train SKILL with SAC. The run directory gets config.yaml, TensorBoard logs (tb/), "
-                                       "atomic checkpoints every epoch (checkpoint/) and the exported policy (policy.npz + policy.json).")
+                                       "metrics.jsonl, atomic checkpoints every epoch (checkpoint/) and the exported policy "
+                                       "(policy.npz + policy.json).",
+                           epilog="config file sections and keys:\n train:\n" + describe(TrainConfig)
+                                  + "\n task:\n" + describe(TaskConfig)
+                                  + "\n sac: see skillswitch.learn.sac.SACConfig (hidden, batch_size, lr, weight_decay, tau, gamma, "
+                                    "init_alpha, target_entropy, critic_layernorm, log_std_min, log_std_max, matmul_dtype)")
     train.add_argument("skill", help="recovery, trot, pace, bound or gallop")
     train.add_argument("--config", help="YAML run config with sections train, task, sac (see configs/)")
     train.add_argument("--steps", type=int, help="total env steps (overrides train.steps)")
