@@ -33,6 +33,20 @@ def non_negative(x) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool) and x >= 0
 
 
+def integer(minimum: int) -> Callable[[Any], bool]:
+    """Check: an int (not a bool) of at least `minimum`."""
+    return lambda x: isinstance(x, int) and not isinstance(x, bool) and x >= minimum
+
+
+def boolean(x) -> bool:
+    return isinstance(x, bool)
+
+
+def positive_triple(x) -> bool:
+    """Check: a tuple of three values > 0 (a per-leg abduction, hip, knee setting)."""
+    return isinstance(x, tuple) and len(x) == 3 and all(positive(v) for v in x)
+
+
 def validate(config) -> None:
     """Raise SkillswitchError naming the first field whose value is out of range."""
     for f in dataclasses.fields(config):

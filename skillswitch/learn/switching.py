@@ -44,7 +44,7 @@ from typing import Any
 
 import numpy as np
 
-from skillswitch.config import build, field, positive, to_dict, validate
+from skillswitch.config import boolean, build, field, integer, positive, to_dict, validate
 from skillswitch.errors import SkillswitchError
 from skillswitch.npzio import load_npz, save_npz_atomic, write_text_atomic
 
@@ -58,9 +58,6 @@ Fitness = Callable[[float, float, Mapping[str, Any]], float]
 
 
 # ---------------------------------------------------------------------- config
-def _is_int(minimum: int):
-    return lambda x: isinstance(x, int) and not isinstance(x, bool) and x >= minimum
-
 
 def _is_pair(x) -> bool:
     return (isinstance(x, tuple) and len(x) == 2
@@ -71,28 +68,28 @@ def _is_pair(x) -> bool:
 class SwitchSearchConfig:
     # Paper, Sec. switch criteria: population 50, sigma 1, init (2, 5), x in [0, 15] m,
     # one CMA-ES generation every 20 RL iterations.
-    population: int = field(50, "CMA-ES population size (candidates per generation)", _is_int(2), "integer >= 2")
+    population: int = field(50, "CMA-ES population size (candidates per generation)", integer(2), "integer >= 2")
     sigma0: float = field(1.0, "initial CMA-ES step size, m", positive, "> 0")
     x0: tuple[float, float] = field((2.0, 5.0), "initial (x1, x2), m", _is_pair, "two finite numbers")
     bounds: tuple[float, float] = field((0.0, 15.0), "box bounds of x1 and x2, m (the goal distance range)", _is_pair,
                                         "two finite numbers")
-    rl_iterations_per_generation: int = field(20, "RL iterations between CMA-ES generations", _is_int(1), "integer >= 1")
+    rl_iterations_per_generation: int = field(20, "RL iterations between CMA-ES generations", integer(1), "integer >= 1")
     # Ours (DESIGN.md "CMA-ES fitness"): what a candidate's fitness costs.
-    candidate_updates: int = field(200, "K: SAC updates of a candidate's branched learner", _is_int(1), "integer >= 1")
-    eval_episodes: int = field(2, "E: evaluation episodes of a candidate's branched policy", _is_int(1), "integer >= 1")
+    candidate_updates: int = field(200, "K: SAC updates of a candidate's branched learner", integer(1), "integer >= 1")
+    eval_episodes: int = field(2, "E: evaluation episodes of a candidate's branched policy", integer(1), "integer >= 1")
     common_random_numbers: bool = field(
         True, "all candidates of a generation share one seed (same replay batches, SAC noise and evaluation "
         "episodes), so their fitness differences come from the thresholds, not from sampling luck",
-        lambda x: isinstance(x, bool), "true/false")
+        boolean, "true/false")
     min_gap: float = field(0.05, "smallest x2 - x1 a candidate is repaired to, m (keeps x1 < x2 strict)", positive, "> 0")
     thresholds_from: str = field("mean", "what training uses next: the repaired CMA-ES mean or the best candidate so far",
                                  lambda x: x in THRESHOLD_SOURCES, " or ".join(THRESHOLD_SOURCES))
     executor: str = field("serial", "where candidates run: " + ", ".join(EXECUTORS), lambda x: x in EXECUTORS,
                           " or ".join(EXECUTORS))
-    workers: int = field(2, "process: worker processes; ray: CPUs of a locally started Ray", _is_int(1), "integer >= 1")
+    workers: int = field(2, "process: worker processes; ray: CPUs of a locally started Ray", integer(1), "integer >= 1")
     ray_address: str = field("", "ray: address of a running cluster ('' starts a local Ray)",
                              lambda x: isinstance(x, str), "a string")
-    seed: int = field(0, "seed of the CMA-ES sampling and of every candidate", _is_int(0), "integer >= 0")
+    seed: int = field(0, "seed of the CMA-ES sampling and of every candidate", integer(0), "integer >= 0")
 
     def __post_init__(self):
         validate(self)

@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import yaml
 
-from skillswitch.config import build, field, load_yaml, positive, to_dict, validate
+from skillswitch.config import boolean, build, field, integer, load_yaml, positive, to_dict, validate
 from skillswitch.errors import SkillswitchError
 from skillswitch.npzio import load_npz, save_npz_atomic, write_text_atomic
 from skillswitch.rewards import TERM_NAMES
@@ -37,22 +37,19 @@ if TYPE_CHECKING:  # the learner (jax) is imported only when training starts
 RECOVERY_GAMMA = 0.995  # paper: discount 0.995 for fall recovery, 0.955 for gaits
 
 
-def _is_int(minimum: int):
-    return lambda x: isinstance(x, int) and not isinstance(x, bool) and x >= minimum
-
 
 @dataclass(frozen=True)
 class TrainConfig:
-    steps: int = field(200_000, "total env steps (all robots together)", _is_int(1), "integer >= 1")
-    num_envs: int = field(4, "robots stepped together", _is_int(1), "integer >= 1")
+    steps: int = field(200_000, "total env steps (all robots together)", integer(1), "integer >= 1")
+    num_envs: int = field(4, "robots stepped together", integer(1), "integer >= 1")
     # paper: 5000 steps per epoch = 20 episodes of 10 s
-    epoch_steps: int = field(5000, "env steps per epoch (log, checkpoint, export)", _is_int(1), "integer >= 1")
-    warmup_steps: int = field(5000, "env steps of uniform random actions before learning starts", _is_int(0), "integer >= 0")
+    epoch_steps: int = field(5000, "env steps per epoch (log, checkpoint, export)", integer(1), "integer >= 1")
+    warmup_steps: int = field(5000, "env steps of uniform random actions before learning starts", integer(0), "integer >= 0")
     updates_per_step: float = field(1.0, "SAC updates per env step (update-to-data ratio)", positive, "> 0")
-    updates_per_call: int = field(50, "SAC updates per jitted call (lax.scan length)", _is_int(1), "integer >= 1")
-    replay_size: int = field(1_000_000, "replay buffer capacity, transitions", _is_int(1), "integer >= 1")
-    save_replay: bool = field(True, "store the replay buffer with each checkpoint (exact resume)", lambda x: isinstance(x, bool), "true/false")
-    seed: int = field(0, "seed of everything random in the run", _is_int(0), "integer >= 0")
+    updates_per_call: int = field(50, "SAC updates per jitted call (lax.scan length)", integer(1), "integer >= 1")
+    replay_size: int = field(1_000_000, "replay buffer capacity, transitions", integer(1), "integer >= 1")
+    save_replay: bool = field(True, "store the replay buffer with each checkpoint (exact resume)", boolean, "true/false")
+    seed: int = field(0, "seed of everything random in the run", integer(0), "integer >= 0")
 
     def __post_init__(self):
         validate(self)

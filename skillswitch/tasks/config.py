@@ -9,14 +9,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from skillswitch.config import field, non_negative, positive, validate
+from skillswitch.config import boolean, field, integer, non_negative, positive, positive_triple, validate
 from skillswitch.errors import SkillswitchError
 from skillswitch.gaits import PATTERNS
 from skillswitch.rewards import GAIT_WEIGHTS, RECOVERY_WEIGHTS, TERM_NAMES
-
-
-def _is_scale(x) -> bool:
-    return isinstance(x, tuple) and len(x) == 3 and all(positive(v) for v in x)
 
 
 def _is_range(x) -> bool:
@@ -39,15 +35,15 @@ class TaskConfig:
     gait_period: float = field(0.4, "stride period of the phase clock, s", positive, "> 0")
     gait_duty: float | None = field(None, "duty factor override (None: the pattern's own)",
                                     lambda x: x is None or (positive(x) and x < 1), "None or in (0, 1)")
-    random_initial_phase: bool = field(True, "start each episode at a random clock phase", lambda x: isinstance(x, bool), "true/false")
+    random_initial_phase: bool = field(True, "start each episode at a random clock phase", boolean, "true/false")
     episode_steps: int = field(250, "policy steps per episode (250 = 10 s at 25 Hz)",
-                               lambda x: isinstance(x, int) and x >= 1, "integer >= 1")
+                               integer(1), "integer >= 1")
     reset: str = field("standing", "initial state: standing (nominal pose + noise) or fallen (dropped, random pose)",
                        lambda x: x in ("standing", "fallen"), "standing or fallen")
     reset_joint_noise: float = field(0.05, "standing reset: uniform joint noise, rad", non_negative, ">= 0")
     drop_height: float = field(0.5, "fallen reset: drop height of the trunk, m", positive, "> 0")
     settle_s: float = field(1.0, "fallen reset: time the dropped robot is left to land, s", positive, "> 0")
-    terminate_on_fall: bool = field(True, "end the episode when the robot falls", lambda x: isinstance(x, bool), "true/false")
+    terminate_on_fall: bool = field(True, "end the episode when the robot falls", boolean, "true/false")
     # A fall: any non-foot part on the floor, or the trunk tilted past this angle.
     fall_tilt_deg: float = field(60.0, "tilt beyond which the robot counts as fallen, deg", lambda x: positive(x) and x <= 180, "in (0, 180]")
     friction: float = field(1.0, "floor friction coefficient", positive, "> 0")
@@ -63,7 +59,7 @@ class TaskConfig:
     # One scale for every skill: the multi-skill policy composes the experts' Gaussians in one
     # action space, which only means something if an action means the same joint target to all.
     # Wide enough for recovery: the knee spans its whole range, the hip -0.3..2.1 rad.
-    action_scale: tuple[float, float, float] = field((0.6, 1.2, 0.9), "per-leg action scale (abduction, hip, knee), rad", _is_scale, "three values > 0")
+    action_scale: tuple[float, float, float] = field((0.6, 1.2, 0.9), "per-leg action scale (abduction, hip, knee), rad", positive_triple, "three values > 0")
     # Trunk height the nominal pose settles at under the PD (`skillswitch info`: standing_height_m).
     base_height_target: float = field(0.25, "reference trunk height, m", positive, "> 0")
     # Foot sphere centre 8 cm up = 6 cm of clearance, a usual A1 swing height.
@@ -74,7 +70,7 @@ class TaskConfig:
     # DESIGN.md: a physical maximum of ~4 m/s for the A1.
     speed_cap: float = field(4.0, "cap on the speed in v^2 rewards, m/s", positive, "> 0")
     per_foot_contact_reward: bool = field(False, "reference contact reward as the fraction of matching feet (default: all four must match, Table 1)",
-                                          lambda x: isinstance(x, bool), "true/false")
+                                          boolean, "true/false")
     weights: dict = field(dict(GAIT_WEIGHTS), "reward weights by term (Table 2)", _is_weights, "a weight >= 0 for each of " + ", ".join(TERM_NAMES))
 
     def __post_init__(self):

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from skillswitch import rewards
-from skillswitch.config import build, field, non_negative, positive, validate
+from skillswitch.config import build, field, integer, non_negative, positive, positive_triple, validate
 from skillswitch.errors import SkillswitchError
 from skillswitch.gaits import PhaseClock, pattern, phase_features
 from skillswitch.robot.constants import NUM_JOINTS
@@ -64,7 +64,7 @@ class GoalConfig:
     goal_angle_max_deg: float = field(180.0, "goals are drawn at theta ~ U(-this, this) deg", lambda x: positive(x) and x <= 180, "in (0, 180]")
     x1: float = field(2.0, "trot -> bound switch distance, m (CMA-ES moves it)", non_negative, ">= 0")
     x2: float = field(5.0, "bound -> gallop switch distance, m (CMA-ES moves it)", non_negative, ">= 0")
-    episode_steps: int = field(250, "policy steps per episode (250 = 10 s)", lambda x: isinstance(x, int) and x >= 1, "integer >= 1")
+    episode_steps: int = field(250, "policy steps per episode (250 = 10 s)", integer(1), "integer >= 1")
     fallen_start_prob: float = field(0.2, "fraction of episodes that start fallen (exercises recovery)", lambda x: non_negative(x) and x <= 1, "in [0, 1]")
     reset_joint_noise: float = field(0.05, "standing reset: uniform joint noise, rad", non_negative, ">= 0")
     friction: float = field(1.0, "floor friction coefficient", positive, "> 0")
@@ -75,7 +75,7 @@ class GoalConfig:
     weight_contact: float = field(0.2, "weight of r_f", non_negative, ">= 0")
     weight_rest: float = field(0.2, "weight of r_e", non_negative, ">= 0")
     action_scale: tuple[float, float, float] = field((0.6, 1.2, 0.9), "per-leg action scale; must equal the experts'",
-                                                      lambda x: isinstance(x, tuple) and len(x) == 3 and all(positive(v) for v in x), "three values > 0")
+                                                      positive_triple, "three values > 0")
     clocks: dict = field(_default_clocks(), "phase clock of each periodic expert: pattern, period (s), duty", _is_clocks,
                          "a {pattern, period > 0, duty in (0, 1)} for each of " + ", ".join(PERIODIC_EXPERTS))
 
