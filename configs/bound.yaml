@@ -6,11 +6,11 @@
 # bonus swamp them for the ~10k updates auto-tuning needs to bring it down.
 skill: bound
 train:
-  steps: 300000
-  num_envs: 4
+  steps: 400000
+  num_envs: 8
   epoch_steps: 5000
   warmup_steps: 5000
-  updates_per_step: 1.0
+  updates_per_step: 0.5
   updates_per_call: 50
   replay_size: 1000000
   save_replay: true
@@ -29,7 +29,9 @@ task:
   terminate_on_fall: true
   fall_tilt_deg: 60.0
   friction: 1.0
-  friction_range: null
+  friction_range:
+  - 0.5
+  - 1.0
   payload_range: null
   push_force: 0.0
   push_duration_s: 0.1
@@ -40,7 +42,10 @@ task:
   - 0.9
   base_height_target: 0.25
   foot_swing_height: 0.08
-  target_speed: 1.6
+  target_speed: 1.4
+  velocity_alpha: -6.0
+  speed_curriculum_steps: 200000
+  speed_curriculum_start: 0.4
   speed_cap: 4.0
   per_foot_contact_reward: false
   weights:

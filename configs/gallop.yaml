@@ -6,11 +6,11 @@
 # bonus swamp them for the ~10k updates auto-tuning needs to bring it down.
 skill: gallop
 train:
-  steps: 300000
-  num_envs: 4
+  steps: 400000
+  num_envs: 8
   epoch_steps: 5000
   warmup_steps: 5000
-  updates_per_step: 1.0
+  updates_per_step: 0.5
   updates_per_call: 50
   replay_size: 1000000
   save_replay: true
@@ -29,7 +29,9 @@ task:
   terminate_on_fall: true
   fall_tilt_deg: 60.0
   friction: 1.0
-  friction_range: null
+  friction_range:
+  - 0.5
+  - 1.0
   payload_range: null
   push_force: 0.0
   push_duration_s: 0.1

@@ -7,10 +7,10 @@
 skill: pace
 train:
   steps: 400000
-  num_envs: 4
+  num_envs: 8
   epoch_steps: 5000
   warmup_steps: 5000
-  updates_per_step: 1.0
+  updates_per_step: 0.5
   updates_per_call: 50
   replay_size: 1000000
   save_replay: true
@@ -29,7 +29,9 @@ task:
   terminate_on_fall: true
   fall_tilt_deg: 60.0
   friction: 1.0
-  friction_range: null
+  friction_range:
+  - 0.5
+  - 1.0
   payload_range: null
   push_force: 0.0
   push_duration_s: 0.1
@@ -41,6 +43,9 @@ task:
   base_height_target: 0.25
   foot_swing_height: 0.08
   target_speed: 0.8
+  velocity_alpha: -8.0
+  speed_curriculum_steps: 150000
+  speed_curriculum_start: 0.3
   speed_cap: 4.0
   per_foot_contact_reward: false
   weights:

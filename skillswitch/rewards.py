@@ -68,9 +68,9 @@ def height(s: RobotState, target: float) -> np.ndarray:
     return rbf(s.base_pos[:, 2], target, ALPHA_HEIGHT)
 
 
-def velocity_tracking(s: RobotState, target: np.ndarray) -> np.ndarray:
+def velocity_tracking(s: RobotState, target: np.ndarray, alpha: float = ALPHA_VELOCITY) -> np.ndarray:
     """World-frame base velocity against a target velocity (trot, pace, bound, recovery)."""
-    return rbf(s.lin_vel_world, target, ALPHA_VELOCITY)
+    return rbf(s.lin_vel_world, target, alpha)
 
 
 def velocity_maximizing(s: RobotState, cap: float) -> np.ndarray:

@@ -113,6 +113,25 @@ def test_overrides_reach_the_simulation():
     assert max(speeds) > 0.3  # the pushes moved the robot
 
 
+def test_speed_curriculum_ramps_the_velocity_target():
+    env = skillswitch.make("bound", target_speed=1.6, speed_curriculum_steps=1000, speed_curriculum_start=0.4, velocity_alpha=-6.0)
+    task = env.task
+    assert task.target_velocity[0] == pytest.approx(1.6)  # outside training: the final target
+    task.set_training_progress(0)
+    assert task.target_velocity[0] == pytest.approx(0.4)
+    task.set_training_progress(500)
+    assert task.target_velocity[0] == pytest.approx(1.0)
+    task.set_training_progress(5000)
+    assert task.target_velocity[0] == pytest.approx(1.6)
+    env.reset(seed=0)
+    task.set_training_progress(0)
+    slow = task.reward_terms(task.sim.state)[:, TERM_NAMES.index("velocity")]
+    task.set_training_progress(1000)
+    fast = task.reward_terms(task.sim.state)[:, TERM_NAMES.index("velocity")]
+    # a standing robot: exp(-6 * 0.4^2) against exp(-6 * 1.6^2)
+    assert slow[0] == pytest.approx(np.exp(-6 * 0.16), abs=0.02) and fast[0] == pytest.approx(np.exp(-6 * 2.56), abs=1e-3)
+
+
 @pytest.mark.parametrize("kwargs, message", [
     (dict(name="walk"), "unknown task 'walk'; valid tasks: recovery, trot, pace, bound, gallop, goal"),
     (dict(name="trot", frcition=0.5), "unknown TaskConfig key(s) 'frcition'; valid keys: name, gait"),
@@ -121,6 +140,8 @@ def test_overrides_reach_the_simulation():
     (dict(name="gallop", gait="canter"), "TaskConfig.gait = 'canter' is out of range; valid: None or one of trot"),
     (dict(name="trot", weights={"speed": 1.0}), "unknown reward term(s) 'speed'; valid terms: orientation"),
     (dict(name="trot", action_scale=(0.3, 0.3)), "TaskConfig.action_scale = (0.3, 0.3) is out of range"),
+    (dict(name="gallop", speed_curriculum_steps=100), "speed_curriculum_steps needs a target_speed"),
+    (dict(name="trot", velocity_alpha=1.0), "TaskConfig.velocity_alpha = 1.0 is out of range; valid: < 0"),
 ])
 def test_bad_input_names_the_problem(kwargs, message):
     kwargs = dict(kwargs)

@@ -210,6 +210,7 @@ def train(config: RunConfig, out: str | os.PathLike, resume: bool = False, progr
     summary: dict = {}
     t_start = time.perf_counter()
     while env_steps < tc.steps:
+        task.set_training_progress(env_steps)
         obs = task.reset()
         stats = EpochStats()
         ep_return = np.zeros(tc.num_envs)
@@ -257,6 +258,8 @@ def train(config: RunConfig, out: str | os.PathLike, resume: bool = False, progr
         summary["perf/env_steps_per_s_incl_learning"] = stats.steps / elapsed
         summary["perf/updates_per_s"] = (updates - updates0) / elapsed
         summary["train/updates"] = updates
+        if task.target_velocity is not None:
+            summary["task/target_speed"] = float(task.target_velocity[0])
         for k, v in summary.items():
             writer.add_scalar(k, v, env_steps)
         writer.flush()

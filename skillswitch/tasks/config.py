@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from skillswitch.config import boolean, field, integer, non_negative, positive, positive_triple, validate
 from skillswitch.errors import SkillswitchError
 from skillswitch.gaits import PATTERNS
-from skillswitch.rewards import GAIT_WEIGHTS, RECOVERY_WEIGHTS, TERM_NAMES
+from skillswitch.rewards import ALPHA_VELOCITY, GAIT_WEIGHTS, RECOVERY_WEIGHTS, TERM_NAMES
 
 
 def _is_range(x) -> bool:
@@ -64,9 +64,18 @@ class TaskConfig:
     base_height_target: float = field(0.25, "reference trunk height, m", positive, "> 0")
     # Foot sphere centre 8 cm up = 6 cm of clearance, a usual A1 swing height.
     foot_swing_height: float = field(0.08, "reference swing height of the foot centre, m", positive, "> 0")
-    # Trot/pace 0.8 m/s and bound 1.6 m/s: the middles of the ranges the skills issue sets.
+    # Trot/pace 0.8 m/s: the middle of the range the skills issue sets; bound 1.4 m/s, in the
+    # lower half of its 1.2-2.0 range, leaves torque headroom at the 33.5 N m limit.
     target_speed: float | None = field(0.8, "forward speed target, m/s (None: maximise v_x^2, the gallop case)",
                                        lambda x: x is None or non_negative(x), "None or >= 0")
+    # Table 1's -18.42 pays almost nothing beyond 0.5 m/s of error, so a policy that
+    # stands still sees no slope towards a 0.8 m/s (let alone 1.6 m/s) target; a
+    # wider kernel and the speed curriculum below give it one.
+    velocity_alpha: float = field(ALPHA_VELOCITY, "RBF coefficient of the velocity-tracking term (Table 1: -18.42)",
+                                  lambda x: isinstance(x, (int, float)) and x < 0, "< 0")
+    speed_curriculum_steps: int = field(0, "training env steps over which the speed target ramps up to target_speed (0: no curriculum)",
+                                        integer(0), "integer >= 0")
+    speed_curriculum_start: float = field(0.0, "speed target at the start of the curriculum, m/s", non_negative, ">= 0")
     # DESIGN.md: a physical maximum of ~4 m/s for the A1.
     speed_cap: float = field(4.0, "cap on the speed in v^2 rewards, m/s", positive, "> 0")
     per_foot_contact_reward: bool = field(False, "reference contact reward as the fraction of matching feet (default: all four must match, Table 1)",
@@ -77,6 +86,15 @@ class TaskConfig:
         validate(self)
         if (self.gait is None) != (self.name == "recovery"):
             raise SkillswitchError(f"task {self.name!r} needs {'no gait' if self.name == 'recovery' else 'a gait'}, got gait={self.gait!r}")
+        if self.speed_curriculum_steps and self.target_speed is None:
+            raise SkillswitchError("speed_curriculum_steps needs a target_speed (the gallop maximises speed instead)")
+
+    def target_speed_at(self, env_steps: int | None) -> float | None:
+        """The speed target after `env_steps` of training (None: the final one)."""
+        if self.target_speed is None or env_steps is None or not self.speed_curriculum_steps:
+            return self.target_speed
+        ramp = min(1.0, env_steps / self.speed_curriculum_steps)
+        return self.speed_curriculum_start + ramp * (self.target_speed - self.speed_curriculum_start)
 
 
 
@@ -88,7 +106,7 @@ TASK_DEFAULTS: dict[str, dict] = {
     "recovery": _RECOVERY,
     "trot": dict(name="trot", gait="trot", target_speed=0.8),
     "pace": dict(name="pace", gait="pace", target_speed=0.8),
-    "bound": dict(name="bound", gait="bound", target_speed=1.6),
+    "bound": dict(name="bound", gait="bound", target_speed=1.4),
     # gallop: stride 0.36 s, faster than the trot's, within DESIGN.md's 0.35-0.5 s
     "gallop": dict(name="gallop", gait="gallop", target_speed=None, gait_period=0.36),
 }

@@ -57,7 +57,8 @@ class SkillTask:
         self.clock = PhaseClock(self.num, config.gait_period, DT) if self.pattern else None
         self.action_scale = np.tile(np.asarray(config.action_scale), 4)
         self.weights = rewards.weight_vector(config.weights)
-        self.target_velocity = None if config.target_speed is None else np.array([config.target_speed, 0.0, 0.0])
+        self.target_velocity = None
+        self.set_training_progress(None)
         self.nominal_feet_base = self._nominal_feet_base()
         self.cos_fall_tilt = np.cos(np.deg2rad(config.fall_tilt_deg))
         self.obs_dim = OBS_DIM + (2 if self.pattern else 0)
@@ -67,6 +68,11 @@ class SkillTask:
         self.desired_contact = np.zeros((self.num, 4), dtype=bool)
         self._never = np.zeros(self.num, dtype=bool)
         self._never.setflags(write=False)
+
+    def set_training_progress(self, env_steps: int | None) -> None:
+        """Move the speed target along the config's curriculum (None: the final target)."""
+        speed = self.config.target_speed_at(env_steps)
+        self.target_velocity = None if speed is None else np.array([speed, 0.0, 0.0])
 
     def _nominal_feet_base(self) -> np.ndarray:
         s = self.sim.state  # robots start standing in the nominal pose
@@ -111,7 +117,7 @@ class SkillTask:
         if self.target_velocity is None:
             velocity = rewards.velocity_maximizing(s, c.speed_cap)
         else:
-            velocity = rewards.velocity_tracking(s, self.target_velocity)
+            velocity = rewards.velocity_tracking(s, self.target_velocity, c.velocity_alpha)
         if self.pattern is None:
             placement = rewards.foot_placement_recovery(s, self.nominal_feet_base)
             contact = np.zeros(s.num)
