@@ -135,20 +135,27 @@ def _read_checkpoint(out: Path, template, replay):
 
 # ---------------------------------------------------------------- training
 class EpochStats:
-    """Running sums over one epoch for the logs."""
+    """Running sums over one epoch for the logs: reward components, the trainee's
+    per-step sums (divided by the robot-steps) and episode returns and lengths."""
 
-    def __init__(self):
+    def __init__(self, component_names: tuple[str, ...]):
+        self.component_names = component_names
         self.returns, self.lengths = [], []
-        self.terms = np.zeros(len(TERM_NAMES))
-        self.match = self.speed = 0.0
+        self.components = np.zeros(len(component_names))
+        self.sums: dict[str, float] = {}
         self.steps = 0
         self.learn: dict[str, list] = {}
 
+    def add_step(self, components: np.ndarray, sums: dict[str, float]) -> None:
+        self.steps += len(components)
+        self.components += components.sum(axis=0)
+        for k, v in sums.items():
+            self.sums[k] = self.sums.get(k, 0.0) + v
+
     def summary(self) -> dict[str, float]:
         n = max(self.steps, 1)
-        out = {f"reward_terms/{name}": float(v / n) for name, v in zip(TERM_NAMES, self.terms)}
-        out["gait/contact_match"] = self.match / n
-        out["gait/forward_speed"] = self.speed / n
+        out = {f"reward_terms/{name}": float(v / n) for name, v in zip(self.component_names, self.components)}
+        out.update({k: v / n for k, v in self.sums.items()})
         if self.returns:
             out["episode/return"] = float(np.mean(self.returns))
             out["episode/length"] = float(np.mean(self.lengths))
@@ -156,26 +163,100 @@ class EpochStats:
         return out
 
 
+class SkillTrainee:
+    """What the training loop trains: here one single-skill task and its MLP actor.
+
+    The loop (`run_training`) needs of a trainee: `name`, `train` (TrainConfig),
+    `sac` (SACConfig), `config_dict()` and `saved_config_dict(path)` (the run
+    config, and one read back from a run's config.yaml, for --resume checks),
+    `task` (obs_dim, act_dim, rng, reset(idx)), `component_names`,
+    `extra_names`, `init_state(key)`, `epoch_start(env_steps)`,
+    `step(actions) -> obs, reward, terminated, truncated, components, extras,
+    sums`, `prepare_batches(batches)` (e.g. relabel rewards), `epoch_end(epoch, state, replay) -> summary additions`,
+    `export(out, state, env_steps, epoch)`, `postfix(summary)` and
+    `state_dict()` / `load_state_dict(d)` (JSON-able extra checkpoint state).
+    """
+
+    component_names = TERM_NAMES
+    extra_names: tuple[str, ...] = ()
+
+    def __init__(self, config: RunConfig):
+        from skillswitch.tasks.skills import SkillTask, policy_metadata
+
+        self.config = config
+        self.name, self.train, self.sac = config.skill, config.train, config.sac
+        self.task = SkillTask(config.task, num=config.train.num_envs, seed=config.train.seed)
+        self.policy_meta = policy_metadata(self.task, config.to_dict())
+
+    def config_dict(self) -> dict:
+        return self.config.to_dict()
+
+    def saved_config_dict(self, path: Path) -> dict:
+        return run_config(self.config.skill, path).to_dict()
+
+    def init_state(self, key):
+        from skillswitch.learn import sac
+
+        return sac.init(key, self.task.obs_dim, self.task.act_dim, self.sac)
+
+    def epoch_start(self, env_steps: int) -> None:
+        self.task.set_training_progress(env_steps)
+
+    def step(self, actions):
+        task = self.task
+        desired = task.desired_contact.copy()
+        obs, reward, terminated, truncated, terms = task.step(actions)
+        s = task.sim.state
+        sums = {"gait/contact_match": float((s.foot_contact == desired).all(axis=1).sum()) if task.pattern else 0.0,
+                "gait/forward_speed": float(s.lin_vel_heading[:, 0].sum())}
+        return obs, reward, terminated, truncated, terms, {}, sums
+
+    def prepare_batches(self, batches: dict) -> dict:
+        return batches
+
+    def epoch_end(self, epoch: int, state, replay) -> dict:
+        speed = self.task.target_velocity
+        return {} if speed is None else {"task/target_speed": float(speed[0])}
+
+    def export(self, out: Path, state, env_steps: int, epoch: int) -> None:
+        from skillswitch.learn import sac
+        from skillswitch.policies.saved import save_policy
+
+        save_policy(out, sac.export_actor(state), {**self.policy_meta, "env_steps": env_steps, "epoch": epoch})
+
+    def postfix(self, summary: dict) -> dict:
+        return {"ret": f"{summary['episode/return']:.1f}", "match": f"{summary['gait/contact_match']:.2f}",
+                "v": f"{summary['gait/forward_speed']:.2f}"}
+
+    def state_dict(self) -> dict:
+        return {}
+
+    def load_state_dict(self, state: dict) -> None:
+        pass
+
+
 def train(config: RunConfig, out: str | os.PathLike, resume: bool = False, progress_bar: bool = True) -> dict:
     """Train `config.skill` into run directory `out`; returns the last epoch's summary."""
+    return run_training(SkillTrainee(config), out, resume, progress_bar)
+
+
+def run_training(trainee, out: str | os.PathLike, resume: bool = False, progress_bar: bool = True) -> dict:
+    """SAC on `trainee` (see `SkillTrainee`) into run directory `out`; returns the last epoch's summary."""
     import jax
     from tensorboardX import SummaryWriter
     from tqdm import tqdm
 
     from skillswitch.learn import sac
     from skillswitch.learn.replay import ReplayBuffer
-    from skillswitch.policies.saved import save_policy
-    from skillswitch.tasks.skills import SkillTask, policy_metadata
 
     out = Path(out)
-    tc = config.train
+    tc, sc, task = trainee.train, trainee.sac, trainee.task
     config_path = out / "config.yaml"
     if resume:
         if not config_path.is_file():
             raise SkillswitchError(f"nothing to resume: {config_path} does not exist")
         # the saved run read back through today's defaults, so keys added since compare equal
-        saved = run_config(config.skill, config_path).to_dict()
-        wanted = config.to_dict()
+        saved, wanted = trainee.saved_config_dict(config_path), trainee.config_dict()
         saved["train"].pop("steps")  # a resumed run may be extended
         wanted["train"].pop("steps")
         if saved != wanted:
@@ -183,12 +264,12 @@ def train(config: RunConfig, out: str | os.PathLike, resume: bool = False, progr
     elif (out / "checkpoint" / "latest").exists():
         raise SkillswitchError(f"{out} already holds a run; pass --resume to continue it or choose another --out")
     out.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(config_path, yaml.safe_dump(config.to_dict(), sort_keys=False))
+    write_text_atomic(config_path, yaml.safe_dump(trainee.config_dict(), sort_keys=False))
 
-    task = SkillTask(config.task, num=tc.num_envs, seed=tc.seed)
     rng = np.random.default_rng([tc.seed, 1])
-    replay = ReplayBuffer(tc.replay_size, task.obs_dim, task.act_dim, component_names=TERM_NAMES)
-    state = sac.init(jax.random.PRNGKey(tc.seed), task.obs_dim, task.act_dim, config.sac)
+    replay = ReplayBuffer(tc.replay_size, task.obs_dim, task.act_dim, component_names=trainee.component_names,
+                          extra_names=trainee.extra_names)
+    state = trainee.init_state(jax.random.PRNGKey(tc.seed))
     act_key = jax.random.PRNGKey(tc.seed + 1_000_003)
     env_steps = updates = epoch = 0
     pending_updates = wall_before = 0.0
@@ -198,21 +279,21 @@ def train(config: RunConfig, out: str | os.PathLike, resume: bool = False, progr
         wall_before = prog["wall_s"]
         task.rng.bit_generator.state = prog["task_rng"]
         rng.bit_generator.state = prog["sample_rng"]
+        trainee.load_state_dict(prog.get("trainee", {}))
         if not prog["replay_saved"]:
             pending_updates = 0.0  # the buffer refills from the restored actor before updates resume
     writer = SummaryWriter(str(out / "tb"), purge_step=env_steps if resume else None)
     metrics_path = out / "metrics.jsonl"
     rows = [json.loads(line) for line in metrics_path.read_text().splitlines()] if resume and metrics_path.exists() else []
     write_text_atomic(metrics_path, "".join(json.dumps(r) + "\n" for r in rows if r["env_steps"] <= env_steps))
-    policy_meta = policy_metadata(task, config.to_dict())
     bar = tqdm(total=tc.steps, initial=env_steps, unit="step", disable=not progress_bar, dynamic_ncols=True,
-               desc=f"train {config.skill}")
+               desc=f"train {trainee.name}")
     summary: dict = {}
     t_start = time.perf_counter()
     while env_steps < tc.steps:
-        task.set_training_progress(env_steps)
+        trainee.epoch_start(env_steps)
         obs = task.reset()
-        stats = EpochStats()
+        stats = EpochStats(trainee.component_names)
         ep_return = np.zeros(tc.num_envs)
         ep_length = np.zeros(tc.num_envs, dtype=np.int64)
         epoch_end = min((epoch + 1) * tc.epoch_steps, tc.steps)
@@ -223,14 +304,9 @@ def train(config: RunConfig, out: str | os.PathLike, resume: bool = False, progr
             else:
                 key = jax.random.fold_in(act_key, env_steps)
                 actions = np.asarray(sac.act(state, obs, key, deterministic=False))
-            desired = task.desired_contact.copy()
-            next_obs, reward, terminated, truncated, terms = task.step(actions)
-            replay.add_batch(obs, actions, reward, next_obs, terminated, reward_components=terms)
-            s = task.sim.state
-            stats.steps += tc.num_envs
-            stats.terms += terms.sum(axis=0)
-            stats.match += float((s.foot_contact == desired).all(axis=1).sum()) if task.pattern else 0.0
-            stats.speed += float(s.lin_vel_heading[:, 0].sum())
+            next_obs, reward, terminated, truncated, components, extras, sums = trainee.step(actions)
+            replay.add_batch(obs, actions, reward, next_obs, terminated, reward_components=components, **extras)
+            stats.add_step(components, sums)
             ep_return += reward
             ep_length += 1
             done = np.flatnonzero(terminated | truncated)
@@ -243,11 +319,11 @@ def train(config: RunConfig, out: str | os.PathLike, resume: bool = False, progr
             obs = next_obs
             env_steps += tc.num_envs
             bar.update(tc.num_envs)
-            if env_steps >= tc.warmup_steps and len(replay) >= config.sac.batch_size:
+            if env_steps >= tc.warmup_steps and len(replay) >= sc.batch_size:
                 pending_updates += tc.num_envs * tc.updates_per_step
                 while pending_updates >= tc.updates_per_call:
-                    batches = replay.sample(rng, config.sac.batch_size, tc.updates_per_call)
-                    state, metrics = sac.update_many(state, batches)
+                    batches = replay.sample(rng, sc.batch_size, tc.updates_per_call)
+                    state, metrics = sac.update_many(state, trainee.prepare_batches(batches))
                     for k, v in metrics.items():
                         stats.learn.setdefault(k, []).append(float(v))
                     updates += tc.updates_per_call
@@ -258,21 +334,20 @@ def train(config: RunConfig, out: str | os.PathLike, resume: bool = False, progr
         summary["perf/env_steps_per_s_incl_learning"] = stats.steps / elapsed
         summary["perf/updates_per_s"] = (updates - updates0) / elapsed
         summary["train/updates"] = updates
-        if task.target_velocity is not None:
-            summary["task/target_speed"] = float(task.target_velocity[0])
+        summary.update(trainee.epoch_end(epoch, state, replay))
         for k, v in summary.items():
             writer.add_scalar(k, v, env_steps)
         writer.flush()
         with open(metrics_path, "a") as f:
             f.write(json.dumps({"env_steps": env_steps, "epoch": epoch, "wall_s": wall_before + time.perf_counter() - t_start, **summary}) + "\n")
         if "episode/return" in summary:
-            bar.set_postfix(ret=f"{summary['episode/return']:.1f}", match=f"{summary['gait/contact_match']:.2f}",
-                            v=f"{summary['gait/forward_speed']:.2f}")
-        save_policy(out, sac.export_actor(state), {**policy_meta, "env_steps": env_steps, "epoch": epoch})
+            bar.set_postfix(trainee.postfix(summary))
+        trainee.export(out, state, env_steps, epoch)
         _write_checkpoint(out, epoch, state, replay, {
             "env_steps": env_steps, "updates": updates, "epoch": epoch, "pending_updates": pending_updates,
             "task_rng": task.rng.bit_generator.state, "sample_rng": rng.bit_generator.state,
             "replay_saved": tc.save_replay, "summary": summary, "wall_s": wall_before + time.perf_counter() - t_start,
+            "trainee": trainee.state_dict(),
         }, tc.save_replay)
     bar.close()
     writer.close()

@@ -1,0 +1,137 @@
+"""The saved multi-skill policy: gating weights + the experts it composes, by hash.
+
+A folder holds `gating.npz` (the gating network's `w0, b0, ...`, see
+`composite.export_gating`) and `multiskill.json`:
+
+    {"format": "skillswitch-multiskill/1",
+     "experts": {"recovery": {"path": "../recovery", "sha256": "..."}, ...},   EXPERTS order
+     "weighting": "product", "x1": ..., "x2": ..., "goal_config": {...}, ...}
+
+Expert paths are relative to the folder, so `policies/multiskill` composes
+`policies/<skill>`; loading checks every expert's `policy.npz` against its
+recorded hash, so a retrained expert cannot silently change a shipped
+composite.  Loading needs numpy only.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from skillswitch.errors import SkillswitchError
+from skillswitch.npzio import load_npz, save_npz_atomic, write_text_atomic
+from skillswitch.policies.composite import GATING_INPUT, composite_gaussian
+from skillswitch.policies.mcp import WEIGHTINGS
+from skillswitch.policies.saved import SavedPolicy, check_compatible, load_policy
+from skillswitch.tasks.goal import EXPERTS, PERIODIC_EXPERTS
+
+FORMAT = "skillswitch-multiskill/1"
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def load_experts(directory: str | os.PathLike) -> dict[str, SavedPolicy]:
+    """The five experts `directory/<skill>` (e.g. `policies`), checked against their skills."""
+    from skillswitch.tasks import observation_layout
+
+    directory = Path(directory)
+    experts = {}
+    for name in EXPERTS:
+        policy = load_policy(directory / name)
+        check_compatible(policy, name, observation_layout(name != "recovery"))
+        experts[name] = policy
+    return experts
+
+
+def expert_clocks(experts: dict[str, SavedPolicy]) -> dict:
+    """`GoalConfig.clocks`: each periodic expert's clock as it was trained."""
+    from skillswitch.gaits import pattern
+
+    out = {}
+    for name in PERIODIC_EXPERTS:
+        clock = experts[name].metadata.get("clock")
+        task = experts[name].metadata.get("task_config") or {}
+        period = clock["period_s"] if clock else task["gait_period"]
+        gait = task.get("gait", name if name != "gallop" else "gallop")
+        out[name] = {"pattern": gait, "period": float(period), "duty": float(pattern(gait, task.get("gait_duty")).duty)}
+    return out
+
+
+@dataclass(frozen=True)
+class MultiSkillPolicy:
+    gating: dict[str, np.ndarray]
+    experts: dict[str, SavedPolicy]
+    metadata: dict
+    path: Path | None = None
+
+    @property
+    def weighting(self) -> str:
+        return self.metadata.get("weighting", "product")
+
+    def gaussian(self, obs: np.ndarray):
+        """(pre-tanh mean, log-std, expert weights) for goal-task observations."""
+        return composite_gaussian(self.gating, [self.experts[n].weights for n in EXPERTS], obs, self.weighting)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return np.tanh(self.gaussian(obs)[0])
+
+    __call__ = act
+
+
+def save_multiskill(directory: str | os.PathLike, gating: dict[str, np.ndarray], experts: dict[str, SavedPolicy],
+                    metadata: dict) -> Path:
+    """Write `gating.npz` and `multiskill.json` (experts by relative path and hash), each atomically."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    refs = {}
+    for name in EXPERTS:
+        expert_dir = Path(experts[name].path).resolve()
+        refs[name] = {"path": os.path.relpath(expert_dir, directory.resolve()),
+                      "sha256": file_sha256(expert_dir / "policy.npz")}
+    save_npz_atomic(directory / "gating.npz", gating)
+    write_text_atomic(directory / "multiskill.json", json.dumps({"format": FORMAT, **metadata, "experts": refs}, indent=2))
+    return directory
+
+
+def load_multiskill(path: str | os.PathLike) -> MultiSkillPolicy:
+    """Load a multi-skill policy folder, checking its experts' hashes and the gating shapes."""
+    directory = Path(path)
+    json_path = directory / "multiskill.json"
+    if not json_path.is_file():
+        raise SkillswitchError(f"multi-skill policy not found: {json_path}")
+    try:
+        meta = json.loads(json_path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise SkillswitchError(f"corrupt multi-skill metadata {json_path}: {err}") from None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+        raise SkillswitchError(f"{json_path} is not a {FORMAT} file")
+    refs = meta.get("experts")
+    if not isinstance(refs, dict) or sorted(refs) != sorted(EXPERTS):
+        raise SkillswitchError(f"{json_path} must name the experts {', '.join(EXPERTS)}")
+    if meta.get("weighting", "product") not in WEIGHTINGS:
+        raise SkillswitchError(f"{json_path}: unknown weighting {meta.get('weighting')!r}; valid: {', '.join(WEIGHTINGS)}")
+    experts = {}
+    for name in EXPERTS:
+        expert_dir = directory / refs[name]["path"]
+        policy = load_policy(expert_dir)
+        digest = file_sha256(expert_dir / "policy.npz")
+        if digest != refs[name]["sha256"]:
+            raise SkillswitchError(f"expert {name!r} at {expert_dir} has changed since {json_path} was written "
+                                   f"(sha256 {digest[:12]}..., expected {refs[name]['sha256'][:12]}...)")
+        experts[name] = policy
+    gating = load_npz(directory / "gating.npz")
+    try:
+        out = composite_gaussian(gating, [experts[n].weights for n in EXPERTS],
+                                 np.zeros((1, GATING_INPUT + 2 * len(PERIODIC_EXPERTS)), np.float32))
+    except (KeyError, ValueError) as err:
+        raise SkillswitchError(f"gating weights in {directory / 'gating.npz'} do not fit: {err}") from None
+    if out[2].shape != (1, len(EXPERTS)):
+        raise SkillswitchError(f"gating network in {directory / 'gating.npz'} gives {out[2].shape[-1]} weights, "
+                               f"need {len(EXPERTS)}")
+    return MultiSkillPolicy(gating, experts, meta, directory)
