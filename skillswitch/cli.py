@@ -13,6 +13,13 @@ import sys
 from skillswitch.errors import SkillswitchError
 
 
+def _paragraphs(*texts: str) -> str:
+    """Help text paragraphs wrapped to the terminal-friendly width (for RawDescriptionHelpFormatter epilogs)."""
+    import textwrap
+
+    return "\n".join(textwrap.fill(t, 100, subsequent_indent="  ") for t in texts)
+
+
 def _print_result(result: dict, as_json: bool) -> int:
     if as_json:
         print(json.dumps(result))
@@ -51,6 +58,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def _cmd_eval(args: argparse.Namespace) -> int:
+    if args.skill == "multiskill":
+        return _eval_multiskill(args)
     from skillswitch.evaluate.rollout import evaluate, evaluation_config
     from skillswitch.policies.saved import load_policy
 
@@ -60,13 +69,33 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     return _print_result({**result, "policy": str(args.policy)}, args.json)
 
 
+def _eval_multiskill(args: argparse.Namespace) -> int:
+    from skillswitch.evaluate.multiskill import evaluate_multiskill, format_bands
+    from skillswitch.policies.multiskill import load_multiskill
+
+    policy = load_multiskill(args.policy)
+    result = evaluate_multiskill(policy, episodes=args.episodes, seed=args.seed, push=args.push, friction=args.friction)
+    result = {**result, "policy": str(args.policy)}
+    if args.json:
+        return _print_result(result, True)
+    _print_result({k: v for k, v in result.items() if k != "bands"}, False)
+    print(format_bands(result["bands"]))
+    return 0
+
+
 def _cmd_report(args: argparse.Namespace) -> int:
     import os
 
     os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering, read when mujoco is imported
-    from skillswitch.evaluate.report import skill_report
+    out = args.out or f"policies/{args.skill}"
+    if args.skill == "multiskill":
+        from skillswitch.evaluate.multiskill import multiskill_report
 
-    result = skill_report(args.skill, args.run, args.out or f"policies/{args.skill}", episodes=args.episodes)
+        result = multiskill_report(args.run, out, episodes=args.episodes)
+    else:
+        from skillswitch.evaluate.report import skill_report
+
+        result = skill_report(args.skill, args.run, out, episodes=args.episodes)
     return _print_result(result, True)
 
 
@@ -104,24 +133,46 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--quiet", action="store_true", help="no progress bar")
     train.set_defaults(func=_cmd_train)
 
-    ev = sub.add_parser("eval", help="evaluate a trained single-skill policy with deterministic rollouts",
-                        description="Deterministic (mean-action) rollouts of a saved policy on seeds training never uses.")
-    ev.add_argument("skill", help="the skill the policy was trained for: " + ", ".join(skills))
-    ev.add_argument("--policy", required=True, help="policy directory, or its policy.npz / policy.json")
-    ev.add_argument("--episodes", type=int, default=20, help="episodes of 10 s (default: 20)")
+    ev = sub.add_parser("eval", help="evaluate a trained single-skill or multi-skill policy with deterministic rollouts",
+                        formatter_class=argparse.RawDescriptionHelpFormatter,
+                        description=_paragraphs("Deterministic (mean-action) rollouts of a saved policy on seeds "
+                                                "training never uses, all episodes as one batch of robots."),
+                        epilog=_paragraphs(
+                               "single skills: fall rate, forward speed, contact match, classified gait, return, cost of "
+                               "transport, recovery success and time.",
+                               "multiskill: episodes start standing with goals from the training distribution "
+                               "(d ~ U(0, 15) m, any direction): goal_reach_rate (trunk within 0.5 m of the goal), "
+                               "mean_time_to_goal_s, fall_rate, recovered_falls (upright again within 3 s); "
+                               "goal_reach_rate_front from a second batch with goals within 45 deg of the initial heading; "
+                               "and per band (near: d < x1, mid: x1..x2, far: >= x2; upright steps only) the fraction of steps "
+                               "each expert has the largest gating weight, the mean weights and the gait the footfalls show."))
+    ev.add_argument("skill", help="what the policy was trained for: " + ", ".join(skills) + ", or multiskill")
+    ev.add_argument("--policy", required=True, help="policy directory (or its policy.npz / policy.json); for multiskill "
+                                                    "the folder with gating.npz and multiskill.json")
+    ev.add_argument("--episodes", type=int, default=20, help="episodes of 10 s (default: 20; multiskill runs two batches of N)")
     ev.add_argument("--seed", type=int, default=1_000_000, help="evaluation seed (default: 1000000, unused by training)")
     ev.add_argument("--push", type=float, default=0.0, metavar="N", help="random horizontal pushes of N newtons for 0.1 s, every ~2 s (default: none)")
     ev.add_argument("--friction", type=float, default=1.0, metavar="F", help="floor friction coefficient (default: 1.0)")
-    ev.add_argument("--json", action="store_true", help="print one JSON object")
+    ev.add_argument("--json", action="store_true", help="print one JSON object (default: a table)")
     ev.set_defaults(func=_cmd_eval)
 
-    rep = sub.add_parser("report", help="ship a trained skill: policy, config, eval.json, learning curve, footfalls, video",
-                         description="Copy a run's policy and config into a folder and add eval.json, learning_curve.png, "
-                                     "footfalls.png and video.mp4.")
-    rep.add_argument("skill", help="the skill the run trained: " + ", ".join(skills))
-    rep.add_argument("--run", required=True, help="run directory of `skillswitch train`")
+    rep = sub.add_parser("report", help="ship a trained skill or multi-skill policy: policy, config, eval.json, figures, video",
+                         formatter_class=argparse.RawDescriptionHelpFormatter,
+                         description=_paragraphs("Copy a run's policy and config into a folder and add eval.json "
+                                                 "(`skillswitch eval SKILL --json`), figures and video.mp4."),
+                         epilog=_paragraphs(
+                                "single skills: policy.npz, policy.json, config.yaml, eval.json, learning_curve.png, "
+                                "footfalls.png, video.mp4.",
+                                "multiskill: gating.npz, multiskill.json (expert paths rewritten relative to --out, "
+                                "hashes kept), config.yaml, cma_history.json and cma_es.png (if the run has a CMA-ES "
+                                "history), learning_curve.png (if it has metrics.jsonl), eval.json, and from a 20 s "
+                                "showcase run (a goal jumping away, one forced fall) showcase.png (speed, expert weights, "
+                                "distance bands), weight_bars.png, footfalls.png and video.mp4."))
+    rep.add_argument("skill", help="what the run trained: " + ", ".join(skills) + ", or multiskill")
+    rep.add_argument("--run", required=True, help="run directory of `skillswitch train` (for multiskill: the folder with "
+                                                 "gating.npz, multiskill.json and config.yaml)")
     rep.add_argument("--out", help="destination folder (default: policies/SKILL)")
-    rep.add_argument("--episodes", type=int, default=20, help="evaluation episodes (default: 20)")
+    rep.add_argument("--episodes", type=int, default=20, help="evaluation episodes for eval.json (default: 20)")
     rep.set_defaults(func=_cmd_report)
 
     bench = sub.add_parser("bench", help="measure throughput (env: our env vs raw MuJoCo; learner: our SAC vs SB3)")

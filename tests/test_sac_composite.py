@@ -18,8 +18,7 @@ from skillswitch.tasks.goal import EXPERTS, GoalTask, goal_config
 
 OBS, ACT, K, B = 31, 12, 4, 16
 CONFIG = sac.SACConfig(hidden=(32, 32), batch_size=B, tau=0.3)
-# One module instance for every test: make_composite_actor makes a new class per
-# call, and jit caches compare the (static) module, so sharing it shares compiles.
+# One module instance for every test: jit caches compare the (static) module by value.
 ACTOR = make_composite_actor(hidden=(32, 32))
 
 

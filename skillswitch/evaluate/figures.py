@@ -75,3 +75,37 @@ def write_video(frames, mp4: str | os.PathLike, fps: int = CONTROL_HZ) -> Path:
         for frame in frames:
             writer.append_data(frame)
     return Path(mp4)
+
+
+def render_qpos(qpos, width: int = 640, height: int = 480, camera: str = "track",
+                marker_xyz: np.ndarray | None = None, marker_radius: float = 0.08):
+    """Yield RGB frames of the A1 posed at each recorded `qpos` (T, nq), seen from `camera`.
+
+    Rendering replays a recorded run instead of rendering inside it, so the run's
+    batch and its per-robot models stay free of a renderer, and a run can be
+    filmed after the fact.  With `marker_xyz` (T, 3) a red sphere (e.g. the goal)
+    is drawn in each frame.  A generator: `write_video` encodes frame by frame,
+    so a long run never holds all its frames in memory.  Needs an offscreen GL
+    backend (MUJOCO_GL=egl) chosen before mujoco is first imported.
+    """
+    import mujoco
+
+    from skillswitch.robot.constants import load_model
+
+    model = load_model()
+    data = mujoco.MjData(model)
+    renderer = mujoco.Renderer(model, height, width)
+    try:
+        for t, q in enumerate(np.asarray(qpos)):
+            data.qpos[:] = q
+            mujoco.mj_forward(model, data)
+            renderer.update_scene(data, camera=camera)
+            scene = renderer.scene
+            if marker_xyz is not None and scene.ngeom < scene.maxgeom:
+                mujoco.mjv_initGeom(scene.geoms[scene.ngeom], int(mujoco.mjtGeom.mjGEOM_SPHERE),
+                                    np.array([marker_radius, 0.0, 0.0]), np.asarray(marker_xyz[t], dtype=float),
+                                    np.eye(3).ravel(), np.array([0.9, 0.1, 0.1, 0.8], dtype=np.float32))
+                scene.ngeom += 1
+            yield renderer.render()
+    finally:
+        renderer.close()

@@ -319,8 +319,11 @@ class SwitchSearch:
             es = pickle.loads(np.asarray(state["cma_es"], np.uint8).tobytes())
         except (KeyError, ValueError, pickle.UnpicklingError, EOFError, AttributeError) as exc:
             raise SkillswitchError(f"not a switch-search state: {exc}") from None
-        if saved != to_dict(self.config):
-            raise SkillswitchError(f"switch-search state has another config: saved {saved}, this {to_dict(self.config)}")
+        this = to_dict(self.config)
+        # where candidates run does not change their fitness: a run may resume on another executor
+        neutral = ("executor", "workers", "ray_address")
+        if {k: v for k, v in saved.items() if k not in neutral} != {k: v for k, v in this.items() if k not in neutral}:
+            raise SkillswitchError(f"switch-search state has another config: saved {saved}, this {this}")
         self.es, self._pending = es, None
         self._restore(history)
 

@@ -96,7 +96,8 @@ def run_config(skill: str, path: str | os.PathLike | None = None, steps: int | N
 
 
 # ---------------------------------------------------------------- checkpoints
-def _write_checkpoint(out: Path, epoch: int, state, replay, progress: dict, save_replay: bool) -> None:
+def _write_checkpoint(out: Path, epoch: int, state, replay, progress: dict, save_replay: bool,
+                      trainee_state: dict[str, np.ndarray] | None = None) -> None:
     """Write checkpoint folder `epoch-N`, then point `latest` at it: a crash
     mid-write leaves `latest` on the previous complete checkpoint."""
     from skillswitch.learn.sac import save_state
@@ -108,6 +109,8 @@ def _write_checkpoint(out: Path, epoch: int, state, replay, progress: dict, save
     save_state(folder / "learner.npz", state)
     if save_replay:
         save_npz_atomic(folder / "replay.npz", replay.state_dict())
+    if trainee_state:
+        save_npz_atomic(folder / "trainee.npz", trainee_state)
     write_text_atomic(folder / "progress.json", json.dumps(progress))
     write_text_atomic(root / "latest", folder.name)
     for old in root.glob("epoch-*"):
@@ -130,7 +133,8 @@ def _read_checkpoint(out: Path, template, replay):
     state = load_state(folder / "learner.npz", template)
     if progress["replay_saved"]:
         replay.load_state_dict(load_npz(folder / "replay.npz"))
-    return state, progress
+    trainee_state = load_npz(folder / "trainee.npz") if (folder / "trainee.npz").is_file() else {}
+    return state, progress, trainee_state
 
 
 # ---------------------------------------------------------------- training
@@ -174,7 +178,7 @@ class SkillTrainee:
     `step(actions) -> obs, reward, terminated, truncated, components, extras,
     sums`, `prepare_batches(batches)` (e.g. relabel rewards), `epoch_end(epoch, state, replay) -> summary additions`,
     `export(out, state, env_steps, epoch)`, `postfix(summary)` and
-    `state_dict()` / `load_state_dict(d)` (JSON-able extra checkpoint state).
+    `state_dict()` / `load_state_dict(d)` (extra checkpoint state as arrays).
     """
 
     component_names = TERM_NAMES
@@ -228,10 +232,10 @@ class SkillTrainee:
         return {"ret": f"{summary['episode/return']:.1f}", "match": f"{summary['gait/contact_match']:.2f}",
                 "v": f"{summary['gait/forward_speed']:.2f}"}
 
-    def state_dict(self) -> dict:
+    def state_dict(self) -> dict[str, np.ndarray]:
         return {}
 
-    def load_state_dict(self, state: dict) -> None:
+    def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
         pass
 
 
@@ -274,12 +278,12 @@ def run_training(trainee, out: str | os.PathLike, resume: bool = False, progress
     env_steps = updates = epoch = 0
     pending_updates = wall_before = 0.0
     if resume:
-        state, prog = _read_checkpoint(out, state, replay)
+        state, prog, trainee_state = _read_checkpoint(out, state, replay)
         env_steps, updates, epoch, pending_updates = prog["env_steps"], prog["updates"], prog["epoch"], prog["pending_updates"]
         wall_before = prog["wall_s"]
         task.rng.bit_generator.state = prog["task_rng"]
         rng.bit_generator.state = prog["sample_rng"]
-        trainee.load_state_dict(prog.get("trainee", {}))
+        trainee.load_state_dict(trainee_state)
         if not prog["replay_saved"]:
             pending_updates = 0.0  # the buffer refills from the restored actor before updates resume
     writer = SummaryWriter(str(out / "tb"), purge_step=env_steps if resume else None)
@@ -347,8 +351,7 @@ def run_training(trainee, out: str | os.PathLike, resume: bool = False, progress
             "env_steps": env_steps, "updates": updates, "epoch": epoch, "pending_updates": pending_updates,
             "task_rng": task.rng.bit_generator.state, "sample_rng": rng.bit_generator.state,
             "replay_saved": tc.save_replay, "summary": summary, "wall_s": wall_before + time.perf_counter() - t_start,
-            "trainee": trainee.state_dict(),
-        }, tc.save_replay)
+        }, tc.save_replay, trainee.state_dict())
     bar.close()
     writer.close()
     return summary

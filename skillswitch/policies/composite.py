@@ -9,13 +9,11 @@ Observation slices follow `skillswitch.tasks.goal`.  The numpy functions are
 the deployment runtime (numpy only); `CompositeActor` is the same computation
 as a flax module whose only parameters are the gating network's, so the SAC
 learner trains the gating network while the experts, passed in as a
-non-trainable argument, stay frozen.
+non-trainable argument, stay frozen (`skillswitch.learn.composite_actor`).
 """
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from functools import lru_cache
-
 import numpy as np
 
 from skillswitch.policies.gaussian import mlp_forward, numpy_actor_forward
@@ -57,37 +55,11 @@ def composite_gaussian(gating: Mapping[str, np.ndarray], experts: Sequence[Mappi
     return mean, log_std, weights
 
 
-@lru_cache(maxsize=1)
-def _composite_actor_class():
-    """The flax module class, defined once (flax imported only by the learner): modules
-    built with equal settings then compare equal, so jitted updates compile once."""
-    import flax.linen as nn
-    import jax.numpy as jnp
-
-    class CompositeActor(nn.Module):
-        hidden: tuple[int, ...]
-        weighting: str
-
-        @nn.compact
-        def __call__(self, obs, experts):
-            x = obs[..., :GATING_INPUT]
-            for width in self.hidden:
-                x = nn.relu(nn.Dense(width)(x))
-            weights = nn.softmax(nn.Dense(len(EXPERTS))(x))
-            self.sow("intermediates", "expert_weights", weights)
-            means, log_stds = [], []
-            for expert, idx in zip(experts, expert_inputs()):
-                mean, log_std = numpy_actor_forward(expert, obs[..., jnp.asarray(idx)], jnp)
-                means.append(mean)
-                log_stds.append(log_std)
-            return compose(jnp.stack(means), jnp.stack(log_stds), weights, self.weighting, jnp)
-
-    return CompositeActor
-
-
 def make_composite_actor(hidden: tuple[int, ...] = (256, 256), weighting: str = "product"):
     """A flax module `actor(obs, experts) -> (mean, log_std)` with the gating network's parameters only."""
-    return _composite_actor_class()(tuple(hidden), weighting)
+    from skillswitch.learn.composite_actor import CompositeActor  # flax only where the learner runs
+
+    return CompositeActor(tuple(hidden), weighting)
 
 
 def export_gating(params) -> dict[str, np.ndarray]:

@@ -50,16 +50,13 @@ def load_experts(directory: str | os.PathLike) -> dict[str, SavedPolicy]:
 
 
 def expert_clocks(experts: dict[str, SavedPolicy]) -> dict:
-    """`GoalConfig.clocks`: each periodic expert's clock as it was trained."""
-    from skillswitch.gaits import pattern
-
+    """`GoalConfig.clocks`: each periodic expert's phase clock as its policy.json records it."""
     out = {}
     for name in PERIODIC_EXPERTS:
-        clock = experts[name].metadata.get("clock")
-        task = experts[name].metadata.get("task_config") or {}
-        period = clock["period_s"] if clock else task["gait_period"]
-        gait = task.get("gait", name if name != "gallop" else "gallop")
-        out[name] = {"pattern": gait, "period": float(period), "duty": float(pattern(gait, task.get("gait_duty")).duty)}
+        gait = experts[name].metadata.get("gait")
+        if not gait:
+            raise SkillswitchError(f"expert {name!r} at {experts[name].path} records no gait clock in its policy.json")
+        out[name] = {"pattern": gait["pattern"], "period": float(gait["period_s"]), "duty": float(gait["duty"])}
     return out
 
 

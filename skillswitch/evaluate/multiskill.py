@@ -1,0 +1,489 @@
+"""Evaluation of the multi-skill policy: goals reached, falls survived, which expert leads where.
+
+`evaluate_multiskill` runs deterministic goal-reaching episodes (one batch of
+robots, seeds training never uses) and reports how often the goal is reached,
+how often the robot falls and gets up again, and, per distance band of the
+switch thresholds (near: d < x1, mid: x1 <= d < x2, far: d >= x2), how the
+gating network weighs the experts and which gait the feet actually show.
+That is the paper's claim in numbers: trot near the goal, bound in between,
+gallop far away, recovery after a fall.
+
+`showcase_run` films the same claim in one run: a goal that jumps farther
+ahead every few seconds, so the robot passes through every band, and one
+forced fall.  `showcase_figure`, `weight_bars_figure` and `multiskill_report`
+(`skillswitch report multiskill`) turn it into the paper's figures and a video.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+from collections import Counter
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from skillswitch.errors import SkillswitchError
+from skillswitch.evaluate.gait_classifier import classify_gait
+from skillswitch.evaluate.rollout import DT, RECOVERY_DEADLINE_S, RECOVERY_HOLD_S, recovery_times
+from skillswitch.policies.multiskill import MultiSkillPolicy, expert_clocks, load_multiskill, save_multiskill
+from skillswitch.tasks.config import TaskConfig
+from skillswitch.tasks.goal import EXPERTS, SWITCH_PATTERNS, GoalConfig, GoalTask, goal_config
+
+
+def _task_default(name: str):
+    """A single-skill TaskConfig default, so falls and pushes mean here what they mean in `skillswitch eval SKILL`."""
+    return next(f.default for f in dataclasses.fields(TaskConfig) if f.name == name)
+
+
+GOAL_REACHED_M = 0.5              # the trunk within this of the goal: reached
+FRONT_ANGLE_DEG = 45.0            # the second batch's goals lie within this of the initial heading
+FALL_TILT_DEG = _task_default("fall_tilt_deg")
+PUSH_INTERVAL_S = _task_default("push_interval_s")
+PUSH_DURATION_S = _task_default("push_duration_s")
+# classify_gait needs three touchdowns per foot: three 0.4 s strides
+MIN_GAIT_SEGMENT_S = 1.2
+
+BANDS = ("near", "mid", "far")    # d < x1, x1 <= d < x2, d >= x2; reference pattern SWITCH_PATTERNS[band]
+AT_GOAL, DOWN = 3, 4              # further step contexts, after the band indices 0, 1, 2
+CONTEXTS = BANDS + ("at_goal", "down")
+
+# recovery_times looks for a 0.5 s upright hold that begins within these many steps of a window's start
+_HOLD_STEPS = int(round(RECOVERY_HOLD_S / DT))
+_HOLD_SEARCH_STEPS = int(round(RECOVERY_DEADLINE_S / DT)) - _HOLD_STEPS + 1
+_DEADLINE_STEPS = int(round(RECOVERY_DEADLINE_S / DT))
+
+EXPERT_COLORS = {"recovery": "tab:red", "trot": "tab:blue", "pace": "tab:purple", "bound": "tab:orange",
+                 "gallop": "tab:green"}
+
+
+# ---------------------------------------------------------------------- rollouts
+@dataclasses.dataclass
+class GoalRollout:
+    """Per-step records of a batch, taken after each policy step: arrays (T, N, ...)."""
+
+    distance: np.ndarray        # trunk to goal on the floor plane, m
+    weights: np.ndarray         # (T, N, 5) gating weights, EXPERTS order
+    foot_contact: np.ndarray    # (T, N, 4) FR, FL, RR, RL
+    forward_speed: np.ndarray   # heading-frame forward velocity, m/s
+    tilt_deg: np.ndarray
+    height: np.ndarray
+    fallen: np.ndarray          # the trunk, a hip or a thigh on the floor, or tilted past FALL_TILT_DEG
+    goal_xy: np.ndarray         # (T, N, 2)
+    qpos: np.ndarray | None     # (T, N, nq) when recorded, for video
+
+
+StepHook = Callable[[GoalTask, int], None]
+
+
+def evaluation_goal_config(policy: MultiSkillPolicy, **overrides) -> GoalConfig:
+    """The goal task `policy` was trained on (its metadata's goal_config, defaults where absent),
+    with the experts' own clocks, the policy's switch distances, and standing starts: an
+    evaluation measures falls the policy causes, not ones it is started in."""
+    trained = dict(policy.metadata.get("goal_config") or {})
+    thresholds = {k: policy.metadata[k] for k in ("x1", "x2") if policy.metadata.get(k) is not None}
+    return goal_config(**{**trained, "clocks": expert_clocks(policy.experts), **thresholds,
+                          "fallen_start_prob": 0.0, **overrides})
+
+
+class RandomPushes:
+    """Horizontal pushes of `force` N in a random direction for PUSH_DURATION_S, every
+    [0.5, 1.5] x PUSH_INTERVAL_S per robot: the single-skill tasks' push scheme, for the
+    goal task, which has none of its own.  Called as a step hook."""
+
+    def __init__(self, num: int, force: float, rng: np.random.Generator):
+        self.force, self.rng = float(force), rng
+        self.next_push = self._interval(num)
+
+    def _interval(self, n: int) -> np.ndarray:
+        return np.round(self.rng.uniform(0.5, 1.5, size=n) * PUSH_INTERVAL_S / DT)
+
+    def __call__(self, task: GoalTask, step: int) -> None:
+        due = np.flatnonzero(step >= self.next_push)
+        if len(due):
+            angle = self.rng.uniform(-np.pi, np.pi, size=len(due))
+            force = self.force * np.stack((np.cos(angle), np.sin(angle), np.zeros_like(angle)), axis=1)
+            task.sim.push(due, force, PUSH_DURATION_S)
+            self.next_push[due] = step + self._interval(len(due))
+
+
+def run_goal_episodes(policy: MultiSkillPolicy, task: GoalTask, steps: int, before_step: StepHook | None = None,
+                      record_qpos: bool = False) -> GoalRollout:
+    """Step a freshly reset `task` `steps` times with `policy`'s deterministic action.
+
+    `before_step(task, t)` may push robots or move goals before step t; the
+    observation is then taken again, so the policy sees the goal it is judged on."""
+    obs = task.observe(task.sim.state)
+    rec = {k: [] for k in ("distance", "weights", "foot_contact", "forward_speed", "tilt_deg", "height", "fallen",
+                           "goal_xy", "qpos")}
+    cos_fall = np.cos(np.deg2rad(FALL_TILT_DEG))
+    for t in range(steps):
+        if before_step is not None:
+            before_step(task, t)
+            obs = task.observe(task.sim.state)
+        mean, _, weights = policy.gaussian(obs)
+        obs, _, _, _, _, distance = task.step(np.tanh(mean))  # np.tanh(mean) is policy.act(obs), weights from the same pass
+        s = task.sim.state
+        rec["distance"].append(distance)
+        rec["weights"].append(weights)
+        rec["foot_contact"].append(s.foot_contact)
+        rec["forward_speed"].append(s.lin_vel_heading[:, 0])
+        rec["tilt_deg"].append(np.rad2deg(s.tilt))
+        rec["height"].append(s.base_pos[:, 2])
+        rec["fallen"].append(s.base_contact | (s.base_rot[:, 2, 2] < cos_fall))
+        rec["goal_xy"].append(task.goal_xy.copy())
+        if record_qpos:
+            rec["qpos"].append(np.array([d.qpos for d in task.sim.datas]))
+    out = {k: np.array(v) for k, v in rec.items()}
+    out["qpos"] = out["qpos"] if record_qpos else None
+    return GoalRollout(**out)
+
+
+# ---------------------------------------------------------------------- falls and contexts
+@dataclasses.dataclass(frozen=True)
+class Fall:
+    onset: int                  # first step recorded fallen
+    upright_step: int | None    # step at which the next complete 0.5 s upright hold begins; None: not in the record
+    recovered: bool | None      # that hold began within 3 s (recovery_times' test); None: the record ended too soon to tell
+
+
+def _upright_hold_start(tilt_deg: np.ndarray, height: np.ndarray, start: int) -> int | None:
+    """First step >= `start` that begins a complete upright hold (tilt, height and duration of
+    `recovery_times`), found by `recovery_times` on consecutive windows; None if the record has none."""
+    T = len(tilt_deg)
+    for window in range(start, T - _HOLD_STEPS + 1, _HOLD_SEARCH_STEPS):
+        t = recovery_times(tilt_deg[window:, None], height[window:, None])[0]
+        if np.isfinite(t):
+            begin = window + int(round(t / DT)) - 1   # recovery_times reports the time after the step
+            # a hold cut short by the end of the record is no hold, and no later one can be complete
+            return begin if begin + _HOLD_STEPS <= T else None
+    return None
+
+
+def robot_falls(fallen: np.ndarray, tilt_deg: np.ndarray, height: np.ndarray) -> list[Fall]:
+    """The falls of one robot's record (T,): a fall starts at a fallen step and lasts until the
+    robot holds upright again, so struggling on the floor is one fall, not many."""
+    falls, t, T = [], 0, len(fallen)
+    while t < T:
+        if not fallen[t]:
+            t += 1
+            continue
+        upright = _upright_hold_start(tilt_deg, height, t)
+        in_time = upright is not None and upright - t < _HOLD_SEARCH_STEPS
+        told = in_time or T - t >= _DEADLINE_STEPS
+        falls.append(Fall(t, upright, in_time if told else None))
+        if upright is None:
+            break
+        t = max(upright, t + 1)
+    return falls
+
+
+def band_index(distance: np.ndarray, x1: float, x2: float) -> np.ndarray:
+    """0 (near), 1 (mid) or 2 (far): the band whose reference pattern SWITCH_PATTERNS names."""
+    return np.where(distance < x1, 0, np.where(distance < x2, 1, 2))
+
+
+def step_contexts(r: GoalRollout, x1: float, x2: float) -> tuple[np.ndarray, list[list[Fall]]]:
+    """(T, N) index into CONTEXTS per step (down from a fall until upright again, else at the goal,
+    else the distance band) and each robot's falls."""
+    context = band_index(r.distance, x1, x2)
+    context[r.distance < GOAL_REACHED_M] = AT_GOAL
+    falls = []
+    for n in range(r.distance.shape[1]):
+        robot = robot_falls(r.fallen[:, n], r.tilt_deg[:, n], r.height[:, n])
+        for f in robot:
+            context[f.onset:f.upright_step, n] = DOWN
+        falls.append(robot)
+    return context, falls
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """(start, stop) of each run of True in a 1-D bool array."""
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], mask.astype(np.int8), [0]))))
+    return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
+
+
+def band_statistics(r: GoalRollout, context: np.ndarray) -> dict:
+    """Per band: how often each expert has the largest weight, the mean weights, and the gait.
+
+    Only steps in a band count (upright, not at the goal).  The gait is
+    classified per segment (one robot's consecutive steps in the band, at least
+    MIN_GAIT_SEGMENT_S long), not on the concatenation, whose joins would fake
+    touchdowns; `gait_steps` counts the steps each verdict covers and `gait` is
+    the verdict covering most ("none" when no segment is long enough)."""
+    min_len = int(round(MIN_GAIT_SEGMENT_S / DT))
+    out = {}
+    for b, band in enumerate(BANDS):
+        mask = context == b
+        steps = int(mask.sum())
+        weights = r.weights[mask]
+        gait_steps = Counter()
+        for n in range(mask.shape[1]):
+            for start, stop in _runs(mask[:, n]):
+                if stop - start >= min_len:
+                    gait_steps[classify_gait(r.foot_contact[start:stop, n], DT).gait] += stop - start
+        dominant = np.bincount(weights.argmax(axis=1), minlength=len(EXPERTS)) / steps if steps else None
+        out[band] = {
+            "steps": steps,
+            "dominant_fraction": None if dominant is None else dict(zip(EXPERTS, dominant.tolist())),
+            "mean_weights": dict(zip(EXPERTS, weights.mean(axis=0).tolist())) if steps else None,
+            "gait": gait_steps.most_common(1)[0][0] if gait_steps else "none",
+            "gait_steps": dict(gait_steps),
+            "reference_pattern": SWITCH_PATTERNS[b],
+        }
+    return out
+
+
+# ---------------------------------------------------------------------- evaluation
+def _batch(policy: MultiSkillPolicy, config: GoalConfig, episodes: int, seed: int, push: float) -> GoalRollout:
+    task = GoalTask(config, num=episodes, seed=seed)
+    task.reset()
+    pushes = RandomPushes(episodes, push, task.rng) if push > 0 else None
+    return run_goal_episodes(policy, task, config.episode_steps, before_step=pushes)
+
+
+def _reach(r: GoalRollout) -> tuple[np.ndarray, np.ndarray]:
+    """(N,) whether each robot reached its goal, and when (s; NaN if not)."""
+    hit = r.distance < GOAL_REACHED_M
+    reached = hit.any(axis=0)
+    return reached, np.where(reached, (hit.argmax(axis=0) + 1) * DT, np.nan)
+
+
+def evaluate_multiskill(policy: MultiSkillPolicy, episodes: int = 20, seed: int = 1_000_000, push: float = 0.0,
+                        friction: float = 1.0, episode_steps: int | None = None) -> dict:
+    """Deterministic goal-reaching episodes of `policy`, standing starts, as one batch of robots.
+
+    The first batch draws goals from the training distribution (d ~ U(0, 15) m,
+    theta ~ U(-180, 180) deg); every metric comes from it except
+    `goal_reach_rate_front`, from a second batch (seed + 1) whose goals lie
+    within FRONT_ANGLE_DEG of the initial heading, which separates "cannot
+    turn" from "cannot run".  `recovered_falls` counts only falls whose outcome
+    the episode shows (the robot got up, or had its 3 s to)."""
+    if episodes < 1:
+        raise SkillswitchError(f"episodes must be >= 1, got {episodes}")
+    overrides = {"friction": friction} if episode_steps is None else {"friction": friction, "episode_steps": episode_steps}
+    config = evaluation_goal_config(policy, **overrides)
+    rollout = _batch(policy, config, episodes, seed, push)
+    front = _batch(policy, dataclasses.replace(config, goal_angle_max_deg=FRONT_ANGLE_DEG), episodes, seed + 1, push)
+    context, falls = step_contexts(rollout, config.x1, config.x2)
+    reached, time_to_goal = _reach(rollout)
+    told = [f.recovered for robot in falls for f in robot if f.recovered is not None]
+    return {
+        "episodes": episodes,
+        "seed": seed,
+        "push_n": push,
+        "friction": friction,
+        "episode_s": config.episode_steps * DT,
+        "x1": config.x1,
+        "x2": config.x2,
+        "goal_reach_rate": float(reached.mean()),
+        "goal_reach_rate_front": float(_reach(front)[0].mean()),
+        "mean_time_to_goal_s": float(np.nanmean(time_to_goal)) if reached.any() else None,
+        "fall_rate": float(np.mean([len(robot) > 0 for robot in falls])),
+        "falls": sum(len(robot) for robot in falls),
+        "recovered_falls": float(np.mean(told)) if told else None,
+        "bands": band_statistics(rollout, context),
+    }
+
+
+def format_bands(bands: dict) -> str:
+    """The `bands` of an evaluation as a table: one row per band, one column per expert."""
+    head = f"{'band':>8} {'steps':>6} {'gait':>7}   " + " ".join(f"{e:>8}" for e in EXPERTS)
+    lines = ["expert with the largest weight (fraction of steps) / mean weight", head]
+    for band in BANDS:
+        b = bands[band]
+        cells = ["       -"] * len(EXPERTS) if not b["steps"] else [
+            f"{b['dominant_fraction'][e]:.2f}/{b['mean_weights'][e]:.2f}" for e in EXPERTS]
+        lines.append(f"{band:>8} {b['steps']:>6} {b['gait']:>7}   " + " ".join(f"{c:>8}" for c in cells))
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------- showcase
+def _heading(s) -> np.ndarray:
+    """(N, 2) unit vector of each trunk's heading on the floor plane."""
+    h = s.base_rot[:, :2, 0]
+    return h / np.maximum(np.linalg.norm(h, axis=1, keepdims=True), 1e-9)
+
+
+def showcase_run(policy: MultiSkillPolicy, seed: int = 0, seconds: float = 20.0,
+                 goals_ahead_m: tuple[float, ...] = (1.0, 3.0, 6.0, 10.0, 15.0),
+                 fall_push_n: float = 350.0, fall_push_s: float = 0.2) -> dict:
+    """One robot, one goal that jumps away: every `seconds / len(goals_ahead_m)` s the goal is
+    put `goals_ahead_m[k]` m ahead of the robot along its initial heading, so the run passes
+    through the near, mid and far bands; halfway through, a sideways push of `fall_push_n` N
+    for `fall_push_s` s knocks it over, so recovery is on show too.
+
+    Returns per-step arrays (the step's record is at `time`, the end of the step): time,
+    forward_speed, distance, weights (T, 5), foot_contact (T, 4), qpos (T, nq), goal_xy (T, 2),
+    fallen, context (CONTEXTS names); and x1, x2, push_time_s, fall_push_n, experts."""
+    config = evaluation_goal_config(policy)
+    task = GoalTask(config, num=1, seed=seed)
+    task.reset()
+    steps = max(1, int(round(seconds / DT)))
+    forward = _heading(task.sim.state)[0]
+    jumps = {int(round(k * steps / len(goals_ahead_m))): d for k, d in enumerate(goals_ahead_m)}
+    push_step = steps // 2
+
+    def schedule(task: GoalTask, t: int) -> None:
+        s = task.sim.state
+        if t in jumps:
+            task.set_goal(0, s.base_pos[0, :2] + jumps[t] * forward)
+        if t == push_step:
+            h = _heading(s)[0]
+            task.sim.push(0, fall_push_n * np.array([-h[1], h[0], 0.0]), fall_push_s)
+
+    r = run_goal_episodes(policy, task, steps, before_step=schedule, record_qpos=True)
+    context, _ = step_contexts(r, config.x1, config.x2)
+    return {
+        "time": (np.arange(steps) + 1) * DT,
+        "forward_speed": r.forward_speed[:, 0],
+        "distance": r.distance[:, 0],
+        "weights": r.weights[:, 0],
+        "foot_contact": r.foot_contact[:, 0],
+        "qpos": r.qpos[:, 0],
+        "goal_xy": r.goal_xy[:, 0],
+        "fallen": r.fallen[:, 0],
+        "context": np.asarray(CONTEXTS)[context[:, 0]],
+        "x1": config.x1,
+        "x2": config.x2,
+        "push_time_s": push_step * DT,
+        "fall_push_n": fall_push_n,
+        "experts": EXPERTS,
+    }
+
+
+# (expert, the context that is its moment): recovery while down, each gait in its band
+MOMENTS = (("recovery", "down"), ("trot", "near"), ("bound", "mid"), ("gallop", "far"))
+
+
+def showcase_moments(run: dict) -> list[tuple[str, str, int | None]]:
+    """(expert, context, step) for each of MOMENTS: the middle step of the run's longest stretch
+    in that context, a representative moment rather than the one that flatters the gating
+    network most; None where the run never was in that context."""
+    out = []
+    for expert, context in MOMENTS:
+        runs = _runs(run["context"] == context)
+        if runs:
+            start, stop = max(runs, key=lambda ab: ab[1] - ab[0])
+            out.append((expert, context, (start + stop - 1) // 2))
+        else:
+            out.append((expert, context, None))
+    return out
+
+
+def _shade_down(ax, run: dict) -> None:
+    for k, (start, stop) in enumerate(_runs(run["context"] == "down")):
+        ax.axvspan(run["time"][start] - DT, run["time"][stop - 1], color="0.6", alpha=0.3, lw=0,
+                   label="down (fall until upright)" if k == 0 else None)
+    ax.axvline(run["push_time_s"], color="k", ls="--", lw=1, label=f"push {run['fall_push_n']:.0f} N")
+
+
+def showcase_figure(run: dict, png) -> Path:
+    """Forward speed, expert weights and distance to the goal over the showcase run, with the
+    distance bands shaded and the forced fall marked: the paper's speed / weights figure."""
+    from skillswitch.evaluate.figures import _pyplot
+
+    plt = _pyplot()
+    t = run["time"]
+    fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
+    axes[0].plot(t, run["forward_speed"], color="k", lw=1)
+    axes[0].set_ylabel("forward speed, m/s")
+    for k, name in enumerate(EXPERTS):
+        axes[1].plot(t, run["weights"][:, k], color=EXPERT_COLORS[name], lw=1.2, label=name)
+    axes[1].set_ylabel("expert weight")
+    axes[1].set_ylim(-0.02, 1.02)
+    top = max(float(np.max(run["distance"])), run["x2"]) * 1.05
+    for (low, high), band, pattern in zip(((0, run["x1"]), (run["x1"], run["x2"]), (run["x2"], top)), BANDS,
+                                          SWITCH_PATTERNS):
+        axes[2].axhspan(low, high, color=EXPERT_COLORS[pattern], alpha=0.12, lw=0, label=f"{band} ({pattern} reference)")
+    axes[2].plot(t, run["distance"], color="k", lw=1.2)
+    axes[2].set_ylim(0, top)
+    axes[2].set_ylabel("distance to goal, m")
+    axes[2].set_xlabel("time, s")
+    for ax in axes:
+        _shade_down(ax, run)
+        ax.grid(alpha=0.3)
+    axes[1].legend(fontsize=8, ncol=7, loc="upper center", bbox_to_anchor=(0.5, 1.18))
+    axes[2].legend(fontsize=8, loc="upper left")
+    axes[0].legend(fontsize=8, loc="upper left")
+    axes[0].set_title(f"multi-skill showcase: goal jumps away, forced fall  (x1 = {run['x1']:.2f} m, x2 = {run['x2']:.2f} m)",
+                      pad=28)
+    fig.tight_layout()
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+    return Path(png)
+
+
+def weight_bars_figure(run: dict, png) -> Path:
+    """The five expert weights at a recovery, a trot, a bound and a gallop moment of the
+    showcase run (see `showcase_moments`): the paper's weight bar charts."""
+    from skillswitch.evaluate.figures import _pyplot
+
+    plt = _pyplot()
+    moments = showcase_moments(run)
+    fig, axes = plt.subplots(1, len(moments), figsize=(3.2 * len(moments), 3.4), sharey=True)
+    x = np.arange(len(EXPERTS))
+    for ax, (expert, context, step) in zip(axes, moments):
+        ax.set_xticks(x, EXPERTS, rotation=45, fontsize=8)
+        ax.set_ylim(0, 1)
+        ax.grid(axis="y", alpha=0.3)
+        if step is None:
+            ax.set_title(f"{expert} moment\n(never {context} in this run)", fontsize=9)
+            continue
+        ax.bar(x, run["weights"][step], color=[EXPERT_COLORS[e] for e in EXPERTS])
+        ax.set_title(f"{expert} moment: {context}\nt = {run['time'][step]:.1f} s, d = {run['distance'][step]:.1f} m",
+                     fontsize=9)
+    axes[0].set_ylabel("expert weight")
+    fig.tight_layout()
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+    return Path(png)
+
+
+def showcase_video(run: dict, mp4, width: int = 640, height: int = 480) -> Path:
+    """MP4 of the showcase run from the tracking camera, the goal as a red ball."""
+    from skillswitch.evaluate.figures import render_qpos, write_video
+
+    radius = 0.08
+    goal = np.concatenate((run["goal_xy"], np.full((len(run["goal_xy"]), 1), radius)), axis=1)
+    return write_video(render_qpos(run["qpos"], width, height, marker_xyz=goal, marker_radius=radius), mp4)
+
+
+# ---------------------------------------------------------------------- report
+REPORT_FILES = ("gating.npz", "multiskill.json", "config.yaml")
+
+
+def multiskill_report(run: str | Path, out: str | Path, episodes: int = 20, showcase_s: float = 20.0,
+                      video_size: tuple[int, int] = (640, 480), episode_steps: int | None = None) -> dict:
+    """Ship a multi-skill training run as a folder: the policy (expert paths rewritten relative
+    to `out`), config.yaml, cma_history.json, eval.json, the CMA-ES and learning curves, the
+    showcase figure, weight bars, footfalls and video.mp4.  Returns what eval.json holds."""
+    from skillswitch.evaluate.figures import footfall_diagram, learning_curve
+    from skillswitch.learn.switching import HISTORY_FILE, plot_history
+
+    run, out = Path(run), Path(out)
+    missing = [name for name in REPORT_FILES if not (run / name).is_file()]
+    if missing:
+        raise SkillswitchError(f"no multi-skill run in {run} ({', '.join(missing)} missing)")
+    policy = load_multiskill(run)
+    out.mkdir(parents=True, exist_ok=True)
+    save_multiskill(out, policy.gating, policy.experts,
+                    {k: v for k, v in policy.metadata.items() if k not in ("format", "experts")})
+    for name in ("config.yaml", HISTORY_FILE):
+        if (run / name).is_file() and (run / name).resolve() != (out / name).resolve():
+            shutil.copyfile(run / name, out / name)
+    policy = load_multiskill(out)  # what ships is what is evaluated
+    result = evaluate_multiskill(policy, episodes=episodes, episode_steps=episode_steps)
+    result["policy"] = str(out)
+    (out / "eval.json").write_text(json.dumps(result, indent=2) + "\n")
+    if (out / HISTORY_FILE).is_file():
+        plot_history(out / HISTORY_FILE, out / "cma_es.png")
+    if (run / "metrics.jsonl").is_file():
+        learning_curve(run / "metrics.jsonl", out / "learning_curve.png", title="multiskill")
+    show = showcase_run(policy, seconds=showcase_s)
+    showcase_figure(show, out / "showcase.png")
+    weight_bars_figure(show, out / "weight_bars.png")
+    footfall_diagram(show["foot_contact"], out / "footfalls.png", title="multiskill showcase: footfalls")
+    showcase_video(show, out / "video.mp4", *video_size)
+    return result

@@ -1,0 +1,255 @@
+"""`skillswitch train-multiskill`: SAC on the gating network over five frozen experts, with
+CMA-ES moving the gait switch distances (x1, x2) as training goes.
+
+The same training loop as the single skills (`train.run_training`) with a
+`MultiSkillTrainee`:
+  - the task is the goal task (`tasks.goal.GoalTask`), its phase clocks those the
+    experts were trained with;
+  - the actor is the composite (`learn.composite_actor`): only the gating network
+    learns, the experts ride in the learner state as frozen data;
+  - the replay buffer keeps each transition's reward components and distance to
+    the goal, and every sampled batch is relabelled for the current thresholds
+    (older transitions were collected under older ones);
+  - every `switch.rl_iterations_per_generation` epochs one CMA-ES generation runs
+    (`learn.switching`): each candidate branches the learner, trains K updates on
+    one shared draw of replay batches relabelled for its thresholds, and is scored
+    by -sum r_g over E evaluation episodes; training goes on with the generation's
+    thresholds. Candidates run serially, in local processes or as Ray tasks.
+A run directory holds what a single-skill run holds, with `gating.npz` +
+`multiskill.json` (the exported composite, `policies.multiskill`) instead of
+`policy.*`, and `cma_history.json`.
+"""
+from __future__ import annotations
+
+import functools
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from skillswitch.config import build, field, load_yaml, to_dict, validate
+from skillswitch.errors import SkillswitchError
+from skillswitch.learn.switching import EXECUTORS, HISTORY_FILE, SwitchSearch, SwitchSearchConfig, make_executor
+from skillswitch.learn.train import TrainConfig, run_training
+from skillswitch.policies.mcp import WEIGHTINGS
+from skillswitch.policies.multiskill import expert_clocks, file_sha256, load_experts
+from skillswitch.tasks.goal import COMPONENTS, EXPERTS, GoalConfig, GoalTask, relabel
+
+SECTIONS = ("train", "goal", "sac", "composite", "switch")
+
+
+def _is_hidden(x) -> bool:
+    return isinstance(x, tuple) and len(x) >= 1 and all(isinstance(v, int) and v >= 1 for v in x)
+
+
+@dataclass(frozen=True)
+class CompositeConfig:
+    # Paper: gating network 2 x 256 ReLU, softmax over the five experts.
+    gating_hidden: tuple[int, ...] = field((256, 256), "gating network hidden widths", _is_hidden, "widths >= 1")
+    weighting: str = field("product", "MCP weighting: product (precision-weighted, correct) or paper (as printed)",
+                           lambda x: x in WEIGHTINGS, " or ".join(WEIGHTINGS))
+
+    def __post_init__(self):
+        validate(self)
+
+
+@dataclass(frozen=True)
+class MultiSkillRunConfig:
+    experts: str              # directory holding recovery/, trot/, pace/, bound/, gallop/
+    expert_sha256: dict       # each expert's policy.npz hash: a resumed run must compose the same experts
+    train: TrainConfig
+    goal: GoalConfig
+    sac: object               # SACConfig
+    composite: CompositeConfig
+    switch: SwitchSearchConfig
+
+    def to_dict(self) -> dict:
+        return {"experts": self.experts, "expert_sha256": dict(self.expert_sha256), "train": to_dict(self.train),
+                "goal": to_dict(self.goal), "sac": self.sac.to_dict(), "composite": to_dict(self.composite),
+                "switch": to_dict(self.switch)}
+
+
+def multiskill_run_config(experts: str | os.PathLike, path: str | os.PathLike | None = None,
+                          steps: int | None = None, seed: int | None = None, executor: str | None = None,
+                          ray_address: str | None = None) -> MultiSkillRunConfig:
+    """Defaults, then the YAML at `path` (sections train, goal, sac, composite, switch), then the flags."""
+    from skillswitch.learn.sac import SACConfig
+
+    data = load_yaml(path) if path is not None else {}
+    unknown = sorted(set(data) - set(SECTIONS) - {"experts", "expert_sha256"})
+    if unknown:
+        raise SkillswitchError(f"unknown multi-skill config section(s) {', '.join(map(repr, unknown))} in {path}; "
+                               f"valid: {', '.join(SECTIONS)}")
+    for section in SECTIONS:
+        if not isinstance(data.get(section, {}), dict):
+            raise SkillswitchError(f"config section {section!r} in {path} must be a mapping")
+    expert_policies = load_experts(experts)
+    goal_values = dict(data.get("goal", {}))
+    clocks = expert_clocks(expert_policies)
+    if goal_values.get("clocks", clocks) != clocks:
+        raise SkillswitchError("goal.clocks must be the experts' own clocks (from their policy files); remove it from the config")
+    train_values = dict(data.get("train", {}))
+    if steps is not None:
+        train_values["steps"] = steps
+    if seed is not None:
+        train_values["seed"] = seed
+    switch_values = dict(data.get("switch", {}))
+    if executor is not None:
+        if executor not in EXECUTORS:
+            raise SkillswitchError(f"unknown executor {executor!r}; valid executors: {', '.join(EXECUTORS)}")
+        switch_values["executor"] = executor
+    if ray_address is not None:
+        switch_values["ray_address"] = ray_address
+    switch = build(SwitchSearchConfig, switch_values)
+    start = {"x1": switch.x0[0], "x2": switch.x0[1]}
+    if any(goal_values.get(k, v) != v for k, v in start.items()):
+        raise SkillswitchError("the starting thresholds are switch.x0; remove goal.x1 / goal.x2 from the config")
+    goal = build(GoalConfig, {**goal_values, **start, "clocks": clocks})
+    return MultiSkillRunConfig(
+        experts=str(experts),
+        expert_sha256={name: file_sha256(Path(p.path) / "policy.npz") for name, p in expert_policies.items()},
+        train=build(TrainConfig, train_values), goal=goal, sac=SACConfig.from_dict(data.get("sac", {})),
+        composite=build(CompositeConfig, data.get("composite", {})), switch=switch)
+
+
+# ---------------------------------------------------------------- candidate evaluation
+def goal_return(state, episodes: int, seed: int, goal: GoalConfig) -> float:
+    """Sum of r_g over `episodes` deterministic episodes of `state`'s composite in the goal task."""
+    from skillswitch.learn import sac
+
+    task = GoalTask(goal, num=episodes, seed=seed)
+    obs = task.reset()
+    total = 0.0
+    for _ in range(goal.episode_steps):
+        obs, _, _, _, components, _ = task.step(np.asarray(sac.act(state, obs, None, deterministic=True)))
+        total += float(components[:, COMPONENTS.index("r_g")].sum())
+    return total
+
+
+# ---------------------------------------------------------------- the trainee
+class MultiSkillTrainee:
+    """The gating network of the composite on the goal task (see `train.SkillTrainee`)."""
+
+    component_names = COMPONENTS
+    extra_names = ("distance",)
+    name = "multiskill"
+
+    def __init__(self, config: MultiSkillRunConfig, out: str | os.PathLike):
+        self.config = config
+        self.train, self.sac = config.train, config.sac
+        self.out = Path(out)
+        self.experts = load_experts(config.experts)
+        hashes = {name: file_sha256(Path(p.path) / "policy.npz") for name, p in self.experts.items()}
+        if hashes != config.expert_sha256:
+            changed = sorted(k for k in hashes if hashes[k] != config.expert_sha256.get(k))
+            raise SkillswitchError(f"experts {', '.join(changed)} in {config.experts} differ from the run config's")
+        self.task = GoalTask(config.goal, num=config.train.num_envs, seed=config.train.seed)
+        self.search = SwitchSearch(config.switch, history_path=self.out / HISTORY_FILE)
+        self.task.set_thresholds(*self.search.thresholds)
+        self.weights = (config.goal.weight_goal, config.goal.weight_contact, config.goal.weight_rest)
+        self.probe_rng = np.random.default_rng([config.train.seed, 2])  # observations the logged expert weights are taken on
+
+    def config_dict(self) -> dict:
+        return self.config.to_dict()
+
+    def saved_config_dict(self, path: Path) -> dict:
+        import yaml
+
+        saved = yaml.safe_load(path.read_text())
+        if saved.get("expert_sha256") != self.config.expert_sha256:
+            raise SkillswitchError(f"--resume with other experts than {path} names (their hashes differ)")
+        config = multiskill_run_config(saved["experts"], path, executor=self.config.switch.executor,
+                                       ray_address=self.config.switch.ray_address).to_dict()
+        config["switch"]["workers"] = self.config.switch.workers  # where candidates run may change
+        return config
+
+    def init_state(self, key):
+        from skillswitch.learn import sac
+        from skillswitch.policies.composite import make_composite_actor
+
+        actor = make_composite_actor(self.config.composite.gating_hidden, self.config.composite.weighting)
+        frozen = tuple(self.experts[name].weights for name in EXPERTS)
+        return sac.init(key, self.task.obs_dim, self.task.act_dim, self.sac, actor=actor, frozen=frozen)
+
+    def epoch_start(self, env_steps: int) -> None:
+        pass
+
+    def step(self, actions):
+        obs, reward, terminated, truncated, components, distance = self.task.step(actions)
+        s = self.task.sim.state
+        sums = {"goal/distance": float(distance.sum()), "goal/within_0.5m": float((distance < 0.5).sum()),
+                "goal/fallen": float((s.base_contact | (s.gravity_base[:, 2] > -0.5)).sum()),
+                "goal/forward_speed": float(s.lin_vel_heading[:, 0].sum())}
+        return obs, reward, terminated, truncated, components, {"distance": distance}, sums
+
+    def prepare_batches(self, batches: dict) -> dict:
+        """Rewards relabelled for the thresholds training uses now."""
+        reward = relabel(batches["reward_components"], batches["distance"], self.task.x1, self.task.x2, self.weights)
+        return {**batches, "reward": reward.astype(np.float32)}
+
+    def epoch_end(self, epoch: int, state, replay) -> dict:
+        from skillswitch.learn import sac
+
+        out = {"switch/x1": self.task.x1, "switch/x2": self.task.x2}
+        probe = replay.sample(self.probe_rng, 2048)["obs"][0]
+        weights = np.asarray(sac.actor_intermediates(state, probe)["expert_weights"][0])
+        dominant = np.bincount(weights.argmax(axis=1), minlength=len(EXPERTS)) / len(weights)
+        for k, name in enumerate(EXPERTS):
+            out[f"experts/mean_weight/{name}"] = float(weights[:, k].mean())
+            out[f"experts/dominant_fraction/{name}"] = float(dominant[k])
+        if self.search.due(epoch):
+            record = self.run_generation(state, replay)
+            self.task.set_thresholds(record["x1"], record["x2"])
+            out.update({"switch/generation": record["generation"], "switch/best_cost": record["best_cost"],
+                        "switch/generation_best_cost": record["generation_best_cost"], "switch/sigma": record["sigma"],
+                        "switch/x1": record["x1"], "switch/x2": record["x2"]})
+        return out
+
+    def run_generation(self, state, replay) -> dict:
+        """One CMA-ES generation; its candidates share one draw of replay batches (common random numbers)."""
+        from skillswitch.learn.switching import branch_and_train_fitness
+
+        c = self.config.switch
+        batches = replay.sample(np.random.default_rng(self.search.generation_seed()), self.sac.batch_size,
+                                c.candidate_updates)
+        context = {"state": state, "batches": {k: batches[k] for k in
+                                               ("obs", "action", "next_obs", "terminated", "reward", "reward_components",
+                                                "distance")},
+                   "component_names": COMPONENTS, "weights": self.weights,
+                   "evaluate": functools.partial(goal_return, goal=self.config.goal)}
+        with make_executor(c.executor, **c.executor_options()) as executor:
+            return self.search.step(branch_and_train_fitness, context, executor)
+
+    def export(self, out: Path, state, env_steps: int, epoch: int) -> None:
+        from skillswitch import __version__
+        from skillswitch.policies.composite import export_gating
+        from skillswitch.policies.multiskill import save_multiskill
+
+        save_multiskill(out, export_gating(state.actor_params), self.experts, {
+            "weighting": self.config.composite.weighting, "x1": self.task.x1, "x2": self.task.x2,
+            "goal_config": to_dict(self.config.goal), "cma_generations": self.search.generation,
+            "env_steps": env_steps, "epoch": epoch, "code_version": __version__})
+
+    def postfix(self, summary: dict) -> dict:
+        return {"ret": f"{summary['episode/return']:.1f}", "d": f"{summary['goal/distance']:.1f}",
+                "x": f"{self.task.x1:.1f}/{self.task.x2:.1f}"}
+
+    def state_dict(self) -> dict[str, np.ndarray]:
+        return self.search.state_dict()
+
+    def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
+        if state:
+            self.search.load_state_dict(state)
+            self.search.write_history(self.out / HISTORY_FILE)  # drop generations newer than the checkpoint
+            self.task.set_thresholds(*self.search.thresholds)
+
+
+def train_multiskill(config: MultiSkillRunConfig, out: str | os.PathLike, resume: bool = False,
+                     progress_bar: bool = True) -> dict:
+    """Train the gating network into run directory `out`; returns the last epoch's summary."""
+    return run_training(MultiSkillTrainee(config, out), out, resume, progress_bar)
+
+
+__all__ = ["CompositeConfig", "MultiSkillRunConfig", "MultiSkillTrainee", "goal_return", "multiskill_run_config",
+           "train_multiskill"]

@@ -1,0 +1,29 @@
+"""Shared fixtures: a folder of five small random experts, as `skillswitch train` would export them."""
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from skillswitch.policies.saved import save_policy
+from skillswitch.tasks import task_config
+from skillswitch.tasks.goal import EXPERTS
+from skillswitch.tasks.skills import SkillTask, policy_metadata
+
+
+def write_random_experts(directory: Path, seed: int = 0, hidden: int = 16) -> Path:
+    """`directory/<skill>/policy.*` for the five experts, with random weights and real metadata."""
+    rng = np.random.default_rng(seed)
+    for name in EXPERTS:
+        meta = policy_metadata(SkillTask(task_config(name)))
+        weights = {"w0": rng.normal(0, 0.3, (meta["obs_dim"], hidden)).astype(np.float32),
+                   "b0": rng.normal(0, 0.1, hidden).astype(np.float32),
+                   "w1": rng.normal(0, 0.3, (hidden, 2 * meta["act_dim"])).astype(np.float32),
+                   "b1": rng.normal(0, 0.1, 2 * meta["act_dim"]).astype(np.float32),
+                   "log_std_min": np.float32(-5), "log_std_max": np.float32(2)}
+        save_policy(directory / name, weights, meta)
+    return directory
+
+
+@pytest.fixture
+def random_experts_dir(tmp_path):
+    return write_random_experts(tmp_path / "experts")

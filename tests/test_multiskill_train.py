@@ -1,0 +1,137 @@
+"""`skillswitch train-multiskill` end to end on a tiny budget: the composite learns the gating only,
+CMA-ES generations move the thresholds, candidates' fitness depends on their thresholds on every
+executor, and --resume continues exactly."""
+import json
+
+import jax
+import numpy as np
+import pytest
+import yaml
+
+from skillswitch.errors import SkillswitchError
+from skillswitch.learn.multiskill import MultiSkillTrainee, multiskill_run_config, train_multiskill
+from skillswitch.learn.switching import branch_and_train_fitness, make_executor
+from skillswitch.policies.multiskill import load_multiskill
+from skillswitch.tasks.goal import EXPERTS
+
+TINY = {"train": {"epoch_steps": 80, "warmup_steps": 0, "num_envs": 2, "updates_per_call": 10, "steps": 160},
+        "goal": {"episode_steps": 40},
+        "sac": {"hidden": [32, 32], "batch_size": 32},
+        "composite": {"gating_hidden": [32, 32]},
+        "switch": {"population": 4, "rl_iterations_per_generation": 1, "candidate_updates": 4, "eval_episodes": 1}}
+
+
+@pytest.fixture
+def tiny_config(tmp_path):
+    path = tmp_path / "multiskill.yaml"
+    path.write_text(yaml.safe_dump(TINY))
+    return path
+
+
+def gating(run):
+    with np.load(run / "gating.npz") as data:
+        return {k: data[k] for k in data.files}
+
+
+def test_training_exports_the_composite_logs_expert_weights_and_runs_cma_es(tmp_path, random_experts_dir, tiny_config):
+    run = tmp_path / "run"
+    summary = train_multiskill(multiskill_run_config(random_experts_dir, tiny_config), run, progress_bar=False)
+    assert summary["train/updates"] == 130  # updates start once the buffer holds one batch of 32
+    weights = [summary[f"experts/mean_weight/{name}"] for name in EXPERTS]
+    assert sum(weights) == pytest.approx(1.0, abs=1e-4) and min(weights) > 0
+    history = json.loads((run / "cma_history.json").read_text())["generations"]
+    assert [g["generation"] for g in history] == [1, 2]
+    assert all(g["x1"] < g["x2"] and len(g["candidates"]) == 4 for g in history)
+    assert all(x1 < x2 for g in history for x1, x2, _ in g["candidates"])
+    policy = load_multiskill(run)
+    assert (policy.metadata["x1"], policy.metadata["x2"]) == (history[-1]["x1"], history[-1]["x2"])
+    assert policy.metadata["cma_generations"] == 2
+    mean, log_std, w = policy.gaussian(np.zeros((3, 31), np.float32))
+    assert mean.shape == (3, 12) and w.shape == (3, 5)
+    rows = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
+    assert [r["switch/generation"] for r in rows] == [1, 2] and "goal/distance" in rows[-1]
+    saved = yaml.safe_load((run / "config.yaml").read_text())
+    assert set(saved["expert_sha256"]) == set(EXPERTS) and saved["goal"]["clocks"]["gallop"]["period"] == 0.36
+
+
+def test_resume_continues_exactly(tmp_path, random_experts_dir, tiny_config):
+    straight, resumed = tmp_path / "straight", tmp_path / "resumed"
+    train_multiskill(multiskill_run_config(random_experts_dir, tiny_config), straight, progress_bar=False)
+    train_multiskill(multiskill_run_config(random_experts_dir, tiny_config, steps=80), resumed, progress_bar=False)
+    train_multiskill(multiskill_run_config(random_experts_dir, tiny_config, executor="process"), resumed, resume=True,
+                     progress_bar=False)
+    a, b = gating(straight), gating(resumed)
+    for k in a:
+        np.testing.assert_allclose(a[k], b[k], atol=1e-6)
+    assert (json.loads((straight / "cma_history.json").read_text())
+            == json.loads((resumed / "cma_history.json").read_text()))
+
+
+def test_resume_refuses_changed_experts(tmp_path, random_experts_dir, tiny_config):
+    run = tmp_path / "run"
+    train_multiskill(multiskill_run_config(random_experts_dir, tiny_config, steps=80), run, progress_bar=False)
+    with np.load(random_experts_dir / "trot" / "policy.npz") as data:
+        weights = {k: data[k] for k in data.files}
+    weights["b0"] = weights["b0"] + 1.0
+    np.savez(random_experts_dir / "trot" / "policy.npz", **weights)
+    with pytest.raises(SkillswitchError, match="other experts"):
+        train_multiskill(multiskill_run_config(random_experts_dir, tiny_config), run, resume=True, progress_bar=False)
+
+
+@pytest.mark.parametrize("overrides, match", [
+    ({"goal": {"x1": 3.0}}, "the starting thresholds are switch.x0"),
+    ({"composite": {"weighting": "sum"}}, "CompositeConfig.weighting = 'sum' is out of range"),
+    ({"gating": {}}, "unknown multi-skill config section"),
+    ({"switch": {"population": 1}}, "SwitchSearchConfig.population = 1 is out of range"),
+])
+def test_bad_config_is_one_line_error(tmp_path, random_experts_dir, overrides, match):
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(overrides))
+    with pytest.raises(SkillswitchError, match=match) as err:
+        multiskill_run_config(random_experts_dir, path)
+    assert "\n" not in str(err.value)
+
+
+# ray.init starts its processes with subprocess (fork + exec at once), which Python flags under JAX.
+@pytest.mark.filterwarnings("ignore:os.fork:RuntimeWarning")
+def test_candidate_fitness_follows_its_thresholds_identically_on_serial_and_ray(tmp_path, random_experts_dir, tiny_config):
+    """A generation's candidates on the real fitness (branch, K relabelled updates, evaluate):
+    thresholds that change the reference pattern change the fitness, the same thresholds
+    give the same fitness, and a Ray worker computes exactly what the driver does."""
+    trainee = MultiSkillTrainee(multiskill_run_config(random_experts_dir, tiny_config), tmp_path / "run")
+    state = trainee.init_state(jax.random.PRNGKey(0))
+    replay_task = trainee.task
+    from skillswitch.learn.replay import ReplayBuffer
+
+    replay = ReplayBuffer(10_000, replay_task.obs_dim, replay_task.act_dim, trainee.component_names, trainee.extra_names)
+    obs = replay_task.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(60):
+        actions = rng.uniform(-1, 1, (2, 12)).astype(np.float32)
+        next_obs, reward, term, trunc, comps, extras, _ = trainee.step(actions)
+        replay.add_batch(obs, actions, reward, next_obs, term, reward_components=comps, **extras)
+        obs = next_obs
+    # distances in this buffer are 0-15 m: (0.1, 0.2) makes nearly everything gallop, (14, 14.9) trot
+    candidates = [(0.1, 0.2), (14.0, 14.9), (0.1, 0.2)]
+    batches = replay.sample(np.random.default_rng(1), 32, 4)
+    # random experts rarely match any pattern; give each pattern a distinct match so the bands differ
+    batches["reward_components"][..., 2:5] = np.array([1.0, 0.0, 0.5], np.float32)
+    context = {"state": state, "batches": batches, "component_names": trainee.component_names,
+               "weights": trainee.weights, "updates": 4, "eval_episodes": 1, "seed": 7,
+               "evaluate": trainee_evaluate(trainee)}
+    serial = [branch_and_train_fitness(x1, x2, context) for x1, x2 in candidates]
+    assert serial[0] != serial[1] and serial[0] == serial[2]
+    import ray
+
+    with make_executor("ray", num_cpus=2) as executor:
+        remote = executor.map(branch_and_train_fitness, candidates, shared=context)
+    assert not ray.is_initialized()
+    assert remote == serial
+
+
+def trainee_evaluate(trainee):
+    import functools
+
+    from skillswitch.learn.multiskill import goal_return
+
+    return functools.partial(goal_return, goal=trainee.config.goal)
