@@ -135,3 +135,16 @@ def trainee_evaluate(trainee):
     from skillswitch.learn.multiskill import goal_return
 
     return functools.partial(goal_return, goal=trainee.config.goal)
+
+
+def test_cli_trains_and_names_a_missing_expert(tmp_path, random_experts_dir, tiny_config, capsys):
+    from skillswitch.cli import main
+
+    run = tmp_path / "run"
+    assert main(["train-multiskill", "--experts", str(random_experts_dir), "--config", str(tiny_config),
+                 "--out", str(run), "--steps", "80", "--quiet"]) == 0
+    assert json.loads(capsys.readouterr().out)["out"] == str(run) and (run / "gating.npz").is_file()
+    (random_experts_dir / "bound" / "policy.json").unlink()
+    assert main(["train-multiskill", "--experts", str(random_experts_dir), "--out", str(tmp_path / "other")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "bound" in err and "policy.json" in err and "\n" not in err

@@ -1,0 +1,50 @@
+# Run config for `skillswitch train-multiskill --experts policies --config configs/multiskill.yaml`.
+# Sections: train (the loop), goal (skillswitch.tasks.goal.GoalConfig), sac (SACConfig),
+# composite (gating network), switch (CMA-ES, skillswitch.learn.switching.SwitchSearchConfig).
+# One RL iteration = one epoch. 2000 steps on 8 robots is one 10 s episode per robot, so a
+# CMA-ES generation (every 20 iterations) comes every 40k env steps and 25 generations fit
+# in 1e6 steps; the paper's 5000-step epochs would need 2.5e6.
+train:
+  steps: 1000000
+  num_envs: 8
+  epoch_steps: 2000
+  # the experts already walk: no random-action warmup, learning starts with the first batch
+  warmup_steps: 0
+  updates_per_step: 0.5
+  updates_per_call: 50
+  replay_size: 1000000
+  save_replay: true
+  seed: 0
+goal:
+  goal_distance_max: 15.0
+  goal_angle_max_deg: 180.0
+  episode_steps: 250
+  fallen_start_prob: 0.2
+  weight_goal: 0.6
+  weight_contact: 0.2
+  weight_rest: 0.2
+composite:
+  gating_hidden: [256, 256]
+  weighting: product
+switch:
+  # paper: population 50, sigma 1 m, start (2, 5), bounds [0, 15], a generation per 20 RL iterations
+  population: 50
+  sigma0: 1.0
+  x0: [2.0, 5.0]
+  bounds: [0.0, 15.0]
+  rl_iterations_per_generation: 20
+  # ours (DESIGN.md "CMA-ES fitness"): K updates and E evaluation episodes per candidate
+  candidate_updates: 200
+  eval_episodes: 2
+  common_random_numbers: true
+  executor: process
+  workers: 2
+sac:
+  hidden: [256, 256]
+  batch_size: 128
+  lr: 0.0003
+  weight_decay: 1.0e-06
+  tau: 0.001
+  gamma: 0.955
+  init_alpha: 0.05
+  critic_layernorm: true
