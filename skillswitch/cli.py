@@ -57,6 +57,17 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_train_multiskill(args: argparse.Namespace) -> int:
+    from skillswitch.learn.multiskill import multiskill_run_config, train_multiskill
+
+    config = multiskill_run_config(args.experts, args.config, steps=args.steps, seed=args.seed,
+                                   executor=args.executor, ray_address=args.ray_address)
+    out = args.out or f"runs/multiskill-seed{config.train.seed}"
+    summary = train_multiskill(config, out, resume=args.resume, progress_bar=not args.quiet)
+    print(json.dumps({"out": str(out), **{k: v for k, v in summary.items() if not k.startswith("reward_terms/")}}))
+    return 0
+
+
 def _cmd_eval(args: argparse.Namespace) -> int:
     if args.skill == "multiskill":
         return _eval_multiskill(args)
@@ -132,6 +143,42 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
     train.add_argument("--quiet", action="store_true", help="no progress bar")
     train.set_defaults(func=_cmd_train)
+
+    from skillswitch.learn.multiskill import CompositeConfig
+    from skillswitch.learn.switching import EXECUTORS, SwitchSearchConfig
+    from skillswitch.tasks.goal import GoalConfig
+
+    multi = sub.add_parser(
+        "train-multiskill", help="train the gating network over five frozen experts, with CMA-ES on the switch distances",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description=_paragraphs(
+            "SAC on the goal task trains the gating network of the composite policy (MCP over the five frozen experts "
+            "in --experts); every switch.rl_iterations_per_generation epochs one CMA-ES generation scores candidate "
+            "switch distances (x1, x2) by branching the learner, training it on replay batches relabelled for the "
+            "candidate and evaluating -sum r_g, and training goes on with the generation's thresholds.",
+            "The run directory gets config.yaml (with the experts' hashes), tb/, metrics.jsonl (including the expert "
+            "weights and the CMA-ES progress), checkpoint/, cma_history.json and the exported composite "
+            "(gating.npz + multiskill.json)."),
+        epilog="config file sections and keys:\n train:\n" + describe(TrainConfig)
+               + "\n goal (x1, x2 start at switch.x0; clocks come from the experts):\n" + describe(GoalConfig)
+               + "\n composite:\n" + describe(CompositeConfig)
+               + "\n switch:\n" + describe(SwitchSearchConfig)
+               + "\n sac: see skillswitch.learn.sac.SACConfig")
+    multi.add_argument("--experts", required=True, help="folder holding recovery/, trot/, pace/, bound/, gallop/ "
+                                                       "(e.g. policies)")
+    multi.add_argument("--config", help="YAML run config with sections train, goal, sac, composite, switch "
+                                        "(see configs/multiskill.yaml)")
+    multi.add_argument("--steps", type=int, help="total env steps (overrides train.steps)")
+    multi.add_argument("--out", help="run directory (default: runs/multiskill-seedS)")
+    multi.add_argument("--seed", type=int, help="seed (overrides train.seed)")
+    multi.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint "
+                                                             "(the executor may change)")
+    multi.add_argument("--executor", choices=EXECUTORS, help="where CMA-ES candidates run (overrides switch.executor): "
+                                                             "serial, process (local worker processes) or ray")
+    multi.add_argument("--ray-address", help="with --executor ray: address of a running Ray cluster "
+                                             "(default: start a local Ray with switch.workers CPUs)")
+    multi.add_argument("--quiet", action="store_true", help="no progress bar")
+    multi.set_defaults(func=_cmd_train_multiskill)
 
     ev = sub.add_parser("eval", help="evaluate a trained single-skill or multi-skill policy with deterministic rollouts",
                         formatter_class=argparse.RawDescriptionHelpFormatter,

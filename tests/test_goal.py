@@ -65,3 +65,15 @@ def test_bad_goal_config():
         skillswitch.make("goal", x1=5.0, x2=2.0)
     with pytest.raises(SkillswitchError, match="unknown GoalConfig key"):
         skillswitch.make("goal", gait="trot")
+
+
+def test_goal_task_pushes_move_the_robots():
+    calm, pushed = (GoalTask(goal_config(fallen_start_prob=0.0, push_force=f, push_interval_s=0.2), num=2, seed=0)
+                    for f in (0.0, 200.0))
+    for task in (calm, pushed):
+        task.reset()
+        for _ in range(15):
+            task.step(np.zeros((2, 12), np.float32))
+    displacement = lambda t: np.linalg.norm(t.sim.state.base_pos[:, :2] - t.sim.models[0].qpos0[:2], axis=1)
+    assert pushed.pushes is not None and calm.pushes is None
+    assert (displacement(pushed) > displacement(calm) + 0.05).all()

@@ -19,14 +19,20 @@ def _pyplot():
     return plt
 
 
-def learning_curve(metrics_jsonl: str | os.PathLike, png: str | os.PathLike, title: str = "") -> Path:
-    """Episode return, contact match and forward speed against env steps, from a run's metrics.jsonl."""
+# (metrics.jsonl key, panel title) of each learning-curve panel
+SKILL_CURVES = (("episode/return", "episode return"), ("gait/contact_match", "contact match (all four feet)"),
+                ("gait/forward_speed", "forward speed, m/s"))
+
+
+def learning_curve(metrics_jsonl: str | os.PathLike, png: str | os.PathLike, title: str = "",
+                   panels: tuple[tuple[str, str], ...] = SKILL_CURVES) -> Path:
+    """One panel per (key, title) of `panels` against env steps, from a run's metrics.jsonl
+    (default: a single skill's episode return, contact match and forward speed)."""
     plt = _pyplot()
     rows = [json.loads(line) for line in Path(metrics_jsonl).read_text().splitlines() if line.strip()]
     steps = np.array([r["env_steps"] for r in rows])
-    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
-    for ax, key, label in zip(axes, ("episode/return", "gait/contact_match", "gait/forward_speed"),
-                              ("episode return", "contact match (all four feet)", "forward speed, m/s")):
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.3 * len(panels), 3.6), squeeze=False)
+    for ax, (key, label) in zip(axes[0], panels):
         values = np.array([r.get(key, np.nan) for r in rows], dtype=float)
         ax.plot(steps, values, color="tab:blue")
         ax.set_xlabel("env steps")
@@ -83,15 +89,18 @@ def render_qpos(qpos, width: int = 640, height: int = 480, camera: str = "track"
 
     Rendering replays a recorded run instead of rendering inside it, so the run's
     batch and its per-robot models stay free of a renderer, and a run can be
-    filmed after the fact.  With `marker_xyz` (T, 3) a red sphere (e.g. the goal)
-    is drawn in each frame.  A generator: `write_video` encodes frame by frame,
-    so a long run never holds all its frames in memory.  Needs an offscreen GL
-    backend (MUJOCO_GL=egl) chosen before mujoco is first imported.
+    filmed after the fact.  With `marker_xyz` (T, 3) a red ball marks that point
+    (e.g. the goal) in each frame, and a red arrow above the trunk points at it,
+    so its direction shows while it is out of the camera's view.  A generator:
+    `write_video` encodes frame by frame, so a long run never holds all its
+    frames in memory.  Needs an offscreen GL backend (MUJOCO_GL=egl) chosen
+    before mujoco is first imported.
     """
     import mujoco
 
     from skillswitch.robot.constants import load_model
 
+    red = np.array([0.9, 0.1, 0.1, 0.8], dtype=np.float32)
     model = load_model()
     data = mujoco.MjData(model)
     renderer = mujoco.Renderer(model, height, width)
@@ -101,11 +110,17 @@ def render_qpos(qpos, width: int = 640, height: int = 480, camera: str = "track"
             mujoco.mj_forward(model, data)
             renderer.update_scene(data, camera=camera)
             scene = renderer.scene
-            if marker_xyz is not None and scene.ngeom < scene.maxgeom:
-                mujoco.mjv_initGeom(scene.geoms[scene.ngeom], int(mujoco.mjtGeom.mjGEOM_SPHERE),
-                                    np.array([marker_radius, 0.0, 0.0]), np.asarray(marker_xyz[t], dtype=float),
-                                    np.eye(3).ravel(), np.array([0.9, 0.1, 0.1, 0.8], dtype=np.float32))
-                scene.ngeom += 1
+            if marker_xyz is not None and scene.ngeom + 2 <= scene.maxgeom:
+                target = np.asarray(marker_xyz[t], dtype=float)
+                ball, arrow = scene.geoms[scene.ngeom], scene.geoms[scene.ngeom + 1]
+                mujoco.mjv_initGeom(ball, int(mujoco.mjtGeom.mjGEOM_SPHERE), np.array([marker_radius, 0.0, 0.0]),
+                                    target, np.eye(3).ravel(), red)
+                start = np.array([q[0], q[1], q[2] + 0.25])
+                step = np.array([target[0] - q[0], target[1] - q[1], 0.0])
+                step *= min(1.0, 0.4 / max(np.linalg.norm(step), 1e-9))
+                mujoco.mjv_initGeom(arrow, int(mujoco.mjtGeom.mjGEOM_ARROW), np.zeros(3), np.zeros(3), np.eye(3).ravel(), red)
+                mujoco.mjv_connector(arrow, int(mujoco.mjtGeom.mjGEOM_ARROW), 0.015, start, start + step)
+                scene.ngeom += 2
             yield renderer.render()
     finally:
         renderer.close()

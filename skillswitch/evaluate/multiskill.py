@@ -29,19 +29,17 @@ from skillswitch.evaluate.gait_classifier import classify_gait
 from skillswitch.evaluate.rollout import DT, RECOVERY_DEADLINE_S, RECOVERY_HOLD_S, recovery_times
 from skillswitch.policies.multiskill import MultiSkillPolicy, expert_clocks, load_multiskill, save_multiskill
 from skillswitch.tasks.config import TaskConfig
-from skillswitch.tasks.goal import EXPERTS, SWITCH_PATTERNS, GoalConfig, GoalTask, goal_config
+from skillswitch.tasks.goal import EXPERTS, SWITCH_PATTERNS, GoalConfig, GoalTask, band_index, goal_config
 
 
 def _task_default(name: str):
-    """A single-skill TaskConfig default, so falls and pushes mean here what they mean in `skillswitch eval SKILL`."""
+    """A single-skill TaskConfig default, so falls mean here what they mean in `skillswitch eval SKILL`."""
     return next(f.default for f in dataclasses.fields(TaskConfig) if f.name == name)
 
 
 GOAL_REACHED_M = 0.5              # the trunk within this of the goal: reached
 FRONT_ANGLE_DEG = 45.0            # the second batch's goals lie within this of the initial heading
 FALL_TILT_DEG = _task_default("fall_tilt_deg")
-PUSH_INTERVAL_S = _task_default("push_interval_s")
-PUSH_DURATION_S = _task_default("push_duration_s")
 # classify_gait needs three touchdowns per foot: three 0.4 s strides
 MIN_GAIT_SEGMENT_S = 1.2
 
@@ -85,27 +83,6 @@ def evaluation_goal_config(policy: MultiSkillPolicy, **overrides) -> GoalConfig:
     thresholds = {k: policy.metadata[k] for k in ("x1", "x2") if policy.metadata.get(k) is not None}
     return goal_config(**{**trained, "clocks": expert_clocks(policy.experts), **thresholds,
                           "fallen_start_prob": 0.0, **overrides})
-
-
-class RandomPushes:
-    """Horizontal pushes of `force` N in a random direction for PUSH_DURATION_S, every
-    [0.5, 1.5] x PUSH_INTERVAL_S per robot: the single-skill tasks' push scheme, for the
-    goal task, which has none of its own.  Called as a step hook."""
-
-    def __init__(self, num: int, force: float, rng: np.random.Generator):
-        self.force, self.rng = float(force), rng
-        self.next_push = self._interval(num)
-
-    def _interval(self, n: int) -> np.ndarray:
-        return np.round(self.rng.uniform(0.5, 1.5, size=n) * PUSH_INTERVAL_S / DT)
-
-    def __call__(self, task: GoalTask, step: int) -> None:
-        due = np.flatnonzero(step >= self.next_push)
-        if len(due):
-            angle = self.rng.uniform(-np.pi, np.pi, size=len(due))
-            force = self.force * np.stack((np.cos(angle), np.sin(angle), np.zeros_like(angle)), axis=1)
-            task.sim.push(due, force, PUSH_DURATION_S)
-            self.next_push[due] = step + self._interval(len(due))
 
 
 def run_goal_episodes(policy: MultiSkillPolicy, task: GoalTask, steps: int, before_step: StepHook | None = None,
@@ -179,11 +156,6 @@ def robot_falls(fallen: np.ndarray, tilt_deg: np.ndarray, height: np.ndarray) ->
     return falls
 
 
-def band_index(distance: np.ndarray, x1: float, x2: float) -> np.ndarray:
-    """0 (near), 1 (mid) or 2 (far): the band whose reference pattern SWITCH_PATTERNS names."""
-    return np.where(distance < x1, 0, np.where(distance < x2, 1, 2))
-
-
 def step_contexts(r: GoalRollout, x1: float, x2: float) -> tuple[np.ndarray, list[list[Fall]]]:
     """(T, N) index into CONTEXTS per step (down from a fall until upright again, else at the goal,
     else the distance band) and each robot's falls."""
@@ -236,11 +208,10 @@ def band_statistics(r: GoalRollout, context: np.ndarray) -> dict:
 
 
 # ---------------------------------------------------------------------- evaluation
-def _batch(policy: MultiSkillPolicy, config: GoalConfig, episodes: int, seed: int, push: float) -> GoalRollout:
+def _batch(policy: MultiSkillPolicy, config: GoalConfig, episodes: int, seed: int) -> GoalRollout:
     task = GoalTask(config, num=episodes, seed=seed)
     task.reset()
-    pushes = RandomPushes(episodes, push, task.rng) if push > 0 else None
-    return run_goal_episodes(policy, task, config.episode_steps, before_step=pushes)
+    return run_goal_episodes(policy, task, config.episode_steps)
 
 
 def _reach(r: GoalRollout) -> tuple[np.ndarray, np.ndarray]:
@@ -262,10 +233,12 @@ def evaluate_multiskill(policy: MultiSkillPolicy, episodes: int = 20, seed: int 
     the episode shows (the robot got up, or had its 3 s to)."""
     if episodes < 1:
         raise SkillswitchError(f"episodes must be >= 1, got {episodes}")
-    overrides = {"friction": friction} if episode_steps is None else {"friction": friction, "episode_steps": episode_steps}
+    overrides = {"friction": friction, "push_force": push}
+    if episode_steps is not None:
+        overrides["episode_steps"] = episode_steps
     config = evaluation_goal_config(policy, **overrides)
-    rollout = _batch(policy, config, episodes, seed, push)
-    front = _batch(policy, dataclasses.replace(config, goal_angle_max_deg=FRONT_ANGLE_DEG), episodes, seed + 1, push)
+    rollout = _batch(policy, config, episodes, seed)
+    front = _batch(policy, dataclasses.replace(config, goal_angle_max_deg=FRONT_ANGLE_DEG), episodes, seed + 1)
     context, falls = step_contexts(rollout, config.x1, config.x2)
     reached, time_to_goal = _reach(rollout)
     told = [f.recovered for robot in falls for f in robot if f.recovered is not None]
@@ -289,13 +262,13 @@ def evaluate_multiskill(policy: MultiSkillPolicy, episodes: int = 20, seed: int 
 
 def format_bands(bands: dict) -> str:
     """The `bands` of an evaluation as a table: one row per band, one column per expert."""
-    head = f"{'band':>8} {'steps':>6} {'gait':>7}   " + " ".join(f"{e:>8}" for e in EXPERTS)
-    lines = ["expert with the largest weight (fraction of steps) / mean weight", head]
+    lines = ["per band and expert: fraction of the band's steps the expert has the largest weight / its mean weight",
+             f"{'band':>8} {'steps':>6} {'gait':>7}  " + " ".join(f"{e:>9}" for e in EXPERTS)]
     for band in BANDS:
         b = bands[band]
-        cells = ["       -"] * len(EXPERTS) if not b["steps"] else [
+        cells = ["-"] * len(EXPERTS) if not b["steps"] else [
             f"{b['dominant_fraction'][e]:.2f}/{b['mean_weights'][e]:.2f}" for e in EXPERTS]
-        lines.append(f"{band:>8} {b['steps']:>6} {b['gait']:>7}   " + " ".join(f"{c:>8}" for c in cells))
+        lines.append(f"{band:>8} {b['steps']:>6} {b['gait']:>7}  " + " ".join(f"{c:>9}" for c in cells))
     return "\n".join(lines)
 
 
@@ -404,6 +377,7 @@ def showcase_figure(run: dict, png) -> Path:
     for ax in axes:
         _shade_down(ax, run)
         ax.grid(alpha=0.3)
+    axes[2].set_xlim(0, t[-1])
     axes[1].legend(fontsize=8, ncol=7, loc="upper center", bbox_to_anchor=(0.5, 1.18))
     axes[2].legend(fontsize=8, loc="upper left")
     axes[0].legend(fontsize=8, loc="upper left")
@@ -452,6 +426,10 @@ def showcase_video(run: dict, mp4, width: int = 640, height: int = 480) -> Path:
 
 # ---------------------------------------------------------------------- report
 REPORT_FILES = ("gating.npz", "multiskill.json", "config.yaml")
+# what `skillswitch train-multiskill` logs to metrics.jsonl, per epoch
+MULTISKILL_CURVES = (("episode/return", "episode return"), ("goal/distance", "mean distance to the goal, m"),
+                     ("goal/within_0.5m", "fraction of steps within 0.5 m of the goal"),
+                     ("goal/forward_speed", "forward speed, m/s"))
 
 
 def multiskill_report(run: str | Path, out: str | Path, episodes: int = 20, showcase_s: float = 20.0,
@@ -480,7 +458,7 @@ def multiskill_report(run: str | Path, out: str | Path, episodes: int = 20, show
     if (out / HISTORY_FILE).is_file():
         plot_history(out / HISTORY_FILE, out / "cma_es.png")
     if (run / "metrics.jsonl").is_file():
-        learning_curve(run / "metrics.jsonl", out / "learning_curve.png", title="multiskill")
+        learning_curve(run / "metrics.jsonl", out / "learning_curve.png", title="multiskill", panels=MULTISKILL_CURVES)
     show = showcase_run(policy, seconds=showcase_s)
     showcase_figure(show, out / "showcase.png")
     weight_bars_figure(show, out / "weight_bars.png")

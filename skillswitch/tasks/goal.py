@@ -34,6 +34,7 @@ from skillswitch.gaits import PhaseClock, pattern, phase_features
 from skillswitch.robot.constants import NUM_JOINTS
 from skillswitch.sim.physics import A1Batch, RobotState
 from skillswitch.tasks.config import TASK_DEFAULTS, TaskConfig
+from skillswitch.tasks.pushes import RandomPushes
 from skillswitch.tasks.skills import DT, OBS_DIM, joint_targets, observe
 
 EXPERTS = ("recovery", "trot", "pace", "bound", "gallop")
@@ -68,6 +69,10 @@ class GoalConfig:
     fallen_start_prob: float = field(0.2, "fraction of episodes that start fallen (exercises recovery)", lambda x: non_negative(x) and x <= 1, "in [0, 1]")
     reset_joint_noise: float = field(0.05, "standing reset: uniform joint noise, rad", non_negative, ">= 0")
     friction: float = field(1.0, "floor friction coefficient", positive, "> 0")
+    push_force: float = field(0.0, "random horizontal pushes on the trunk, N (0: none), as in the single-skill tasks",
+                              non_negative, ">= 0")
+    push_duration_s: float = field(0.1, "duration of each push, s", positive, "> 0")
+    push_interval_s: float = field(2.0, "mean time between pushes, s (drawn uniformly in [0.5, 1.5] x)", positive, "> 0")
     base_height_target: float = field(0.25, "reference trunk height, m (as the single skills)", positive, "> 0")
     foot_swing_height: float = field(0.08, "reference swing height of the foot centre, m", positive, "> 0")
     speed_cap: float = field(4.0, "cap on the speed towards the goal in r_vg, m/s", positive, "> 0")
@@ -89,11 +94,16 @@ def goal_config(**overrides) -> GoalConfig:
     return build(GoalConfig, overrides)
 
 
+def band_index(distance: np.ndarray, x1: float, x2: float) -> np.ndarray:
+    """0 (near, d < x1), 1 (mid) or 2 (far, d >= x2): the index of the band's pattern in SWITCH_PATTERNS."""
+    return np.where(distance < x1, 0, np.where(distance < x2, 1, 2))
+
+
 def relabel(components: np.ndarray, distance: np.ndarray, x1: float, x2: float,
             weights: tuple[float, float, float] = (0.6, 0.2, 0.2)) -> np.ndarray:
     """r = w_g r_g + w_f r_f + w_e r_e with r_f the match under the pattern that
     thresholds (x1, x2) choose at each transition's distance to the goal."""
-    band = np.where(distance < x1, 0, np.where(distance < x2, 1, 2))
+    band = band_index(distance, x1, x2)
     r_f = np.take_along_axis(components[..., 2:5], band[..., None], axis=-1)[..., 0]
     return weights[0] * components[..., 0] + weights[1] * r_f + weights[2] * components[..., 1]
 
@@ -118,6 +128,8 @@ class GoalTask:
         self.goal_xy = np.zeros((self.num, 2))
         self.steps = np.zeros(self.num, dtype=np.int64)
         self.x1, self.x2 = config.x1, config.x2
+        self.pushes = (RandomPushes(self.num, config.push_force, config.push_duration_s, config.push_interval_s, self.rng)
+                       if config.push_force > 0 else None)
         self._never = np.zeros(self.num, dtype=bool)
         self._never.setflags(write=False)
 
@@ -160,6 +172,8 @@ class GoalTask:
         for clock in self.clocks.values():
             clock.reset(idx, self.rng.uniform(size=len(idx)))
         self.steps[idx] = 0
+        if self.pushes is not None:
+            self.pushes.reset(idx)
         return self.observe(self.sim.state)
 
     def set_goal(self, idx, goal_xy) -> None:
@@ -183,6 +197,8 @@ class GoalTask:
 
     def step(self, actions: np.ndarray):
         """Returns obs, reward, terminated (never), truncated, components (N, 5), distance (N,)."""
+        if self.pushes is not None:
+            self.pushes.apply(self.sim, self.steps)
         desired = {name: self.patterns[name].desired_contact(self.clocks[name].phase) for name in SWITCH_PATTERNS}
         s = self.sim.step(joint_targets(actions, self.action_scale))
         self.steps += 1

@@ -12,6 +12,7 @@ from skillswitch import rewards
 from skillswitch.gaits import PhaseClock, pattern, phase_features
 from skillswitch.robot.constants import CONTROL_HZ, NOMINAL_POSE, NUM_JOINTS
 from skillswitch.sim.physics import A1Batch, RobotState
+from skillswitch.tasks.pushes import RandomPushes
 from skillswitch.tasks.config import TaskConfig
 
 DT = 1.0 / CONTROL_HZ
@@ -64,7 +65,8 @@ class SkillTask:
         self.obs_dim = OBS_DIM + (2 if self.pattern else 0)
         self.act_dim = NUM_JOINTS
         self.steps = np.zeros(self.num, dtype=np.int64)
-        self.next_push = np.full(self.num, np.inf)
+        self.pushes = (RandomPushes(self.num, config.push_force, config.push_duration_s, config.push_interval_s, self.rng)
+                       if config.push_force > 0 else None)
         self.desired_contact = np.zeros((self.num, 4), dtype=bool)
         self._never = np.zeros(self.num, dtype=bool)
         self._never.setflags(write=False)
@@ -95,20 +97,9 @@ class SkillTask:
             self.clock.reset(idx, self.rng.uniform(size=len(idx)) if c.random_initial_phase else 0.0)
             self.desired_contact[idx] = self.pattern.desired_contact(self.clock.phase[idx])
         self.steps[idx] = 0
-        if c.push_force > 0:
-            self.next_push[idx] = self._draw_push_interval(len(idx))
+        if self.pushes is not None:
+            self.pushes.reset(idx)
         return observe(self.sim.state, None if self.clock is None else self.clock.phase)
-
-    def _draw_push_interval(self, n: int) -> np.ndarray:
-        return np.round(self.rng.uniform(0.5, 1.5, size=n) * self.config.push_interval_s / DT)
-
-    def _apply_pushes(self) -> None:
-        due = np.flatnonzero(self.steps >= self.next_push)
-        if len(due):
-            angle = self.rng.uniform(-np.pi, np.pi, size=len(due))
-            force = self.config.push_force * np.stack((np.cos(angle), np.sin(angle), np.zeros_like(angle)), axis=1)
-            self.sim.push(due, force, self.config.push_duration_s)
-            self.next_push[due] = self.steps[due] + self._draw_push_interval(len(due))
 
     # ---------------------------------------------------------------- stepping
     def reward_terms(self, s: RobotState) -> np.ndarray:
@@ -149,8 +140,8 @@ class SkillTask:
         terminated (N,), truncated (N,), reward terms (N, 11).  The contact
         reward compares the feet with the pattern at the phase the action was
         taken for; the clock then advances for the next observation."""
-        if self.config.push_force > 0:
-            self._apply_pushes()
+        if self.pushes is not None:
+            self.pushes.apply(self.sim, self.steps)
         s = self.sim.step(joint_targets(actions, self.action_scale))
         self.steps += 1
         terms = self.reward_terms(s)

@@ -1,0 +1,178 @@
+"""Multi-skill evaluation: goal reaching, falls, per-band expert weights, showcase, CLI and report."""
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from skillswitch.cli import main
+from skillswitch.errors import SkillswitchError
+from skillswitch.evaluate.multiskill import (BANDS, CONTEXTS, evaluate_multiskill, robot_falls, showcase_run)
+from skillswitch.evaluate.rollout import DT
+from skillswitch.policies.composite import GATING_INPUT
+from skillswitch.policies.multiskill import load_multiskill, save_multiskill
+from skillswitch.policies.saved import load_policy, save_policy
+from skillswitch.tasks import SkillTask, task_config
+from skillswitch.tasks.goal import EXPERTS
+from skillswitch.tasks.skills import policy_metadata
+
+EVAL_KEYS = {"episodes", "seed", "push_n", "goal_reach_rate", "goal_reach_rate_front", "mean_time_to_goal_s",
+             "fall_rate", "recovered_falls", "x1", "x2", "bands"}
+
+
+def expert_weights(rng, obs_dim, scale, hidden=16, act_dim=12):
+    return {"w0": rng.normal(0, scale, (obs_dim, hidden)).astype(np.float32), "b0": np.zeros(hidden, np.float32),
+            "w1": rng.normal(0, scale, (hidden, 2 * act_dim)).astype(np.float32), "b1": np.zeros(2 * act_dim, np.float32),
+            "log_std_min": np.float32(-5), "log_std_max": np.float32(2)}
+
+
+def save_experts(root, scale=0.3, seed=0):
+    """Five experts with the metadata their single-skill tasks write (scale 0: every action 0, the robot stands)."""
+    rng = np.random.default_rng(seed)
+    experts = {}
+    for name in EXPERTS:
+        task = SkillTask(task_config(name), num=1)
+        save_policy(root / name, expert_weights(rng, task.obs_dim, scale), policy_metadata(task))
+        experts[name] = load_policy(root / name)
+    return experts
+
+
+def gating_weights(rng, bias_to=None, hidden=16):
+    g = {"w0": rng.normal(0, 0.3, (GATING_INPUT, hidden)), "b0": np.zeros(hidden),
+         "w1": rng.normal(0, 0.3, (hidden, hidden)), "b1": np.zeros(hidden),
+         "w2": rng.normal(0, 0.3, (hidden, len(EXPERTS))), "b2": np.zeros(len(EXPERTS))}
+    if bias_to is not None:
+        g["b2"][EXPERTS.index(bias_to)] = 30.0
+    return {k: v.astype(np.float32) for k, v in g.items()}
+
+
+# goals within 6 m and switches at 2 / 4 m, so a few episodes cover every band
+METADATA = {"weighting": "product", "x1": 2.0, "x2": 4.0, "goal_config": {"goal_distance_max": 6.0}}
+
+
+@pytest.fixture(scope="module")
+def policies_dir(tmp_path_factory):
+    root = tmp_path_factory.mktemp("policies")
+    experts = save_experts(root)
+    save_multiskill(root / "multiskill", gating_weights(np.random.default_rng(1)), experts, METADATA)
+    return root
+
+
+def test_falls_last_until_upright_and_recovery_needs_a_hold_within_three_seconds():
+    T = 250
+    tilt, height = np.full(T, 5.0), np.full(T, 0.25)
+    tilt[20:40] = 90.0                 # down 0.8 s, then upright: recovered
+    tilt[100:104] = 90.0               # down again, briefly upright (4 steps), down, up at 200: too late
+    tilt[108:200] = 90.0
+    tilt[240:] = 90.0                  # falls 0.4 s before the end: cannot tell
+    falls = robot_falls(tilt > 60, tilt, height)
+    assert [(f.onset, f.upright_step, f.recovered) for f in falls] == [(20, 40, True), (100, 200, False), (240, None, None)]
+    assert robot_falls(np.zeros(T, bool), tilt, height) == []
+
+
+def test_evaluation_reports_every_key_in_range(policies_dir):
+    policy = load_multiskill(policies_dir / "multiskill")
+    result = evaluate_multiskill(policy, episodes=4, seed=3, push=30.0, episode_steps=100)
+    assert EVAL_KEYS <= set(result)
+    assert (result["x1"], result["x2"]) == (2.0, 4.0)
+    for key in ("goal_reach_rate", "goal_reach_rate_front", "fall_rate"):
+        assert 0.0 <= result[key] <= 1.0
+    assert result["recovered_falls"] is None or 0.0 <= result["recovered_falls"] <= 1.0
+    assert result["mean_time_to_goal_s"] is None or 0.0 < result["mean_time_to_goal_s"] <= 4.0
+    assert set(result["bands"]) == set(BANDS)
+    assert sum(b["steps"] for b in result["bands"].values()) <= 4 * 100
+    for band in result["bands"].values():
+        if band["steps"]:
+            assert sum(band["dominant_fraction"].values()) == pytest.approx(1.0)
+            assert sum(band["mean_weights"].values()) == pytest.approx(1.0, abs=1e-5)
+            assert set(band["dominant_fraction"]) == set(EXPERTS)
+        assert isinstance(band["gait"], str)
+    json.dumps(result)  # what --json prints
+
+
+@pytest.mark.parametrize("favourite", ["gallop", "recovery"])
+def test_a_gating_network_biased_to_one_expert_makes_it_dominate_every_band(tmp_path, favourite):
+    experts = save_experts(tmp_path, scale=0.0)  # the robot stands still: every goal stays in its band
+    save_multiskill(tmp_path / "multiskill", gating_weights(np.random.default_rng(2), bias_to=favourite), experts, METADATA)
+    result = evaluate_multiskill(load_multiskill(tmp_path / "multiskill"), episodes=6, seed=5, episode_steps=20)
+    assert result["fall_rate"] == 0.0 and result["goal_reach_rate"] < 1.0
+    for name, band in result["bands"].items():
+        assert band["steps"] > 0, name
+        assert band["dominant_fraction"][favourite] == 1.0, name
+        assert band["mean_weights"][favourite] > 0.99, name
+
+
+def test_a_changed_expert_is_an_error_naming_it(tmp_path, capsys):
+    experts = save_experts(tmp_path)
+    save_multiskill(tmp_path / "multiskill", gating_weights(np.random.default_rng(0)), experts, METADATA)
+    save_policy(tmp_path / "bound", expert_weights(np.random.default_rng(9), 23, 0.3), experts["bound"].metadata)
+    with pytest.raises(SkillswitchError, match="expert 'bound'"):
+        load_multiskill(tmp_path / "multiskill")
+    assert main(["eval", "multiskill", "--policy", str(tmp_path / "multiskill")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("skillswitch: error: expert 'bound'") and "\n" not in err
+
+
+def test_eval_multiskill_cli_prints_json_and_a_table(policies_dir, capsys):
+    assert main(["eval", "multiskill", "--policy", str(policies_dir / "multiskill"), "--episodes", "2", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert EVAL_KEYS <= set(result) and result["episodes"] == 2
+
+
+def test_showcase_moves_the_goal_away_and_knocks_the_robot_over(tmp_path):
+    experts = save_experts(tmp_path, scale=0.0)
+    save_multiskill(tmp_path / "multiskill", gating_weights(np.random.default_rng(0)), experts, METADATA)
+    run = showcase_run(load_multiskill(tmp_path / "multiskill"), seconds=4.0, goals_ahead_m=(1.0, 3.0, 5.0, 1.0))
+    steps = int(round(4.0 / DT))
+    assert run["weights"].shape == (steps, 5) and run["foot_contact"].shape == (steps, 4)
+    assert run["qpos"].shape[0] == steps and len(run["time"]) == steps
+    # the standing robot sees each goal at its distance: the run passes through every band
+    for k, ahead in enumerate((1.0, 3.0, 5.0)):
+        assert run["distance"][k * 25] == pytest.approx(ahead, abs=0.1)
+    assert set(run["context"]) <= set(CONTEXTS) and set(BANDS) <= set(run["context"][:75])
+    assert run["fallen"][50:].any() and "down" in set(run["context"][50:])
+
+
+def test_report_multiskill_ships_a_folder(policies_dir, tmp_path):
+    run = tmp_path / "run"
+    save_multiskill(run, load_multiskill(policies_dir / "multiskill").gating,
+                    {n: load_policy(policies_dir / n) for n in EXPERTS}, METADATA)
+    (run / "config.yaml").write_text("train:\n  seed: 0\n")
+    (run / "metrics.jsonl").write_text("".join(json.dumps({"env_steps": 1000 * i, "episode/return": float(i), "wall_s": 60 * i})
+                                               + "\n" for i in range(1, 4)))
+    candidates = [[1.5, 4.5, -1.0], [2.5, 5.5, -2.0]]
+    (run / "cma_history.json").write_text(json.dumps({"generations": [
+        {"generation": g, "x1": 2.0, "x2": 5.0, "best_cost": -2.0, "generation_best_cost": -2.0, "candidates": candidates}
+        for g in (1, 2)]}))
+    out = policies_dir / "shipped"
+    code = ("import sys; from skillswitch.evaluate.multiskill import multiskill_report; "
+            "multiskill_report(sys.argv[1], sys.argv[2], episodes=1, showcase_s=1.0, video_size=(160, 120), episode_steps=20)")
+    done = subprocess.run([sys.executable, "-c", code, str(run), str(out)], capture_output=True, text=True,
+                          env={**os.environ, "MUJOCO_GL": "egl"}, timeout=300)
+    assert done.returncode == 0, done.stderr
+    for name in ("gating.npz", "multiskill.json", "config.yaml", "cma_history.json", "eval.json", "cma_es.png",
+                 "learning_curve.png", "showcase.png", "weight_bars.png", "footfalls.png", "video.mp4"):
+        assert (out / name).is_file() and (out / name).stat().st_size > 0, name
+    refs = json.loads((out / "multiskill.json").read_text())["experts"]
+    assert refs["trot"]["path"] == os.path.join("..", "trot")
+    assert load_multiskill(out).metadata["x1"] == 2.0
+    assert EVAL_KEYS <= set(json.loads((out / "eval.json").read_text()))
+
+
+def test_report_multiskill_cli_dispatches_to_the_multiskill_report(monkeypatch):
+    import skillswitch.evaluate.multiskill as multiskill
+
+    monkeypatch.setenv("MUJOCO_GL", "egl")  # the command sets it; keep it from outliving the test
+    calls = []
+    monkeypatch.setattr(multiskill, "multiskill_report", lambda run, out, episodes: calls.append((run, out, episodes)) or {})
+    assert main(["report", "multiskill", "--run", "runs/ms", "--episodes", "3"]) == 0
+    assert calls == [("runs/ms", "policies/multiskill", 3)]
+
+
+def test_report_multiskill_needs_a_multiskill_run(monkeypatch, tmp_path, capsys):
+    monkeypatch.setenv("MUJOCO_GL", "egl")
+    assert main(["report", "multiskill", "--run", str(tmp_path), "--out", str(tmp_path / "out")]) == 2
+    assert "no multi-skill run" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
