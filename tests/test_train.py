@@ -125,7 +125,10 @@ def test_report_ships_a_self_describing_folder(tmp_path, tiny_config):
     done = subprocess.run([sys.executable, "-m", "skillswitch.cli", "report", "pace", "--run", str(run),
                            "--out", str(out), "--episodes", "2"], capture_output=True, text=True, env=env)
     assert done.returncode == 0, done.stderr
-    for name in ("policy.npz", "policy.json", "config.yaml", "eval.json", "learning_curve.png", "footfalls.png", "video.mp4"):
+    for name in ("policy.npz", "policy.json", "config.yaml", "eval.json", "robustness.json", "learning_curve.png",
+                 "footfalls.png", "video.mp4"):
         assert (out / name).stat().st_size > 0, name
     assert json.loads((out / "eval.json").read_text())["skill"] == "pace"
+    robustness = json.loads((out / "robustness.json").read_text())
+    assert robustness["push_50n"]["push_n"] == 50.0 and robustness["friction_0.5"]["friction"] == 0.5
     assert load_policy(out).skill == "pace"

@@ -1,7 +1,8 @@
 """`skillswitch report`: ship a trained single skill as a small, self-describing folder.
 
 The folder gets the policy (policy.npz + policy.json), the run's config.yaml,
-eval.json (what `skillswitch eval --episodes N --json` prints), the learning
+eval.json (what `skillswitch eval --episodes N --json` prints), robustness.json
+(the same under 50 N pushes and on friction 0.5), the learning
 curve, a footfall diagram and a short MP4 of one deterministic episode.
 """
 from __future__ import annotations
@@ -13,6 +14,10 @@ from pathlib import Path
 import numpy as np
 
 from skillswitch.errors import SkillswitchError
+
+# The skills issue's robustness bar: moderate pushes, and floor friction down to 0.5.
+ROBUSTNESS_PUSH_N = 50.0
+ROBUSTNESS_FRICTION = 0.5
 
 
 def _episode(env, policy, seconds: float, render: bool):
@@ -47,6 +52,11 @@ def skill_report(skill: str, run: str | Path, out: str | Path, episodes: int = 2
     result = evaluate(config, policy.act, episodes=episodes)
     result["policy"] = str(out)
     (out / "eval.json").write_text(json.dumps(result, indent=2) + "\n")
+    robustness = {f"push_{ROBUSTNESS_PUSH_N:.0f}n": evaluate(evaluation_config(policy, skill, push=ROBUSTNESS_PUSH_N),
+                                                              policy.act, episodes=episodes),
+                  f"friction_{ROBUSTNESS_FRICTION}": evaluate(evaluation_config(policy, skill, friction=ROBUSTNESS_FRICTION),
+                                                              policy.act, episodes=episodes)}
+    (out / "robustness.json").write_text(json.dumps(robustness, indent=2) + "\n")
     if (run / "metrics.jsonl").is_file():
         learning_curve(run / "metrics.jsonl", out / "learning_curve.png", title=f"{skill}")
     env = SkillEnv(config, render_mode="rgb_array", width=480, height=360)
