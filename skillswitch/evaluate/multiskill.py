@@ -28,18 +28,11 @@ from skillswitch.errors import SkillswitchError
 from skillswitch.evaluate.gait_classifier import classify_gait
 from skillswitch.evaluate.rollout import DT, RECOVERY_DEADLINE_S, RECOVERY_HOLD_S, recovery_times
 from skillswitch.policies.multiskill import MultiSkillPolicy, expert_clocks, load_multiskill, save_multiskill
-from skillswitch.tasks.config import TaskConfig
 from skillswitch.tasks.goal import EXPERTS, SWITCH_PATTERNS, GoalConfig, GoalTask, band_index, goal_config
-
-
-def _task_default(name: str):
-    """A single-skill TaskConfig default, so falls mean here what they mean in `skillswitch eval SKILL`."""
-    return next(f.default for f in dataclasses.fields(TaskConfig) if f.name == name)
 
 
 GOAL_REACHED_M = 0.5              # the trunk within this of the goal: reached
 FRONT_ANGLE_DEG = 45.0            # the second batch's goals lie within this of the initial heading
-FALL_TILT_DEG = _task_default("fall_tilt_deg")
 # classify_gait needs three touchdowns per foot: three 0.4 s strides
 MIN_GAIT_SEGMENT_S = 1.2
 
@@ -67,7 +60,7 @@ class GoalRollout:
     forward_speed: np.ndarray   # heading-frame forward velocity, m/s
     tilt_deg: np.ndarray
     height: np.ndarray
-    fallen: np.ndarray          # the trunk, a hip or a thigh on the floor, or tilted past FALL_TILT_DEG
+    fallen: np.ndarray          # GoalTask.fallen: the trunk, a hip or a thigh on the floor, or tilted past 60 deg
     goal_xy: np.ndarray         # (T, N, 2)
     qpos: np.ndarray | None     # (T, N, nq) when recorded, for video
 
@@ -94,7 +87,6 @@ def run_goal_episodes(policy: MultiSkillPolicy, task: GoalTask, steps: int, befo
     obs = task.observe(task.sim.state)
     rec = {k: [] for k in ("distance", "weights", "foot_contact", "forward_speed", "tilt_deg", "height", "fallen",
                            "goal_xy", "qpos")}
-    cos_fall = np.cos(np.deg2rad(FALL_TILT_DEG))
     for t in range(steps):
         if before_step is not None:
             before_step(task, t)
@@ -108,7 +100,7 @@ def run_goal_episodes(policy: MultiSkillPolicy, task: GoalTask, steps: int, befo
         rec["forward_speed"].append(s.lin_vel_heading[:, 0])
         rec["tilt_deg"].append(np.rad2deg(s.tilt))
         rec["height"].append(s.base_pos[:, 2])
-        rec["fallen"].append(s.base_contact | (s.base_rot[:, 2, 2] < cos_fall))
+        rec["fallen"].append(task.fallen(s))
         rec["goal_xy"].append(task.goal_xy.copy())
         if record_qpos:
             rec["qpos"].append(np.array([d.qpos for d in task.sim.datas]))

@@ -179,7 +179,7 @@ class MultiSkillTrainee:
         obs, reward, terminated, truncated, components, distance = self.task.step(actions)
         s = self.task.sim.state
         sums = {"goal/distance": float(distance.sum()), "goal/within_0.5m": float((distance < 0.5).sum()),
-                "goal/fallen": float((s.base_contact | (s.gravity_base[:, 2] > -0.5)).sum()),
+                "goal/fallen": float(self.task.fallen(s).sum()),
                 "goal/forward_speed": float(s.lin_vel_heading[:, 0].sum())}
         return obs, reward, terminated, truncated, components, {"distance": distance}, sums
 

@@ -35,13 +35,14 @@ from skillswitch.robot.constants import NUM_JOINTS
 from skillswitch.sim.physics import A1Batch, RobotState
 from skillswitch.tasks.config import TASK_DEFAULTS, TaskConfig
 from skillswitch.tasks.pushes import RandomPushes
-from skillswitch.tasks.skills import DT, OBS_DIM, joint_targets, observe
+from skillswitch.tasks.skills import DT, OBS_DIM, is_fallen, joint_targets, observe
 
 EXPERTS = ("recovery", "trot", "pace", "bound", "gallop")
 PERIODIC_EXPERTS = EXPERTS[1:]
 SWITCH_PATTERNS = ("trot", "bound", "gallop")   # near, mid, far
 COMPONENTS = ("r_g", "r_e", "match_trot", "match_bound", "match_gallop")
 GOAL_OBS = slice(OBS_DIM, OBS_DIM + 2)
+FALL_TILT_DEG = TaskConfig().fall_tilt_deg  # a fall means what it means in the single-skill tasks
 R_E_TERMS = ("orientation", "height", "torque", "joint_velocity", "body_contact", "foot_placement", "swing_stance")
 
 
@@ -132,12 +133,17 @@ class GoalTask:
                        if config.push_force > 0 else None)
         self._never = np.zeros(self.num, dtype=bool)
         self._never.setflags(write=False)
+        self._cos_fall_tilt = np.cos(np.deg2rad(FALL_TILT_DEG))
 
     def set_thresholds(self, x1: float, x2: float) -> None:
         """The switch distances the contact reward uses from now on."""
         if not 0 <= x1 < x2:
             raise SkillswitchError(f"switch distances need 0 <= x1 < x2, got x1={x1}, x2={x2}")
         self.x1, self.x2 = float(x1), float(x2)
+
+    def fallen(self, s: RobotState) -> np.ndarray:
+        """(N,) bool: down as the single-skill tasks define it (falls do not end goal episodes)."""
+        return is_fallen(s, self._cos_fall_tilt)
 
     # ---------------------------------------------------------------- observation
     def distance(self, s: RobotState) -> np.ndarray:

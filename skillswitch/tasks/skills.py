@@ -34,6 +34,14 @@ def observe(s: RobotState, phase: np.ndarray | None) -> np.ndarray:
     return obs
 
 
+def is_fallen(s: RobotState, cos_fall_tilt: float) -> np.ndarray:
+    """(N,) bool: the trunk, a hip or a thigh touches the floor, or the trunk tilts
+    past the angle whose cosine is `cos_fall_tilt`.  A calf brushing the floor is
+    no fall (it costs the body-contact reward), so early exploration is not cut
+    short by it."""
+    return s.base_contact | (s.base_rot[:, 2, 2] < cos_fall_tilt)
+
+
 def joint_targets(actions: np.ndarray, action_scale: np.ndarray) -> np.ndarray:
     """Desired joint positions: nominal pose + action_scale * clip(action, -1, 1)
     (MuJoCo then clamps them to the joint ranges)."""
@@ -130,10 +138,7 @@ class SkillTask:
         return terms
 
     def fallen(self, s: RobotState) -> np.ndarray:
-        """(N,) bool: the trunk, a hip or a thigh touches the floor, or the trunk
-        tilts past fall_tilt_deg.  A calf brushing the floor is no fall (it costs
-        the body-contact reward), so early exploration is not cut short by it."""
-        return s.base_contact | (s.base_rot[:, 2, 2] < self.cos_fall_tilt)
+        return is_fallen(s, self.cos_fall_tilt)
 
     def step(self, actions: np.ndarray):
         """One policy step for all robots.  Returns obs (N, obs_dim), reward (N,),
