@@ -75,7 +75,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     from skillswitch.policies.saved import load_policy
 
     policy = load_policy(args.policy)
-    config = evaluation_config(policy, args.skill, friction=args.friction, push=args.push)
+    config = evaluation_config(policy, args.skill, friction=args.friction, push=args.push, yaw_rate=args.yaw_rate)
     result = evaluate(config, policy.act, episodes=args.episodes, seed=args.seed)
     return _print_result({**result, "policy": str(args.policy)}, args.json)
 
@@ -200,6 +200,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--seed", type=int, default=1_000_000, help="evaluation seed (default: 1000000, unused by training)")
     ev.add_argument("--push", type=float, default=0.0, metavar="N", help="random horizontal pushes of N newtons for 0.1 s, every ~2 s (default: none)")
     ev.add_argument("--friction", type=float, default=1.0, metavar="F", help="floor friction coefficient (default: 1.0)")
+    ev.add_argument("--yaw-rate", type=float, default=0.0, metavar="R",
+                    help="single skills trained with a turn command: the commanded yaw rate, rad/s (default: 0, straight)")
     ev.add_argument("--json", action="store_true", help="print one JSON object (default: a table)")
     ev.set_defaults(func=_cmd_eval)
 

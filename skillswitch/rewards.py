@@ -68,15 +68,19 @@ def height(s: RobotState, target: float) -> np.ndarray:
     return rbf(s.base_pos[:, 2], target, ALPHA_HEIGHT)
 
 
-def velocity_tracking(s: RobotState, target: np.ndarray, alpha: float = ALPHA_VELOCITY) -> np.ndarray:
-    """World-frame base velocity against a target velocity (trot, pace, bound, recovery)."""
-    return rbf(s.lin_vel_world, target, alpha)
+def velocity_tracking(s: RobotState, target: np.ndarray, alpha: float = ALPHA_VELOCITY,
+                      heading_frame: bool = False) -> np.ndarray:
+    """Base velocity against a target velocity (trot, pace, bound, recovery): in the world
+    frame (Table 1, the robot runs along +x) or, for a turning robot, the heading frame."""
+    return rbf(s.lin_vel_heading if heading_frame else s.lin_vel_world, target, alpha)
 
 
-def velocity_maximizing(s: RobotState, cap: float) -> np.ndarray:
+def velocity_maximizing(s: RobotState, cap: float, heading_frame: bool = False) -> np.ndarray:
     """Table 1's gallop case v_x^2, with v_x clipped to [0, cap]: the printed term
-    also pays for running backwards and grows without bound."""
-    return np.clip(s.lin_vel_world[:, 0], 0.0, cap) ** 2
+    also pays for running backwards and grows without bound.  v_x is the world
+    frame's (Table 1) or, for a turning robot, the heading frame's."""
+    v_x = (s.lin_vel_heading if heading_frame else s.lin_vel_world)[:, 0]
+    return np.clip(v_x, 0.0, cap) ** 2
 
 
 def torque(s: RobotState) -> np.ndarray:
@@ -120,8 +124,9 @@ def swing_stance(s: RobotState, swing_height: float) -> np.ndarray:
     return rbf(s.foot_pos[:, :, 2] * v, swing_height * v, ALPHA_SWING_STANCE)
 
 
-def yaw_rate(s: RobotState) -> np.ndarray:
-    return rbf(s.yaw_rate, 0.0, ALPHA_YAW_RATE)
+def yaw_rate(s: RobotState, target=0.0) -> np.ndarray:
+    """Yaw rate against its target: 0 (hold the heading, Table 1) or a commanded turn rate."""
+    return rbf(s.yaw_rate, target, ALPHA_YAW_RATE)
 
 
 def reference_contact(contact: np.ndarray, desired: np.ndarray, per_foot: bool = False) -> np.ndarray:

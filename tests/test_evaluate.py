@@ -1,4 +1,6 @@
 """Evaluation metrics on known rollouts."""
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -40,3 +42,26 @@ def test_evaluation_is_reproducible_and_seeded():
     b = evaluate(task_config("pace"), policy, episodes=2, seed=11)
     c = evaluate(task_config("pace"), policy, episodes=2, seed=12)
     assert a == b and a["mean_episode_return"] != c["mean_episode_return"]
+
+
+def test_a_turning_expert_is_evaluated_at_a_fixed_turn_command(tmp_path):
+    from skillswitch.errors import SkillswitchError
+    from skillswitch.evaluate.rollout import evaluation_config
+    from skillswitch.policies.saved import load_policy, save_policy
+    from skillswitch.tasks.skills import SkillTask, policy_metadata
+
+    def saved(name, **task):
+        t = SkillTask(task_config("trot", **task))
+        rng = np.random.default_rng(0)
+        weights = {"w0": rng.normal(0, 0.1, (t.obs_dim, 8)).astype(np.float32), "b0": np.zeros(8, np.float32),
+                   "w1": rng.normal(0, 0.1, (8, 24)).astype(np.float32), "b1": np.zeros(24, np.float32),
+                   "log_std_min": np.float32(-5), "log_std_max": np.float32(2)}
+        return load_policy(save_policy(tmp_path / name, weights, policy_metadata(t)))
+
+    turning = saved("turning", yaw_rate_command_range=(-1.0, 1.0))
+    config = evaluation_config(turning, "trot", yaw_rate=0.5)
+    assert config.yaw_rate_command_range == (0.5, 0.5)
+    result = evaluate(dataclasses.replace(config, episode_steps=60), turning.act, episodes=2, seed=0)
+    assert result["yaw_rate_command"] == 0.5 and np.isfinite(result["mean_yaw_rate"])
+    with pytest.raises(SkillswitchError, match="trained without a turn command"):
+        evaluation_config(saved("straight"), "trot", yaw_rate=0.5)

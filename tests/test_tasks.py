@@ -148,3 +148,25 @@ def test_bad_input_names_the_problem(kwargs, message):
     with pytest.raises(SkillswitchError) as err:
         skillswitch.make(kwargs.pop("name"), **kwargs)
     assert message in str(err.value) and "\n" not in str(err.value)
+
+
+def test_a_turn_command_is_observed_tracked_and_recorded():
+    env = skillswitch.make("trot", yaw_rate_command_range=(-1.0, 1.0))
+    obs, _ = env.reset(seed=0)
+    task = env.task
+    assert obs.shape == (24,) and obs[-1] == pytest.approx(task.yaw_rate_command[0])
+    assert -1.0 <= task.yaw_rate_command[0] <= 1.0
+    assert observation_layout(True, True)[-1] == ("yaw_rate_command", 1)
+    s = task.sim.state
+    yaw = TERM_NAMES.index("yaw_rate")
+    task.yaw_rate_command[:] = 0.0
+    still = task.reward_terms(s)[0, yaw]
+    task.yaw_rate_command[:] = 1.0
+    turning = task.reward_terms(s)[0, yaw]
+    # a robot standing still holds its heading: paid for a zero command, not for a turn of 1 rad/s
+    assert still > 0.95 and turning == pytest.approx(np.exp(-7.47), rel=0.2)
+    from skillswitch.tasks.skills import policy_metadata
+
+    assert tuple(policy_metadata(task)["observation_layout"][-1]) == ("yaw_rate_command", 1)
+    with pytest.raises(SkillswitchError, match="recovery has no turn command"):
+        skillswitch.make("recovery", yaw_rate_command_range=(-1.0, 1.0))

@@ -2,7 +2,8 @@
 
 The folder gets the policy (policy.npz + policy.json), the run's config.yaml,
 eval.json (what `skillswitch eval --episodes N --json` prints), robustness.json
-(the same under 50 N pushes and on friction 0.5), the learning
+(the same under 50 N pushes, on friction 0.5 and, for a turning expert, turning
+each way), the learning
 curve, a footfall diagram and a short MP4 of one deterministic episode.
 """
 from __future__ import annotations
@@ -56,6 +57,11 @@ def skill_report(skill: str, run: str | Path, out: str | Path, episodes: int = 2
                                                               policy.act, episodes=episodes),
                   f"friction_{ROBUSTNESS_FRICTION}": evaluate(evaluation_config(policy, skill, friction=ROBUSTNESS_FRICTION),
                                                               policy.act, episodes=episodes)}
+    trained_range = (policy.metadata.get("task_config") or {}).get("yaw_rate_command_range")
+    if trained_range is not None:  # a turning expert: half its trained turn rate, each way
+        for rate in (0.5 * trained_range[0], 0.5 * trained_range[1]):
+            robustness[f"yaw_rate_{rate:+.2f}"] = evaluate(evaluation_config(policy, skill, yaw_rate=rate), policy.act,
+                                                           episodes=episodes)
     (out / "robustness.json").write_text(json.dumps(robustness, indent=2) + "\n")
     if (run / "metrics.jsonl").is_file():
         learning_curve(run / "metrics.jsonl", out / "learning_curve.png", title=f"{skill}")

@@ -13,6 +13,7 @@ from typing import Callable
 
 import numpy as np
 
+from skillswitch.errors import SkillswitchError
 from skillswitch.evaluate.gait_classifier import classify_gait
 from skillswitch.robot.constants import CONTROL_HZ
 from skillswitch.tasks.config import TaskConfig
@@ -37,6 +38,7 @@ class Rollout:
     fell: np.ndarray            # (N,) the episode ended by a fall / the robot is down at the end (recovery)
     reward: np.ndarray
     forward_speed: np.ndarray   # heading-frame forward velocity
+    yaw_rate: np.ndarray        # rad/s
     foot_contact: np.ndarray
     desired_contact: np.ndarray | None
     power: np.ndarray           # sum_j |tau_j qdot_j|, W
@@ -51,7 +53,8 @@ def run_episodes(config: TaskConfig, policy: Policy, episodes: int, seed: int) -
     obs = task.reset()
     T = config.episode_steps
     alive = np.ones(episodes, dtype=bool)
-    rec = {k: [] for k in ("alive", "reward", "forward_speed", "foot_contact", "desired", "power", "xy", "tilt", "height")}
+    rec = {k: [] for k in ("alive", "reward", "forward_speed", "yaw_rate", "foot_contact", "desired", "power", "xy", "tilt",
+                           "height")}
     rec["xy"].append(task.sim.state.base_pos[:, :2].copy())
     fell = np.zeros(episodes, dtype=bool)
     for _ in range(T):
@@ -61,6 +64,7 @@ def run_episodes(config: TaskConfig, policy: Policy, episodes: int, seed: int) -
         rec["alive"].append(alive.copy())
         rec["reward"].append(reward)
         rec["forward_speed"].append(s.lin_vel_heading[:, 0].copy())
+        rec["yaw_rate"].append(s.yaw_rate.copy())
         rec["foot_contact"].append(s.foot_contact.copy())
         rec["desired"].append(desired)
         rec["power"].append(np.abs(s.joint_torque * s.joint_vel).sum(axis=1))
@@ -74,6 +78,7 @@ def run_episodes(config: TaskConfig, policy: Policy, episodes: int, seed: int) -
     stack = {k: np.array(v) for k, v in rec.items()}
     return Rollout(
         alive=stack["alive"], fell=fell, reward=stack["reward"], forward_speed=stack["forward_speed"],
+        yaw_rate=stack["yaw_rate"],
         foot_contact=stack["foot_contact"], desired_contact=stack["desired"] if task.pattern else None,
         power=stack["power"], base_xy=stack["xy"], tilt_deg=stack["tilt"], height=stack["height"],
         mass=float(task.sim.models[0].body_mass.sum()),
@@ -104,7 +109,10 @@ def metrics(config: TaskConfig, r: Rollout, warmup_s: float = 1.0) -> dict:
         "mean_episode_return": float((r.reward * r.alive).sum(axis=0).mean()),
         "mean_forward_speed": float((r.forward_speed[warm:] * alive).sum() / n_alive),
         "speed_target": config.target_speed if config.target_speed is not None else "max",
+        "mean_yaw_rate": float((r.yaw_rate[warm:] * alive).sum() / n_alive),
     }
+    if config.yaw_rate_command_range is not None:
+        out["yaw_rate_command"] = config.yaw_rate_command_range[0]
     if r.desired_contact is not None:
         match = (r.foot_contact == r.desired_contact).all(axis=2)[warm:]
         out["contact_match"] = float((match * alive).sum() / n_alive)
@@ -132,17 +140,23 @@ def metrics(config: TaskConfig, r: Rollout, warmup_s: float = 1.0) -> dict:
     return out
 
 
-def evaluation_config(policy, skill: str, friction: float = 1.0, push: float = 0.0) -> TaskConfig:
+def evaluation_config(policy, skill: str, friction: float = 1.0, push: float = 0.0, yaw_rate: float = 0.0) -> TaskConfig:
     """The task a saved `policy` was trained on, on a fixed floor of `friction`,
-    with random pushes of `push` newtons; raises if the policy is for another
+    with random pushes of `push` newtons and, for a turning expert, the turn
+    command fixed at `yaw_rate` rad/s; raises if the policy is for another
     skill or observation layout."""
     from skillswitch.policies.saved import check_compatible
     from skillswitch.tasks import observation_layout, task_config
 
-    check_compatible(policy, skill, observation_layout(skill != "recovery"))
     trained = {k: v for k, v in (policy.metadata.get("task_config") or {}).items() if k != "name"}
-    return task_config(skill, **{**trained, "friction_range": None, "payload_range": None,
-                                 "friction": friction, "push_force": push})
+    turning = trained.get("yaw_rate_command_range") is not None
+    check_compatible(policy, skill, observation_layout(skill != "recovery", turning))
+    if yaw_rate and not turning:
+        raise SkillswitchError(f"policy {policy.path} was trained without a turn command; it cannot take yaw_rate={yaw_rate}")
+    overrides = {"friction_range": None, "payload_range": None, "friction": friction, "push_force": push}
+    if turning:
+        overrides["yaw_rate_command_range"] = (yaw_rate, yaw_rate)
+    return task_config(skill, **{**trained, **overrides})
 
 
 def evaluate(config: TaskConfig, policy: Policy, episodes: int = 20, seed: int = 1_000_000) -> dict:

@@ -76,6 +76,14 @@ class TaskConfig:
     speed_curriculum_steps: int = field(0, "training env steps over which the speed target ramps up to target_speed (0: no curriculum)",
                                         integer(0), "integer >= 0")
     speed_curriculum_start: float = field(0.0, "speed target at the start of the curriculum, m/s", non_negative, ">= 0")
+    # The paper's experts only run straight, and a gating network that can only reweight them
+    # cannot make the composite turn towards a goal behind it.  With a range set, each episode
+    # draws a turn rate the expert observes (last observation entry) and the yaw-rate term
+    # tracks; the velocity target is then in the heading frame.
+    yaw_rate_command_range: tuple[float, float] | None = field(
+        None, "if set, a commanded yaw rate drawn per episode from [lo, hi] rad/s, observed and tracked (None: hold the heading)",
+        lambda x: x is None or (isinstance(x, tuple) and len(x) == 2 and -3.0 <= x[0] <= x[1] <= 3.0),
+        "None or [lo, hi] with -3 <= lo <= hi <= 3")
     # DESIGN.md: a physical maximum of ~4 m/s for the A1.
     speed_cap: float = field(4.0, "cap on the speed in v^2 rewards, m/s", positive, "> 0")
     per_foot_contact_reward: bool = field(False, "reference contact reward as the fraction of matching feet (default: all four must match, Table 1)",
@@ -86,6 +94,8 @@ class TaskConfig:
         validate(self)
         if (self.gait is None) != (self.name == "recovery"):
             raise SkillswitchError(f"task {self.name!r} needs {'no gait' if self.name == 'recovery' else 'a gait'}, got gait={self.gait!r}")
+        if self.yaw_rate_command_range is not None and self.name == "recovery":
+            raise SkillswitchError("yaw_rate_command_range is for the gaits; recovery has no turn command")
         if self.speed_curriculum_steps and self.target_speed is None:
             raise SkillswitchError("speed_curriculum_steps needs a target_speed (the gallop maximises speed instead)")
 

@@ -19,18 +19,22 @@ DT = 1.0 / CONTROL_HZ
 OBS_DIM = 21  # without the clock
 
 
-def observe(s: RobotState, phase: np.ndarray | None) -> np.ndarray:
+def observe(s: RobotState, phase: np.ndarray | None, yaw_rate_command: np.ndarray | None = None) -> np.ndarray:
     """The paper's actor input: gravity in the base frame (3), base angular
     velocity in the base frame (3), base linear velocity in the heading frame
-    (3), joint positions relative to the nominal pose (12), and for periodic
-    skills the clock (sin 2 pi phi, cos 2 pi phi) (2)."""
-    obs = np.empty((s.num, OBS_DIM if phase is None else OBS_DIM + 2), dtype=np.float32)
+    (3), joint positions relative to the nominal pose (12), for periodic
+    skills the clock (sin 2 pi phi, cos 2 pi phi) (2), and for turning experts
+    the commanded yaw rate, rad/s (1)."""
+    width = OBS_DIM + (0 if phase is None else 2) + (0 if yaw_rate_command is None else 1)
+    obs = np.empty((s.num, width), dtype=np.float32)
     obs[:, 0:3] = s.gravity_base
     obs[:, 3:6] = s.ang_vel_base
     obs[:, 6:9] = s.lin_vel_heading
     obs[:, 9:21] = s.joint_pos - NOMINAL_POSE
     if phase is not None:
         phase_features(phase, out=obs[:, 21:23])
+    if yaw_rate_command is not None:
+        obs[:, -1] = yaw_rate_command
     return obs
 
 
@@ -48,10 +52,10 @@ def joint_targets(actions: np.ndarray, action_scale: np.ndarray) -> np.ndarray:
     return NOMINAL_POSE + action_scale * np.minimum(np.maximum(actions, -1.0), 1.0)
 
 
-def observation_layout(periodic: bool) -> list[tuple[str, int]]:
+def observation_layout(periodic: bool, turning: bool = False) -> list[tuple[str, int]]:
     """(name, size) of each observation block, in order (for saved-policy metadata)."""
     layout = [("gravity_base", 3), ("ang_vel_base", 3), ("lin_vel_heading", 3), ("joint_pos_minus_nominal", 12)]
-    return layout + [("phase_sin_cos", 2)] if periodic else layout
+    return layout + [("phase_sin_cos", 2)] * periodic + [("yaw_rate_command", 1)] * turning
 
 
 class SkillTask:
@@ -70,7 +74,8 @@ class SkillTask:
         self.set_training_progress(None)
         self.nominal_feet_base = self._nominal_feet_base()
         self.cos_fall_tilt = np.cos(np.deg2rad(config.fall_tilt_deg))
-        self.obs_dim = OBS_DIM + (2 if self.pattern else 0)
+        self.yaw_rate_command = np.zeros(self.num) if config.yaw_rate_command_range is not None else None
+        self.obs_dim = OBS_DIM + (2 if self.pattern else 0) + (1 if self.yaw_rate_command is not None else 0)
         self.act_dim = NUM_JOINTS
         self.steps = np.zeros(self.num, dtype=np.int64)
         self.pushes = (RandomPushes(self.num, config.push_force, config.push_duration_s, config.push_interval_s, self.rng)
@@ -107,16 +112,19 @@ class SkillTask:
         self.steps[idx] = 0
         if self.pushes is not None:
             self.pushes.reset(idx)
-        return observe(self.sim.state, None if self.clock is None else self.clock.phase)
+        if self.yaw_rate_command is not None:
+            self.yaw_rate_command[idx] = self.rng.uniform(*c.yaw_rate_command_range, size=len(idx))
+        return observe(self.sim.state, None if self.clock is None else self.clock.phase, self.yaw_rate_command)
 
     # ---------------------------------------------------------------- stepping
     def reward_terms(self, s: RobotState) -> np.ndarray:
         """(N, 11) Table 1 terms in rewards.TERM_NAMES order, unweighted."""
         c = self.config
+        turning = self.yaw_rate_command is not None
         if self.target_velocity is None:
-            velocity = rewards.velocity_maximizing(s, c.speed_cap)
+            velocity = rewards.velocity_maximizing(s, c.speed_cap, heading_frame=turning)
         else:
-            velocity = rewards.velocity_tracking(s, self.target_velocity, c.velocity_alpha)
+            velocity = rewards.velocity_tracking(s, self.target_velocity, c.velocity_alpha, heading_frame=turning)
         if self.pattern is None:
             placement = rewards.foot_placement_recovery(s, self.nominal_feet_base)
             contact = np.zeros(s.num)
@@ -133,7 +141,7 @@ class SkillTask:
         terms[:, 6] = rewards.foot_contact(s)
         terms[:, 7] = placement
         terms[:, 8] = rewards.swing_stance(s, c.foot_swing_height)
-        terms[:, 9] = rewards.yaw_rate(s)
+        terms[:, 9] = rewards.yaw_rate(s, 0.0 if self.yaw_rate_command is None else self.yaw_rate_command)
         terms[:, 10] = contact
         return terms
 
@@ -160,7 +168,7 @@ class SkillTask:
             truncated &= ~terminated
         else:
             terminated = self._never
-        return observe(s, phase), terms @ self.weights, terminated, truncated, terms
+        return observe(s, phase, self.yaw_rate_command), terms @ self.weights, terminated, truncated, terms
 
 
 def policy_metadata(task: SkillTask, run_config: dict | None = None) -> dict:
@@ -175,7 +183,7 @@ def policy_metadata(task: SkillTask, run_config: dict | None = None) -> dict:
         "skill": c.name,
         "obs_dim": task.obs_dim,
         "act_dim": task.act_dim,
-        "observation_layout": observation_layout(task.pattern is not None),
+        "observation_layout": observation_layout(task.pattern is not None, task.yaw_rate_command is not None),
         "action": {
             "mapping": "q_desired = clip(nominal + scale * clip(action, -1, 1), joint_lower, joint_upper)",
             "joint_names": list(JOINT_NAMES),
