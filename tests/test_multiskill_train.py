@@ -148,3 +148,31 @@ def test_cli_trains_and_names_a_missing_expert(tmp_path, random_experts_dir, tin
     assert main(["train-multiskill", "--experts", str(random_experts_dir), "--out", str(tmp_path / "other")]) == 2
     err = capsys.readouterr().err.strip()
     assert "bound" in err and "policy.json" in err and "\n" not in err
+
+
+def test_turning_experts_get_the_goal_bearing_as_their_turn_command(tmp_path, tiny_config):
+    from conftest import write_random_experts
+
+    from skillswitch.policies.composite import expert_inputs
+    from skillswitch.policies.gaussian import numpy_actor_forward
+    from skillswitch.tasks.goal import GOAL_OBS, TURN_OBS
+
+    experts = write_random_experts(tmp_path / "experts", turning=("trot", "bound", "gallop"))
+    config = multiskill_run_config(experts, tiny_config)
+    assert config.goal.turning_experts == ("trot", "bound", "gallop")
+    trainee = MultiSkillTrainee(config, tmp_path / "run")
+    obs = trainee.task.reset()
+    assert obs.shape == (2, 32)
+    bearing = np.arctan2(obs[:, GOAL_OBS.start + 1], obs[:, GOAL_OBS.start])
+    np.testing.assert_allclose(obs[:, TURN_OBS], np.clip(bearing, -1.0, 1.0), atol=1e-6)
+    inputs = dict(zip(EXPERTS, expert_inputs(config.goal.turning_experts)))
+    assert inputs["trot"][-1] == TURN_OBS and TURN_OBS not in inputs["pace"] and TURN_OBS not in inputs["recovery"]
+    run = tmp_path / "run"
+    train_multiskill(multiskill_run_config(experts, tiny_config, steps=80), run, progress_bar=False)
+    policy = load_multiskill(run)
+    # the composite with all weight on trot is trot's own Gaussian on trot's slice, command included
+    policy.gating["b2"] = np.array([-50.0, 50.0, -50.0, -50.0, -50.0], np.float32)
+    mean, log_std, _ = policy.gaussian(obs)
+    want_mean, want_log_std = numpy_actor_forward(policy.experts["trot"].weights, obs[:, list(inputs["trot"])])
+    np.testing.assert_allclose(mean, want_mean, atol=1e-4)
+    np.testing.assert_allclose(log_std, want_log_std, atol=1e-4)

@@ -9,7 +9,7 @@ from __future__ import annotations
 import flax.linen as nn
 import jax.numpy as jnp
 
-from skillswitch.policies.composite import GATING_INPUT, expert_inputs
+from skillswitch.policies.composite import GATING_INPUT
 from skillswitch.policies.gaussian import numpy_actor_forward
 from skillswitch.policies.mcp import compose
 from skillswitch.tasks.goal import EXPERTS
@@ -20,6 +20,7 @@ class CompositeActor(nn.Module):
 
     hidden: tuple[int, ...]
     weighting: str
+    inputs: tuple[tuple[int, ...], ...]  # each expert's observation indices (`composite.expert_inputs`)
 
     @nn.compact
     def __call__(self, obs, experts):
@@ -29,7 +30,7 @@ class CompositeActor(nn.Module):
         weights = nn.softmax(nn.Dense(len(EXPERTS))(x))
         self.sow("intermediates", "expert_weights", weights)
         means, log_stds = [], []
-        for expert, idx in zip(experts, expert_inputs()):
+        for expert, idx in zip(experts, self.inputs):
             mean, log_std = numpy_actor_forward(expert, obs[..., jnp.asarray(idx)], jnp)
             means.append(mean)
             log_stds.append(log_std)

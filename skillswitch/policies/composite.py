@@ -18,22 +18,25 @@ import numpy as np
 
 from skillswitch.policies.gaussian import mlp_forward, numpy_actor_forward
 from skillswitch.policies.mcp import compose
-from skillswitch.tasks.goal import EXPERTS, GOAL_OBS, PERIODIC_EXPERTS
+from skillswitch.tasks.goal import EXPERTS, GOAL_OBS, PERIODIC_EXPERTS, TURN_OBS
 from skillswitch.tasks.skills import OBS_DIM
 
 GATING_INPUT = GOAL_OBS.stop  # the gating network sees the shared state and the goal
 
 
-def expert_inputs() -> tuple[tuple[int, ...], ...]:
-    """Goal-task observation indices each expert reads, in EXPERTS order."""
+def expert_inputs(turning_experts: tuple[str, ...] = ()) -> tuple[tuple[int, ...], ...]:
+    """Goal-task observation indices each expert reads, in EXPERTS order: the shared
+    state, a periodic expert's clock, and a turning expert's turn command."""
     base = tuple(range(OBS_DIM))
     out = []
     for name in EXPERTS:
+        idx = base
         if name in PERIODIC_EXPERTS:
             start = GOAL_OBS.stop + 2 * PERIODIC_EXPERTS.index(name)
-            out.append(base + (start, start + 1))
-        else:
-            out.append(base)
+            idx = idx + (start, start + 1)
+        if name in turning_experts:
+            idx = idx + (TURN_OBS,)
+        out.append(idx)
     return tuple(out)
 
 
@@ -43,11 +46,12 @@ def softmax(x, xp=np):
 
 
 def composite_gaussian(gating: Mapping[str, np.ndarray], experts: Sequence[Mapping[str, np.ndarray]], obs,
-                       weighting: str = "product", xp=np):
-    """(mean, log_std, expert weights) of the composite for goal-task `obs` (..., 31)."""
+                       weighting: str = "product", xp=np, inputs: tuple[tuple[int, ...], ...] | None = None):
+    """(mean, log_std, expert weights) of the composite for goal-task `obs` (..., 31 or 32);
+    `inputs` are the experts' observation indices (default `expert_inputs()`)."""
     weights = softmax(mlp_forward(gating, obs[..., :GATING_INPUT], xp), xp)
     means, log_stds = [], []
-    for expert, idx in zip(experts, expert_inputs()):
+    for expert, idx in zip(experts, inputs or expert_inputs()):
         mean, log_std = numpy_actor_forward(expert, obs[..., np.asarray(idx)], xp)
         means.append(mean)
         log_stds.append(log_std)
@@ -55,11 +59,12 @@ def composite_gaussian(gating: Mapping[str, np.ndarray], experts: Sequence[Mappi
     return mean, log_std, weights
 
 
-def make_composite_actor(hidden: tuple[int, ...] = (256, 256), weighting: str = "product"):
+def make_composite_actor(hidden: tuple[int, ...] = (256, 256), weighting: str = "product",
+                         inputs: tuple[tuple[int, ...], ...] | None = None):
     """A flax module `actor(obs, experts) -> (mean, log_std)` with the gating network's parameters only."""
     from skillswitch.learn.composite_actor import CompositeActor  # flax only where the learner runs
 
-    return CompositeActor(tuple(hidden), weighting)
+    return CompositeActor(tuple(hidden), weighting, inputs or expert_inputs())
 
 
 def export_gating(params) -> dict[str, np.ndarray]:

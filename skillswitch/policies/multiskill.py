@@ -24,10 +24,10 @@ import numpy as np
 
 from skillswitch.errors import SkillswitchError
 from skillswitch.npzio import load_npz, save_npz_atomic, write_text_atomic
-from skillswitch.policies.composite import GATING_INPUT, composite_gaussian
+from skillswitch.policies.composite import composite_gaussian, expert_inputs
 from skillswitch.policies.mcp import WEIGHTINGS
 from skillswitch.policies.saved import SavedPolicy, check_compatible, load_policy
-from skillswitch.tasks.goal import EXPERTS, PERIODIC_EXPERTS
+from skillswitch.tasks.goal import EXPERTS, PERIODIC_EXPERTS, goal_obs_dim
 
 FORMAT = "skillswitch-multiskill/1"
 
@@ -44,9 +44,18 @@ def load_experts(directory: str | os.PathLike) -> dict[str, SavedPolicy]:
     experts = {}
     for name in EXPERTS:
         policy = load_policy(directory / name)
-        check_compatible(policy, name, observation_layout(name != "recovery"))
+        check_compatible(policy, name, observation_layout(name != "recovery", _turns(policy)))
         experts[name] = policy
     return experts
+
+
+def _turns(policy: SavedPolicy) -> bool:
+    return (policy.metadata.get("task_config") or {}).get("yaw_rate_command_range") is not None
+
+
+def turning_experts(experts: dict[str, SavedPolicy]) -> tuple[str, ...]:
+    """`GoalConfig.turning_experts`: the periodic experts trained with a yaw-rate command."""
+    return tuple(name for name in PERIODIC_EXPERTS if _turns(experts[name]))
 
 
 def expert_clocks(experts: dict[str, SavedPolicy]) -> dict:
@@ -73,7 +82,8 @@ class MultiSkillPolicy:
 
     def gaussian(self, obs: np.ndarray):
         """(pre-tanh mean, log-std, expert weights) for goal-task observations."""
-        return composite_gaussian(self.gating, [self.experts[n].weights for n in EXPERTS], obs, self.weighting)
+        return composite_gaussian(self.gating, [self.experts[n].weights for n in EXPERTS], obs, self.weighting,
+                                  inputs=expert_inputs(turning_experts(self.experts)))
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         return np.tanh(self.gaussian(obs)[0])
@@ -124,8 +134,9 @@ def load_multiskill(path: str | os.PathLike) -> MultiSkillPolicy:
         experts[name] = policy
     gating = load_npz(directory / "gating.npz")
     try:
+        turning = turning_experts(experts)
         out = composite_gaussian(gating, [experts[n].weights for n in EXPERTS],
-                                 np.zeros((1, GATING_INPUT + 2 * len(PERIODIC_EXPERTS)), np.float32))
+                                 np.zeros((1, goal_obs_dim(turning)), np.float32), inputs=expert_inputs(turning))
     except (KeyError, ValueError) as err:
         raise SkillswitchError(f"gating weights in {directory / 'gating.npz'} do not fit: {err}") from None
     if out[2].shape != (1, len(EXPERTS)):

@@ -10,6 +10,9 @@ Observation (one flat vector, sliced by the composite policy):
            goal distance range (15 m): the gating network sees [0:23]
   [23:31]  (sin, cos) of the phase clock of each periodic expert, in
            PERIODIC_EXPERTS order: expert k sees [0:21] + its two clock entries
+  [31]     only if some experts turn (`turning_experts`, trained with a yaw-rate
+           command): the turn command clip(turn_gain * goal bearing, +-turn_rate_max),
+           which those experts see after their clock entries
 
 Reward: r = 0.6 r_g + 0.2 r_f + 0.2 r_e.  r_g is the goal tracking term
 (`rewards.goal_tracking`); r_f the reference contact match with the pattern
@@ -42,6 +45,7 @@ PERIODIC_EXPERTS = EXPERTS[1:]
 SWITCH_PATTERNS = ("trot", "bound", "gallop")   # near, mid, far
 COMPONENTS = ("r_g", "r_e", "match_trot", "match_bound", "match_gallop")
 GOAL_OBS = slice(OBS_DIM, OBS_DIM + 2)
+TURN_OBS = GOAL_OBS.stop + 2 * len(PERIODIC_EXPERTS)  # the turn command's index, after the clocks
 FALL_TILT_DEG = TaskConfig().fall_tilt_deg  # a fall means what it means in the single-skill tasks
 R_E_TERMS = ("orientation", "height", "torque", "joint_velocity", "body_contact", "foot_placement", "swing_stance")
 
@@ -82,6 +86,13 @@ class GoalConfig:
     weight_rest: float = field(0.2, "weight of r_e", non_negative, ">= 0")
     action_scale: tuple[float, float, float] = field((0.6, 1.2, 0.9), "per-leg action scale; must equal the experts'",
                                                       positive_triple, "three values > 0")
+    turning_experts: tuple[str, ...] = field((), "periodic experts trained with a yaw-rate command (from their policy files)",
+                                              lambda x: isinstance(x, tuple) and set(x) <= set(PERIODIC_EXPERTS),
+                                              "names among " + ", ".join(PERIODIC_EXPERTS))
+    # A proportional heading controller: the gating network picks the gait, the turn command
+    # points the turning experts at the goal (1 rad of bearing -> 1 rad/s, at most 1 rad/s).
+    turn_gain: float = field(1.0, "turn command per radian of goal bearing, 1/s", positive, "> 0")
+    turn_rate_max: float = field(1.0, "largest turn command, rad/s (keep within the experts' trained range)", positive, "> 0")
     clocks: dict = field(_default_clocks(), "phase clock of each periodic expert: pattern, period (s), duty", _is_clocks,
                          "a {pattern, period > 0, duty in (0, 1)} for each of " + ", ".join(PERIODIC_EXPERTS))
 
@@ -89,6 +100,11 @@ class GoalConfig:
         validate(self)
         if not self.x1 < self.x2:
             raise SkillswitchError(f"GoalConfig needs x1 < x2, got x1={self.x1}, x2={self.x2}")
+
+
+def goal_obs_dim(turning_experts: tuple[str, ...] = ()) -> int:
+    """Goal-task observation width: 31, plus the turn command if any expert turns."""
+    return TURN_OBS + (1 if turning_experts else 0)
 
 
 def goal_config(**overrides) -> GoalConfig:
@@ -112,7 +128,6 @@ def relabel(components: np.ndarray, distance: np.ndarray, x1: float, x2: float,
 class GoalTask:
     """N robots each chasing its own goal."""
 
-    obs_dim = OBS_DIM + 2 + 2 * len(PERIODIC_EXPERTS)
     act_dim = NUM_JOINTS
 
     def __init__(self, config: GoalConfig, num: int = 1, seed: int | None = None):
@@ -129,6 +144,7 @@ class GoalTask:
         self.goal_xy = np.zeros((self.num, 2))
         self.steps = np.zeros(self.num, dtype=np.int64)
         self.x1, self.x2 = config.x1, config.x2
+        self.obs_dim = goal_obs_dim(config.turning_experts)
         self.pushes = (RandomPushes(self.num, config.push_force, config.push_duration_s, config.push_interval_s, self.rng)
                        if config.push_force > 0 else None)
         self._never = np.zeros(self.num, dtype=bool)
@@ -160,6 +176,9 @@ class GoalTask:
         for k, name in enumerate(PERIODIC_EXPERTS):
             start = GOAL_OBS.stop + 2 * k
             phase_features(self.clocks[name].phase, out=obs[:, start:start + 2])
+        if self.config.turning_experts:
+            bearing = np.arctan2(obs[:, GOAL_OBS.start + 1], obs[:, GOAL_OBS.start])
+            obs[:, TURN_OBS] = np.clip(self.config.turn_gain * bearing, -self.config.turn_rate_max, self.config.turn_rate_max)
         return obs
 
     # ---------------------------------------------------------------- episodes
