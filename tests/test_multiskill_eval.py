@@ -6,6 +6,7 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import write_random_experts
 
 from skillswitch.cli import main
 from skillswitch.errors import SkillswitchError
@@ -13,30 +14,17 @@ from skillswitch.evaluate.multiskill import (BANDS, CONTEXTS, evaluate_multiskil
 from skillswitch.evaluate.rollout import DT
 from skillswitch.policies.composite import GATING_INPUT
 from skillswitch.policies.multiskill import load_multiskill, save_multiskill
-from skillswitch.policies.saved import load_policy, save_policy
-from skillswitch.tasks import SkillTask, task_config
+from skillswitch.policies.saved import load_policy
 from skillswitch.tasks.goal import EXPERTS
-from skillswitch.tasks.skills import policy_metadata
 
 EVAL_KEYS = {"episodes", "seed", "push_n", "goal_reach_rate", "goal_reach_rate_front", "mean_time_to_goal_s",
              "fall_rate", "recovered_falls", "x1", "x2", "bands"}
 
 
-def expert_weights(rng, obs_dim, scale, hidden=16, act_dim=12):
-    return {"w0": rng.normal(0, scale, (obs_dim, hidden)).astype(np.float32), "b0": np.zeros(hidden, np.float32),
-            "w1": rng.normal(0, scale, (hidden, 2 * act_dim)).astype(np.float32), "b1": np.zeros(2 * act_dim, np.float32),
-            "log_std_min": np.float32(-5), "log_std_max": np.float32(2)}
-
-
 def save_experts(root, scale=0.3, seed=0):
     """Five experts with the metadata their single-skill tasks write (scale 0: every action 0, the robot stands)."""
-    rng = np.random.default_rng(seed)
-    experts = {}
-    for name in EXPERTS:
-        task = SkillTask(task_config(name), num=1)
-        save_policy(root / name, expert_weights(rng, task.obs_dim, scale), policy_metadata(task))
-        experts[name] = load_policy(root / name)
-    return experts
+    write_random_experts(root, seed=seed, scale=scale)
+    return {name: load_policy(root / name) for name in EXPERTS}
 
 
 def gating_weights(rng, bias_to=None, hidden=16):
@@ -107,7 +95,8 @@ def test_a_gating_network_biased_to_one_expert_makes_it_dominate_every_band(tmp_
 def test_a_changed_expert_is_an_error_naming_it(tmp_path, capsys):
     experts = save_experts(tmp_path)
     save_multiskill(tmp_path / "multiskill", gating_weights(np.random.default_rng(0)), experts, METADATA)
-    save_policy(tmp_path / "bound", expert_weights(np.random.default_rng(9), 23, 0.3), experts["bound"].metadata)
+    write_random_experts(tmp_path / "retrained", seed=9)  # another bound, written over the composed one
+    (tmp_path / "retrained" / "bound" / "policy.npz").replace(tmp_path / "bound" / "policy.npz")
     with pytest.raises(SkillswitchError, match="expert 'bound'"):
         load_multiskill(tmp_path / "multiskill")
     assert main(["eval", "multiskill", "--policy", str(tmp_path / "multiskill")]) == 2
