@@ -18,12 +18,14 @@ $(STAMP): pyproject.toml
 test: setup
 	$(BIN)/python -m pytest
 
-# Until the multi-skill pipeline lands: the robot's facts, the env benchmark,
-# and the shipped trot expert evaluated on unseen seeds.
+# Until a multi-skill policy is shipped: the robot's facts, the env benchmark,
+# and every shipped expert evaluated on unseen seeds.
 demo: setup
 	$(BIN)/skillswitch info
 	$(BIN)/skillswitch bench env --seconds 2
-	$(BIN)/skillswitch eval trot --policy policies/trot --episodes 10
+	for skill in recovery trot pace bound gallop; do \
+	  if [ -f policies/$$skill/policy.json ]; then $(BIN)/skillswitch eval $$skill --policy policies/$$skill --episodes 10 || exit 1; fi; \
+	done
 
 bench: setup
 	$(BIN)/skillswitch bench env --json

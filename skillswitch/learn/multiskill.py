@@ -151,6 +151,7 @@ class MultiSkillTrainee:
         self.search = SwitchSearch(config.switch, history_path=self.out / HISTORY_FILE)
         self.task.set_thresholds(*self.search.thresholds)
         self.weights = (config.goal.weight_goal, config.goal.weight_contact, config.goal.weight_rest)
+        self._executor = None
         self.probe_rng = np.random.default_rng([config.train.seed, 2])  # observations the logged expert weights are taken on
 
     def config_dict(self) -> dict:
@@ -222,8 +223,14 @@ class MultiSkillTrainee:
                                                 "distance")},
                    "component_names": COMPONENTS, "weights": self.weights,
                    "evaluate": functools.partial(goal_return, goal=self.config.goal)}
-        with make_executor(c.executor, **c.executor_options()) as executor:
-            return self.search.step(branch_and_train_fitness, context, executor)
+        if self._executor is None:  # kept for the run: workers keep their imports and compiled updates
+            self._executor = make_executor(c.executor, **c.executor_options())
+        return self.search.step(branch_and_train_fitness, context, self._executor)
+
+    def close(self) -> None:
+        if self._executor is not None:
+            self._executor.close()
+            self._executor = None
 
     def export(self, out: Path, state, env_steps: int, epoch: int) -> None:
         from skillswitch import __version__

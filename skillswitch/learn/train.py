@@ -177,8 +177,9 @@ class SkillTrainee:
     `extra_names`, `init_state(key)`, `epoch_start(env_steps)`,
     `step(actions) -> obs, reward, terminated, truncated, components, extras,
     sums`, `prepare_batches(batches)` (e.g. relabel rewards), `epoch_end(epoch, state, replay) -> summary additions`,
-    `export(out, state, env_steps, epoch)`, `postfix(summary)` and
-    `state_dict()` / `load_state_dict(d)` (extra checkpoint state as arrays).
+    `export(out, state, env_steps, epoch)`, `postfix(summary)`,
+    `state_dict()` / `load_state_dict(d)` (extra checkpoint state as arrays)
+    and `close()` (release workers; called however the run ends).
     """
 
     component_names = TERM_NAMES
@@ -238,6 +239,9 @@ class SkillTrainee:
     def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
         pass
 
+    def close(self) -> None:
+        pass
+
 
 def train(config: RunConfig, out: str | os.PathLike, resume: bool = False, progress_bar: bool = True) -> dict:
     """Train `config.skill` into run directory `out`; returns the last epoch's summary."""
@@ -246,6 +250,13 @@ def train(config: RunConfig, out: str | os.PathLike, resume: bool = False, progr
 
 def run_training(trainee, out: str | os.PathLike, resume: bool = False, progress_bar: bool = True) -> dict:
     """SAC on `trainee` (see `SkillTrainee`) into run directory `out`; returns the last epoch's summary."""
+    try:
+        return _run_training(trainee, out, resume, progress_bar)
+    finally:
+        trainee.close()
+
+
+def _run_training(trainee, out: str | os.PathLike, resume: bool, progress_bar: bool) -> dict:
     import jax
     from tensorboardX import SummaryWriter
     from tqdm import tqdm
