@@ -44,7 +44,7 @@ task:
   foot_swing_height: 0.08
   target_speed: 1.4
   velocity_alpha: -6.0
-  speed_curriculum_steps: 200000
+  speed_curriculum_lead: 0.3
   speed_curriculum_start: 0.4
   speed_cap: 4.0
   per_foot_contact_reward: false

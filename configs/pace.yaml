@@ -44,7 +44,7 @@ task:
   foot_swing_height: 0.08
   target_speed: 0.8
   velocity_alpha: -8.0
-  speed_curriculum_steps: 150000
+  speed_curriculum_lead: 0.3
   speed_curriculum_start: 0.3
   speed_cap: 4.0
   per_foot_contact_reward: false

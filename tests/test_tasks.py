@@ -113,21 +113,21 @@ def test_overrides_reach_the_simulation():
     assert max(speeds) > 0.3  # the pushes moved the robot
 
 
-def test_speed_curriculum_ramps_the_velocity_target():
-    env = skillswitch.make("bound", target_speed=1.6, speed_curriculum_steps=1000, speed_curriculum_start=0.4, velocity_alpha=-6.0)
-    task = env.task
-    assert task.target_velocity[0] == pytest.approx(1.6)  # outside training: the final target
-    task.set_training_progress(0)
-    assert task.target_velocity[0] == pytest.approx(0.4)
-    task.set_training_progress(500)
-    assert task.target_velocity[0] == pytest.approx(1.0)
-    task.set_training_progress(5000)
-    assert task.target_velocity[0] == pytest.approx(1.6)
+def test_speed_curriculum_leads_the_measured_speed_and_never_drops():
+    env = skillswitch.make("bound", target_speed=1.6, speed_curriculum_lead=0.3, speed_curriculum_start=0.4,
+                           velocity_alpha=-6.0)
+    c, task = env.config, env.task
+    assert c.speed_curriculum and task.target_velocity[0] == pytest.approx(1.6)  # outside training: the final target
+    assert c.next_speed_target(0.4, 0.05) == pytest.approx(0.4)   # slower than the lead: stays
+    assert c.next_speed_target(0.4, 0.5) == pytest.approx(0.8)
+    assert c.next_speed_target(0.8, 0.2) == pytest.approx(0.8)    # a bad epoch does not lower it
+    assert c.next_speed_target(1.2, 1.5) == pytest.approx(1.6)    # capped at target_speed
     env.reset(seed=0)
-    task.set_training_progress(0)
-    slow = task.reward_terms(task.sim.state)[:, TERM_NAMES.index("velocity")]
-    task.set_training_progress(1000)
-    fast = task.reward_terms(task.sim.state)[:, TERM_NAMES.index("velocity")]
+    velocity = TERM_NAMES.index("velocity")
+    task.set_speed_target(0.4)
+    slow = task.reward_terms(task.sim.state)[:, velocity]
+    task.set_speed_target(None)
+    fast = task.reward_terms(task.sim.state)[:, velocity]
     # a standing robot: exp(-6 * 0.4^2) against exp(-6 * 1.6^2)
     assert slow[0] == pytest.approx(np.exp(-6 * 0.16), abs=0.02) and fast[0] == pytest.approx(np.exp(-6 * 2.56), abs=1e-3)
 
@@ -140,7 +140,7 @@ def test_speed_curriculum_ramps_the_velocity_target():
     (dict(name="gallop", gait="canter"), "TaskConfig.gait = 'canter' is out of range; valid: None or one of trot"),
     (dict(name="trot", weights={"speed": 1.0}), "unknown reward term(s) 'speed'; valid terms: orientation"),
     (dict(name="trot", action_scale=(0.3, 0.3)), "TaskConfig.action_scale = (0.3, 0.3) is out of range"),
-    (dict(name="gallop", speed_curriculum_steps=100), "speed_curriculum_steps needs a target_speed"),
+    (dict(name="gallop", speed_curriculum_lead=0.3), "speed_curriculum_lead needs a target_speed"),
     (dict(name="trot", velocity_alpha=1.0), "TaskConfig.velocity_alpha = 1.0 is out of range; valid: < 0"),
 ])
 def test_bad_input_names_the_problem(kwargs, message):

@@ -132,3 +132,19 @@ def test_report_ships_a_self_describing_folder(tmp_path, tiny_config):
     robustness = json.loads((out / "robustness.json").read_text())
     assert robustness["push_50n"]["push_n"] == 50.0 and robustness["friction_0.5"]["friction"] == 0.5
     assert load_policy(out).skill == "pace"
+
+
+def test_speed_curriculum_follows_the_robot_and_resumes_exactly(tmp_path):
+    path = tmp_path / "curriculum.yaml"
+    path.write_text(yaml.safe_dump({**TINY, "task": {"speed_curriculum_lead": 0.3, "speed_curriculum_start": 0.2}}))
+    straight, resumed = tmp_path / "straight", tmp_path / "resumed"
+    train(run_config("pace", path, steps=1600), straight, progress_bar=False)
+    train(run_config("pace", path, steps=800), resumed, progress_bar=False)
+    train(run_config("pace", path, steps=1600), resumed, resume=True, progress_bar=False)
+    rows = [json.loads(line) for line in (straight / "metrics.jsonl").read_text().splitlines()]
+    targets = [r["task/target_speed"] for r in rows]
+    assert targets[0] == 0.2 and all(b >= a for a, b in zip(targets, targets[1:])) and max(targets) <= 0.8
+    for a, b in zip(rows[1:], rows):  # each epoch's target: the previous one's speed + lead, never lower
+        assert a["task/target_speed"] == pytest.approx(min(0.8, max(b["task/target_speed"], b["gait/forward_speed"] + 0.3)))
+    again = [json.loads(line) for line in (resumed / "metrics.jsonl").read_text().splitlines()]
+    assert [r["task/target_speed"] for r in again] == pytest.approx(targets)

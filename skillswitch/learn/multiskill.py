@@ -193,7 +193,7 @@ class MultiSkillTrainee:
         reward = relabel(batches["reward_components"], batches["distance"], self.task.x1, self.task.x2, self.weights)
         return {**batches, "reward": reward.astype(np.float32)}
 
-    def epoch_end(self, epoch: int, state, replay) -> dict:
+    def epoch_end(self, epoch: int, state, replay, summary: dict) -> dict:
         from skillswitch.learn import sac
 
         out = {"switch/x1": self.task.x1, "switch/x2": self.task.x2}

@@ -176,7 +176,8 @@ class SkillTrainee:
     `task` (obs_dim, act_dim, rng, reset(idx)), `component_names`,
     `extra_names`, `init_state(key)`, `epoch_start(env_steps)`,
     `step(actions) -> obs, reward, terminated, truncated, components, extras,
-    sums`, `prepare_batches(batches)` (e.g. relabel rewards), `epoch_end(epoch, state, replay) -> summary additions`,
+    sums`, `prepare_batches(batches)` (e.g. relabel rewards),
+    `epoch_end(epoch, state, replay, summary) -> summary additions`,
     `export(out, state, env_steps, epoch)`, `postfix(summary)`,
     `state_dict()` / `load_state_dict(d)` (extra checkpoint state as arrays)
     and `close()` (release workers; called however the run ends).
@@ -192,6 +193,7 @@ class SkillTrainee:
         self.name, self.train, self.sac = config.skill, config.train, config.sac
         self.task = SkillTask(config.task, num=config.train.num_envs, seed=config.train.seed)
         self.policy_meta = policy_metadata(self.task, config.to_dict())
+        self.speed_target = config.task.speed_curriculum_start if config.task.speed_curriculum else None
 
     def config_dict(self) -> dict:
         return self.config.to_dict()
@@ -205,7 +207,7 @@ class SkillTrainee:
         return sac.init(key, self.task.obs_dim, self.task.act_dim, self.sac)
 
     def epoch_start(self, env_steps: int) -> None:
-        self.task.set_training_progress(env_steps)
+        self.task.set_speed_target(self.speed_target)
 
     def step(self, actions):
         task = self.task
@@ -219,9 +221,11 @@ class SkillTrainee:
     def prepare_batches(self, batches: dict) -> dict:
         return batches
 
-    def epoch_end(self, epoch: int, state, replay) -> dict:
-        speed = self.task.target_velocity
-        return {} if speed is None else {"task/target_speed": float(speed[0])}
+    def epoch_end(self, epoch: int, state, replay, summary: dict) -> dict:
+        out = {} if self.task.target_velocity is None else {"task/target_speed": float(self.task.target_velocity[0])}
+        if self.speed_target is not None:
+            self.speed_target = self.config.task.next_speed_target(self.speed_target, summary["gait/forward_speed"])
+        return out
 
     def export(self, out: Path, state, env_steps: int, epoch: int) -> None:
         from skillswitch.learn import sac
@@ -234,10 +238,11 @@ class SkillTrainee:
                 "v": f"{summary['gait/forward_speed']:.2f}"}
 
     def state_dict(self) -> dict[str, np.ndarray]:
-        return {}
+        return {} if self.speed_target is None else {"speed_target": np.asarray(self.speed_target)}
 
     def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
-        pass
+        if "speed_target" in state:
+            self.speed_target = float(state["speed_target"])
 
     def close(self) -> None:
         pass
@@ -349,7 +354,7 @@ def _run_training(trainee, out: str | os.PathLike, resume: bool, progress_bar: b
         summary["perf/env_steps_per_s_incl_learning"] = stats.steps / elapsed
         summary["perf/updates_per_s"] = (updates - updates0) / elapsed
         summary["train/updates"] = updates
-        summary.update(trainee.epoch_end(epoch, state, replay))
+        summary.update(trainee.epoch_end(epoch, state, replay, summary))
         for k, v in summary.items():
             writer.add_scalar(k, v, env_steps)
         writer.flush()

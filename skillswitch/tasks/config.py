@@ -73,8 +73,12 @@ class TaskConfig:
     # wider kernel and the speed curriculum below give it one.
     velocity_alpha: float = field(ALPHA_VELOCITY, "RBF coefficient of the velocity-tracking term (Table 1: -18.42)",
                                   lambda x: isinstance(x, (int, float)) and x < 0, "< 0")
-    speed_curriculum_steps: int = field(0, "training env steps over which the speed target ramps up to target_speed (0: no curriculum)",
-                                        integer(0), "integer >= 0")
+    # The target leads what the robot already does: a fixed ramp outruns a policy that learns
+    # slower than planned (bound: target 1.4 m/s at 0.3 m/s, where the kernel pays ~0 again).
+    speed_curriculum_lead: float = field(0.0, "if > 0: training starts the speed target at speed_curriculum_start and "
+                                              "after each epoch sets it to that epoch's mean forward speed plus this "
+                                              "lead, m/s, never lowering it, up to target_speed (0: no curriculum)",
+                                         non_negative, ">= 0")
     speed_curriculum_start: float = field(0.0, "speed target at the start of the curriculum, m/s", non_negative, ">= 0")
     # The paper's experts only run straight, and a gating network that can only reweight them
     # cannot make the composite turn towards a goal behind it.  With a range set, each episode
@@ -96,15 +100,16 @@ class TaskConfig:
             raise SkillswitchError(f"task {self.name!r} needs {'no gait' if self.name == 'recovery' else 'a gait'}, got gait={self.gait!r}")
         if self.yaw_rate_command_range is not None and self.name == "recovery":
             raise SkillswitchError("yaw_rate_command_range is for the gaits; recovery has no turn command")
-        if self.speed_curriculum_steps and self.target_speed is None:
-            raise SkillswitchError("speed_curriculum_steps needs a target_speed (the gallop maximises speed instead)")
+        if self.speed_curriculum_lead and self.target_speed is None:
+            raise SkillswitchError("speed_curriculum_lead needs a target_speed (the gallop maximises speed instead)")
 
-    def target_speed_at(self, env_steps: int | None) -> float | None:
-        """The speed target after `env_steps` of training (None: the final one)."""
-        if self.target_speed is None or env_steps is None or not self.speed_curriculum_steps:
-            return self.target_speed
-        ramp = min(1.0, env_steps / self.speed_curriculum_steps)
-        return self.speed_curriculum_start + ramp * (self.target_speed - self.speed_curriculum_start)
+    @property
+    def speed_curriculum(self) -> bool:
+        return bool(self.speed_curriculum_lead) and self.target_speed is not None
+
+    def next_speed_target(self, current: float, measured_speed: float) -> float:
+        """The curriculum's target after an epoch at `measured_speed` with target `current`."""
+        return min(self.target_speed, max(current, measured_speed + self.speed_curriculum_lead))
 
 
 

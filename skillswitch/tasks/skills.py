@@ -71,7 +71,7 @@ class SkillTask:
         self.action_scale = np.tile(np.asarray(config.action_scale), 4)
         self.weights = rewards.weight_vector(config.weights)
         self.target_velocity = None
-        self.set_training_progress(None)
+        self.set_speed_target(None)
         self.nominal_feet_base = self._nominal_feet_base()
         self.cos_fall_tilt = np.cos(np.deg2rad(config.fall_tilt_deg))
         self.yaw_rate_command = np.zeros(self.num) if config.yaw_rate_command_range is not None else None
@@ -84,9 +84,9 @@ class SkillTask:
         self._never = np.zeros(self.num, dtype=bool)
         self._never.setflags(write=False)
 
-    def set_training_progress(self, env_steps: int | None) -> None:
-        """Move the speed target along the config's curriculum (None: the final target)."""
-        speed = self.config.target_speed_at(env_steps)
+    def set_speed_target(self, speed: float | None) -> None:
+        """The forward speed the velocity term tracks from now on (None: the config's target_speed)."""
+        speed = self.config.target_speed if speed is None else speed
         self.target_velocity = None if speed is None else np.array([speed, 0.0, 0.0])
 
     def _nominal_feet_base(self) -> np.ndarray:
