@@ -38,6 +38,19 @@ def integer(minimum: int) -> Callable[[Any], bool]:
     return lambda x: isinstance(x, int) and not isinstance(x, bool) and x >= minimum
 
 
+def number_in(lo: float, hi: float, lo_open: bool = False, hi_open: bool = False) -> Callable[[Any], bool]:
+    """Check: a real number in the interval [lo, hi], each end open if asked (not NaN, not a bool)."""
+    def check(x) -> bool:
+        return (isinstance(x, (int, float)) and not isinstance(x, bool) and x == x
+                and (lo < x if lo_open else lo <= x) and (x < hi if hi_open else x <= hi))
+    return check
+
+
+def interval(lo: float, hi: float, lo_open: bool = False, hi_open: bool = False) -> str:
+    """`number_in`'s interval as text, e.g. (0, 1]."""
+    return f"a number in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+
+
 def boolean(x) -> bool:
     return isinstance(x, bool)
 

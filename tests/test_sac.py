@@ -223,16 +223,16 @@ def test_replay_wraps_around_and_samples_stacked_batches(tmp_path):
 
 
 @pytest.mark.parametrize("values, match", [
-    ({"tau": 1.5}, r"sac\.tau must be a number in \(0, 1\], got 1\.5"),
-    ({"gamma": 1.0}, r"sac\.gamma must be a number in \[0, 1\)"),
-    ({"lr": 0}, r"sac\.lr"),
-    ({"batch_size": 0}, r"sac\.batch_size must be an integer >= 1"),
-    ({"hidden": []}, r"sac\.hidden must be a non-empty list"),
-    ({"hidden": [256, "x"]}, r"sac\.hidden"),
-    ({"critic_layernorm": "yes"}, r"sac\.critic_layernorm"),
-    ({"log_std_min": 1.0, "log_std_max": 0.0}, r"sac\.log_std_max"),
-    ({"matmul_dtype": "float16"}, r"sac\.matmul_dtype must be one of float32, bfloat16"),
-    ({"taw": 0.01}, r"unknown sac config key 'taw'; valid keys: hidden, batch_size, .*tau"),
+    ({"tau": 1.5}, r"SACConfig\.tau = 1\.5 is out of range; valid: a number in \(0, 1\]"),
+    ({"gamma": 1.0}, r"SACConfig\.gamma = 1\.0 is out of range; valid: a number in \[0, 1\)"),
+    ({"lr": 0}, r"SACConfig\.lr"),
+    ({"batch_size": 0}, r"SACConfig\.batch_size = 0 is out of range; valid: an integer >= 1"),
+    ({"hidden": []}, r"SACConfig\.hidden = \(\) is out of range; valid: a non-empty list"),
+    ({"hidden": [256, "x"]}, r"SACConfig\.hidden"),
+    ({"critic_layernorm": "yes"}, r"SACConfig\.critic_layernorm"),
+    ({"log_std_min": 1.0, "log_std_max": 0.0}, r"SACConfig\.log_std_max = 0\.0 must exceed log_std_min"),
+    ({"matmul_dtype": "float16"}, r"SACConfig\.matmul_dtype = 'float16' is out of range; valid: one of float32, bfloat16"),
+    ({"taw": 0.01}, r"unknown SACConfig key\(s\) 'taw'; valid keys: hidden, batch_size, .*tau"),
 ])
 def test_bad_config_values_and_keys_raise(values, match):
     with pytest.raises(SkillswitchError, match=match):

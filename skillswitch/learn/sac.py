@@ -42,11 +42,22 @@ import numpy as np
 import optax
 from flax import struct
 
+from skillswitch.config import boolean, build, field, integer, interval, number_in, to_dict, validate
 from skillswitch.errors import SkillswitchError
 from skillswitch.npzio import load_npz, save_npz_atomic
 
 
 MATMUL_DTYPES = ("float32", "bfloat16")
+
+
+def _is_hidden(x: Any) -> bool:
+    return (isinstance(x, (list, tuple)) and len(x) > 0
+            and all(isinstance(h, (int, np.integer)) and not isinstance(h, bool) and h >= 1 for h in x))
+
+
+def _number(lo: float, hi: float, lo_open: bool = False, hi_open: bool = False) -> tuple:
+    """(check, valid) for a field confined to an interval."""
+    return number_in(lo, hi, lo_open, hi_open), interval(lo, hi, lo_open, hi_open)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -61,75 +72,38 @@ class SACConfig:
     lack fast (or any) XLA kernels for it.
     """
 
-    hidden: tuple[int, ...] = (256, 256)
-    batch_size: int = 128
-    lr: float = 3e-4
-    weight_decay: float = 1e-6
-    tau: float = 0.001
-    gamma: float = 0.955
-    init_alpha: float = 1.0
-    target_entropy: float | None = None
-    critic_layernorm: bool = False
-    log_std_min: float = -5.0
-    log_std_max: float = 2.0
-    matmul_dtype: str = "float32"
+    hidden: tuple[int, ...] = field((256, 256), "hidden widths of the actor and the critics", _is_hidden,
+                                    "a non-empty list of positive integers")
+    batch_size: int = field(128, "transitions per update", integer(1), "an integer >= 1")
+    lr: float = field(3e-4, "AdamW learning rate (actor, critics, temperature)", *_number(0.0, 1.0, lo_open=True))
+    weight_decay: float = field(1e-6, "AdamW weight decay", *_number(0.0, 1.0, hi_open=True))
+    tau: float = field(0.001, "soft target update rate", *_number(0.0, 1.0, lo_open=True))
+    gamma: float = field(0.955, "discount (paper: 0.955 gaits, 0.995 recovery)", *_number(0.0, 1.0, hi_open=True))
+    init_alpha: float = field(1.0, "initial entropy temperature", *_number(0.0, math.inf, lo_open=True, hi_open=True))
+    target_entropy: float | None = field(None, "entropy target of the temperature tuning (None: -act_dim)",
+                                         lambda x: x is None or number_in(-math.inf, math.inf, True, True)(x),
+                                         "None or a finite number")
+    critic_layernorm: bool = field(False, "LayerNorm in the critics (DESIGN.md: fast SAC on A1)", boolean, "true or false")
+    log_std_min: float = field(-5.0, "lower clip of the actor's log-std", *_number(-20.0, 5.0))
+    log_std_max: float = field(2.0, "upper clip of the actor's log-std (> log_std_min)", *_number(-20.0, 5.0))
+    matmul_dtype: str = field("float32", "hidden-layer matmul precision: " + " or ".join(MATMUL_DTYPES),
+                              lambda x: x in MATMUL_DTYPES, "one of " + ", ".join(MATMUL_DTYPES))
 
     def __post_init__(self) -> None:
+        validate(self)
+        if not self.log_std_max > self.log_std_min:
+            raise SkillswitchError(f"SACConfig.log_std_max = {self.log_std_max!r} must exceed log_std_min = {self.log_std_min!r}")
         # YAML gives lists; a tuple keeps the config hashable (it is a jit static).
-        hidden = self.hidden
-        if not (isinstance(hidden, (list, tuple)) and hidden
-                and all(_is_int(h) and h >= 1 for h in hidden)):
-            _bad("hidden", hidden, "a non-empty list of positive integers")
-        object.__setattr__(self, "hidden", tuple(int(h) for h in hidden))
-        if not _is_int(self.batch_size) or self.batch_size < 1:
-            _bad("batch_size", self.batch_size, "an integer >= 1")
-        _check_range("lr", self.lr, 0.0, 1.0, lo_open=True)
-        _check_range("weight_decay", self.weight_decay, 0.0, 1.0, hi_open=True)
-        _check_range("tau", self.tau, 0.0, 1.0, lo_open=True)
-        _check_range("gamma", self.gamma, 0.0, 1.0, hi_open=True)
-        _check_range("init_alpha", self.init_alpha, 0.0, math.inf, lo_open=True, hi_open=True)
-        if self.target_entropy is not None:
-            _check_range("target_entropy", self.target_entropy, -math.inf, math.inf,
-                         lo_open=True, hi_open=True)
-        if not isinstance(self.critic_layernorm, bool):
-            _bad("critic_layernorm", self.critic_layernorm, "true or false")
-        _check_range("log_std_min", self.log_std_min, -20.0, 5.0)
-        _check_range("log_std_max", self.log_std_max, self.log_std_min, 5.0, lo_open=True)
-        if self.matmul_dtype not in MATMUL_DTYPES:
-            _bad("matmul_dtype", self.matmul_dtype, f"one of {', '.join(MATMUL_DTYPES)}")
+        object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
 
     @classmethod
     def from_dict(cls, values: Mapping[str, Any]) -> SACConfig:
         """Build a config from a mapping (e.g. a YAML section); unknown keys raise."""
-        valid = [f.name for f in dataclasses.fields(cls)]
-        for key in values:
-            if key not in valid:
-                raise SkillswitchError(
-                    f"unknown sac config key {key!r}; valid keys: {', '.join(valid)}")
-        return cls(**values)
+        return build(cls, values)
 
     def to_dict(self) -> dict[str, Any]:
         """The config as plain Python values (JSON-serialisable)."""
-        values = dataclasses.asdict(self)
-        values["hidden"] = list(self.hidden)
-        return values
-
-
-def _is_int(value: Any) -> bool:
-    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
-
-
-def _bad(key: str, value: Any, valid: str) -> None:
-    raise SkillswitchError(f"sac.{key} must be {valid}, got {value!r}")
-
-
-def _check_range(key: str, value: Any, lo: float, hi: float, *,
-                 lo_open: bool = False, hi_open: bool = False) -> None:
-    is_number = isinstance(value, (int, float, np.number)) and not isinstance(value, bool)
-    inside = is_number and not math.isnan(value) and (
-        (lo < value if lo_open else lo <= value) and (value < hi if hi_open else value <= hi))
-    if not inside:
-        _bad(key, value, f"a number in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}")
+        return to_dict(self)
 
 
 @jax.custom_vjp
