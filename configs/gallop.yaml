@@ -42,7 +42,10 @@ task:
   - 0.9
   base_height_target: 0.25
   foot_swing_height: 0.08
-  target_speed: null
+  target_speed: 2.5
+  velocity_alpha: -4.0
+  speed_curriculum_lead: 0.3
+  speed_curriculum_start: 0.5
   speed_cap: 4.0
   per_foot_contact_reward: false
   weights:
