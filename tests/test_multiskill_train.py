@@ -11,6 +11,7 @@ import yaml
 from skillswitch.errors import SkillswitchError
 from skillswitch.learn.multiskill import MultiSkillTrainee, multiskill_run_config, train_multiskill
 from skillswitch.learn.switching import branch_and_train_fitness, make_executor
+from skillswitch.npzio import load_npz
 from skillswitch.policies.multiskill import load_multiskill
 from skillswitch.tasks.goal import EXPERTS
 
@@ -26,11 +27,6 @@ def tiny_config(tmp_path):
     path = tmp_path / "multiskill.yaml"
     path.write_text(yaml.safe_dump(TINY))
     return path
-
-
-def gating(run):
-    with np.load(run / "gating.npz") as data:
-        return {k: data[k] for k in data.files}
 
 
 def test_training_exports_the_composite_logs_expert_weights_and_runs_cma_es(tmp_path, random_experts_dir, tiny_config):
@@ -60,7 +56,7 @@ def test_resume_continues_exactly(tmp_path, random_experts_dir, tiny_config):
     train_multiskill(multiskill_run_config(random_experts_dir, tiny_config, steps=80), resumed, progress_bar=False)
     train_multiskill(multiskill_run_config(random_experts_dir, tiny_config, executor="process"), resumed, resume=True,
                      progress_bar=False)
-    a, b = gating(straight), gating(resumed)
+    a, b = load_npz(straight / "gating.npz"), load_npz(resumed / "gating.npz")
     for k in a:
         np.testing.assert_allclose(a[k], b[k], atol=1e-6)
     assert (json.loads((straight / "cma_history.json").read_text())
@@ -70,8 +66,7 @@ def test_resume_continues_exactly(tmp_path, random_experts_dir, tiny_config):
 def test_resume_refuses_changed_experts(tmp_path, random_experts_dir, tiny_config):
     run = tmp_path / "run"
     train_multiskill(multiskill_run_config(random_experts_dir, tiny_config, steps=80), run, progress_bar=False)
-    with np.load(random_experts_dir / "trot" / "policy.npz") as data:
-        weights = {k: data[k] for k in data.files}
+    weights = load_npz(random_experts_dir / "trot" / "policy.npz")
     weights["b0"] = weights["b0"] + 1.0
     np.savez(random_experts_dir / "trot" / "policy.npz", **weights)
     with pytest.raises(SkillswitchError, match="other experts"):

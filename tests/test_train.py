@@ -9,6 +9,7 @@ import yaml
 from skillswitch.cli import main
 from skillswitch.errors import SkillswitchError
 from skillswitch.learn.train import run_config, train
+from skillswitch.npzio import load_npz
 from skillswitch.policies.saved import load_policy
 
 TINY = {"train": {"epoch_steps": 400, "warmup_steps": 200, "num_envs": 2, "updates_per_call": 10},
@@ -20,11 +21,6 @@ def tiny_config(tmp_path):
     path = tmp_path / "tiny.yaml"
     path.write_text(yaml.safe_dump(TINY))
     return path
-
-
-def weights(run):
-    with np.load(run / "policy.npz") as data:
-        return {k: data[k] for k in data.files}
 
 
 def test_train_exports_a_loadable_policy_and_eval_reads_it(tmp_path, tiny_config, capsys):
@@ -53,7 +49,7 @@ def test_resume_continues_exactly_and_survives_a_torn_checkpoint(tmp_path, tiny_
     torn.mkdir()
     (torn / "learner.npz").write_bytes(b"half a file")
     train(run_config("trot", tiny_config, steps=1200), resumed, resume=True, progress_bar=False)
-    a, b = weights(straight), weights(resumed)
+    a, b = load_npz(straight / "policy.npz"), load_npz(resumed / "policy.npz")
     assert a.keys() == b.keys()
     for k in a:
         np.testing.assert_allclose(a[k], b[k], atol=1e-6)
