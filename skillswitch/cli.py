@@ -110,6 +110,16 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return _print_result(result, True)
 
 
+def _add_run_arguments(parser: argparse.ArgumentParser, default_out: str, resume_note: str = "") -> None:
+    """The options every training command shares: budget, run directory, seed, resume, quiet."""
+    parser.add_argument("--steps", type=int, help="total env steps (overrides train.steps)")
+    parser.add_argument("--out", help=f"run directory (default: {default_out})")
+    parser.add_argument("--seed", type=int, help="seed (overrides train.seed)")
+    parser.add_argument("--resume", action="store_true",
+                        help="continue the run in --out from its last checkpoint" + resume_note)
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="skillswitch",
@@ -137,11 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
                                     "init_alpha, target_entropy, critic_layernorm, log_std_min, log_std_max, matmul_dtype)")
     train.add_argument("skill", help="recovery, trot, pace, bound or gallop")
     train.add_argument("--config", help="YAML run config with sections train, task, sac (see configs/)")
-    train.add_argument("--steps", type=int, help="total env steps (overrides train.steps)")
-    train.add_argument("--out", help="run directory (default: runs/SKILL-seedS)")
-    train.add_argument("--seed", type=int, help="seed (overrides train.seed)")
-    train.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
-    train.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_run_arguments(train, "runs/SKILL-seedS")
     train.set_defaults(func=_cmd_train)
 
     from skillswitch.learn.multiskill import CompositeConfig
@@ -168,16 +174,11 @@ def build_parser() -> argparse.ArgumentParser:
                                                        "(e.g. policies)")
     multi.add_argument("--config", help="YAML run config with sections train, goal, sac, composite, switch "
                                         "(see configs/multiskill.yaml)")
-    multi.add_argument("--steps", type=int, help="total env steps (overrides train.steps)")
-    multi.add_argument("--out", help="run directory (default: runs/multiskill-seedS)")
-    multi.add_argument("--seed", type=int, help="seed (overrides train.seed)")
-    multi.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint "
-                                                             "(the executor may change)")
+    _add_run_arguments(multi, "runs/multiskill-seedS", resume_note=" (the executor may change)")
     multi.add_argument("--executor", choices=EXECUTORS, help="where CMA-ES candidates run (overrides switch.executor): "
                                                              "serial, process (local worker processes) or ray")
     multi.add_argument("--ray-address", help="with --executor ray: address of a running Ray cluster "
                                              "(default: start a local Ray with switch.workers CPUs)")
-    multi.add_argument("--quiet", action="store_true", help="no progress bar")
     multi.set_defaults(func=_cmd_train_multiskill)
 
     ev = sub.add_parser("eval", help="evaluate a trained single-skill or multi-skill policy with deterministic rollouts",

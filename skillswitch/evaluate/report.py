@@ -57,7 +57,7 @@ def skill_report(skill: str, run: str | Path, out: str | Path, episodes: int = 2
                                                               policy.act, episodes=episodes),
                   f"friction_{ROBUSTNESS_FRICTION}": evaluate(evaluation_config(policy, skill, friction=ROBUSTNESS_FRICTION),
                                                               policy.act, episodes=episodes)}
-    trained_range = (policy.metadata.get("task_config") or {}).get("yaw_rate_command_range")
+    trained_range = policy.yaw_rate_command_range
     if trained_range is not None:  # a turning expert: half its trained turn rate, each way
         for rate in (0.5 * trained_range[0], 0.5 * trained_range[1]):
             robustness[f"yaw_rate_{rate:+.2f}"] = evaluate(evaluation_config(policy, skill, yaw_rate=rate), policy.act,

@@ -149,7 +149,7 @@ def evaluation_config(policy, skill: str, friction: float = 1.0, push: float = 0
     from skillswitch.tasks import observation_layout, task_config
 
     trained = {k: v for k, v in (policy.metadata.get("task_config") or {}).items() if k != "name"}
-    turning = trained.get("yaw_rate_command_range") is not None
+    turning = policy.yaw_rate_command_range is not None
     check_compatible(policy, skill, observation_layout(skill != "recovery", turning))
     if yaw_rate and not turning:
         raise SkillswitchError(f"policy {policy.path} was trained without a turn command; it cannot take yaw_rate={yaw_rate}")

@@ -26,7 +26,7 @@ from skillswitch.errors import SkillswitchError
 from skillswitch.npzio import load_npz, save_npz_atomic, write_text_atomic
 from skillswitch.policies.composite import composite_gaussian, expert_inputs
 from skillswitch.policies.mcp import WEIGHTINGS
-from skillswitch.policies.saved import SavedPolicy, check_compatible, load_policy
+from skillswitch.policies.saved import SavedPolicy, check_compatible, load_policy, read_format_json
 from skillswitch.tasks.goal import EXPERTS, PERIODIC_EXPERTS, goal_obs_dim
 
 FORMAT = "skillswitch-multiskill/1"
@@ -44,18 +44,14 @@ def load_experts(directory: str | os.PathLike) -> dict[str, SavedPolicy]:
     experts = {}
     for name in EXPERTS:
         policy = load_policy(directory / name)
-        check_compatible(policy, name, observation_layout(name != "recovery", _turns(policy)))
+        check_compatible(policy, name, observation_layout(name != "recovery", policy.yaw_rate_command_range is not None))
         experts[name] = policy
     return experts
 
 
-def _turns(policy: SavedPolicy) -> bool:
-    return (policy.metadata.get("task_config") or {}).get("yaw_rate_command_range") is not None
-
-
 def turning_experts(experts: dict[str, SavedPolicy]) -> tuple[str, ...]:
     """`GoalConfig.turning_experts`: the periodic experts trained with a yaw-rate command."""
-    return tuple(name for name in PERIODIC_EXPERTS if _turns(experts[name]))
+    return tuple(name for name in PERIODIC_EXPERTS if experts[name].yaw_rate_command_range is not None)
 
 
 def expert_clocks(experts: dict[str, SavedPolicy]) -> dict:
@@ -110,14 +106,7 @@ def load_multiskill(path: str | os.PathLike) -> MultiSkillPolicy:
     """Load a multi-skill policy folder, checking its experts' hashes and the gating shapes."""
     directory = Path(path)
     json_path = directory / "multiskill.json"
-    if not json_path.is_file():
-        raise SkillswitchError(f"multi-skill policy not found: {json_path}")
-    try:
-        meta = json.loads(json_path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as err:
-        raise SkillswitchError(f"corrupt multi-skill metadata {json_path}: {err}") from None
-    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-        raise SkillswitchError(f"{json_path} is not a {FORMAT} file")
+    meta = read_format_json(json_path, FORMAT, "multi-skill metadata", missing="multi-skill policy")
     refs = meta.get("experts")
     if not isinstance(refs, dict) or sorted(refs) != sorted(EXPERTS):
         raise SkillswitchError(f"{json_path} must name the experts {', '.join(EXPERTS)}")

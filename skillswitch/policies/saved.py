@@ -34,6 +34,11 @@ class SavedPolicy:
     def skill(self) -> str:
         return self.metadata["skill"]
 
+    @property
+    def yaw_rate_command_range(self) -> list | None:
+        """The turn-command range the expert was trained with (None: it only runs straight)."""
+        return (self.metadata.get("task_config") or {}).get("yaw_rate_command_range")
+
     def gaussian(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Pre-tanh mean and log-std (for composition of experts)."""
         return numpy_actor_forward(self.weights, obs)
@@ -56,6 +61,20 @@ def save_policy(directory: str | os.PathLike, weights: dict[str, np.ndarray], me
     return directory
 
 
+def read_format_json(json_path: Path, fmt: str, what: str, missing: str | None = None) -> dict:
+    """The JSON object at `json_path` whose "format" is `fmt`; one-line errors name `what`
+    (and say `missing` when the file is absent)."""
+    if not json_path.is_file():
+        raise SkillswitchError(f"{missing or what} not found: {json_path}")
+    try:
+        metadata = json.loads(json_path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise SkillswitchError(f"corrupt {what} {json_path}: {err}") from None
+    if not isinstance(metadata, dict) or metadata.get("format") != fmt:
+        raise SkillswitchError(f"{json_path} is not a {fmt} file")
+    return metadata
+
+
 def load_policy(path: str | os.PathLike) -> SavedPolicy:
     """Load a saved policy from its directory, its `policy.npz` or its `policy.json`."""
     path = Path(path)
@@ -63,14 +82,7 @@ def load_policy(path: str | os.PathLike) -> SavedPolicy:
     if not path.exists():
         raise SkillswitchError(f"policy not found: {path}")
     json_path = directory / "policy.json"
-    if not json_path.is_file():
-        raise SkillswitchError(f"policy metadata not found: {json_path}")
-    try:
-        metadata = json.loads(json_path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as err:
-        raise SkillswitchError(f"corrupt policy metadata {json_path}: {err}") from None
-    if not isinstance(metadata, dict) or metadata.get("format") != FORMAT:
-        raise SkillswitchError(f"{json_path} is not a {FORMAT} file")
+    metadata = read_format_json(json_path, FORMAT, "policy metadata")
     missing = [k for k in REQUIRED_KEYS if k not in metadata]
     if missing:
         raise SkillswitchError(f"policy metadata {json_path} lacks {', '.join(missing)}")
