@@ -55,6 +55,11 @@ def boolean(x) -> bool:
     return isinstance(x, bool)
 
 
+def optional_text(x) -> bool:
+    """Check: None or a non-empty string (e.g. an optional path)."""
+    return x is None or (isinstance(x, str) and x != "")
+
+
 def positive_triple(x) -> bool:
     """Check: a tuple of three values > 0 (a per-leg abduction, hip, knee setting)."""
     return isinstance(x, tuple) and len(x) == 3 and all(positive(v) for v in x)

@@ -144,3 +144,39 @@ def test_speed_curriculum_follows_the_robot_and_resumes_exactly(tmp_path):
         assert a["task/target_speed"] == pytest.approx(min(0.8, max(b["task/target_speed"], b["gait/forward_speed"] + 0.3)))
     again = [json.loads(line) for line in (resumed / "metrics.jsonl").read_text().splitlines()]
     assert [r["task/target_speed"] for r in again] == pytest.approx(targets)
+
+
+def test_init_from_starts_a_turning_gait_from_a_straight_one(tmp_path, tiny_config):
+    """A run with one more (trailing) input starts from a trained run's networks, unchanged on the old inputs."""
+    import jax
+
+    from skillswitch.learn import sac
+    from skillswitch.learn.train import learner_path
+
+    straight = tmp_path / "straight"
+    train(run_config("trot", tiny_config, steps=400), straight, progress_bar=False)
+    source = sac.load_learner(learner_path(straight))
+    config = run_config("trot", tiny_config)
+    template = sac.init(jax.random.PRNGKey(5), source.obs_dim + 1, source.act_dim, config.sac)
+    widened = sac.warm_start(template, source)
+    obs = np.random.default_rng(0).normal(size=(6, source.obs_dim)).astype(np.float32)
+    command = np.random.default_rng(1).uniform(-1, 1, size=(6, 1)).astype(np.float32)
+    np.testing.assert_allclose(sac.act(widened, np.hstack([obs, command]), None, deterministic=True),
+                               sac.act(source, obs, None, deterministic=True), atol=1e-6)
+    action = np.zeros((6, source.act_dim), np.float32)
+    q_old = sac._critic(source.config).apply(source.critic_params, obs, action)
+    q_new = sac._critic(template.config).apply(widened.critic_params, np.hstack([obs, command]), action)
+    np.testing.assert_allclose(q_new, q_old, atol=1e-5)
+    assert float(widened.log_alpha) == float(source.log_alpha)
+    # through the CLI config: the turning run starts from the straight run and trains on
+    path = tmp_path / "turning.yaml"
+    path.write_text(yaml.safe_dump({**TINY, "train": {**TINY["train"], "init_from": str(straight), "warmup_steps": 0},
+                                    "task": {"yaw_rate_command_range": [-1.0, 1.0]}}))
+    turning = tmp_path / "turning"
+    train(run_config("trot", path, steps=400), turning, progress_bar=False)
+    assert load_policy(turning).metadata["obs_dim"] == source.obs_dim + 1
+    with pytest.raises(SkillswitchError, match="init_from .* is not a run directory"):
+        learner_path(tmp_path / "nowhere")
+    bigger = sac.init(jax.random.PRNGKey(5), source.obs_dim, source.act_dim, sac.SACConfig.from_dict({"hidden": [16]}))
+    with pytest.raises(SkillswitchError, match="only trailing observation entries may be added"):
+        sac.warm_start(bigger, source)

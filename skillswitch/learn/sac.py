@@ -542,3 +542,54 @@ def load_state(path: str | os.PathLike, template: SACState) -> SACState:
                 f"expected {leaf.shape} {leaf.dtype}")
         restored.append(jnp.array(array))
     return jax.tree.unflatten(treedef, restored)
+
+
+def load_learner(path: str | os.PathLike) -> SACState:
+    """A learner saved by `save_state` with the default MLP actor, rebuilt from its own header."""
+    data = load_npz(path)
+    try:
+        meta = json.loads(str(data["meta"]))
+        config = SACConfig.from_dict(meta["config"])
+        obs_dim, act_dim = int(meta["obs_dim"]), int(meta["act_dim"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise SkillswitchError(f"{path} is not a SAC learner checkpoint") from exc
+    if "actor" in meta:
+        raise SkillswitchError(f"{path} holds a {meta['actor']} actor; only MLP-actor learners can start another run")
+    return load_state(path, init(jax.random.PRNGKey(0), obs_dim, act_dim, config))
+
+
+def warm_start(template: SACState, source: SACState) -> SACState:
+    """`template` (a fresh learner) carrying `source`'s actor, critics, target critics and temperature.
+
+    `template` may observe more than `source`: its extra observation entries
+    are the trailing ones (e.g. a yaw-rate command appended to a gait's
+    observation), and their first-layer weights are zero, so the widened
+    networks compute exactly what `source`'s do until training uses the new
+    inputs. Optimizer moments start fresh: the run's rewards may differ.
+    """
+    if not isinstance(template.actor, Actor) or not isinstance(source.actor, Actor):
+        raise SkillswitchError("warm start needs MLP actors on both sides")
+    extra = template.obs_dim - source.obs_dim
+    if extra < 0 or template.act_dim != source.act_dim or tuple(template.config.hidden) != tuple(source.config.hidden) \
+            or template.config.critic_layernorm != source.config.critic_layernorm:
+        raise SkillswitchError(
+            f"cannot start from a learner with obs {source.obs_dim}, act {source.act_dim}, hidden "
+            f"{list(source.config.hidden)}: this run has obs {template.obs_dim}, act {template.act_dim}, hidden "
+            f"{list(template.config.hidden)} (only trailing observation entries may be added)")
+
+    def widen(new, old):
+        # first-layer kernels read (obs[, action]) on axis -2: the old obs rows, zeros, then the old action rows
+        if new.shape == old.shape:
+            return jnp.asarray(old, new.dtype)
+        rows = jnp.zeros(new.shape, new.dtype)
+        rows = rows.at[..., :source.obs_dim, :].set(old[..., :source.obs_dim, :])
+        return rows.at[..., source.obs_dim + extra:, :].set(old[..., source.obs_dim:, :])
+
+    actor_params = jax.tree.map(widen, template.actor_params, source.actor_params)
+    critic_params = jax.tree.map(widen, template.critic_params, source.critic_params)
+    target_params = jax.tree.map(widen, template.target_critic_params, source.target_critic_params)
+    actor_tx, critic_tx, _ = _optimizers(template.config)
+    return copy_state(template.replace(
+        actor_params=actor_params, critic_params=critic_params, target_critic_params=target_params,
+        actor_opt_state=actor_tx.init(actor_params), critic_opt_state=critic_tx.init(critic_params),
+        log_alpha=source.log_alpha))

@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import yaml
 
-from skillswitch.config import boolean, build, field, integer, load_yaml, positive, to_dict, validate
+from skillswitch.config import boolean, build, field, integer, load_yaml, optional_text, positive, to_dict, validate
 from skillswitch.errors import SkillswitchError
 from skillswitch.npzio import load_npz, save_npz_atomic, write_text_atomic
 from skillswitch.rewards import TERM_NAMES
@@ -50,6 +50,12 @@ class TrainConfig:
     replay_size: int = field(1_000_000, "replay buffer capacity, transitions", integer(1), "integer >= 1")
     save_replay: bool = field(True, "store the replay buffer with each checkpoint (exact resume)", boolean, "true/false")
     seed: int = field(0, "seed of everything random in the run", integer(0), "integer >= 0")
+    # Fine-tuning with changed rewards, or teaching a trained gait a new command input,
+    # costs a fraction of training from scratch.
+    init_from: str | None = field(
+        None, "start from another run's learner (its directory, a checkpoint folder or a learner.npz): actor, "
+        "critics and temperature; observation entries this run adds at the end get zero weights", optional_text,
+        "null or a path")
 
     def __post_init__(self):
         validate(self)
@@ -118,14 +124,29 @@ def _write_checkpoint(out: Path, epoch: int, state, replay, progress: dict, save
             shutil.rmtree(old, ignore_errors=True)
 
 
+def _latest_checkpoint(out: Path) -> Path:
+    latest = out / "checkpoint" / "latest"
+    if not latest.is_file():
+        raise SkillswitchError(f"nothing to resume: no checkpoint in {out}")
+    return out / "checkpoint" / latest.read_text().strip()
+
+
+def learner_path(source: str | os.PathLike) -> Path:
+    """The learner.npz that `init_from` names: a run directory, a checkpoint folder or the file itself."""
+    source = Path(source)
+    if source.is_file():
+        return source
+    if (source / "learner.npz").is_file():
+        return source / "learner.npz"
+    if (source / "checkpoint" / "latest").is_file():
+        return _latest_checkpoint(source) / "learner.npz"
+    raise SkillswitchError(f"init_from {str(source)!r} is not a run directory, checkpoint folder or learner.npz")
+
+
 def _read_checkpoint(out: Path, template, replay):
     from skillswitch.learn.sac import load_state
 
-    root = out / "checkpoint"
-    latest = root / "latest"
-    if not latest.is_file():
-        raise SkillswitchError(f"nothing to resume: no checkpoint in {out}")
-    folder = root / latest.read_text().strip()
+    folder = _latest_checkpoint(out)
     try:
         progress = json.loads((folder / "progress.json").read_text())
     except (OSError, json.JSONDecodeError) as err:
@@ -283,6 +304,7 @@ def _run_training(trainee, out: str | os.PathLike, resume: bool, progress_bar: b
             raise SkillswitchError(f"--resume with settings that differ from {config_path} (only --steps may change)")
     elif (out / "checkpoint" / "latest").exists():
         raise SkillswitchError(f"{out} already holds a run; pass --resume to continue it or choose another --out")
+    warm_source = learner_path(tc.init_from) if tc.init_from is not None and not resume else None
     out.mkdir(parents=True, exist_ok=True)
     write_text_atomic(config_path, yaml.safe_dump(trainee.config_dict(), sort_keys=False))
 
@@ -302,6 +324,8 @@ def _run_training(trainee, out: str | os.PathLike, resume: bool, progress_bar: b
         trainee.load_state_dict(trainee_state)
         if not prog["replay_saved"]:
             pending_updates = 0.0  # the buffer refills from the restored actor before updates resume
+    elif warm_source is not None:
+        state = sac.warm_start(state, sac.load_learner(warm_source))
     writer = SummaryWriter(str(out / "tb"), purge_step=env_steps if resume else None)
     metrics_path = out / "metrics.jsonl"
     rows = [json.loads(line) for line in metrics_path.read_text().splitlines()] if resume and metrics_path.exists() else []
