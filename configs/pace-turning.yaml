@@ -1,5 +1,6 @@
 # Stage 2 of the pace: `skillswitch train pace --config configs/pace-turning.yaml`
 # starts from the stage-1 run (configs/pace.yaml, default out runs/pace-seed0),
+# weights an action-rate term 0.1 (stage 1's stance feet chatter at the 25 Hz control rate),
 # adds a yaw-rate command in [-1, 1] rad/s as a 24th input (zero weights at the start)
 # and weights yaw-rate tracking 0.15 instead of 0.068, so the multi-skill stage can steer it.
 skill: pace
@@ -59,6 +60,7 @@ task:
     swing_stance: 0.034
     yaw_rate: 0.15
     reference_contact: 0.476
+    action_rate: 0.1
   yaw_rate_command_range:
   - -1.0
   - 1.0

@@ -24,6 +24,9 @@ ALPHA_JOINT_VELOCITY = -0.032
 ALPHA_FOOT_PLACEMENT = -51.16
 ALPHA_SWING_STANCE = -460.50
 ALPHA_YAW_RATE = -7.47
+# Not in the paper: the action-rate term's shape. A change of 0.3 on every joint
+# (action units in [-1, 1]) scores 0.34, a smooth 0.05 scores 0.97.
+ALPHA_ACTION_RATE = -1.0
 # Goal-tracking shape parameters (paper, Sec. 2.2.4).
 ALPHA_GOAL_POSITION = -0.74
 ALPHA_GOAL_HEADING = -2.35
@@ -43,11 +46,12 @@ TERM_NAMES = (
     "swing_stance",    # w_hf
     "yaw_rate",        # w_psidot
     "reference_contact",  # w_f
+    "action_rate",     # not in Table 2 (weight 0 there): smooth actions, against 25 Hz contact chatter
 )
 
 # Table 2 rows.
-RECOVERY_WEIGHTS = dict(zip(TERM_NAMES, (0.189, 0.189, 0.114, 0.076, 0.076, 0.083, 0.083, 0.189, 0.000, 0.000, 0.000)))
-GAIT_WEIGHTS = dict(zip(TERM_NAMES, (0.068, 0.068, 0.170, 0.017, 0.017, 0.048, 0.000, 0.034, 0.034, 0.068, 0.476)))
+RECOVERY_WEIGHTS = dict(zip(TERM_NAMES, (0.189, 0.189, 0.114, 0.076, 0.076, 0.083, 0.083, 0.189, 0.000, 0.000, 0.000, 0.000)))
+GAIT_WEIGHTS = dict(zip(TERM_NAMES, (0.068, 0.068, 0.170, 0.017, 0.017, 0.048, 0.000, 0.034, 0.034, 0.068, 0.476, 0.000)))
 
 
 def rbf(x, ref, alpha: float) -> np.ndarray:
@@ -134,6 +138,11 @@ def reference_contact(contact: np.ndarray, desired: np.ndarray, per_foot: bool =
     `per_foot`, the fraction of feet that match (a denser variant)."""
     match = contact == desired
     return match.mean(axis=1) if per_foot else match.all(axis=1).astype(float)
+
+
+def action_rate(action: np.ndarray, previous_action: np.ndarray) -> np.ndarray:
+    """phi(a_t, a_{t-1}): how little the policy's action changed since the last step."""
+    return rbf(action, previous_action, ALPHA_ACTION_RATE)
 
 
 def weight_vector(weights: dict[str, float]) -> np.ndarray:

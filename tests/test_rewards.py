@@ -123,8 +123,8 @@ def test_reference_contact():
 
 
 def test_weight_rows_are_table_2():
-    assert R.weight_vector(R.RECOVERY_WEIGHTS).tolist() == [0.189, 0.189, 0.114, 0.076, 0.076, 0.083, 0.083, 0.189, 0, 0, 0]
-    assert R.weight_vector(R.GAIT_WEIGHTS).tolist() == [0.068, 0.068, 0.170, 0.017, 0.017, 0.048, 0, 0.034, 0.034, 0.068, 0.476]
+    assert R.weight_vector(R.RECOVERY_WEIGHTS).tolist() == [0.189, 0.189, 0.114, 0.076, 0.076, 0.083, 0.083, 0.189, 0, 0, 0, 0]  # + action rate (not in Table 2)
+    assert R.weight_vector(R.GAIT_WEIGHTS).tolist() == [0.068, 0.068, 0.170, 0.017, 0.017, 0.048, 0, 0.034, 0.034, 0.068, 0.476, 0]
     assert sum(R.GAIT_WEIGHTS.values()) == pytest.approx(1.0)
 
 

@@ -7,6 +7,8 @@ import skillswitch
 from skillswitch.errors import SkillswitchError
 from skillswitch.rewards import GAIT_WEIGHTS, TERM_NAMES, weight_vector
 from skillswitch.tasks import TASK_NAMES, observation_layout
+from skillswitch.tasks.config import task_config
+from skillswitch.tasks.skills import SkillTask
 
 GAITS = ("trot", "pace", "bound", "gallop")
 
@@ -125,9 +127,9 @@ def test_speed_curriculum_leads_the_measured_speed_and_never_drops():
     env.reset(seed=0)
     velocity = TERM_NAMES.index("velocity")
     task.set_speed_target(0.4)
-    slow = task.reward_terms(task.sim.state)[:, velocity]
+    slow = task.reward_terms(task.sim.state, task.previous_action)[:, velocity]
     task.set_speed_target(None)
-    fast = task.reward_terms(task.sim.state)[:, velocity]
+    fast = task.reward_terms(task.sim.state, task.previous_action)[:, velocity]
     # a standing robot: exp(-6 * 0.4^2) against exp(-6 * 1.6^2)
     assert slow[0] == pytest.approx(np.exp(-6 * 0.16), abs=0.02) and fast[0] == pytest.approx(np.exp(-6 * 2.56), abs=1e-3)
 
@@ -160,9 +162,9 @@ def test_a_turn_command_is_observed_tracked_and_recorded():
     s = task.sim.state
     yaw = TERM_NAMES.index("yaw_rate")
     task.yaw_rate_command[:] = 0.0
-    still = task.reward_terms(s)[0, yaw]
+    still = task.reward_terms(s, task.previous_action)[0, yaw]
     task.yaw_rate_command[:] = 1.0
-    turning = task.reward_terms(s)[0, yaw]
+    turning = task.reward_terms(s, task.previous_action)[0, yaw]
     # a robot standing still holds its heading: paid for a zero command, not for a turn of 1 rad/s
     assert still > 0.95 and turning == pytest.approx(np.exp(-7.47), rel=0.2)
     from skillswitch.tasks.skills import policy_metadata
@@ -170,3 +172,25 @@ def test_a_turn_command_is_observed_tracked_and_recorded():
     assert tuple(policy_metadata(task)["observation_layout"][-1]) == ("yaw_rate_command", 1)
     with pytest.raises(SkillswitchError, match="recovery has no turn command"):
         skillswitch.make("recovery", yaw_rate_command_range=(-1.0, 1.0))
+
+
+def test_action_rate_term_scores_how_much_the_action_changed():
+    """1 for a repeated action, lower the more it changes; weight 0 in the paper's rows, so returns keep Table 2."""
+    from skillswitch.rewards import RECOVERY_WEIGHTS, action_rate
+
+    assert GAIT_WEIGHTS["action_rate"] == 0.0 and RECOVERY_WEIGHTS["action_rate"] == 0.0
+    task = SkillTask(task_config("pace", weights={"action_rate": 0.1}), num=2, seed=0)
+    task.reset()
+    rate = TERM_NAMES.index("action_rate")
+    same = np.zeros((2, 12), np.float32)
+    _, _, _, _, terms = task.step(same)
+    assert terms[:, rate] == pytest.approx(1.0)
+    jump = np.full((2, 12), 0.3, np.float32)
+    _, _, _, _, terms = task.step(jump)
+    assert terms[:, rate] == pytest.approx(np.exp(-1.0 * 12 * 0.09))
+    _, _, _, _, terms = task.step(jump)
+    assert terms[:, rate] == pytest.approx(1.0)
+    task.reset([0])  # a new episode starts from the nominal pose's action
+    _, _, _, _, terms = task.step(jump)
+    assert terms[0, rate] == pytest.approx(np.exp(-1.0 * 12 * 0.09)) and terms[1, rate] == pytest.approx(1.0)
+    assert action_rate(jump, same).shape == (2,)

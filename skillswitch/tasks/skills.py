@@ -78,6 +78,7 @@ class SkillTask:
         self.obs_dim = OBS_DIM + (2 if self.pattern else 0) + (1 if self.yaw_rate_command is not None else 0)
         self.act_dim = NUM_JOINTS
         self.steps = np.zeros(self.num, dtype=np.int64)
+        self.previous_action = np.zeros((self.num, self.act_dim))
         self.pushes = (RandomPushes(self.num, config.push_force, config.push_duration_s, config.push_interval_s, self.rng)
                        if config.push_force > 0 else None)
         self.desired_contact = np.zeros((self.num, 4), dtype=bool)
@@ -110,6 +111,7 @@ class SkillTask:
             self.clock.reset(idx, self.rng.uniform(size=len(idx)) if c.random_initial_phase else 0.0)
             self.desired_contact[idx] = self.pattern.desired_contact(self.clock.phase[idx])
         self.steps[idx] = 0
+        self.previous_action[idx] = 0.0  # the nominal pose's action
         if self.pushes is not None:
             self.pushes.reset(idx)
         if self.yaw_rate_command is not None:
@@ -117,8 +119,8 @@ class SkillTask:
         return observe(self.sim.state, None if self.clock is None else self.clock.phase, self.yaw_rate_command)
 
     # ---------------------------------------------------------------- stepping
-    def reward_terms(self, s: RobotState) -> np.ndarray:
-        """(N, 11) Table 1 terms in rewards.TERM_NAMES order, unweighted."""
+    def reward_terms(self, s: RobotState, actions: np.ndarray) -> np.ndarray:
+        """(N, 12) reward terms (Table 1's and the action rate) in rewards.TERM_NAMES order, unweighted."""
         c = self.config
         turning = self.yaw_rate_command is not None
         if self.target_velocity is None:
@@ -143,6 +145,7 @@ class SkillTask:
         terms[:, 8] = rewards.swing_stance(s, c.foot_swing_height)
         terms[:, 9] = rewards.yaw_rate(s, 0.0 if self.yaw_rate_command is None else self.yaw_rate_command)
         terms[:, 10] = contact
+        terms[:, 11] = rewards.action_rate(actions, self.previous_action)
         return terms
 
     def fallen(self, s: RobotState) -> np.ndarray:
@@ -150,14 +153,15 @@ class SkillTask:
 
     def step(self, actions: np.ndarray):
         """One policy step for all robots.  Returns obs (N, obs_dim), reward (N,),
-        terminated (N,), truncated (N,), reward terms (N, 11).  The contact
+        terminated (N,), truncated (N,), reward terms (N, 12).  The contact
         reward compares the feet with the pattern at the phase the action was
         taken for; the clock then advances for the next observation."""
         if self.pushes is not None:
             self.pushes.apply(self.sim, self.steps)
         s = self.sim.step(joint_targets(actions, self.action_scale))
         self.steps += 1
-        terms = self.reward_terms(s)
+        terms = self.reward_terms(s, actions)
+        self.previous_action = np.array(actions, dtype=float)
         phase = None
         if self.clock is not None:
             phase = self.clock.advance()
