@@ -1,14 +1,15 @@
 skill: gallop
 train:
-  steps: 400000
+  steps: 300000
   num_envs: 8
   epoch_steps: 5000
-  warmup_steps: 5000
+  warmup_steps: 0
   updates_per_step: 0.5
   updates_per_call: 50
   replay_size: 1000000
   save_replay: true
   seed: 0
+  init_from: runs/gallop-c
 task:
   name: gallop
   gait: gallop
@@ -38,22 +39,24 @@ task:
   foot_swing_height: 0.08
   target_speed: 2.5
   velocity_alpha: -4.0
-  speed_curriculum_lead: 0.3
-  speed_curriculum_start: 0.5
-  yaw_rate_command_range: null
+  speed_curriculum_lead: 0.4
+  speed_curriculum_start: 1.2
+  yaw_rate_command_range:
+  - -1.0
+  - 1.0
   speed_cap: 4.0
   per_foot_contact_reward: false
   weights:
     orientation: 0.068
     height: 0.068
-    velocity: 0.17
+    velocity: 0.4
     torque: 0.017
     joint_velocity: 0.017
     body_contact: 0.048
     foot_contact: 0.0
     foot_placement: 0.034
     swing_stance: 0.034
-    yaw_rate: 0.068
+    yaw_rate: 0.15
     reference_contact: 0.476
 sac:
   hidden:
