@@ -74,3 +74,20 @@ def test_irregular_and_static_footfalls_are_none():
     t = np.arange(len(drift)) * 0.01
     drift[:, 2:] = np.mod(t[:, None] / 0.33 - [0.0, 0.5], 1.0) < 0.5
     assert classify_gait(drift, dt=0.01).gait == "none"
+
+
+def test_chatter_at_control_rate_is_neither_a_step_nor_a_gait():
+    """A foot that taps every other 25 Hz sample is one stance: the stride stays 0.4 s,
+    and chatter alone (no stride under it) is no gait; undebounced, the taps set the touchdown intervals."""
+    contact = footfalls("pace")
+    chatter = contact.copy()
+    stance_taps = contact & (np.arange(len(contact))[:, None] % 2 == 1)  # every other stance sample lifts
+    chatter[stance_taps & np.roll(contact, 1, axis=0) & np.roll(contact, -1, axis=0)] = False
+    assert (chatter != contact).any()
+    est = classify_gait(chatter, dt=0.04)
+    assert est.gait == "pace" and est.period_s == pytest.approx(0.4, abs=0.04)
+    raw = classify_gait(chatter, dt=0.04, debounce_s=0.0)
+    assert raw.gait == "none" and raw.period_s < 0.2
+    taps = np.zeros((150, 4), bool)
+    taps[::2] = True  # all feet tapping together at 12.5 Hz
+    assert classify_gait(taps, dt=0.04).gait == "none"

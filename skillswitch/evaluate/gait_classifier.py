@@ -37,6 +37,9 @@ MIN_STRIDES = 3
 MAX_INTERVAL_SPREAD = 0.25   # median |interval - T| / T above this: not periodic
 MIN_PHASE_COHERENCE = 0.8    # mean resultant length of a foot's phases below this: scattered
 MAX_TEMPLATE_ERROR = 0.125   # largest circular phase error (stride fraction) still called a match
+# A lift or contact this short is chatter, not a step: one 25 Hz policy step. The
+# shortest real phase here is the gallop's 0.14 s stance (duty 0.4 of 0.36 s).
+CHATTER_S = 0.04
 
 
 @dataclass(frozen=True)
@@ -49,18 +52,22 @@ class GaitEstimate:
     reason: str = ""                   # why "none", when it is
 
 
-def _debounce(contact: np.ndarray, min_samples: int) -> np.ndarray:
-    """Flip runs shorter than `min_samples` (sensor chatter) to their surroundings."""
-    if min_samples <= 1:
-        return contact
+def _debounce(contact: np.ndarray, max_samples: int) -> np.ndarray:
+    """Remove chatter: runs of at most `max_samples` samples between two runs of the
+    other state.  Short lifts are filled first (a foot that bounces inside its
+    stance has one touchdown, not two), then short contacts are dropped (a tap
+    during a swing is not a step)."""
     out = contact.copy()
+    if max_samples < 1:
+        return out
     for foot in range(out.shape[1]):
         c = out[:, foot]
-        change = np.flatnonzero(np.diff(c.astype(np.int8))) + 1
-        bounds = np.concatenate(([0], change, [len(c)]))
-        for start, stop in zip(bounds[:-1], bounds[1:]):
-            if stop - start < min_samples and start > 0 and stop < len(c):
-                c[start:stop] = c[start - 1]
+        for state in (False, True):
+            change = np.flatnonzero(np.diff(c.astype(np.int8))) + 1
+            bounds = np.concatenate(([0], change, [len(c)]))
+            for start, stop in zip(bounds[:-1], bounds[1:]):
+                if c[start] == state and stop - start <= max_samples and start > 0 and stop < len(c):
+                    c[start:stop] = not state
     return out
 
 
@@ -69,9 +76,10 @@ def _circular_distance(a, b):
     return np.minimum(d, 1.0 - d)
 
 
-def classify_gait(contact: np.ndarray, dt: float, debounce_s: float = 0.02) -> GaitEstimate:
-    """Classify a (T, 4) bool contact sequence (FR, FL, RR, RL) sampled every `dt` s."""
-    contact = _debounce(np.asarray(contact, dtype=bool), int(round(debounce_s / dt)))
+def classify_gait(contact: np.ndarray, dt: float, debounce_s: float = CHATTER_S) -> GaitEstimate:
+    """Classify a (T, 4) bool contact sequence (FR, FL, RR, RL) sampled every `dt` s;
+    lifts and contacts lasting at most `debounce_s` are chatter."""
+    contact = _debounce(np.asarray(contact, dtype=bool), int(np.floor(debounce_s / dt + 1e-9)))
     duty = tuple(float(x) for x in contact.mean(axis=0))
     touchdowns = [np.flatnonzero(~contact[:-1, f] & contact[1:, f]) + 1 for f in range(4)]
     if min(len(t) for t in touchdowns) < MIN_STRIDES:
