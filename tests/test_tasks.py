@@ -194,3 +194,15 @@ def test_action_rate_term_scores_how_much_the_action_changed():
     _, _, _, _, terms = task.step(jump)
     assert terms[0, rate] == pytest.approx(np.exp(-1.0 * 12 * 0.09)) and terms[1, rate] == pytest.approx(1.0)
     assert action_rate(jump, same).shape == (2,)
+
+
+def test_previous_action_is_observed_last_when_asked():
+    task = SkillTask(task_config("pace", yaw_rate_command_range=(0.5, 0.5), observe_previous_action=True), num=2, seed=0)
+    obs = task.reset()
+    assert task.obs_dim == 21 + 2 + 1 + 12 == obs.shape[1]
+    np.testing.assert_array_equal(obs[:, -12:], 0.0)
+    action = np.linspace(-0.5, 0.5, 24, dtype=np.float32).reshape(2, 12)
+    obs, *_ = task.step(action)
+    np.testing.assert_allclose(obs[:, -12:], action)
+    assert obs[0, 23] == pytest.approx(0.5)  # the turn command keeps its place
+    assert [name for name, _ in observation_layout(True, True, True)][-2:] == ["yaw_rate_command", "previous_action"]

@@ -150,7 +150,7 @@ def evaluation_config(policy, skill: str, friction: float = 1.0, push: float = 0
 
     trained = {k: v for k, v in (policy.metadata.get("task_config") or {}).items() if k != "name"}
     turning = policy.yaw_rate_command_range is not None
-    check_compatible(policy, skill, observation_layout(skill != "recovery", turning))
+    check_compatible(policy, skill, observation_layout(skill != "recovery", turning, policy.observes_previous_action))
     if yaw_rate and not turning:
         raise SkillswitchError(f"policy {policy.path} was trained without a turn command; it cannot take yaw_rate={yaw_rate}")
     overrides = {"friction_range": None, "payload_range": None, "friction": friction, "push_force": push}

@@ -39,6 +39,11 @@ class SavedPolicy:
         """The turn-command range the expert was trained with (None: it only runs straight)."""
         return (self.metadata.get("task_config") or {}).get("yaw_rate_command_range")
 
+    @property
+    def observes_previous_action(self) -> bool:
+        """Whether the expert's observation ends with its previous action."""
+        return bool((self.metadata.get("task_config") or {}).get("observe_previous_action", False))
+
     def gaussian(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Pre-tanh mean and log-std (for composition of experts)."""
         return numpy_actor_forward(self.weights, obs)

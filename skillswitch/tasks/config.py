@@ -88,6 +88,10 @@ class TaskConfig:
         None, "if set, a commanded yaw rate drawn per episode from [lo, hi] rad/s, observed and tracked (None: hold the heading)",
         lambda x: x is None or (isinstance(x, tuple) and len(x) == 2 and -3.0 <= x[0] <= x[1] <= 3.0),
         "None or [lo, hi] with -3 <= lo <= hi <= 3")
+    # The action-rate term depends on the previous action: observing it makes that reward
+    # a function of what the actor and critics see.
+    observe_previous_action: bool = field(
+        False, "append the previous policy action (12) to the observation, after the yaw-rate command", boolean, "true/false")
     # DESIGN.md: a physical maximum of ~4 m/s for the A1.
     speed_cap: float = field(4.0, "cap on the speed in v^2 rewards, m/s", positive, "> 0")
     per_foot_contact_reward: bool = field(False, "reference contact reward as the fraction of matching feet (default: all four must match, Table 1)",

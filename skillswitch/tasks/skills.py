@@ -19,13 +19,15 @@ DT = 1.0 / CONTROL_HZ
 OBS_DIM = 21  # without the clock
 
 
-def observe(s: RobotState, phase: np.ndarray | None, yaw_rate_command: np.ndarray | None = None) -> np.ndarray:
+def observe(s: RobotState, phase: np.ndarray | None, yaw_rate_command: np.ndarray | None = None,
+            previous_action: np.ndarray | None = None) -> np.ndarray:
     """The paper's actor input: gravity in the base frame (3), base angular
     velocity in the base frame (3), base linear velocity in the heading frame
     (3), joint positions relative to the nominal pose (12), for periodic
-    skills the clock (sin 2 pi phi, cos 2 pi phi) (2), and for turning experts
-    the commanded yaw rate, rad/s (1)."""
-    width = OBS_DIM + (0 if phase is None else 2) + (0 if yaw_rate_command is None else 1)
+    skills the clock (sin 2 pi phi, cos 2 pi phi) (2), for turning experts
+    the commanded yaw rate, rad/s (1), and if asked the previous action (12)."""
+    width = (OBS_DIM + (0 if phase is None else 2) + (0 if yaw_rate_command is None else 1)
+             + (0 if previous_action is None else NUM_JOINTS))
     obs = np.empty((s.num, width), dtype=np.float32)
     obs[:, 0:3] = s.gravity_base
     obs[:, 3:6] = s.ang_vel_base
@@ -34,7 +36,9 @@ def observe(s: RobotState, phase: np.ndarray | None, yaw_rate_command: np.ndarra
     if phase is not None:
         phase_features(phase, out=obs[:, 21:23])
     if yaw_rate_command is not None:
-        obs[:, -1] = yaw_rate_command
+        obs[:, OBS_DIM + (0 if phase is None else 2)] = yaw_rate_command
+    if previous_action is not None:
+        obs[:, -NUM_JOINTS:] = previous_action
     return obs
 
 
@@ -52,10 +56,11 @@ def joint_targets(actions: np.ndarray, action_scale: np.ndarray) -> np.ndarray:
     return NOMINAL_POSE + action_scale * np.minimum(np.maximum(actions, -1.0), 1.0)
 
 
-def observation_layout(periodic: bool, turning: bool = False) -> list[tuple[str, int]]:
+def observation_layout(periodic: bool, turning: bool = False, previous_action: bool = False) -> list[tuple[str, int]]:
     """(name, size) of each observation block, in order (for saved-policy metadata)."""
     layout = [("gravity_base", 3), ("ang_vel_base", 3), ("lin_vel_heading", 3), ("joint_pos_minus_nominal", 12)]
-    return layout + [("phase_sin_cos", 2)] * periodic + [("yaw_rate_command", 1)] * turning
+    return (layout + [("phase_sin_cos", 2)] * periodic + [("yaw_rate_command", 1)] * turning
+            + [("previous_action", NUM_JOINTS)] * previous_action)
 
 
 class SkillTask:
@@ -75,10 +80,10 @@ class SkillTask:
         self.nominal_feet_base = self._nominal_feet_base()
         self.cos_fall_tilt = np.cos(np.deg2rad(config.fall_tilt_deg))
         self.yaw_rate_command = np.zeros(self.num) if config.yaw_rate_command_range is not None else None
-        self.obs_dim = OBS_DIM + (2 if self.pattern else 0) + (1 if self.yaw_rate_command is not None else 0)
         self.act_dim = NUM_JOINTS
-        self.steps = np.zeros(self.num, dtype=np.int64)
         self.previous_action = np.zeros((self.num, self.act_dim))
+        self.obs_dim = self._observe(self.sim.state).shape[1]
+        self.steps = np.zeros(self.num, dtype=np.int64)
         self.pushes = (RandomPushes(self.num, config.push_force, config.push_duration_s, config.push_interval_s, self.rng)
                        if config.push_force > 0 else None)
         self.desired_contact = np.zeros((self.num, 4), dtype=bool)
@@ -116,7 +121,11 @@ class SkillTask:
             self.pushes.reset(idx)
         if self.yaw_rate_command is not None:
             self.yaw_rate_command[idx] = self.rng.uniform(*c.yaw_rate_command_range, size=len(idx))
-        return observe(self.sim.state, None if self.clock is None else self.clock.phase, self.yaw_rate_command)
+        return self._observe(self.sim.state)
+
+    def _observe(self, s: RobotState) -> np.ndarray:
+        return observe(s, None if self.clock is None else self.clock.phase, self.yaw_rate_command,
+                       self.previous_action if self.config.observe_previous_action else None)
 
     # ---------------------------------------------------------------- stepping
     def reward_terms(self, s: RobotState, actions: np.ndarray) -> np.ndarray:
@@ -162,17 +171,15 @@ class SkillTask:
         self.steps += 1
         terms = self.reward_terms(s, actions)
         self.previous_action = np.array(actions, dtype=float)
-        phase = None
         if self.clock is not None:
-            phase = self.clock.advance()
-            self.desired_contact = self.pattern.desired_contact(phase)
+            self.desired_contact = self.pattern.desired_contact(self.clock.advance())
         truncated = self.steps >= self.config.episode_steps
         if self.config.terminate_on_fall:
             terminated = self.fallen(s)
             truncated &= ~terminated
         else:
             terminated = self._never
-        return observe(s, phase, self.yaw_rate_command), terms @ self.weights, terminated, truncated, terms
+        return self._observe(s), terms @ self.weights, terminated, truncated, terms
 
 
 def policy_metadata(task: SkillTask, run_config: dict | None = None) -> dict:
@@ -187,7 +194,8 @@ def policy_metadata(task: SkillTask, run_config: dict | None = None) -> dict:
         "skill": c.name,
         "obs_dim": task.obs_dim,
         "act_dim": task.act_dim,
-        "observation_layout": observation_layout(task.pattern is not None, task.yaw_rate_command is not None),
+        "observation_layout": observation_layout(task.pattern is not None, task.yaw_rate_command is not None,
+                                                 c.observe_previous_action),
         "action": {
             "mapping": "q_desired = clip(nominal + scale * clip(action, -1, 1), joint_lower, joint_upper)",
             "joint_names": list(JOINT_NAMES),
