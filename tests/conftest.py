@@ -11,14 +11,14 @@ from skillswitch.tasks.skills import SkillTask, policy_metadata
 
 
 def write_random_experts(directory: Path, seed: int = 0, hidden: int = 16, turning: tuple[str, ...] = (),
-                         scale: float = 0.3) -> Path:
+                         scale: float = 0.3, previous_action: tuple[str, ...] = ()) -> Path:
     """`directory/<skill>/policy.*` for the five experts, with random weights of std `scale`
     (0: every action 0, the robot stands) and real metadata; the experts named in `turning`
-    take a yaw-rate command."""
+    take a yaw-rate command, those in `previous_action` observe their previous action."""
     rng = np.random.default_rng(seed)
     for name in EXPERTS:
         turn = {"yaw_rate_command_range": (-1.0, 1.0)} if name in turning else {}
-        meta = policy_metadata(SkillTask(task_config(name, **turn)))
+        meta = policy_metadata(SkillTask(task_config(name, **turn, observe_previous_action=name in previous_action)))
         weights = {"w0": rng.normal(0, scale, (meta["obs_dim"], hidden)).astype(np.float32),
                    "b0": rng.normal(0, scale / 3, hidden).astype(np.float32),
                    "w1": rng.normal(0, scale, (hidden, 2 * meta["act_dim"])).astype(np.float32),

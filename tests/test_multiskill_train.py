@@ -145,6 +145,36 @@ def test_cli_trains_and_names_a_missing_expert(tmp_path, random_experts_dir, tin
     assert "bound" in err and "policy.json" in err and "\n" not in err
 
 
+def test_experts_that_observe_their_previous_action_get_the_composites(tmp_path, tiny_config):
+    from conftest import write_random_experts
+
+    from skillswitch.policies.composite import expert_inputs
+    from skillswitch.policies.gaussian import numpy_actor_forward
+    from skillswitch.tasks.goal import TURN_OBS, previous_action_obs
+
+    experts = write_random_experts(tmp_path / "experts", turning=("trot",), previous_action=("pace", "trot"))
+    config = multiskill_run_config(experts, tiny_config)
+    assert config.goal.previous_action_experts == ("trot", "pace")
+    trainee = MultiSkillTrainee(config, tmp_path / "run")
+    obs = trainee.task.reset()
+    previous = previous_action_obs(("trot",))
+    assert obs.shape == (2, 44) and previous == slice(32, 44)
+    np.testing.assert_array_equal(obs[:, previous], 0.0)
+    action = np.linspace(-0.6, 0.6, 24, dtype=np.float32).reshape(2, 12)
+    obs = trainee.task.step(action)[0]
+    np.testing.assert_allclose(obs[:, previous], action)
+    inputs = dict(zip(EXPERTS, expert_inputs(**{k: getattr(config.goal, k) for k in ("turning_experts", "previous_action_experts")})))
+    assert inputs["trot"][-13:] == (TURN_OBS, *range(32, 44)) and inputs["pace"][-12:] == tuple(range(32, 44))
+    assert len(inputs["bound"]) == 23 and len(inputs["recovery"]) == 21
+    run = tmp_path / "run"
+    train_multiskill(multiskill_run_config(experts, tiny_config, steps=80), run, progress_bar=False)
+    policy = load_multiskill(run)
+    policy.gating["b2"] = np.array([-50.0, -50.0, 50.0, -50.0, -50.0], np.float32)  # all weight on pace
+    mean, _, _ = policy.gaussian(obs)
+    want_mean, _ = numpy_actor_forward(policy.experts["pace"].weights, obs[:, list(inputs["pace"])])
+    np.testing.assert_allclose(mean, want_mean, atol=1e-4)
+
+
 def test_turning_experts_get_the_goal_bearing_as_their_turn_command(tmp_path, tiny_config):
     from conftest import write_random_experts
 

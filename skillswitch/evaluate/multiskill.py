@@ -27,8 +27,8 @@ import numpy as np
 from skillswitch.errors import SkillswitchError
 from skillswitch.evaluate.gait_classifier import classify_gait
 from skillswitch.evaluate.rollout import DT, RECOVERY_DEADLINE_S, RECOVERY_HOLD_S, recovery_times
-from skillswitch.policies.multiskill import (MultiSkillPolicy, expert_clocks, load_multiskill, save_multiskill,
-                                            turning_experts)
+from skillswitch.policies.multiskill import (MultiSkillPolicy, expert_clocks, expert_features, load_multiskill,
+                                            save_multiskill)
 from skillswitch.tasks.goal import EXPERTS, SWITCH_PATTERNS, GoalConfig, GoalTask, band_index, goal_config
 
 
@@ -76,7 +76,7 @@ def evaluation_goal_config(policy: MultiSkillPolicy, **overrides) -> GoalConfig:
     trained = dict(policy.metadata.get("goal_config") or {})
     thresholds = {k: policy.metadata[k] for k in ("x1", "x2") if policy.metadata.get(k) is not None}
     return goal_config(**{**trained, "clocks": expert_clocks(policy.experts),
-                          "turning_experts": turning_experts(policy.experts), **thresholds,
+                          **expert_features(policy.experts), **thresholds,
                           "fallen_start_prob": 0.0, **overrides})
 
 

@@ -33,7 +33,7 @@ from skillswitch.errors import SkillswitchError
 from skillswitch.learn.switching import EXECUTORS, HISTORY_FILE, SwitchSearch, SwitchSearchConfig, make_executor
 from skillswitch.learn.train import TrainConfig, run_training
 from skillswitch.policies.mcp import WEIGHTINGS
-from skillswitch.policies.multiskill import expert_clocks, file_sha256, load_experts, turning_experts
+from skillswitch.policies.multiskill import expert_clocks, expert_features, file_sha256, load_experts
 from skillswitch.tasks.goal import COMPONENTS, EXPERTS, GoalConfig, GoalTask, relabel
 
 SECTIONS = ("train", "goal", "sac", "composite", "switch")
@@ -105,10 +105,11 @@ def multiskill_run_config(experts: str | os.PathLike, path: str | os.PathLike | 
     start = {"x1": switch.x0[0], "x2": switch.x0[1]}
     if any(goal_values.get(k, v) != v for k, v in start.items()):
         raise SkillswitchError("the starting thresholds are switch.x0; remove goal.x1 / goal.x2 from the config")
-    turning = turning_experts(expert_policies)
-    if tuple(goal_values.get("turning_experts", turning)) != turning:
-        raise SkillswitchError("goal.turning_experts comes from the experts' policy files; remove it from the config")
-    goal = build(GoalConfig, {**goal_values, **start, "clocks": clocks, "turning_experts": turning})
+    features = expert_features(expert_policies)
+    for key, value in features.items():
+        if tuple(goal_values.get(key, value)) != value:
+            raise SkillswitchError(f"goal.{key} comes from the experts' policy files; remove it from the config")
+    goal = build(GoalConfig, {**goal_values, **start, "clocks": clocks, **features})
     return MultiSkillRunConfig(
         experts=str(experts),
         expert_sha256={name: file_sha256(Path(p.path) / "policy.npz") for name, p in expert_policies.items()},
@@ -173,7 +174,8 @@ class MultiSkillTrainee:
         from skillswitch.policies.composite import expert_inputs, make_composite_actor
 
         actor = make_composite_actor(self.config.composite.gating_hidden, self.config.composite.weighting,
-                                     expert_inputs(self.config.goal.turning_experts))
+                                     expert_inputs(self.config.goal.turning_experts,
+                                                   self.config.goal.previous_action_experts))
         frozen = tuple(self.experts[name].weights for name in EXPERTS)
         return sac.init(key, self.task.obs_dim, self.task.act_dim, self.sac, actor=actor, frozen=frozen)
 

@@ -18,15 +18,18 @@ import numpy as np
 
 from skillswitch.policies.gaussian import mlp_forward, numpy_actor_forward
 from skillswitch.policies.mcp import compose
-from skillswitch.tasks.goal import EXPERTS, GOAL_OBS, PERIODIC_EXPERTS, TURN_OBS
+from skillswitch.tasks.goal import EXPERTS, GOAL_OBS, PERIODIC_EXPERTS, TURN_OBS, previous_action_obs
 from skillswitch.tasks.skills import OBS_DIM
 
 GATING_INPUT = GOAL_OBS.stop  # the gating network sees the shared state and the goal
 
 
-def expert_inputs(turning_experts: tuple[str, ...] = ()) -> tuple[tuple[int, ...], ...]:
+def expert_inputs(turning_experts: tuple[str, ...] = (),
+                  previous_action_experts: tuple[str, ...] = ()) -> tuple[tuple[int, ...], ...]:
     """Goal-task observation indices each expert reads, in EXPERTS order: the shared
-    state, a periodic expert's clock, and a turning expert's turn command."""
+    state, a periodic expert's clock, a turning expert's turn command, and the
+    previous action for an expert that observes it (each expert's own layout)."""
+    previous = tuple(range(*previous_action_obs(turning_experts).indices(10**6)))
     base = tuple(range(OBS_DIM))
     out = []
     for name in EXPERTS:
@@ -36,6 +39,8 @@ def expert_inputs(turning_experts: tuple[str, ...] = ()) -> tuple[tuple[int, ...
             idx = idx + (start, start + 1)
         if name in turning_experts:
             idx = idx + (TURN_OBS,)
+        if name in previous_action_experts:
+            idx = idx + previous
         out.append(idx)
     return tuple(out)
 

@@ -44,14 +44,18 @@ def load_experts(directory: str | os.PathLike) -> dict[str, SavedPolicy]:
     experts = {}
     for name in EXPERTS:
         policy = load_policy(directory / name)
-        check_compatible(policy, name, observation_layout(name != "recovery", policy.yaw_rate_command_range is not None))
+        check_compatible(policy, name, observation_layout(name != "recovery", policy.yaw_rate_command_range is not None,
+                                                          policy.observes_previous_action))
         experts[name] = policy
     return experts
 
 
-def turning_experts(experts: dict[str, SavedPolicy]) -> tuple[str, ...]:
-    """`GoalConfig.turning_experts`: the periodic experts trained with a yaw-rate command."""
-    return tuple(name for name in PERIODIC_EXPERTS if experts[name].yaw_rate_command_range is not None)
+def expert_features(experts: dict[str, SavedPolicy]) -> dict[str, tuple[str, ...]]:
+    """What the goal task must give the experts, from their policy files: `turning_experts`
+    (periodic experts trained with a yaw-rate command) and `previous_action_experts`
+    (experts that observe their previous action), as GoalConfig fields."""
+    return {"turning_experts": tuple(n for n in PERIODIC_EXPERTS if experts[n].yaw_rate_command_range is not None),
+            "previous_action_experts": tuple(n for n in EXPERTS if experts[n].observes_previous_action)}
 
 
 def expert_clocks(experts: dict[str, SavedPolicy]) -> dict:
@@ -79,7 +83,7 @@ class MultiSkillPolicy:
     def gaussian(self, obs: np.ndarray):
         """(pre-tanh mean, log-std, expert weights) for goal-task observations."""
         return composite_gaussian(self.gating, [self.experts[n].weights for n in EXPERTS], obs, self.weighting,
-                                  inputs=expert_inputs(turning_experts(self.experts)))
+                                  inputs=expert_inputs(**expert_features(self.experts)))
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         return np.tanh(self.gaussian(obs)[0])
@@ -123,9 +127,9 @@ def load_multiskill(path: str | os.PathLike) -> MultiSkillPolicy:
         experts[name] = policy
     gating = load_npz(directory / "gating.npz")
     try:
-        turning = turning_experts(experts)
+        features = expert_features(experts)
         out = composite_gaussian(gating, [experts[n].weights for n in EXPERTS],
-                                 np.zeros((1, goal_obs_dim(turning)), np.float32), inputs=expert_inputs(turning))
+                                 np.zeros((1, goal_obs_dim(**features)), np.float32), inputs=expert_inputs(**features))
     except (KeyError, ValueError) as err:
         raise SkillswitchError(f"gating weights in {directory / 'gating.npz'} do not fit: {err}") from None
     if out[2].shape != (1, len(EXPERTS)):

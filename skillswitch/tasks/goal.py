@@ -13,6 +13,8 @@ Observation (one flat vector, sliced by the composite policy):
   [31]     only if some experts turn (`turning_experts`, trained with a yaw-rate
            command): the turn command clip(turn_gain * goal bearing, +-turn_rate_max),
            which those experts see after their clock entries
+  [.. +12] only if some experts observe their previous action
+           (`previous_action_experts`): the composite's previous action, last
 
 Reward: r = 0.6 r_g + 0.2 r_f + 0.2 r_e.  r_g is the goal tracking term
 (`rewards.goal_tracking`); r_f the reference contact match with the pattern
@@ -89,6 +91,9 @@ class GoalConfig:
     turning_experts: tuple[str, ...] = field((), "periodic experts trained with a yaw-rate command (from their policy files)",
                                               lambda x: isinstance(x, tuple) and set(x) <= set(PERIODIC_EXPERTS),
                                               "names among " + ", ".join(PERIODIC_EXPERTS))
+    previous_action_experts: tuple[str, ...] = field(
+        (), "experts trained observing their previous action (from their policy files)",
+        lambda x: isinstance(x, tuple) and set(x) <= set(EXPERTS), "names among " + ", ".join(EXPERTS))
     # A proportional heading controller: the gating network picks the gait, the turn command
     # points the turning experts at the goal (1 rad of bearing -> 1 rad/s, at most 1 rad/s).
     turn_gain: float = field(1.0, "turn command per radian of goal bearing, 1/s", positive, "> 0")
@@ -102,9 +107,16 @@ class GoalConfig:
             raise SkillswitchError(f"GoalConfig needs x1 < x2, got x1={self.x1}, x2={self.x2}")
 
 
-def goal_obs_dim(turning_experts: tuple[str, ...] = ()) -> int:
-    """Goal-task observation width: 31, plus the turn command if any expert turns."""
-    return TURN_OBS + (1 if turning_experts else 0)
+def previous_action_obs(turning_experts: tuple[str, ...] = ()) -> slice:
+    """Where the goal-task observation holds the previous action (if any expert observes it)."""
+    start = TURN_OBS + (1 if turning_experts else 0)
+    return slice(start, start + NUM_JOINTS)
+
+
+def goal_obs_dim(turning_experts: tuple[str, ...] = (), previous_action_experts: tuple[str, ...] = ()) -> int:
+    """Goal-task observation width: 31, plus the turn command if any expert turns, plus
+    the previous action if any expert observes it."""
+    return previous_action_obs(turning_experts).stop if previous_action_experts else TURN_OBS + (1 if turning_experts else 0)
 
 
 def goal_config(**overrides) -> GoalConfig:
@@ -144,7 +156,8 @@ class GoalTask:
         self.goal_xy = np.zeros((self.num, 2))
         self.steps = np.zeros(self.num, dtype=np.int64)
         self.x1, self.x2 = config.x1, config.x2
-        self.obs_dim = goal_obs_dim(config.turning_experts)
+        self.obs_dim = goal_obs_dim(config.turning_experts, config.previous_action_experts)
+        self.previous_action = np.zeros((self.num, NUM_JOINTS))
         self.pushes = (RandomPushes(self.num, config.push_force, config.push_duration_s, config.push_interval_s, self.rng)
                        if config.push_force > 0 else None)
         self._never = np.zeros(self.num, dtype=bool)
@@ -179,6 +192,8 @@ class GoalTask:
         if self.config.turning_experts:
             bearing = np.arctan2(obs[:, GOAL_OBS.start + 1], obs[:, GOAL_OBS.start])
             obs[:, TURN_OBS] = np.clip(self.config.turn_gain * bearing, -self.config.turn_rate_max, self.config.turn_rate_max)
+        if self.config.previous_action_experts:
+            obs[:, previous_action_obs(self.config.turning_experts)] = self.previous_action
         return obs
 
     # ---------------------------------------------------------------- episodes
@@ -197,6 +212,7 @@ class GoalTask:
         for clock in self.clocks.values():
             clock.reset(idx, self.rng.uniform(size=len(idx)))
         self.steps[idx] = 0
+        self.previous_action[idx] = 0.0
         if self.pushes is not None:
             self.pushes.reset(idx)
         return self.observe(self.sim.state)
@@ -226,6 +242,7 @@ class GoalTask:
             self.pushes.apply(self.sim, self.steps)
         desired = {name: self.patterns[name].desired_contact(self.clocks[name].phase) for name in SWITCH_PATTERNS}
         s = self.sim.step(joint_targets(actions, self.action_scale))
+        self.previous_action = np.array(actions, dtype=float)
         self.steps += 1
         for clock in self.clocks.values():
             clock.advance()
