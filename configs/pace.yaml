@@ -4,6 +4,10 @@
 # 5000 env steps per epoch. LayerNorm critics: DESIGN.md (fast SAC on A1).
 # init_alpha 0.05: rewards are at most ~1 per step, so alpha = 1 would let the entropy
 # bonus swamp them for the ~10k updates auto-tuning needs to bring it down.
+# Against control-rate chatter (stance feet tapping at 12.5 Hz, knee targets flipping
+# sign every 40 ms): the previous action is observed and the action-rate term weighted
+# 0.2. A yaw-rate command in [-1, 1] rad/s (tracking weighted 0.15) lets the
+# multi-skill stage steer it.
 skill: pace
 train:
   steps: 400000
@@ -58,8 +62,13 @@ task:
     foot_contact: 0.0
     foot_placement: 0.034
     swing_stance: 0.034
-    yaw_rate: 0.068
+    yaw_rate: 0.15
     reference_contact: 0.476
+    action_rate: 0.2
+  yaw_rate_command_range:
+  - -1.0
+  - 1.0
+  observe_previous_action: true
 sac:
   hidden:
   - 256

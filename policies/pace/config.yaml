@@ -9,6 +9,7 @@ train:
   replay_size: 1000000
   save_replay: true
   seed: 0
+  init_from: null
 task:
   name: pace
   gait: pace
@@ -40,7 +41,10 @@ task:
   velocity_alpha: -8.0
   speed_curriculum_lead: 0.3
   speed_curriculum_start: 0.3
-  yaw_rate_command_range: null
+  yaw_rate_command_range:
+  - -1.0
+  - 1.0
+  observe_previous_action: true
   speed_cap: 4.0
   per_foot_contact_reward: false
   weights:
@@ -53,8 +57,9 @@ task:
     foot_contact: 0.0
     foot_placement: 0.034
     swing_stance: 0.034
-    yaw_rate: 0.068
+    yaw_rate: 0.15
     reference_contact: 0.476
+    action_rate: 0.2
 sac:
   hidden:
   - 256
