@@ -1,6 +1,6 @@
 skill: bound
 train:
-  steps: 700000
+  steps: 400000
   num_envs: 8
   epoch_steps: 5000
   warmup_steps: 5000
@@ -9,6 +9,7 @@ train:
   replay_size: 1000000
   save_replay: true
   seed: 0
+  init_from: null
 task:
   name: bound
   gait: bound
@@ -40,21 +41,25 @@ task:
   velocity_alpha: -6.0
   speed_curriculum_lead: 0.3
   speed_curriculum_start: 0.4
-  yaw_rate_command_range: null
+  yaw_rate_command_range:
+  - -1.0
+  - 1.0
+  observe_previous_action: true
   speed_cap: 4.0
   per_foot_contact_reward: false
   weights:
     orientation: 0.068
     height: 0.068
-    velocity: 0.17
+    velocity: 0.4
     torque: 0.017
     joint_velocity: 0.017
     body_contact: 0.048
     foot_contact: 0.0
     foot_placement: 0.034
     swing_stance: 0.034
-    yaw_rate: 0.068
+    yaw_rate: 0.15
     reference_contact: 0.476
+    action_rate: 0.2
 sac:
   hidden:
   - 256
