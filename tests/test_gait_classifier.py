@@ -77,8 +77,8 @@ def test_irregular_and_static_footfalls_are_none():
 
 
 def test_chatter_at_control_rate_is_neither_a_step_nor_a_gait():
-    """A foot that taps every other 25 Hz sample is one stance: the stride stays 0.4 s,
-    and chatter alone (no stride under it) is no gait; undebounced, the taps set the touchdown intervals."""
+    """A foot that taps every other 25 Hz sample in its stance keeps the stride (0.4 s) and
+    its phase, and chatter alone (no stride under it) is no gait."""
     contact = footfalls("pace")
     chatter = contact.copy()
     stance_taps = contact & (np.arange(len(contact))[:, None] % 2 == 1)  # every other stance sample lifts
@@ -86,8 +86,10 @@ def test_chatter_at_control_rate_is_neither_a_step_nor_a_gait():
     assert (chatter != contact).any()
     est = classify_gait(chatter, dt=0.04)
     assert est.gait == "pace" and est.period_s == pytest.approx(0.4, abs=0.04)
-    raw = classify_gait(chatter, dt=0.04, debounce_s=0.0)
-    assert raw.gait == "none" and raw.period_s < 0.2
+    bound = footfalls("bound")
+    early_taps = bound.copy()
+    early_taps[np.flatnonzero(bound[:, 2])[::3], :2] = True  # front feet brush the floor during the rear stance
+    assert classify_gait(early_taps, dt=0.04).gait == "bound"
     taps = np.zeros((150, 4), bool)
     taps[::2] = True  # all feet tapping together at 12.5 Hz
     assert classify_gait(taps, dt=0.04).gait == "none"

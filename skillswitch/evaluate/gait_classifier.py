@@ -1,10 +1,16 @@
 """Name the gait in a footfall sequence.
 
-From per-foot contact sequences, find touchdowns (swing -> stance), take the
-stride period as the median touchdown interval, measure each foot's phase
-relative to FL as the circular mean of (t_foot - t_FL) / T over strides, and
-name the nearest template gait.  Irregular footfalls (touchdown intervals that
-vary, phases that scatter) or too few strides give "none".
+From per-foot contact sequences: the stride period is the strongest period in
+the feet's contact signals between 0.15 and 1.5 s; each foot's phase after FL
+is the phase lag of its contact signal's component at the stride frequency
+(the centre of its stance: for feet of equal duty factor, their touchdown
+lag), and the nearest template gait is named.  Working on the stance as a
+whole rather than on touchdowns makes the estimate robust to chatter: a foot
+that taps the floor at the 25 Hz control rate, or brushes it during a swing,
+shifts its stance centre by little, where it would add touchdowns.  Irregular
+footfalls (little of a foot's contact variance at the stride frequency,
+relative phases that change from stride to stride) or too few strides give
+"none".
 
 Templates are written FL-first like the gait literature; our arrays are
 FR, FL, RR, RL and are reordered here.
@@ -34,41 +40,20 @@ TEMPLATES: dict[str, list[tuple[float, float, float]]] = {
 }
 
 MIN_STRIDES = 3
-MAX_INTERVAL_SPREAD = 0.25   # median |interval - T| / T above this: not periodic
-MIN_PHASE_COHERENCE = 0.8    # mean resultant length of a foot's phases below this: scattered
-MAX_TEMPLATE_ERROR = 0.125   # largest circular phase error (stride fraction) still called a match
-# A lift or contact this short is chatter, not a step: one 25 Hz policy step. The
-# shortest real phase here is the gallop's 0.14 s stance (duty 0.4 of 0.36 s).
-CHATTER_S = 0.04
+STRIDE_RANGE_S = (0.15, 1.5)  # stride periods searched
+MIN_STRIDE_POWER = 0.25       # share of a foot's contact variance at the stride frequency (square wave: 0.44-0.81)
+MIN_PHASE_COHERENCE = 0.8     # mean resultant length of a foot's per-stride phase lags below this: they scatter
+MAX_TEMPLATE_ERROR = 0.125    # largest circular phase error (stride fraction) still called a match
 
 
 @dataclass(frozen=True)
 class GaitEstimate:
     gait: str                          # trot, pace, bound, gallop, pronk, walk, or none
     period_s: float | None = None      # stride period
-    phases: tuple | None = None        # touchdown phase of FR, FL, RR, RL after FL
+    phases: tuple | None = None        # phase lag of FR, FL, RR, RL after FL, stride fraction
     duty: tuple | None = None          # fraction of time in stance, FR, FL, RR, RL
     error: float | None = None         # largest phase error to the named template
     reason: str = ""                   # why "none", when it is
-
-
-def _debounce(contact: np.ndarray, max_samples: int) -> np.ndarray:
-    """Remove chatter: runs of at most `max_samples` samples between two runs of the
-    other state.  Short lifts are filled first (a foot that bounces inside its
-    stance has one touchdown, not two), then short contacts are dropped (a tap
-    during a swing is not a step)."""
-    out = contact.copy()
-    if max_samples < 1:
-        return out
-    for foot in range(out.shape[1]):
-        c = out[:, foot]
-        for state in (False, True):
-            change = np.flatnonzero(np.diff(c.astype(np.int8))) + 1
-            bounds = np.concatenate(([0], change, [len(c)]))
-            for start, stop in zip(bounds[:-1], bounds[1:]):
-                if c[start] == state and stop - start <= max_samples and start > 0 and stop < len(c):
-                    c[start:stop] = not state
-    return out
 
 
 def _circular_distance(a, b):
@@ -76,31 +61,43 @@ def _circular_distance(a, b):
     return np.minimum(d, 1.0 - d)
 
 
-def classify_gait(contact: np.ndarray, dt: float, debounce_s: float = CHATTER_S) -> GaitEstimate:
-    """Classify a (T, 4) bool contact sequence (FR, FL, RR, RL) sampled every `dt` s;
-    lifts and contacts lasting at most `debounce_s` are chatter."""
-    contact = _debounce(np.asarray(contact, dtype=bool), int(np.floor(debounce_s / dt + 1e-9)))
+def _stride_period(x: np.ndarray, dt: float) -> float:
+    """The period with the most power, summed over the feet, within STRIDE_RANGE_S."""
+    n_fft = 8 * len(x)  # zero padding: period resolution well below a sample
+    freqs = np.fft.rfftfreq(n_fft, dt)
+    power = (np.abs(np.fft.rfft(x, n_fft, axis=0)) ** 2).sum(axis=1)
+    band = np.flatnonzero((freqs >= 1.0 / STRIDE_RANGE_S[1]) & (freqs <= 1.0 / STRIDE_RANGE_S[0]))
+    return float(1.0 / freqs[band[np.argmax(power[band])]])
+
+
+def classify_gait(contact: np.ndarray, dt: float) -> GaitEstimate:
+    """Classify a (T, 4) bool contact sequence (FR, FL, RR, RL) sampled every `dt` s."""
+    contact = np.asarray(contact, dtype=bool)
     duty = tuple(float(x) for x in contact.mean(axis=0))
-    touchdowns = [np.flatnonzero(~contact[:-1, f] & contact[1:, f]) + 1 for f in range(4)]
-    if min(len(t) for t in touchdowns) < MIN_STRIDES:
-        return GaitEstimate("none", duty=duty, reason="fewer than 3 touchdowns on some foot")
-    intervals = np.concatenate([np.diff(t) for t in touchdowns]).astype(float)
-    period = float(np.median(intervals))
-    spread = float(np.median(np.abs(intervals - period)) / period)
-    if spread > MAX_INTERVAL_SPREAD:
-        return GaitEstimate("none", period_s=period * dt, duty=duty, reason=f"touchdown intervals vary by {spread:.2f} of a stride")
-    phases = [0.0] * 4
-    for foot in (FR, RR, RL):
-        rel = []
-        for t0 in touchdowns[FL]:
-            later = touchdowns[foot][touchdowns[foot] >= t0]
-            if len(later) and later[0] - t0 < 1.5 * period:
-                rel.append(((later[0] - t0) / period) % 1.0)
-        angles = 2 * np.pi * np.asarray(rel)
-        resultant = np.hypot(np.cos(angles).mean(), np.sin(angles).mean()) if len(rel) else 0.0
-        if resultant < MIN_PHASE_COHERENCE:
-            return GaitEstimate("none", period_s=period * dt, duty=duty, reason=f"foot {foot} phase scatters (R={resultant:.2f})")
-        phases[foot] = float(np.mod(np.arctan2(np.sin(angles).mean(), np.cos(angles).mean()) / (2 * np.pi), 1.0))
+    x = contact - contact.mean(axis=0)
+    variance = (x * x).sum(axis=0)
+    if (variance == 0).any():
+        return GaitEstimate("none", duty=duty, reason="some foot never changes contact")
+    period = _stride_period(x, dt)
+    strides = int(len(x) * dt / period)
+    if strides < MIN_STRIDES:
+        return GaitEstimate("none", period_s=period, duty=duty, reason=f"fewer than {MIN_STRIDES} strides")
+    carrier = np.exp(-2j * np.pi * np.arange(len(x)) * dt / period)
+    whole = carrier @ x                     # (4,) stride-frequency component of each foot
+    power = 2 * np.abs(whole) ** 2 / (len(x) * variance)
+    if power.min() < MIN_STRIDE_POWER:
+        return GaitEstimate("none", period_s=period, duty=duty,
+                            reason=f"foot {int(power.argmin())} has {power.min():.2f} of its contact variance at the stride frequency")
+    # per stride: each foot's lag after FL, whose scatter says whether the phase relation holds
+    edges = np.round(np.arange(strides + 1) * period / dt).astype(int)
+    per_stride = np.stack([carrier[a:b] @ x[a:b] for a, b in zip(edges[:-1], edges[1:])])   # (strides, 4)
+    lag = np.angle(per_stride[:, [FL]] * np.conj(per_stride))   # (strides, 4), radians
+    resultant = np.abs(np.exp(1j * lag).mean(axis=0))
+    if resultant.min() < MIN_PHASE_COHERENCE:
+        foot = int(resultant.argmin())
+        return GaitEstimate("none", period_s=period, duty=duty, reason=f"foot {foot} phase scatters (R={resultant[foot]:.2f})")
+    phases = np.mod(np.angle(whole[FL] * np.conj(whole)) / (2 * np.pi), 1.0)
+    phases[FL] = 0.0
     measured = (phases[FR], phases[RR], phases[RL])
     best, best_error = "none", np.inf
     for name, templates in TEMPLATES.items():
@@ -108,6 +105,7 @@ def classify_gait(contact: np.ndarray, dt: float, debounce_s: float = CHATTER_S)
             error = float(_circular_distance(measured, template).max())
             if error < best_error:
                 best, best_error = name, error
+    phases = tuple(float(p) for p in phases)
     if best_error > MAX_TEMPLATE_ERROR:
-        return GaitEstimate("none", period * dt, tuple(phases), duty, best_error, reason=f"nearest gait {best} is {best_error:.2f} of a stride off")
-    return GaitEstimate(best, period * dt, tuple(phases), duty, best_error)
+        return GaitEstimate("none", period, phases, duty, best_error, reason=f"nearest gait {best} is {best_error:.2f} of a stride off")
+    return GaitEstimate(best, period, phases, duty, best_error)
