@@ -4,6 +4,10 @@
 # 5000 env steps per epoch. LayerNorm critics: DESIGN.md (fast SAC on A1).
 # init_alpha 0.05: rewards are at most ~1 per step, so alpha = 1 would let the entropy
 # bonus swamp them for the ~10k updates auto-tuning needs to bring it down.
+# Speed weighted 0.40 instead of Table 2's 0.17: at 0.17 the bound traded speed for
+# pattern and plateaued near 0.8 m/s. Against control-rate chatter the previous action
+# is observed and the action-rate term weighted 0.2. A yaw-rate command in [-1, 1] rad/s
+# (tracking weighted 0.15) lets the multi-skill stage steer it.
 skill: bound
 train:
   steps: 400000
@@ -51,15 +55,20 @@ task:
   weights:
     orientation: 0.068
     height: 0.068
-    velocity: 0.17
+    velocity: 0.4
     torque: 0.017
     joint_velocity: 0.017
     body_contact: 0.048
     foot_contact: 0.0
     foot_placement: 0.034
     swing_stance: 0.034
-    yaw_rate: 0.068
+    yaw_rate: 0.15
     reference_contact: 0.476
+    action_rate: 0.2
+  yaw_rate_command_range:
+  - -1.0
+  - 1.0
+  observe_previous_action: true
 sac:
   hidden:
   - 256
