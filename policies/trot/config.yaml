@@ -1,14 +1,15 @@
 skill: trot
 train:
-  steps: 400000
+  steps: 200000
   num_envs: 4
   epoch_steps: 5000
-  warmup_steps: 5000
+  warmup_steps: 0
   updates_per_step: 1.0
   updates_per_call: 50
   replay_size: 1000000
   save_replay: true
   seed: 0
+  init_from: runs/trot-a
 task:
   name: trot
   gait: trot
@@ -23,7 +24,10 @@ task:
   terminate_on_fall: true
   fall_tilt_deg: 60.0
   friction: 1.0
-  friction_range: null
+  friction_range:
+  - 0.5
+  - 1.0
+  payload_range: null
   push_force: 0.0
   push_duration_s: 0.1
   push_interval_s: 2.0
@@ -34,6 +38,13 @@ task:
   base_height_target: 0.25
   foot_swing_height: 0.08
   target_speed: 0.8
+  velocity_alpha: -8.0
+  speed_curriculum_lead: 0.0
+  speed_curriculum_start: 0.0
+  yaw_rate_command_range:
+  - -1.0
+  - 1.0
+  observe_previous_action: false
   speed_cap: 4.0
   per_foot_contact_reward: false
   weights:
@@ -46,8 +57,9 @@ task:
     foot_contact: 0.0
     foot_placement: 0.034
     swing_stance: 0.034
-    yaw_rate: 0.068
+    yaw_rate: 0.15
     reference_contact: 0.476
+    action_rate: 0.0
 sac:
   hidden:
   - 256
