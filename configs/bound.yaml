@@ -6,7 +6,7 @@
 # bonus swamp them for the ~10k updates auto-tuning needs to bring it down.
 # Speed weighted 0.40 instead of Table 2's 0.17: at 0.17 the bound traded speed for
 # pattern and plateaued near 0.8 m/s. Against control-rate chatter the previous action
-# is observed and the action-rate term weighted 0.2. A yaw-rate command in [-1, 1] rad/s
+# is observed and the action-rate term weighted 0.4. A yaw-rate command in [-1, 1] rad/s
 # (tracking weighted 0.15) lets the multi-skill stage steer it.
 skill: bound
 train:
@@ -64,7 +64,7 @@ task:
     swing_stance: 0.034
     yaw_rate: 0.15
     reference_contact: 0.476
-    action_rate: 0.2
+    action_rate: 0.4
   yaw_rate_command_range:
   - -1.0
   - 1.0

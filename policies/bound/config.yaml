@@ -59,7 +59,7 @@ task:
     swing_stance: 0.034
     yaw_rate: 0.15
     reference_contact: 0.476
-    action_rate: 0.2
+    action_rate: 0.4
 sac:
   hidden:
   - 256
