@@ -146,11 +146,11 @@ def evaluation_config(policy, skill: str, friction: float = 1.0, push: float = 0
     command fixed at `yaw_rate` rad/s; raises if the policy is for another
     skill or observation layout."""
     from skillswitch.policies.saved import check_compatible
-    from skillswitch.tasks import observation_layout, task_config
+    from skillswitch.tasks import task_config
 
     trained = {k: v for k, v in (policy.metadata.get("task_config") or {}).items() if k != "name"}
     turning = policy.yaw_rate_command_range is not None
-    check_compatible(policy, skill, observation_layout(skill != "recovery", turning, policy.observes_previous_action))
+    check_compatible(policy, skill)
     if yaw_rate and not turning:
         raise SkillswitchError(f"policy {policy.path} was trained without a turn command; it cannot take yaw_rate={yaw_rate}")
     overrides = {"friction_range": None, "payload_range": None, "friction": friction, "push_force": push}

@@ -29,7 +29,8 @@ def expert_inputs(turning_experts: tuple[str, ...] = (),
     """Goal-task observation indices each expert reads, in EXPERTS order: the shared
     state, a periodic expert's clock, a turning expert's turn command, and the
     previous action for an expert that observes it (each expert's own layout)."""
-    previous = tuple(range(*previous_action_obs(turning_experts).indices(10**6)))
+    previous_slice = previous_action_obs(turning_experts)
+    previous = tuple(range(previous_slice.start, previous_slice.stop))
     base = tuple(range(OBS_DIM))
     out = []
     for name in EXPERTS:

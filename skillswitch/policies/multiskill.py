@@ -38,14 +38,11 @@ def file_sha256(path: str | os.PathLike) -> str:
 
 def load_experts(directory: str | os.PathLike) -> dict[str, SavedPolicy]:
     """The five experts `directory/<skill>` (e.g. `policies`), checked against their skills."""
-    from skillswitch.tasks import observation_layout
-
     directory = Path(directory)
     experts = {}
     for name in EXPERTS:
         policy = load_policy(directory / name)
-        check_compatible(policy, name, observation_layout(name != "recovery", policy.yaw_rate_command_range is not None,
-                                                          policy.observes_previous_action))
+        check_compatible(policy, name)
         experts[name] = policy
     return experts
 

@@ -103,10 +103,15 @@ def load_policy(path: str | os.PathLike) -> SavedPolicy:
     return SavedPolicy(weights, metadata, directory)
 
 
-def check_compatible(policy: SavedPolicy, skill: str, observation_layout: list) -> None:
-    """Raise when `policy` was trained for another skill or observation layout."""
+def check_compatible(policy: SavedPolicy, skill: str) -> None:
+    """Raise when `policy` was trained for another skill, or records another observation
+    layout than today's task gives for that skill with the policy's own options."""
+    from skillswitch.tasks import observation_layout
+
     if policy.skill != skill:
         raise SkillswitchError(f"policy {policy.path} was trained for {policy.skill!r}, not {skill!r}")
+    layout = observation_layout(skill != "recovery", policy.yaw_rate_command_range is not None,
+                                policy.observes_previous_action)
     saved = [tuple(x) for x in policy.metadata["observation_layout"]]
-    if saved != [tuple(x) for x in observation_layout]:
-        raise SkillswitchError(f"policy {policy.path} expects observation layout {saved}, this task gives {observation_layout}")
+    if saved != [tuple(x) for x in layout]:
+        raise SkillswitchError(f"policy {policy.path} expects observation layout {saved}, this task gives {layout}")

@@ -116,7 +116,8 @@ def previous_action_obs(turning_experts: tuple[str, ...] = ()) -> slice:
 def goal_obs_dim(turning_experts: tuple[str, ...] = (), previous_action_experts: tuple[str, ...] = ()) -> int:
     """Goal-task observation width: 31, plus the turn command if any expert turns, plus
     the previous action if any expert observes it."""
-    return previous_action_obs(turning_experts).stop if previous_action_experts else TURN_OBS + (1 if turning_experts else 0)
+    previous = previous_action_obs(turning_experts)
+    return previous.stop if previous_action_experts else previous.start
 
 
 def goal_config(**overrides) -> GoalConfig:
