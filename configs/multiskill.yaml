@@ -26,6 +26,9 @@ goal:
 composite:
   gating_hidden: [256, 256]
   weighting: product
+  # a first run without it (runs/multiskill-a) put pace first everywhere for 176k steps
+  expert_exploration: 0.3
+  exploration_segment_s: [1.0, 3.0]
 switch:
   # paper: population 50, sigma 1 m, start (2, 5), bounds [0, 15], a generation per 20 RL iterations
   population: 50

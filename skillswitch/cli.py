@@ -69,7 +69,7 @@ def _cmd_train_multiskill(args: argparse.Namespace) -> int:
 
 
 def _cmd_eval(args: argparse.Namespace) -> int:
-    if args.skill == "multiskill":
+    if args.skill in ("multiskill", "switching"):
         return _eval_multiskill(args)
     from skillswitch.evaluate.rollout import evaluate, evaluation_config
     from skillswitch.policies.saved import load_policy
@@ -82,11 +82,16 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
 def _eval_multiskill(args: argparse.Namespace) -> int:
     from skillswitch.evaluate.multiskill import evaluate_multiskill, format_bands
-    from skillswitch.policies.multiskill import load_multiskill
+    from skillswitch.policies.multiskill import load_multiskill, switching_policy
 
-    policy = load_multiskill(args.policy)
+    if args.skill == "switching":
+        policy = switching_policy(args.policy, tuple(args.bands.split(",")), args.x1, args.x2)
+    else:
+        policy = load_multiskill(args.policy)
     result = evaluate_multiskill(policy, episodes=args.episodes, seed=args.seed, push=args.push, friction=args.friction)
     result = {**result, "policy": str(args.policy)}
+    if args.skill == "switching":
+        result["band_experts"] = dict(zip(("near", "mid", "far"), policy.bands))
     if args.json:
         return _print_result(result, True)
     _print_result({k: v for k, v in result.items() if k != "bands"}, False)
@@ -193,10 +198,19 @@ def build_parser() -> argparse.ArgumentParser:
                                "mean_time_to_goal_s, fall_rate, recovered_falls (upright again within 3 s); "
                                "goal_reach_rate_front from a second batch with goals within 45 deg of the initial heading; "
                                "and per band (near: d < x1, mid: x1..x2, far: >= x2; upright steps only) the fraction of steps "
-                               "each expert has the largest gating weight, the mean weights and the gait the footfalls show."))
-    ev.add_argument("skill", help="what the policy was trained for: " + ", ".join(skills) + ", or multiskill")
+                               "each expert has the largest gating weight, the mean weights and the gait the footfalls show.",
+                               "switching: the paper's baseline on the same goal episodes and metrics: one expert at a time, "
+                               "recovery while the trunk tilts past 60 deg, else --bands' expert for the distance band "
+                               "(--x1, --x2), over the experts in --policy (e.g. policies)."))
+    ev.add_argument("skill", help="what the policy was trained for: " + ", ".join(skills)
+                    + ", multiskill, or switching (the rule-switched baseline)")
     ev.add_argument("--policy", required=True, help="policy directory (or its policy.npz / policy.json); for multiskill "
-                                                    "the folder with gating.npz and multiskill.json")
+                                                    "the folder with gating.npz and multiskill.json; for switching the "
+                                                    "folder holding the five experts")
+    ev.add_argument("--bands", default="trot,bound,gallop", metavar="NEAR,MID,FAR",
+                    help="switching: the expert for each distance band (default: trot,bound,gallop)")
+    ev.add_argument("--x1", type=float, default=2.0, help="switching: near/mid switch distance, m (default: 2.0)")
+    ev.add_argument("--x2", type=float, default=5.0, help="switching: mid/far switch distance, m (default: 5.0)")
     ev.add_argument("--episodes", type=int, default=20, help="episodes of 10 s (default: 20; multiskill runs two batches of N)")
     ev.add_argument("--seed", type=int, default=1_000_000, help="evaluation seed (default: 1000000, unused by training)")
     ev.add_argument("--push", type=float, default=0.0, metavar="N", help="random horizontal pushes of N newtons for 0.1 s, every ~2 s (default: none)")

@@ -13,9 +13,9 @@ from skillswitch.errors import SkillswitchError
 from skillswitch.evaluate.multiskill import (BANDS, CONTEXTS, evaluate_multiskill, robot_falls, showcase_run)
 from skillswitch.evaluate.rollout import DT
 from skillswitch.policies.composite import GATING_INPUT
-from skillswitch.policies.multiskill import load_multiskill, save_multiskill
+from skillswitch.policies.multiskill import load_multiskill, save_multiskill, switching_policy
 from skillswitch.policies.saved import load_policy
-from skillswitch.tasks.goal import EXPERTS
+from skillswitch.tasks.goal import EXPERTS, GOAL_OBS, GoalConfig, GoalTask
 
 EVAL_KEYS = {"episodes", "seed", "push_n", "goal_reach_rate", "goal_reach_rate_front", "mean_time_to_goal_s",
              "fall_rate", "recovered_falls", "x1", "x2", "bands"}
@@ -108,6 +108,36 @@ def test_eval_multiskill_cli_prints_json_and_a_table(policies_dir, capsys):
     assert main(["eval", "multiskill", "--policy", str(policies_dir / "multiskill"), "--episodes", "2", "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
     assert EVAL_KEYS <= set(result) and result["episodes"] == 2
+
+
+def test_switching_baseline_acts_with_the_bands_expert_or_recovery_when_tilted(policies_dir):
+    policy = switching_policy(policies_dir, ("pace", "bound", "gallop"), x1=2.0, x2=5.0)
+    task = GoalTask(GoalConfig(), num=4, seed=0)
+    obs = task.reset()
+    obs[:, GOAL_OBS] = np.array([[1.0, 0.0], [0.0, 3.0], [-9.0, 0.0], [1.0, 1.0]]) / 15.0
+    obs[:, 0:3] = [0.0, 0.0, -1.0]   # upright (some goal episodes start fallen)
+    obs[3, 0:3] = [0.0, -1.0, 0.0]   # lying on its side: gravity along the base y axis
+    mean, log_std, weights = policy.gaussian(obs)
+    chosen = ["pace", "bound", "gallop", "recovery"]
+    assert weights.argmax(axis=1).tolist() == [EXPERTS.index(n) for n in chosen] and (weights.sum(axis=1) == 1).all()
+    inputs = {"recovery": list(range(21))}
+    for n, name in enumerate(chosen):
+        k = EXPERTS.index(name)
+        expert = policy.experts[name]
+        columns = inputs.get(name) or list(range(21)) + [GOAL_OBS.stop + 2 * (k - 1), GOAL_OBS.stop + 2 * k - 1]
+        own_mean, own_log_std = expert.gaussian(obs[n:n + 1, columns])
+        np.testing.assert_allclose(mean[n], own_mean[0], rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(log_std[n], own_log_std[0], rtol=1e-5, atol=1e-6)
+
+
+def test_eval_switching_cli_scores_the_baseline_and_rejects_bad_bands(policies_dir, capsys):
+    assert main(["eval", "switching", "--policy", str(policies_dir), "--bands", "trot,trot,gallop",
+                 "--episodes", "2", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert EVAL_KEYS <= set(result) and result["band_experts"] == {"near": "trot", "mid": "trot", "far": "gallop"}
+    assert result["bands"]["near"]["steps"] == 0 or result["bands"]["near"]["dominant_fraction"]["trot"] == 1.0
+    assert main(["eval", "switching", "--policy", str(policies_dir), "--bands", "trot,walk,gallop"]) == 2
+    assert "bands must name three experts" in capsys.readouterr().err
 
 
 def test_showcase_moves_the_goal_away_and_knocks_the_robot_over(tmp_path):

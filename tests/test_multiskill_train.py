@@ -18,7 +18,7 @@ from skillswitch.tasks.goal import EXPERTS
 TINY = {"train": {"epoch_steps": 80, "warmup_steps": 0, "num_envs": 2, "updates_per_call": 10, "steps": 160},
         "goal": {"episode_steps": 40},
         "sac": {"hidden": [32, 32], "batch_size": 32},
-        "composite": {"gating_hidden": [32, 32]},
+        "composite": {"gating_hidden": [32, 32], "expert_exploration": 0.3, "exploration_segment_s": [0.1, 0.3]},
         "switch": {"population": 4, "rl_iterations_per_generation": 1, "candidate_updates": 4, "eval_episodes": 1}}
 
 
@@ -61,6 +61,35 @@ def test_resume_continues_exactly(tmp_path, random_experts_dir, tiny_config):
         np.testing.assert_allclose(a[k], b[k], atol=1e-6)
     assert (json.loads((straight / "cma_history.json").read_text())
             == json.loads((resumed / "cma_history.json").read_text()))
+
+
+def test_expert_exploration_acts_segments_with_one_experts_own_action(tmp_path, random_experts_dir):
+    path = tmp_path / "explore.yaml"
+    path.write_text(yaml.safe_dump({**TINY, "composite": {"gating_hidden": [32, 32], "expert_exploration": 0.5,
+                                                          "exploration_segment_s": [0.2, 0.4]}}))
+    trainee = MultiSkillTrainee(multiskill_run_config(random_experts_dir, path), tmp_path / "run")
+    trainee.epoch_start(0)
+    obs = trainee.task.reset()
+    composite = np.full((2, 12), 5.0, np.float32)  # outside [-1, 1]: marks the composite's own actions
+    acting = []
+    for t in range(3000):
+        actions = trainee.behaviour(obs, composite, 2 * t)
+        acting.append(trainee.explore_expert.copy())
+        for n, k in enumerate(trainee.explore_expert):
+            if k < 0:
+                assert (actions[n] == 5.0).all()
+                continue
+            expert = trainee.experts[EXPERTS[k]]
+            mean, log_std = expert.gaussian(obs[n, list(trainee.expert_inputs[k])])
+            z = (np.arctanh(np.clip(actions[n], -0.999999, 0.999999)) - mean) / np.exp(log_std)
+            assert np.abs(z).max() < 6.0  # a sample of that expert's own Gaussian
+    acting = np.array(acting)
+    assert 0.4 < (acting >= 0).mean() < 0.6
+    assert set(np.unique(acting[acting >= 0])) == set(range(len(EXPERTS)))
+    for n in range(2):  # segments of 0.2-0.4 s are 5-10 steps of one expert
+        edges = np.flatnonzero(np.diff(np.concatenate(([-1], acting[:, n], [-1]))))
+        lengths = [b - a for a, b in zip(edges[:-1], edges[1:]) if acting[a, n] >= 0]
+        assert min(lengths[:-1]) >= 5 and max(lengths) <= 30  # back-to-back segments of one expert join
 
 
 def test_resume_refuses_changed_experts(tmp_path, random_experts_dir, tiny_config):

@@ -28,13 +28,15 @@ from pathlib import Path
 
 import numpy as np
 
-from skillswitch.config import build, field, load_yaml, to_dict, validate
+from skillswitch.config import build, field, interval, load_yaml, number_in, to_dict, validate
 from skillswitch.errors import SkillswitchError
 from skillswitch.learn.switching import EXECUTORS, HISTORY_FILE, SwitchSearch, SwitchSearchConfig, make_executor
 from skillswitch.learn.train import TrainConfig, run_training
+from skillswitch.policies.composite import expert_inputs
 from skillswitch.policies.mcp import WEIGHTINGS
 from skillswitch.policies.multiskill import expert_clocks, expert_features, file_sha256, load_experts
 from skillswitch.tasks.goal import COMPONENTS, EXPERTS, GoalConfig, GoalTask, relabel
+from skillswitch.tasks.skills import DT
 
 SECTIONS = ("train", "goal", "sac", "composite", "switch")
 
@@ -43,12 +45,26 @@ def _is_hidden(x) -> bool:
     return isinstance(x, tuple) and len(x) >= 1 and all(isinstance(v, int) and v >= 1 for v in x)
 
 
+def _is_duration_range(x) -> bool:
+    return (isinstance(x, tuple) and len(x) == 2 and all(isinstance(v, (int, float)) for v in x)
+            and 0 < x[0] <= x[1])
+
+
 @dataclass(frozen=True)
 class CompositeConfig:
     # Paper: gating network 2 x 256 ReLU, softmax over the five experts.
     gating_hidden: tuple[int, ...] = field((256, 256), "gating network hidden widths", _is_hidden, "widths >= 1")
     weighting: str = field("product", "MCP weighting: product (precision-weighted, correct) or paper (as printed)",
                            lambda x: x in WEIGHTINGS, " or ".join(WEIGHTINGS))
+    # Ours: the gating gradient only compares actions near the composite's, so a gating that
+    # starts on one expert rarely tries another where it would pay (a first run stayed on pace
+    # everywhere).  SAC is off-policy: segments acted by one expert alone put every skill in
+    # every situation into the replay, and the critic can then rate them.
+    expert_exploration: float = field(0.0, "long-run fraction of training steps acted by one randomly chosen expert "
+                                      "alone (its own stochastic action), in segments", number_in(0.0, 1.0, hi_open=True),
+                                      interval(0.0, 1.0, hi_open=True))
+    exploration_segment_s: tuple[float, float] = field((1.0, 3.0), "range of an exploration segment's length, s "
+                                                       "(uniform)", _is_duration_range, "(lo, hi) with 0 < lo <= hi")
 
     def __post_init__(self):
         validate(self)
@@ -154,6 +170,10 @@ class MultiSkillTrainee:
         self.weights = (config.goal.weight_goal, config.goal.weight_contact, config.goal.weight_rest)
         self._executor = None
         self.probe_rng = np.random.default_rng([config.train.seed, 2])  # observations the logged expert weights are taken on
+        self.expert_inputs = expert_inputs(config.goal.turning_experts, config.goal.previous_action_experts)
+        self.explore_expert = np.full(config.train.num_envs, -1)   # the expert acting alone, -1: the composite
+        self.explore_left = np.zeros(config.train.num_envs, dtype=np.int64)
+        self.explored_steps = 0
 
     def config_dict(self) -> dict:
         return self.config.to_dict()
@@ -180,7 +200,37 @@ class MultiSkillTrainee:
         return sac.init(key, self.task.obs_dim, self.task.act_dim, self.sac, actor=actor, frozen=frozen)
 
     def epoch_start(self, env_steps: int) -> None:
-        pass
+        # every epoch starts fresh episodes (`run_training`), so no segment outlives one:
+        # nothing to checkpoint, and --resume continues exactly
+        self.explore_expert[:] = -1
+        self.explore_left[:] = 0
+        self.explored_steps = 0
+
+    def behaviour(self, obs: np.ndarray, actions: np.ndarray, env_steps: int) -> np.ndarray:
+        """The composite's actions, except on robots in an exploration segment, which take
+        their segment's expert's own sampled action (`CompositeConfig.expert_exploration`)."""
+        c = self.config.composite
+        if c.expert_exploration == 0.0:
+            return actions
+        rng = np.random.default_rng([self.train.seed, 3, env_steps])   # stateless: resumes exactly
+        lo, hi = (max(1, int(round(t / DT))) for t in c.exploration_segment_s)
+        # a free robot starts a segment with probability q per step; segments last L steps on
+        # average, so the long-run explored fraction is qL / (1 + qL) = expert_exploration
+        q = c.expert_exploration / ((lo + hi) / 2 * (1.0 - c.expert_exploration))
+        start = (self.explore_left == 0) & (rng.uniform(size=len(actions)) < q)
+        self.explore_expert[self.explore_left == 0] = -1
+        self.explore_expert[start] = rng.integers(len(EXPERTS), size=int(start.sum()))
+        self.explore_left[start] = rng.integers(lo, hi + 1, size=int(start.sum()))
+        actions = np.array(actions, dtype=np.float32)
+        for k, name in enumerate(EXPERTS):
+            rows = np.flatnonzero(self.explore_expert == k)
+            if len(rows):
+                mean, log_std = self.experts[name].gaussian(obs[rows][:, self.expert_inputs[k]])
+                actions[rows] = np.tanh(mean + np.exp(log_std) * rng.standard_normal(mean.shape))
+        exploring = self.explore_left > 0
+        self.explored_steps += int(exploring.sum())
+        self.explore_left[exploring] -= 1
+        return actions
 
     def step(self, actions):
         obs, reward, terminated, truncated, components, distance = self.task.step(actions)
@@ -199,6 +249,8 @@ class MultiSkillTrainee:
         from skillswitch.learn import sac
 
         out = {"switch/x1": self.task.x1, "switch/x2": self.task.x2}
+        if self.config.composite.expert_exploration:
+            out["explore/expert_fraction"] = self.explored_steps / max(1, self.train.epoch_steps)
         probe = replay.sample(self.probe_rng, 2048)["obs"][0]
         weights = np.asarray(sac.actor_intermediates(state, probe)["expert_weights"][0])
         dominant = np.bincount(weights.argmax(axis=1), minlength=len(EXPERTS)) / len(weights)

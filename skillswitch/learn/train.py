@@ -196,6 +196,8 @@ class SkillTrainee:
     config, and one read back from a run's config.yaml, for --resume checks),
     `task` (obs_dim, act_dim, rng, reset(idx)), `component_names`,
     `extra_names`, `init_state(key)`, `epoch_start(env_steps)`,
+    `behaviour(obs, actions, env_steps)` (the actions the robots take, given
+    the learner's; SAC is off-policy, so exploration may replace some),
     `step(actions) -> obs, reward, terminated, truncated, components, extras,
     sums`, `prepare_batches(batches)` (e.g. relabel rewards),
     `epoch_end(epoch, state, replay, summary) -> summary additions`,
@@ -229,6 +231,9 @@ class SkillTrainee:
 
     def epoch_start(self, env_steps: int) -> None:
         self.task.set_speed_target(self.speed_target)
+
+    def behaviour(self, obs: np.ndarray, actions: np.ndarray, env_steps: int) -> np.ndarray:
+        return actions
 
     def step(self, actions):
         task = self.task
@@ -347,7 +352,7 @@ def _run_training(trainee, out: str | os.PathLike, resume: bool, progress_bar: b
                 actions = rng.uniform(-1.0, 1.0, size=(tc.num_envs, task.act_dim)).astype(np.float32)
             else:
                 key = jax.random.fold_in(act_key, env_steps)
-                actions = np.asarray(sac.act(state, obs, key, deterministic=False))
+                actions = trainee.behaviour(obs, np.asarray(sac.act(state, obs, key, deterministic=False)), env_steps)
             next_obs, reward, terminated, truncated, components, extras, sums = trainee.step(actions)
             replay.add_batch(obs, actions, reward, next_obs, terminated, reward_components=components, **extras)
             stats.add_step(components, sums)

@@ -56,13 +56,18 @@ def composite_gaussian(gating: Mapping[str, np.ndarray], experts: Sequence[Mappi
     """(mean, log_std, expert weights) of the composite for goal-task `obs` (..., 31 or 32);
     `inputs` are the experts' observation indices (default `expert_inputs()`)."""
     weights = softmax(mlp_forward(gating, obs[..., :GATING_INPUT], xp), xp)
+    return (*compose_experts(experts, obs, weights, weighting, xp, inputs), weights)
+
+
+def compose_experts(experts: Sequence[Mapping[str, np.ndarray]], obs, weights, weighting: str = "product", xp=np,
+                    inputs: tuple[tuple[int, ...], ...] | None = None):
+    """(mean, log_std) of the experts, each on its slice of goal-task `obs`, composed with `weights` (..., 5)."""
     means, log_stds = [], []
     for expert, idx in zip(experts, inputs or expert_inputs()):
         mean, log_std = numpy_actor_forward(expert, obs[..., np.asarray(idx)], xp)
         means.append(mean)
         log_stds.append(log_std)
-    mean, log_std = compose(xp.stack(means), xp.stack(log_stds), weights, weighting, xp)
-    return mean, log_std, weights
+    return compose(xp.stack(means), xp.stack(log_stds), weights, weighting, xp)
 
 
 def make_composite_actor(hidden: tuple[int, ...] = (256, 256), weighting: str = "product",

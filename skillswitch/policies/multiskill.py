@@ -24,10 +24,11 @@ import numpy as np
 
 from skillswitch.errors import SkillswitchError
 from skillswitch.npzio import load_npz, save_npz_atomic, write_text_atomic
-from skillswitch.policies.composite import composite_gaussian, expert_inputs
+from skillswitch.policies.composite import compose_experts, composite_gaussian, expert_inputs
 from skillswitch.policies.mcp import WEIGHTINGS
 from skillswitch.policies.saved import SavedPolicy, check_compatible, load_policy, read_format_json
-from skillswitch.tasks.goal import EXPERTS, PERIODIC_EXPERTS, goal_obs_dim
+from skillswitch.tasks.goal import (EXPERTS, FALL_TILT_DEG, GOAL_OBS, PERIODIC_EXPERTS, SWITCH_PATTERNS, GoalConfig,
+                                    band_index, goal_obs_dim)
 
 FORMAT = "skillswitch-multiskill/1"
 
@@ -86,6 +87,49 @@ class MultiSkillPolicy:
         return np.tanh(self.gaussian(obs)[0])
 
     __call__ = act
+
+
+@dataclass(frozen=True)
+class SwitchingPolicy:
+    """The paper's baseline: one single skill at a time, switched by rule.  Recovery while
+    the trunk tilts past the fall angle, else the band's expert for the distance to the
+    goal (near: d < x1, mid: x1 <= d < x2, far: d >= x2).  It has MultiSkillPolicy's
+    interface (its weights are one-hot), so `evaluate_multiskill` scores both alike."""
+    experts: dict[str, SavedPolicy]
+    bands: tuple[str, str, str]     # the expert for near, mid and far
+    metadata: dict                  # x1, x2 and goal_config, as a MultiSkillPolicy's
+    path: Path | None = None
+    weighting = "product"           # with one-hot weights the composite is the chosen expert exactly
+
+    def gaussian(self, obs: np.ndarray):
+        obs = np.asarray(obs, np.float32)
+        distance = np.linalg.norm(obs[..., GOAL_OBS], axis=-1) * self.metadata["goal_config"]["goal_distance_max"]
+        chosen = np.asarray([EXPERTS.index(n) for n in self.bands])[band_index(distance, self.metadata["x1"],
+                                                                                self.metadata["x2"])]
+        tilted = obs[..., 2] > -np.cos(np.deg2rad(FALL_TILT_DEG))   # gravity in the base frame: (0, 0, -1) upright
+        chosen = np.where(tilted, EXPERTS.index("recovery"), chosen)
+        weights = np.eye(len(EXPERTS), dtype=np.float32)[chosen]
+        mean, log_std = compose_experts([self.experts[n].weights for n in EXPERTS], obs, weights, self.weighting,
+                                        inputs=expert_inputs(**expert_features(self.experts)))
+        return mean, log_std, weights
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return np.tanh(self.gaussian(obs)[0])
+
+    __call__ = act
+
+
+def switching_policy(directory: str | os.PathLike, bands: tuple[str, ...] = SWITCH_PATTERNS, x1: float = 2.0,
+                     x2: float = 5.0) -> SwitchingPolicy:
+    """The rule-switched baseline over the experts `directory/<skill>` (e.g. `policies`)."""
+    if len(bands) != 3 or not set(bands) <= set(PERIODIC_EXPERTS):
+        raise SkillswitchError(f"bands must name three experts (near, mid, far) among {', '.join(PERIODIC_EXPERTS)}, "
+                               f"got {','.join(bands)}")
+    if not 0 <= x1 < x2:
+        raise SkillswitchError(f"switch distances need 0 <= x1 < x2, got x1={x1}, x2={x2}")
+    goal = {"goal_distance_max": GoalConfig().goal_distance_max}
+    return SwitchingPolicy(load_experts(directory), tuple(bands), {"x1": float(x1), "x2": float(x2), "goal_config": goal},
+                           Path(directory))
 
 
 def save_multiskill(directory: str | os.PathLike, gating: dict[str, np.ndarray], experts: dict[str, SavedPolicy],
