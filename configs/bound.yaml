@@ -7,10 +7,11 @@
 # Speed weighted 0.40 instead of Table 2's 0.17: at 0.17 the bound traded speed for
 # pattern and plateaued near 0.8 m/s. Against control-rate chatter the previous action
 # is observed and the action-rate term weighted 0.4. A yaw-rate command in [-1, 1] rad/s
-# (tracking weighted 0.15) lets the multi-skill stage steer it.
+# (tracking weighted 0.15) lets the multi-skill stage steer it. Contact match was 0.72 at
+# 400k steps and 0.78 at 600k.
 skill: bound
 train:
-  steps: 400000
+  steps: 600000
   num_envs: 8
   epoch_steps: 5000
   warmup_steps: 5000

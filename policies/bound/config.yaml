@@ -1,6 +1,6 @@
 skill: bound
 train:
-  steps: 400000
+  steps: 600000
   num_envs: 8
   epoch_steps: 5000
   warmup_steps: 5000
