@@ -85,7 +85,7 @@ def _eval_multiskill(args: argparse.Namespace) -> int:
     from skillswitch.policies.multiskill import load_multiskill, switching_policy
 
     if args.skill == "switching":
-        policy = switching_policy(args.policy, tuple(args.bands.split(",")), args.x1, args.x2)
+        policy = switching_policy(args.policy, tuple(args.bands.split(",")), args.x1, args.x2, args.turn_gain)
     else:
         policy = load_multiskill(args.policy)
     result = evaluate_multiskill(policy, episodes=args.episodes, seed=args.seed, push=args.push, friction=args.friction)
@@ -211,6 +211,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="switching: the expert for each distance band (default: trot,bound,gallop)")
     ev.add_argument("--x1", type=float, default=2.0, help="switching: near/mid switch distance, m (default: 2.0)")
     ev.add_argument("--x2", type=float, default=5.0, help="switching: mid/far switch distance, m (default: 5.0)")
+    ev.add_argument("--turn-gain", type=float, metavar="G",
+                    help="switching: the experts' turn command per radian of goal bearing (default: the goal task's, 4)")
     ev.add_argument("--episodes", type=int, default=20, help="episodes of 10 s (default: 20; multiskill runs two batches of N)")
     ev.add_argument("--seed", type=int, default=1_000_000, help="evaluation seed (default: 1000000, unused by training)")
     ev.add_argument("--push", type=float, default=0.0, metavar="N", help="random horizontal pushes of N newtons for 0.1 s, every ~2 s (default: none)")

@@ -120,14 +120,16 @@ class SwitchingPolicy:
 
 
 def switching_policy(directory: str | os.PathLike, bands: tuple[str, ...] = SWITCH_PATTERNS, x1: float = 2.0,
-                     x2: float = 5.0) -> SwitchingPolicy:
-    """The rule-switched baseline over the experts `directory/<skill>` (e.g. `policies`)."""
+                     x2: float = 5.0, turn_gain: float | None = None) -> SwitchingPolicy:
+    """The rule-switched baseline over the experts `directory/<skill>` (e.g. `policies`);
+    `turn_gain` is the goal task's (GoalConfig's default if None)."""
     if len(bands) != 3 or not set(bands) <= set(PERIODIC_EXPERTS):
         raise SkillswitchError(f"bands must name three experts (near, mid, far) among {', '.join(PERIODIC_EXPERTS)}, "
                                f"got {','.join(bands)}")
     if not 0 <= x1 < x2:
         raise SkillswitchError(f"switch distances need 0 <= x1 < x2, got x1={x1}, x2={x2}")
-    goal = {"goal_distance_max": GoalConfig().goal_distance_max}
+    goal = {"goal_distance_max": GoalConfig().goal_distance_max,
+            "turn_gain": GoalConfig().turn_gain if turn_gain is None else turn_gain}
     return SwitchingPolicy(load_experts(directory), tuple(bands), {"x1": float(x1), "x2": float(x2), "goal_config": goal},
                            Path(directory))
 

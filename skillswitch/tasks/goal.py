@@ -97,9 +97,9 @@ class GoalConfig:
     # A proportional heading controller: the gating network picks the gait, the turn command
     # points the turning experts at the goal (at most 1 rad/s).  The experts turn at a fraction
     # of their command (trot +0.42 rad/s at 0.5), so the gain saturates the command from 0.25 rad
-    # of bearing on: switching by distance alone (`skillswitch eval switching`, pace near and
-    # mid, gallop far) reached goals within 45 deg 0.80 / 0.85 / 0.95 of the time at gains
-    # 1 / 2 / 4 (20 episodes each), the gallop alone 0.25 / 0.45 / 0.70.
+    # of bearing on.  `skillswitch eval switching --turn-gain G` at gains 1 / 2 / 4: the gallop
+    # alone reached goals within 45 deg 0.30 / 0.50 / 0.75 of the time, pace near and mid with
+    # gallop far 0.70 / 0.85 / 0.85 (20 episodes each).
     turn_gain: float = field(4.0, "turn command per radian of goal bearing, 1/s", positive, "> 0")
     turn_rate_max: float = field(1.0, "largest turn command, rad/s (keep within the experts' trained range)", positive, "> 0")
     clocks: dict = field(_default_clocks(), "phase clock of each periodic expert: pattern, period (s), duty", _is_clocks,
