@@ -1,20 +1,21 @@
-# Run config for `skillswitch train gallop --config configs/gallop.yaml`.
-# Sections: train (the loop), task (skillswitch.tasks.TaskConfig), sac (skillswitch.learn.sac.SACConfig).
-# Paper defaults: batch 128, lr 3e-4, weight decay 1e-6, tau 0.001, gamma 0.955,
-# 5000 env steps per epoch. LayerNorm critics: DESIGN.md (fast SAC on A1).
-# init_alpha 0.05: rewards are at most ~1 per step, so alpha = 1 would let the entropy
-# bonus swamp them for the ~10k updates auto-tuning needs to bring it down.
+# Run config for `skillswitch train gallop --config configs/gallop.yaml`, from scratch: stage 1
+# (configs/gallop-stage1.yaml) trains into OUT/init-run first; this stage 2 starts from it,
+# weights speed 0.40 instead of 0.17 (stage 1 trades speed for pattern and
+# plateaus near 1 m/s), starts the speed curriculum at 1.2 m/s with a 0.4 m/s lead,
+# adds a yaw-rate command in [-1, 1] rad/s as a 24th input (zero weights at the start)
+# and weights yaw-rate tracking 0.15 instead of 0.068, so the multi-skill stage can steer it.
 skill: gallop
 train:
-  steps: 400000
+  steps: 300000
   num_envs: 8
   epoch_steps: 5000
-  warmup_steps: 5000
+  warmup_steps: 0
   updates_per_step: 0.5
   updates_per_call: 50
   replay_size: 1000000
   save_replay: true
   seed: 0
+  init_from: configs/gallop-stage1.yaml
 task:
   name: gallop
   gait: gallop
@@ -44,22 +45,25 @@ task:
   foot_swing_height: 0.08
   target_speed: 2.5
   velocity_alpha: -4.0
-  speed_curriculum_lead: 0.3
-  speed_curriculum_start: 0.5
+  speed_curriculum_lead: 0.4
+  speed_curriculum_start: 1.2
   speed_cap: 4.0
   per_foot_contact_reward: false
   weights:
     orientation: 0.068
     height: 0.068
-    velocity: 0.17
+    velocity: 0.4
     torque: 0.017
     joint_velocity: 0.017
     body_contact: 0.048
     foot_contact: 0.0
     foot_placement: 0.034
     swing_stance: 0.034
-    yaw_rate: 0.068
+    yaw_rate: 0.15
     reference_contact: 0.476
+  yaw_rate_command_range:
+  - -1.0
+  - 1.0
 sac:
   hidden:
   - 256

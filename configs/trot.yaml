@@ -1,20 +1,21 @@
-# Run config for `skillswitch train trot --config configs/trot.yaml`.
-# Sections: train (the loop), task (skillswitch.tasks.TaskConfig), sac (skillswitch.learn.sac.SACConfig).
-# Paper defaults: batch 128, lr 3e-4, weight decay 1e-6, tau 0.001, gamma 0.955,
-# 5000 env steps per epoch. LayerNorm critics: DESIGN.md (fast SAC on A1).
-# init_alpha 0.05: rewards are at most ~1 per step, so alpha = 1 would let the entropy
-# bonus swamp them for the ~10k updates auto-tuning needs to bring it down.
+# Run config for `skillswitch train trot --config configs/trot.yaml`, from scratch: stage 1
+# (configs/trot-stage1.yaml) trains into OUT/init-run first; this stage 2 starts from it,
+# randomizes friction in [0.5, 1.0], tracks speed with velocity_alpha -8 (stage 1
+# used Table 1's -18.42 and ran 0.63 m/s against 0.8),
+# adds a yaw-rate command in [-1, 1] rad/s as a 24th input (zero weights at the start)
+# and weights yaw-rate tracking 0.15 instead of 0.068, so the multi-skill stage can steer it.
 skill: trot
 train:
-  steps: 400000
+  steps: 200000
   num_envs: 4
   epoch_steps: 5000
-  warmup_steps: 5000
+  warmup_steps: 0
   updates_per_step: 1.0
   updates_per_call: 50
   replay_size: 1000000
   save_replay: true
   seed: 0
+  init_from: configs/trot-stage1.yaml
 task:
   name: trot
   gait: trot
@@ -29,7 +30,9 @@ task:
   terminate_on_fall: true
   fall_tilt_deg: 60.0
   friction: 1.0
-  friction_range: null
+  friction_range:
+  - 0.5
+  - 1.0
   payload_range: null
   push_force: 0.0
   push_duration_s: 0.1
@@ -53,8 +56,12 @@ task:
     foot_contact: 0.0
     foot_placement: 0.034
     swing_stance: 0.034
-    yaw_rate: 0.068
+    yaw_rate: 0.15
     reference_contact: 0.476
+  yaw_rate_command_range:
+  - -1.0
+  - 1.0
+  velocity_alpha: -8.0
 sac:
   hidden:
   - 256

@@ -180,3 +180,36 @@ def test_init_from_starts_a_turning_gait_from_a_straight_one(tmp_path, tiny_conf
     bigger = sac.init(jax.random.PRNGKey(5), source.obs_dim, source.act_dim, sac.SACConfig.from_dict({"hidden": [16]}))
     with pytest.raises(SkillswitchError, match="only trailing observation entries may be added"):
         sac.warm_start(bigger, source)
+
+
+def test_init_from_a_run_config_trains_the_first_stage_then_this_one_and_resumes_either(tmp_path, tiny_config):
+    """One command retrains a staged recipe: the first stage runs into OUT/init-run, the second
+    starts from it; an interrupted first stage continues with --resume, a finished one is kept."""
+    from skillswitch.learn import sac
+    from skillswitch.learn.train import INIT_RUN, learner_path
+
+    stage1 = tmp_path / "stage1.yaml"
+    stage1.write_text(yaml.safe_dump({**TINY, "train": {**TINY["train"], "steps": 800}}))
+    stage2 = tmp_path / "stage2.yaml"
+    stage2.write_text(yaml.safe_dump({**TINY, "train": {**TINY["train"], "init_from": str(stage1), "warmup_steps": 0,
+                                                        "steps": 400},
+                                      "task": {"yaw_rate_command_range": [-1.0, 1.0]}}))
+    # the first stage is interrupted after one epoch (as if the session ended)
+    train(run_config("trot", stage1, steps=400), tmp_path / "run" / INIT_RUN, progress_bar=False)
+    with pytest.raises(SkillswitchError, match="already holds a first stage; pass --resume"):
+        train(run_config("trot", stage2), tmp_path / "run", progress_bar=False)
+    summary = train(run_config("trot", stage2), tmp_path / "run", resume=True, progress_bar=False)
+    first = json.loads((tmp_path / "run" / INIT_RUN / "metrics.jsonl").read_text().splitlines()[-1])
+    assert first["env_steps"] == 800 and summary["train/updates"] > 0
+    assert load_policy(tmp_path / "run").metadata["obs_dim"] == 24
+    assert yaml.safe_load((tmp_path / "run" / "config.yaml").read_text())["train"]["init_from"] == str(stage1)
+    # the same from scratch in one call gives the same policy
+    train(run_config("trot", stage2), tmp_path / "fresh", progress_bar=False)
+    a, b = load_npz(tmp_path / "run" / "policy.npz"), load_npz(tmp_path / "fresh" / "policy.npz")
+    for k in a:
+        np.testing.assert_allclose(a[k], b[k], atol=1e-6)
+    # extending the second stage leaves the finished first stage alone
+    before = learner_path(tmp_path / "fresh" / INIT_RUN).stat().st_mtime_ns
+    train(run_config("trot", stage2, steps=800), tmp_path / "fresh", resume=True, progress_bar=False)
+    assert learner_path(tmp_path / "fresh" / INIT_RUN).stat().st_mtime_ns == before
+    assert sac.load_learner(learner_path(tmp_path / "fresh")).obs_dim == 24

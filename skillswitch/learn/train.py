@@ -54,7 +54,9 @@ class TrainConfig:
     # costs a fraction of training from scratch.
     init_from: str | None = field(
         None, "start from another run's learner (its directory, a checkpoint folder or a learner.npz): actor, "
-        "critics and temperature; observation entries this run adds at the end get zero weights", optional_text,
+        "critics and temperature; observation entries this run adds at the end get zero weights.  A run "
+        "config (.yaml) instead names a first stage: `skillswitch train` trains it into OUT/init-run "
+        "first (seeded alike), so one command retrains a staged recipe from scratch", optional_text,
         "null or a path")
 
     def __post_init__(self):
@@ -129,6 +131,20 @@ def _latest_checkpoint(out: Path) -> Path:
     if not latest.is_file():
         raise SkillswitchError(f"nothing to resume: no checkpoint in {out}")
     return out / "checkpoint" / latest.read_text().strip()
+
+
+INIT_RUN = "init-run"   # where a first stage named by its run config trains, inside the run directory
+
+
+def is_run_config(source: str | os.PathLike | None) -> bool:
+    """Whether `init_from` names a first stage's run config rather than a trained run."""
+    return source is not None and str(source).endswith((".yaml", ".yml"))
+
+
+def _finished(out: Path, steps: int) -> bool:
+    if not (out / "checkpoint" / "latest").is_file():
+        return False
+    return json.loads((_latest_checkpoint(out) / "progress.json").read_text())["env_steps"] >= steps
 
 
 def learner_path(source: str | os.PathLike) -> Path:
@@ -275,7 +291,21 @@ class SkillTrainee:
 
 
 def train(config: RunConfig, out: str | os.PathLike, resume: bool = False, progress_bar: bool = True) -> dict:
-    """Train `config.skill` into run directory `out`; returns the last epoch's summary."""
+    """Train `config.skill` into run directory `out`; returns the last epoch's summary.
+
+    If `train.init_from` is a run config, that first stage trains into `out/init-run`
+    before this one starts from it (recursively, so a stage may have its own first
+    stage); --resume continues whichever stage was interrupted."""
+    out = Path(out)
+    if is_run_config(config.train.init_from):
+        first = run_config(config.skill, config.train.init_from, seed=config.train.seed)
+        first_out = out / INIT_RUN
+        started = (first_out / "checkpoint" / "latest").is_file()
+        if not _finished(first_out, first.train.steps):
+            if started and not resume:
+                raise SkillswitchError(f"{first_out} already holds a first stage; pass --resume to continue it")
+            train(first, first_out, resume=started, progress_bar=progress_bar)
+        resume = resume and (out / "checkpoint" / "latest").is_file()  # interrupted between the stages
     return run_training(SkillTrainee(config), out, resume, progress_bar)
 
 
@@ -309,7 +339,9 @@ def _run_training(trainee, out: str | os.PathLike, resume: bool, progress_bar: b
             raise SkillswitchError(f"--resume with settings that differ from {config_path} (only --steps may change)")
     elif (out / "checkpoint" / "latest").exists():
         raise SkillswitchError(f"{out} already holds a run; pass --resume to continue it or choose another --out")
-    warm_source = learner_path(tc.init_from) if tc.init_from is not None and not resume else None
+    warm_source = None
+    if tc.init_from is not None and not resume:
+        warm_source = learner_path(out / INIT_RUN if is_run_config(tc.init_from) else tc.init_from)
     out.mkdir(parents=True, exist_ok=True)
     write_text_atomic(config_path, yaml.safe_dump(trainee.config_dict(), sort_keys=False))
 

@@ -1,25 +1,25 @@
-# Stage 2 of the trot: `skillswitch train trot --config configs/trot-turning.yaml`
-# starts from the stage-1 run (configs/trot.yaml, default out runs/trot-seed0),
-# randomizes friction in [0.5, 1.0], tracks speed with velocity_alpha -8 (stage 1
-# used Table 1's -18.42 and ran 0.63 m/s against 0.8),
-# adds a yaw-rate command in [-1, 1] rad/s as a 24th input (zero weights at the start)
-# and weights yaw-rate tracking 0.15 instead of 0.068, so the multi-skill stage can steer it.
-skill: trot
+# Stage 1 of the gallop (straight, no turn command): `skillswitch train gallop --config configs/gallop.yaml`
+# trains it first, into OUT/init-run, and then stage 2 from it.
+# Sections: train (the loop), task (skillswitch.tasks.TaskConfig), sac (skillswitch.learn.sac.SACConfig).
+# Paper defaults: batch 128, lr 3e-4, weight decay 1e-6, tau 0.001, gamma 0.955,
+# 5000 env steps per epoch. LayerNorm critics: DESIGN.md (fast SAC on A1).
+# init_alpha 0.05: rewards are at most ~1 per step, so alpha = 1 would let the entropy
+# bonus swamp them for the ~10k updates auto-tuning needs to bring it down.
+skill: gallop
 train:
-  steps: 200000
-  num_envs: 4
+  steps: 400000
+  num_envs: 8
   epoch_steps: 5000
-  warmup_steps: 0
-  updates_per_step: 1.0
+  warmup_steps: 5000
+  updates_per_step: 0.5
   updates_per_call: 50
   replay_size: 1000000
   save_replay: true
   seed: 0
-  init_from: runs/trot-seed0
 task:
-  name: trot
-  gait: trot
-  gait_period: 0.4
+  name: gallop
+  gait: gallop
+  gait_period: 0.36
   gait_duty: null
   random_initial_phase: true
   episode_steps: 250
@@ -43,7 +43,10 @@ task:
   - 0.9
   base_height_target: 0.25
   foot_swing_height: 0.08
-  target_speed: 0.8
+  target_speed: 2.5
+  velocity_alpha: -4.0
+  speed_curriculum_lead: 0.3
+  speed_curriculum_start: 0.5
   speed_cap: 4.0
   per_foot_contact_reward: false
   weights:
@@ -56,12 +59,8 @@ task:
     foot_contact: 0.0
     foot_placement: 0.034
     swing_stance: 0.034
-    yaw_rate: 0.15
+    yaw_rate: 0.068
     reference_contact: 0.476
-  yaw_rate_command_range:
-  - -1.0
-  - 1.0
-  velocity_alpha: -8.0
 sac:
   hidden:
   - 256

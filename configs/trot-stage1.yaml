@@ -1,25 +1,25 @@
-# Stage 2 of the gallop: `skillswitch train gallop --config configs/gallop-turning.yaml`
-# starts from the stage-1 run (configs/gallop.yaml, default out runs/gallop-seed0),
-# weights speed 0.40 instead of 0.17 (stage 1 trades speed for pattern and
-# plateaus near 1 m/s), starts the speed curriculum at 1.2 m/s with a 0.4 m/s lead,
-# adds a yaw-rate command in [-1, 1] rad/s as a 24th input (zero weights at the start)
-# and weights yaw-rate tracking 0.15 instead of 0.068, so the multi-skill stage can steer it.
-skill: gallop
+# Stage 1 of the trot (straight, no turn command): `skillswitch train trot --config configs/trot.yaml`
+# trains it first, into OUT/init-run, and then stage 2 from it.
+# Sections: train (the loop), task (skillswitch.tasks.TaskConfig), sac (skillswitch.learn.sac.SACConfig).
+# Paper defaults: batch 128, lr 3e-4, weight decay 1e-6, tau 0.001, gamma 0.955,
+# 5000 env steps per epoch. LayerNorm critics: DESIGN.md (fast SAC on A1).
+# init_alpha 0.05: rewards are at most ~1 per step, so alpha = 1 would let the entropy
+# bonus swamp them for the ~10k updates auto-tuning needs to bring it down.
+skill: trot
 train:
-  steps: 300000
-  num_envs: 8
+  steps: 400000
+  num_envs: 4
   epoch_steps: 5000
-  warmup_steps: 0
-  updates_per_step: 0.5
+  warmup_steps: 5000
+  updates_per_step: 1.0
   updates_per_call: 50
   replay_size: 1000000
   save_replay: true
   seed: 0
-  init_from: runs/gallop-seed0
 task:
-  name: gallop
-  gait: gallop
-  gait_period: 0.36
+  name: trot
+  gait: trot
+  gait_period: 0.4
   gait_duty: null
   random_initial_phase: true
   episode_steps: 250
@@ -30,9 +30,7 @@ task:
   terminate_on_fall: true
   fall_tilt_deg: 60.0
   friction: 1.0
-  friction_range:
-  - 0.5
-  - 1.0
+  friction_range: null
   payload_range: null
   push_force: 0.0
   push_duration_s: 0.1
@@ -43,27 +41,21 @@ task:
   - 0.9
   base_height_target: 0.25
   foot_swing_height: 0.08
-  target_speed: 2.5
-  velocity_alpha: -4.0
-  speed_curriculum_lead: 0.4
-  speed_curriculum_start: 1.2
+  target_speed: 0.8
   speed_cap: 4.0
   per_foot_contact_reward: false
   weights:
     orientation: 0.068
     height: 0.068
-    velocity: 0.4
+    velocity: 0.17
     torque: 0.017
     joint_velocity: 0.017
     body_contact: 0.048
     foot_contact: 0.0
     foot_placement: 0.034
     swing_stance: 0.034
-    yaw_rate: 0.15
+    yaw_rate: 0.068
     reference_contact: 0.476
-  yaw_rate_command_range:
-  - -1.0
-  - 1.0
 sac:
   hidden:
   - 256
