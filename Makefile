@@ -26,6 +26,10 @@ demo: setup
 	for skill in recovery trot pace bound gallop; do \
 	  if [ -f policies/$$skill/policy.json ]; then $(BIN)/skillswitch eval $$skill --policy policies/$$skill --episodes 10 || exit 1; fi; \
 	done
+	if [ -f policies/multiskill/multiskill.json ]; then \
+	  $(BIN)/skillswitch eval multiskill --policy policies/multiskill --episodes 10 && \
+	  $(BIN)/skillswitch eval switching --policy policies --episodes 10; \
+	fi
 
 bench: setup
 	$(BIN)/skillswitch bench env --json

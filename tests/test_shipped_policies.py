@@ -46,3 +46,21 @@ def test_shipped_policy_matches_its_eval_json(skill):
     assert again["mean_forward_speed"] == pytest.approx(shipped["mean_forward_speed"], abs=0.05)
     assert again["contact_match"] == pytest.approx(shipped["contact_match"], abs=0.05)
     assert np.isfinite(again["mean_episode_return"])
+
+
+MULTISKILL = SHIPPED / "multiskill"
+
+
+@pytest.mark.skipif(not (MULTISKILL / "multiskill.json").is_file(), reason="no composite shipped in policies/multiskill")
+def test_shipped_composite_composes_the_shipped_experts_and_matches_its_eval_json():
+    from skillswitch.evaluate.multiskill import evaluate_multiskill
+    from skillswitch.policies.multiskill import load_multiskill
+
+    policy = load_multiskill(MULTISKILL)  # refuses experts whose files changed since it was shipped
+    shipped = json.loads((MULTISKILL / "eval.json").read_text())
+    again = evaluate_multiskill(policy, episodes=shipped["episodes"], seed=shipped["seed"])
+    for key in ("goal_reach_rate", "goal_reach_rate_front", "fall_rate"):
+        assert again[key] == pytest.approx(shipped[key], abs=0.1), key
+    for band, stats in shipped["bands"].items():
+        if stats["steps"]:
+            assert again["bands"][band]["dominant_fraction"] == pytest.approx(stats["dominant_fraction"], abs=0.1), band
