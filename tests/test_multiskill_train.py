@@ -218,7 +218,8 @@ def test_turning_experts_get_the_goal_bearing_as_their_turn_command(tmp_path, ti
     obs = trainee.task.reset()
     assert obs.shape == (2, 32)
     bearing = np.arctan2(obs[:, GOAL_OBS.start + 1], obs[:, GOAL_OBS.start])
-    np.testing.assert_allclose(obs[:, TURN_OBS], np.clip(bearing, -1.0, 1.0), atol=1e-6)
+    assert config.goal.turn_gain == 4.0
+    np.testing.assert_allclose(obs[:, TURN_OBS], np.clip(4.0 * bearing, -1.0, 1.0), atol=1e-6)
     inputs = dict(zip(EXPERTS, expert_inputs(config.goal.turning_experts)))
     assert inputs["trot"][-1] == TURN_OBS and TURN_OBS not in inputs["pace"] and TURN_OBS not in inputs["recovery"]
     run = tmp_path / "run"
