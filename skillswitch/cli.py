@@ -100,9 +100,6 @@ def _eval_multiskill(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    import os
-
-    os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering, read when mujoco is imported
     out = args.out or f"policies/{args.skill}"
     if args.skill == "multiskill":
         from skillswitch.evaluate.multiskill import multiskill_report
@@ -252,6 +249,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    import os
+
+    # headless rendering for `report`; MuJoCo reads it when first imported, which building
+    # the parser already does (the config help comes from the task modules)
+    os.environ.setdefault("MUJOCO_GL", "egl")
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
