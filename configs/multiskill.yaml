@@ -20,6 +20,9 @@ goal:
   goal_angle_max_deg: 180.0
   episode_steps: 250
   fallen_start_prob: 0.2
+  # r_g scaled to [0, 1]: with the paper's raw r_g (up to 76 a step) the contact term never
+  # chose a gait (runs/multiskill: recovery led near the goal, gallop in the mid band)
+  normalized_goal_reward: true
   weight_goal: 0.6
   weight_contact: 0.2
   weight_rest: 0.2

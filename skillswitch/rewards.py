@@ -176,9 +176,16 @@ def goal_heading(s: RobotState, goal_xy: np.ndarray) -> np.ndarray:
     return rbf(in_base, np.array([1.0, 0.0, 0.0]), ALPHA_GOAL_HEADING)
 
 
-def goal_tracking(s: RobotState, goal_xy: np.ndarray, height_target: float, speed_cap: float) -> np.ndarray:
+def goal_tracking(s: RobotState, goal_xy: np.ndarray, height_target: float, speed_cap: float,
+                  normalized: bool = False) -> np.ndarray:
     """r_g = r_hz r_phi (8 r_pg + 4 r_vg + 4 r_phig): tracking counts more the
-    closer the trunk is to its nominal height and orientation."""
-    return height(s, height_target) * orientation(s) * (
-        8.0 * goal_position(s, goal_xy) + 4.0 * goal_velocity(s, goal_xy, speed_cap) + 4.0 * goal_heading(s, goal_xy)
-    )
+    closer the trunk is to its nominal height and orientation.
+
+    `normalized` scales r_vg by 1 / cap^2 and the sum by 1 / 16, so r_g lies in
+    [0, 1] like r_f and r_e and the weights 0.6 / 0.2 / 0.2 mean what they say.
+    The paper's raw r_g reaches 8 + 4 cap^2 + 4; at 2.6 m/s its 4 v^2 alone is ~27
+    a step, which makes the contact term (at most 1) too small to choose a gait."""
+    velocity = goal_velocity(s, goal_xy, speed_cap)
+    total = 8.0 * goal_position(s, goal_xy) + 4.0 * (velocity / speed_cap ** 2 if normalized else velocity) \
+        + 4.0 * goal_heading(s, goal_xy)
+    return height(s, height_target) * orientation(s) * (total / 16.0 if normalized else total)

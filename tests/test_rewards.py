@@ -144,3 +144,8 @@ def test_goal_terms():
     assert r_g == pytest.approx(expected)
     # tracking pays less when the trunk sags
     assert R.goal_tracking(state(base_pos=[[0, 0, 0.15]], lin_vel_world=[[0.6, 0.8, 0]]), goal, 0.25, 4.0)[0] < 0.7 * r_g
+    # normalized: r_vg / cap^2 and the sum / 16, so at the goal's speed cap, facing it, on it, r_g is 1
+    normalized = R.goal_tracking(s, goal, 0.25, 4.0, normalized=True)[0]
+    assert normalized == pytest.approx((8 * math.exp(-0.74 * 25) + 4 * 1.0 / 16 + 4 * math.exp(-2.35 * 0.8)) / 16)
+    at_cap = state(base_pos=[[3.0, 4.0, 0.25]], lin_vel_world=[[6.0, 0.0, 0.0]])
+    assert R.goal_tracking(at_cap, np.array([[3.001, 4.0]]), 0.25, 4.0, normalized=True)[0] == pytest.approx(1.0)

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from skillswitch import rewards
-from skillswitch.config import build, field, integer, non_negative, positive, positive_triple, validate
+from skillswitch.config import boolean, build, field, integer, non_negative, positive, positive_triple, validate
 from skillswitch.errors import SkillswitchError
 from skillswitch.gaits import PhaseClock, pattern, phase_features
 from skillswitch.robot.constants import NUM_JOINTS
@@ -83,6 +83,11 @@ class GoalConfig:
     base_height_target: float = field(0.25, "reference trunk height, m (as the single skills)", positive, "> 0")
     foot_swing_height: float = field(0.08, "reference swing height of the foot centre, m", positive, "> 0")
     speed_cap: float = field(4.0, "cap on the speed towards the goal in r_vg, m/s", positive, "> 0")
+    # The paper's raw r_g (up to 8 + 4 cap^2 + 4) drowned the contact term: runs/multiskill
+    # trained with it put recovery first near the goal and gallop in the mid band.
+    normalized_goal_reward: bool = field(
+        False, "scale r_g to [0, 1] (r_vg by 1 / speed_cap^2, the sum by 1 / 16) so the reference contact "
+        "term can choose the gait; false: the paper's raw r_g", boolean, "true/false")
     weight_goal: float = field(0.6, "weight of r_g", non_negative, ">= 0")
     weight_contact: float = field(0.2, "weight of r_f", non_negative, ">= 0")
     weight_rest: float = field(0.2, "weight of r_e", non_negative, ">= 0")
@@ -231,7 +236,8 @@ class GoalTask:
         """(N, 5): r_g, r_e and the contact match under trot, bound, gallop."""
         c = self.config
         out = np.empty((self.num, len(COMPONENTS)))
-        out[:, 0] = rewards.goal_tracking(s, self.goal_xy, c.base_height_target, c.speed_cap)
+        out[:, 0] = rewards.goal_tracking(s, self.goal_xy, c.base_height_target, c.speed_cap,
+                                            c.normalized_goal_reward)
         rw = self.rest_weights
         out[:, 1] = (rw["orientation"] * rewards.orientation(s) + rw["height"] * rewards.height(s, c.base_height_target)
                      + rw["torque"] * rewards.torque(s) + rw["joint_velocity"] * rewards.joint_velocity(s)
