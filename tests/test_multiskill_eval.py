@@ -60,6 +60,17 @@ def test_falls_last_until_upright_and_recovery_needs_a_hold_within_three_seconds
     assert robot_falls(np.zeros(T, bool), tilt, height) == []
 
 
+def test_a_robot_that_gets_up_and_bounds_on_has_recovered():
+    """A bounding trunk (pitching 20 deg, 0.20 m high) is back on its feet, though it would
+    fail single-skill recovery's standing test; one still tilted 40 deg is not."""
+    T = 200
+    tilt, height = np.full(T, 20.0), np.full(T, 0.20)
+    tilt[50:80] = 90.0
+    assert [(f.onset, f.upright_step, f.recovered) for f in robot_falls(tilt > 60, tilt, height)] == [(50, 80, True)]
+    tilt[80:] = 40.0
+    assert [(f.onset, f.upright_step, f.recovered) for f in robot_falls(tilt > 60, tilt, height)] == [(50, None, False)]
+
+
 def test_evaluation_reports_every_key_in_range(policies_dir):
     policy = load_multiskill(policies_dir / "multiskill")
     result = evaluate_multiskill(policy, episodes=4, seed=3, push=30.0, episode_steps=100)

@@ -26,7 +26,7 @@ import numpy as np
 
 from skillswitch.errors import SkillswitchError
 from skillswitch.evaluate.gait_classifier import classify_gait
-from skillswitch.evaluate.rollout import DT, RECOVERY_DEADLINE_S, RECOVERY_HOLD_S, recovery_times
+from skillswitch.evaluate.rollout import DT, RECOVERY_DEADLINE_S, RECOVERY_HOLD_S
 from skillswitch.policies.multiskill import (MultiSkillPolicy, expert_clocks, expert_features, load_multiskill,
                                             save_multiskill)
 from skillswitch.tasks.goal import EXPERTS, SWITCH_PATTERNS, GoalConfig, GoalTask, band_index, goal_config
@@ -41,9 +41,13 @@ BANDS = ("near", "mid", "far")    # d < x1, x1 <= d < x2, d >= x2; reference pat
 AT_GOAL, DOWN = 3, 4              # further step contexts, after the band indices 0, 1, 2
 CONTEXTS = BANDS + ("at_goal", "down")
 
-# recovery_times looks for a 0.5 s upright hold that begins within these many steps of a window's start
+# A fall in a goal episode ends when the robot is back on its feet for 0.5 s: not fallen, trunk
+# within 30 deg of upright and above 0.15 m.  Single-skill recovery's standing test (15 deg, 0.22 m)
+# is too strict here: the shipped pace and bound ride at 0.19-0.21 m and pitch to 20-24 deg, so
+# a robot that got up and bounded on counted as down for the rest of the run.
+RESUMED_TILT_DEG = 30.0
+RESUMED_HEIGHT_M = 0.15
 _HOLD_STEPS = int(round(RECOVERY_HOLD_S / DT))
-_HOLD_SEARCH_STEPS = int(round(RECOVERY_DEADLINE_S / DT)) - _HOLD_STEPS + 1
 _DEADLINE_STEPS = int(round(RECOVERY_DEADLINE_S / DT))
 
 EXPERT_COLORS = {"recovery": "tab:red", "trot": "tab:blue", "pace": "tab:purple", "bound": "tab:orange",
@@ -115,33 +119,27 @@ def run_goal_episodes(policy: MultiSkillPolicy, task: GoalTask, steps: int, befo
 @dataclasses.dataclass(frozen=True)
 class Fall:
     onset: int                  # first step recorded fallen
-    upright_step: int | None    # step at which the next complete 0.5 s upright hold begins; None: not in the record
-    recovered: bool | None      # that hold began within 3 s (recovery_times' test); None: the record ended too soon to tell
-
-
-def _upright_hold_start(tilt_deg: np.ndarray, height: np.ndarray, start: int) -> int | None:
-    """First step >= `start` that begins a complete upright hold (tilt, height and duration of
-    `recovery_times`), found by `recovery_times` on consecutive windows; None if the record has none."""
-    T = len(tilt_deg)
-    for window in range(start, T - _HOLD_STEPS + 1, _HOLD_SEARCH_STEPS):
-        t = recovery_times(tilt_deg[window:, None], height[window:, None])[0]
-        if np.isfinite(t):
-            begin = window + int(round(t / DT)) - 1   # recovery_times reports the time after the step
-            # a hold cut short by the end of the record is no hold, and no later one can be complete
-            return begin if begin + _HOLD_STEPS <= T else None
-    return None
+    upright_step: int | None    # step at which the next complete 0.5 s hold on its feet begins; None: not in the record
+    recovered: bool | None      # that hold was complete within 3 s of the onset; None: the record ended too soon to tell
 
 
 def robot_falls(fallen: np.ndarray, tilt_deg: np.ndarray, height: np.ndarray) -> list[Fall]:
     """The falls of one robot's record (T,): a fall starts at a fallen step and lasts until the
-    robot holds upright again, so struggling on the floor is one fall, not many."""
+    robot is back on its feet for 0.5 s, so struggling on the floor is one fall, not many.  It
+    counts as recovered if that hold is complete within 3 s of the onset, as in single-skill
+    recovery."""
+    up = ~fallen & (tilt_deg < RESUMED_TILT_DEG) & (height > RESUMED_HEIGHT_M)
+    # hold_starts[t]: steps t .. t + 0.5 s are all up (only holds complete within the record)
+    hold_starts = (np.lib.stride_tricks.sliding_window_view(up, _HOLD_STEPS).all(axis=1)
+                   if len(up) >= _HOLD_STEPS else np.zeros(0, bool))
     falls, t, T = [], 0, len(fallen)
     while t < T:
         if not fallen[t]:
             t += 1
             continue
-        upright = _upright_hold_start(tilt_deg, height, t)
-        in_time = upright is not None and upright - t < _HOLD_SEARCH_STEPS
+        later = np.flatnonzero(hold_starts[t:])
+        upright = t + int(later[0]) if later.size else None
+        in_time = upright is not None and upright + _HOLD_STEPS <= t + _DEADLINE_STEPS
         told = in_time or T - t >= _DEADLINE_STEPS
         falls.append(Fall(t, upright, in_time if told else None))
         if upright is None:
