@@ -154,7 +154,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     from skillswitch.learn.multiskill import CompositeConfig
     from skillswitch.learn.switching import EXECUTORS, SwitchSearchConfig
-    from skillswitch.tasks.goal import GoalConfig
+    from skillswitch.tasks.goal import SWITCH_PATTERNS, GoalConfig
 
     multi = sub.add_parser(
         "train-multiskill", help="train the gating network over five frozen experts, with CMA-ES on the switch distances",
@@ -204,12 +204,14 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--policy", required=True, help="policy directory (or its policy.npz / policy.json); for multiskill "
                                                     "the folder with gating.npz and multiskill.json; for switching the "
                                                     "folder holding the five experts")
-    ev.add_argument("--bands", default="trot,bound,gallop", metavar="NEAR,MID,FAR",
-                    help="switching: the expert for each distance band (default: trot,bound,gallop)")
-    ev.add_argument("--x1", type=float, default=2.0, help="switching: near/mid switch distance, m (default: 2.0)")
-    ev.add_argument("--x2", type=float, default=5.0, help="switching: mid/far switch distance, m (default: 5.0)")
+    goal = GoalConfig()
+    ev.add_argument("--bands", default=",".join(SWITCH_PATTERNS), metavar="NEAR,MID,FAR",
+                    help=f"switching: the expert for each distance band (default: {','.join(SWITCH_PATTERNS)})")
+    ev.add_argument("--x1", type=float, help=f"switching: near/mid switch distance, m (default: the goal task's, {goal.x1})")
+    ev.add_argument("--x2", type=float, help=f"switching: mid/far switch distance, m (default: the goal task's, {goal.x2})")
     ev.add_argument("--turn-gain", type=float, metavar="G",
-                    help="switching: the experts' turn command per radian of goal bearing (default: the goal task's, 4)")
+                    help="switching: the experts' turn command per radian of goal bearing "
+                         f"(default: the goal task's, {goal.turn_gain:g})")
     ev.add_argument("--episodes", type=int, default=20, help="episodes of 10 s (default: 20; multiskill runs two batches of N)")
     ev.add_argument("--seed", type=int, default=1_000_000, help="evaluation seed (default: 1000000, unused by training)")
     ev.add_argument("--push", type=float, default=0.0, metavar="N", help="random horizontal pushes of N newtons for 0.1 s, every ~2 s (default: none)")

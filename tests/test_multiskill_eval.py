@@ -206,3 +206,5 @@ def test_report_multiskill_needs_a_multiskill_run(monkeypatch, tmp_path, capsys)
     assert main(["report", "multiskill", "--run", str(tmp_path), "--out", str(tmp_path / "out")]) == 2
     assert "no multi-skill run" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+    assert main(["eval", "switching", "--policy", str(policies_dir), "--x1", "6"]) == 2   # x1 past the default x2
+    assert "x1 < x2" in capsys.readouterr().err

@@ -18,6 +18,7 @@ import hashlib
 import json
 import os
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -27,8 +28,8 @@ from skillswitch.npzio import load_npz, save_npz_atomic, write_text_atomic
 from skillswitch.policies.composite import compose_experts, composite_gaussian, expert_inputs
 from skillswitch.policies.mcp import WEIGHTINGS
 from skillswitch.policies.saved import SavedPolicy, check_compatible, load_policy, read_format_json
-from skillswitch.tasks.goal import (EXPERTS, FALL_TILT_DEG, GOAL_OBS, PERIODIC_EXPERTS, SWITCH_PATTERNS, GoalConfig,
-                                    band_index, goal_obs_dim)
+from skillswitch.tasks.goal import (EXPERTS, FALL_TILT_DEG, GOAL_OBS, PERIODIC_EXPERTS, SWITCH_PATTERNS, band_index,
+                                    goal_config, goal_obs_dim)
 
 FORMAT = "skillswitch-multiskill/1"
 
@@ -67,8 +68,28 @@ def expert_clocks(experts: dict[str, SavedPolicy]) -> dict:
     return out
 
 
+class _ComposesExperts:
+    """What both composites share: the five experts' weights and input slices, worked out once
+    per policy (not on every step), and the squashed deterministic action."""
+    experts: dict[str, SavedPolicy]
+
+    @cached_property
+    def expert_weights(self) -> list[dict[str, np.ndarray]]:
+        return [self.experts[n].weights for n in EXPERTS]
+
+    @cached_property
+    def expert_inputs(self):
+        return expert_inputs(**expert_features(self.experts))
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return np.tanh(self.gaussian(obs)[0])
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        return self.act(obs)
+
+
 @dataclass(frozen=True)
-class MultiSkillPolicy:
+class MultiSkillPolicy(_ComposesExperts):
     gating: dict[str, np.ndarray]
     experts: dict[str, SavedPolicy]
     metadata: dict
@@ -80,17 +101,11 @@ class MultiSkillPolicy:
 
     def gaussian(self, obs: np.ndarray):
         """(pre-tanh mean, log-std, expert weights) for goal-task observations."""
-        return composite_gaussian(self.gating, [self.experts[n].weights for n in EXPERTS], obs, self.weighting,
-                                  inputs=expert_inputs(**expert_features(self.experts)))
-
-    def act(self, obs: np.ndarray) -> np.ndarray:
-        return np.tanh(self.gaussian(obs)[0])
-
-    __call__ = act
+        return composite_gaussian(self.gating, self.expert_weights, obs, self.weighting, inputs=self.expert_inputs)
 
 
 @dataclass(frozen=True)
-class SwitchingPolicy:
+class SwitchingPolicy(_ComposesExperts):
     """The paper's baseline: one single skill at a time, switched by rule.  Recovery while
     the trunk tilts past the fall angle, else the band's expert for the distance to the
     goal (near: d < x1, mid: x1 <= d < x2, far: d >= x2).  It has MultiSkillPolicy's
@@ -109,28 +124,22 @@ class SwitchingPolicy:
         tilted = obs[..., 2] > -np.cos(np.deg2rad(FALL_TILT_DEG))   # gravity in the base frame: (0, 0, -1) upright
         chosen = np.where(tilted, EXPERTS.index("recovery"), chosen)
         weights = np.eye(len(EXPERTS), dtype=np.float32)[chosen]
-        mean, log_std = compose_experts([self.experts[n].weights for n in EXPERTS], obs, weights, self.weighting,
-                                        inputs=expert_inputs(**expert_features(self.experts)))
+        mean, log_std = compose_experts(self.expert_weights, obs, weights, self.weighting, inputs=self.expert_inputs)
         return mean, log_std, weights
 
-    def act(self, obs: np.ndarray) -> np.ndarray:
-        return np.tanh(self.gaussian(obs)[0])
 
-    __call__ = act
-
-
-def switching_policy(directory: str | os.PathLike, bands: tuple[str, ...] = SWITCH_PATTERNS, x1: float = 2.0,
-                     x2: float = 5.0, turn_gain: float | None = None) -> SwitchingPolicy:
+def switching_policy(directory: str | os.PathLike, bands: tuple[str, ...] = SWITCH_PATTERNS, x1: float | None = None,
+                     x2: float | None = None, turn_gain: float | None = None) -> SwitchingPolicy:
     """The rule-switched baseline over the experts `directory/<skill>` (e.g. `policies`);
-    `turn_gain` is the goal task's (GoalConfig's default if None)."""
+    `x1`, `x2` and `turn_gain` are the goal task's (GoalConfig's defaults where None)."""
     if len(bands) != 3 or not set(bands) <= set(PERIODIC_EXPERTS):
         raise SkillswitchError(f"bands must name three experts (near, mid, far) among {', '.join(PERIODIC_EXPERTS)}, "
                                f"got {','.join(bands)}")
-    if not 0 <= x1 < x2:
-        raise SkillswitchError(f"switch distances need 0 <= x1 < x2, got x1={x1}, x2={x2}")
-    goal = {"goal_distance_max": GoalConfig().goal_distance_max,
-            "turn_gain": GoalConfig().turn_gain if turn_gain is None else turn_gain}
-    return SwitchingPolicy(load_experts(directory), tuple(bands), {"x1": float(x1), "x2": float(x2), "goal_config": goal},
+    given = {"x1": x1, "x2": x2, "turn_gain": turn_gain}
+    goal = goal_config(**{k: v for k, v in given.items() if v is not None})   # checks 0 <= x1 < x2
+    return SwitchingPolicy(load_experts(directory), tuple(bands),
+                           {"x1": goal.x1, "x2": goal.x2,
+                            "goal_config": {"goal_distance_max": goal.goal_distance_max, "turn_gain": goal.turn_gain}},
                            Path(directory))
 
 
