@@ -38,13 +38,22 @@ def test_goal_observation_is_in_the_heading_frame():
 
 
 def test_relabel_picks_the_pattern_by_distance():
-    comps = np.array([[1.0, 0.5, 1.0, 0.0, 0.0],   # only the trot pattern matches
-                      [1.0, 0.5, 0.0, 1.0, 0.0],   # only bound
-                      [1.0, 0.5, 0.0, 0.0, 1.0]])  # only gallop
+    comps = np.array([[1.0, 0.5, 1.0, 0.0, 0.0, 0.0],   # only the trot pattern matches
+                      [1.0, 0.5, 0.0, 1.0, 0.0, 0.0],   # only bound
+                      [1.0, 0.5, 0.0, 0.0, 1.0, 0.0]])  # only gallop
     d = np.array([1.0, 3.0, 8.0])
     np.testing.assert_allclose(relabel(comps, d, 2.0, 5.0), 0.6 + 0.2 * 1.0 + 0.1)
     # with x1 = 4 m the 3 m transition falls in the trot band, where its feet do not match
     np.testing.assert_allclose(relabel(comps, d, 4.0, 5.0), [0.7 + 0.2, 0.7, 0.7 + 0.2])
+
+
+def test_relabel_asks_for_standing_on_the_goal_when_told():
+    comps = np.array([[1.0, 0.5, 1.0, 0.0, 0.0, 0.0],    # trotting
+                      [1.0, 0.5, 0.0, 0.0, 0.0, 1.0]])   # standing
+    d = np.array([0.3, 0.3])
+    np.testing.assert_allclose(relabel(comps, d, 2.0, 5.0), [0.9, 0.7])                     # the paper: trot
+    np.testing.assert_allclose(relabel(comps, d, 2.0, 5.0, stand_radius=0.5), [0.7, 0.9])   # stand on the goal
+    np.testing.assert_allclose(relabel(comps, d + 1.0, 2.0, 5.0, stand_radius=0.5), [0.9, 0.7])
 
 
 def test_env_reward_is_the_relabelled_components():

@@ -172,6 +172,21 @@ def test_save_load_roundtrip_restores_experts_and_gating(tmp_path):
         sac.export_actor(loaded)
 
 
+def test_a_composite_run_starts_from_another_runs_gating_and_keeps_its_own_experts(tmp_path):
+    trained = composite_state(seed=0)
+    trained, _ = sac.update_many(trained, random_batches(1))
+    sac.save_state(tmp_path / "learner.npz", trained)
+    fresh = composite_state(seed=9, experts_seed=5)   # this run composes other experts
+    warm = sac.warm_start(fresh, sac.load_learner(tmp_path / "learner.npz", like=fresh))
+    for part in ("actor_params", "critic_params", "target_critic_params"):
+        assert_trees_equal(getattr(warm, part), getattr(trained, part))
+    assert float(warm.log_alpha) == float(trained.log_alpha)
+    assert_trees_equal(warm.frozen, fresh.frozen)
+    assert_trees_equal(warm.actor_opt_state, fresh.actor_opt_state)   # fresh optimizer moments
+    with pytest.raises(SkillswitchError, match="same layout"):
+        sac.warm_start(fresh, sac.init(jax.random.PRNGKey(0), OBS, ACT, CONFIG))
+
+
 def test_copy_state_branches_are_independent_under_donation():
     state = composite_state(seed=2)
     before = leaves(state)

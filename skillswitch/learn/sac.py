@@ -544,8 +544,12 @@ def load_state(path: str | os.PathLike, template: SACState) -> SACState:
     return jax.tree.unflatten(treedef, restored)
 
 
-def load_learner(path: str | os.PathLike) -> SACState:
-    """A learner saved by `save_state` with the default MLP actor, rebuilt from its own header."""
+def load_learner(path: str | os.PathLike, like: SACState | None = None) -> SACState:
+    """A learner saved by `save_state` with the default MLP actor, rebuilt from its own header;
+    or, if `like` has another actor (e.g. the composite, whose modules a header cannot
+    rebuild), one of `like`'s layout."""
+    if like is not None and not isinstance(like.actor, Actor):
+        return load_state(path, like)
     data = load_npz(path)
     try:
         meta = json.loads(str(data["meta"]))
@@ -565,10 +569,14 @@ def warm_start(template: SACState, source: SACState) -> SACState:
     are the trailing ones (e.g. a yaw-rate command appended to a gait's
     observation), and their first-layer weights are zero, so the widened
     networks compute exactly what `source`'s do until training uses the new
-    inputs. Optimizer moments start fresh: the run's rewards may differ.
+    inputs. Optimizer moments start fresh: the run's rewards may differ.  Other
+    actors (the composite) need the same layout on both sides, and keep the
+    template's frozen arrays (the experts this run composes).
     """
     if not isinstance(template.actor, Actor) or not isinstance(source.actor, Actor):
-        raise SkillswitchError("warm start needs MLP actors on both sides")
+        if _layout(_meta(template)) != _layout(_meta(source)):
+            raise SkillswitchError(f"warm start of a {_meta(template).get('actor', 'Actor')} actor needs a learner of "
+                                   f"the same layout: {_layout(_meta(template))}, got {_layout(_meta(source))}")
     extra = template.obs_dim - source.obs_dim
     if extra < 0 or template.act_dim != source.act_dim or tuple(template.config.hidden) != tuple(source.config.hidden) \
             or template.config.critic_layernorm != source.config.critic_layernorm:

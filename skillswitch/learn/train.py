@@ -362,7 +362,7 @@ def _run_training(trainee, out: str | os.PathLike, resume: bool, progress_bar: b
         if not prog["replay_saved"]:
             pending_updates = 0.0  # the buffer refills from the restored actor before updates resume
     elif warm_source is not None:
-        state = sac.warm_start(state, sac.load_learner(warm_source))
+        state = sac.warm_start(state, sac.load_learner(warm_source, like=state))
     writer = SummaryWriter(str(out / "tb"), purge_step=env_steps if resume else None)
     metrics_path = out / "metrics.jsonl"
     rows = [json.loads(line) for line in metrics_path.read_text().splitlines()] if resume and metrics_path.exists() else []

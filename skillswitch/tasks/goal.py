@@ -19,11 +19,12 @@ Observation (one flat vector, sliced by the composite policy):
 Reward: r = 0.6 r_g + 0.2 r_f + 0.2 r_e.  r_g is the goal tracking term
 (`rewards.goal_tracking`); r_f the reference contact match with the pattern
 chosen by the distance to the goal d: trot if d < x1, bound if x1 <= d < x2,
-gallop otherwise, each on its own expert's clock; r_e the remaining Table 1
+gallop otherwise, each on its own expert's clock (with `stand_at_goal_m`, all
+four feet down within that distance of the goal); r_e the remaining Table 1
 terms with the gait weights (velocity, yaw rate and contact excluded: speed and
 heading are the goal's business, contact is r_f), renormalised to sum to one.
-Each transition's components (r_g, r_e, the match under each of trot, bound
-and gallop) and d are returned, so a reward for other thresholds is a cheap
+Each transition's components (r_g, r_e, the match under each of trot, bound,
+gallop and standing) and d are returned, so a reward for other thresholds is a cheap
 relabelling (`relabel`), which is what CMA-ES scores candidates with.
 """
 from __future__ import annotations
@@ -45,7 +46,7 @@ from skillswitch.tasks.skills import DT, OBS_DIM, is_fallen, joint_targets, obse
 EXPERTS = ("recovery", "trot", "pace", "bound", "gallop")
 PERIODIC_EXPERTS = EXPERTS[1:]
 SWITCH_PATTERNS = ("trot", "bound", "gallop")   # near, mid, far
-COMPONENTS = ("r_g", "r_e", "match_trot", "match_bound", "match_gallop")
+COMPONENTS = ("r_g", "r_e", "match_trot", "match_bound", "match_gallop", "match_stand")
 GOAL_OBS = slice(OBS_DIM, OBS_DIM + 2)
 TURN_OBS = GOAL_OBS.stop + 2 * len(PERIODIC_EXPERTS)  # the turn command's index, after the clocks
 FALL_TILT_DEG = TaskConfig().fall_tilt_deg  # a fall means what it means in the single-skill tasks
@@ -88,6 +89,12 @@ class GoalConfig:
     normalized_goal_reward: bool = field(
         False, "scale r_g to [0, 1] (r_vg by 1 / speed_cap^2, the sum by 1 / 16) so the reference contact "
         "term can choose the gait; false: the paper's raw r_g", boolean, "true/false")
+    # The paper asks for the trot pattern on the goal too, which a trot trained to run at 0.8 m/s
+    # can only honour by circling it: runs/multiskill-n trotted 1.3-1.7 m around its goals, and
+    # CMA-ES, scoring -sum r_g, shrank x1 from 1.84 to 0.28 m in 8 generations, removing the near band.
+    stand_at_goal_m: float = field(
+        0.0, "within this distance of the goal r_f asks for all four feet down (standing) instead of the near "
+        "band's trot; 0: the paper's trot up to the goal", non_negative, ">= 0")
     weight_goal: float = field(0.6, "weight of r_g", non_negative, ">= 0")
     weight_contact: float = field(0.2, "weight of r_f", non_negative, ">= 0")
     weight_rest: float = field(0.2, "weight of r_e", non_negative, ">= 0")
@@ -139,11 +146,14 @@ def band_index(distance: np.ndarray, x1: float, x2: float) -> np.ndarray:
 
 
 def relabel(components: np.ndarray, distance: np.ndarray, x1: float, x2: float,
-            weights: tuple[float, float, float] = (0.6, 0.2, 0.2)) -> np.ndarray:
+            weights: tuple[float, float, float] = (0.6, 0.2, 0.2), stand_radius: float = 0.0) -> np.ndarray:
     """r = w_g r_g + w_f r_f + w_e r_e with r_f the match under the pattern that
-    thresholds (x1, x2) choose at each transition's distance to the goal."""
+    thresholds (x1, x2) choose at each transition's distance to the goal, or the
+    standing pattern within `stand_radius` of it."""
     band = band_index(distance, x1, x2)
     r_f = np.take_along_axis(components[..., 2:5], band[..., None], axis=-1)[..., 0]
+    if stand_radius > 0:
+        r_f = np.where(distance < stand_radius, components[..., 5], r_f)
     return weights[0] * components[..., 0] + weights[1] * r_f + weights[2] * components[..., 1]
 
 
@@ -172,6 +182,7 @@ class GoalTask:
                        if config.push_force > 0 else None)
         self._never = np.zeros(self.num, dtype=bool)
         self._never.setflags(write=False)
+        self._standing = np.ones((self.num, 4), dtype=bool)
         self._cos_fall_tilt = np.cos(np.deg2rad(FALL_TILT_DEG))
 
     def set_thresholds(self, x1: float, x2: float) -> None:
@@ -233,7 +244,7 @@ class GoalTask:
 
     # ---------------------------------------------------------------- stepping
     def components(self, s: RobotState, desired: dict[str, np.ndarray]) -> np.ndarray:
-        """(N, 5): r_g, r_e and the contact match under trot, bound, gallop."""
+        """(N, 6): r_g, r_e and the contact match under trot, bound, gallop and standing."""
         c = self.config
         out = np.empty((self.num, len(COMPONENTS)))
         out[:, 0] = rewards.goal_tracking(s, self.goal_xy, c.base_height_target, c.speed_cap,
@@ -245,10 +256,11 @@ class GoalTask:
                      + rw["swing_stance"] * rewards.swing_stance(s, c.foot_swing_height))
         for k, name in enumerate(SWITCH_PATTERNS):
             out[:, 2 + k] = rewards.reference_contact(s.foot_contact, desired[name])
+        out[:, 5] = rewards.reference_contact(s.foot_contact, self._standing)
         return out
 
     def step(self, actions: np.ndarray):
-        """Returns obs, reward, terminated (never), truncated, components (N, 5), distance (N,)."""
+        """Returns obs, reward, terminated (never), truncated, components (N, 6), distance (N,)."""
         if self.pushes is not None:
             self.pushes.apply(self.sim, self.steps)
         desired = {name: self.patterns[name].desired_contact(self.clocks[name].phase) for name in SWITCH_PATTERNS}
@@ -260,6 +272,7 @@ class GoalTask:
         comps = self.components(s, desired)
         distance = self.distance(s)
         c = self.config
-        reward = relabel(comps, distance, self.x1, self.x2, (c.weight_goal, c.weight_contact, c.weight_rest))
+        reward = relabel(comps, distance, self.x1, self.x2, (c.weight_goal, c.weight_contact, c.weight_rest),
+                         c.stand_at_goal_m)
         truncated = self.steps >= c.episode_steps
         return self.observe(s), reward, self._never, truncated, comps, distance
