@@ -92,6 +92,23 @@ def test_expert_exploration_acts_segments_with_one_experts_own_action(tmp_path, 
         assert min(lengths[:-1]) >= 5 and max(lengths) <= 30  # back-to-back segments of one expert join
 
 
+def test_a_run_can_start_from_another_runs_gating(tmp_path, random_experts_dir):
+    first = tmp_path / "first"
+    config = tmp_path / "tiny.yaml"
+    config.write_text(yaml.safe_dump(TINY))
+    train_multiskill(multiskill_run_config(random_experts_dir, config, steps=80), first, progress_bar=False)
+    # a learning rate of ~0 keeps what the second run starts from
+    frozen = {**TINY, "train": {**TINY["train"], "init_from": str(first)}, "sac": {**TINY["sac"], "lr": 1e-12}}
+    config.write_text(yaml.safe_dump(frozen))
+    train_multiskill(multiskill_run_config(random_experts_dir, config, steps=80), tmp_path / "second", progress_bar=False)
+    a, b = load_npz(first / "gating.npz"), load_npz(tmp_path / "second" / "gating.npz")
+    for k in a:
+        np.testing.assert_allclose(b[k], a[k], atol=1e-6)
+    config.write_text(yaml.safe_dump({**TINY, "train": {**TINY["train"], "init_from": str(tmp_path / "tiny.yaml")}}))
+    with pytest.raises(SkillswitchError, match="not from a run config"):
+        train_multiskill(multiskill_run_config(random_experts_dir, config), tmp_path / "third", progress_bar=False)
+
+
 def test_resume_refuses_changed_experts(tmp_path, random_experts_dir, tiny_config):
     run = tmp_path / "run"
     train_multiskill(multiskill_run_config(random_experts_dir, tiny_config, steps=80), run, progress_bar=False)

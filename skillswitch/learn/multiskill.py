@@ -31,7 +31,7 @@ import numpy as np
 from skillswitch.config import build, field, interval, load_yaml, number_in, to_dict, validate
 from skillswitch.errors import SkillswitchError
 from skillswitch.learn.switching import EXECUTORS, HISTORY_FILE, SwitchSearch, SwitchSearchConfig, make_executor
-from skillswitch.learn.train import TrainConfig, run_training
+from skillswitch.learn.train import TrainConfig, is_run_config, run_training
 from skillswitch.policies.composite import expert_inputs
 from skillswitch.policies.mcp import WEIGHTINGS
 from skillswitch.policies.multiskill import expert_clocks, expert_features, file_sha256, load_experts
@@ -315,6 +315,9 @@ class MultiSkillTrainee:
 def train_multiskill(config: MultiSkillRunConfig, out: str | os.PathLike, resume: bool = False,
                      progress_bar: bool = True) -> dict:
     """Train the gating network into run directory `out`; returns the last epoch's summary."""
+    if is_run_config(config.train.init_from):
+        raise SkillswitchError(f"train.init_from {config.train.init_from!r}: a multi-skill run starts from another "
+                               "multi-skill run directory or checkpoint, not from a run config")
     return run_training(MultiSkillTrainee(config, out), out, resume, progress_bar)
 
 
