@@ -23,9 +23,10 @@ goal:
   # r_g scaled to [0, 1]: with the paper's raw r_g (up to 76 a step) the contact term never
   # chose a gait (runs/multiskill: recovery led near the goal, gallop in the mid band)
   normalized_goal_reward: true
-  # all four feet down on the goal (within the 0.5 m that counts as reached), not the paper's trot:
-  # a trot that runs at 0.8 m/s can only honour a trot there by circling the goal
-  stand_at_goal_m: 0.5
+  # all four feet down on the goal, not the paper's trot: a trot that runs at 0.8 m/s can only
+  # honour a trot there by circling the goal.  Half the 0.5 m that counts as reached: at 0.5 the
+  # robot stopped as soon as the standing reward began, 0.33-0.61 m away
+  stand_at_goal_m: 0.25
   weight_goal: 0.6
   weight_contact: 0.2
   weight_rest: 0.2
