@@ -6,16 +6,16 @@ expert_sha256:
   bound: 25c3607b51a06e6523106491d9a3693902c1d845aa75e20f575e7e2431530fbc
   gallop: 5e0beeadd224544ffa962039cda25f68ea9c4f358e46a877f5c75af842e641d6
 train:
-  steps: 1000000
+  steps: 440000
   num_envs: 8
-  epoch_steps: 2000
+  epoch_steps: 1000
   warmup_steps: 0
   updates_per_step: 0.5
   updates_per_call: 50
   replay_size: 1000000
   save_replay: true
   seed: 0
-  init_from: null
+  init_from: runs/multiskill-s
 goal:
   goal_distance_max: 15.0
   goal_angle_max_deg: 180.0
@@ -31,6 +31,8 @@ goal:
   base_height_target: 0.25
   foot_swing_height: 0.08
   speed_cap: 4.0
+  normalized_goal_reward: true
+  stand_at_goal_m: 0.25
   weight_goal: 0.6
   weight_contact: 0.2
   weight_rest: 0.2
