@@ -27,6 +27,9 @@ goal:
   # honour a trot there by circling the goal.  Half the 0.5 m that counts as reached: at 0.5 the
   # robot stopped as soon as the standing reward began, 0.33-0.61 m away
   stand_at_goal_m: 0.25
+  # each fall (down after 0.5 s on its feet) costs 3, ~7 steps of reward: in the paper's r a fall
+  # costs only the steps it loses, and the composite stumbled at the bound -> trot switch
+  fall_penalty: 3.0
   weight_goal: 0.6
   weight_contact: 0.2
   weight_rest: 0.2

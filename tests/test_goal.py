@@ -5,7 +5,7 @@ from gymnasium.utils.env_checker import check_env
 
 import skillswitch
 from skillswitch.errors import SkillswitchError
-from skillswitch.tasks.goal import COMPONENTS, GOAL_OBS, GoalTask, goal_config, relabel
+from skillswitch.tasks.goal import COMPONENTS, GOAL_OBS, GoalReward, GoalTask, goal_config, relabel
 
 
 def test_goal_env_passes_the_checker_and_never_terminates():
@@ -52,8 +52,40 @@ def test_relabel_asks_for_standing_on_the_goal_when_told():
                       [1.0, 0.5, 0.0, 0.0, 0.0, 1.0]])   # standing
     d = np.array([0.3, 0.3])
     np.testing.assert_allclose(relabel(comps, d, 2.0, 5.0), [0.9, 0.7])                     # the paper: trot
-    np.testing.assert_allclose(relabel(comps, d, 2.0, 5.0, stand_radius=0.5), [0.7, 0.9])   # stand on the goal
-    np.testing.assert_allclose(relabel(comps, d + 1.0, 2.0, 5.0, stand_radius=0.5), [0.9, 0.7])
+    np.testing.assert_allclose(relabel(comps, d, 2.0, 5.0, GoalReward(stand_radius=0.5)), [0.7, 0.9])   # stand on the goal
+    np.testing.assert_allclose(relabel(comps, d + 1.0, 2.0, 5.0, GoalReward(stand_radius=0.5)), [0.9, 0.7])
+
+
+def test_relabel_charges_each_fall_when_told():
+    comps = np.array([[1.0, 0.5, 1.0, 0.0, 0.0, 0.0, 0.0],    # trotting on
+                      [1.0, 0.5, 1.0, 0.0, 0.0, 0.0, 1.0]])   # the same, but it went down this step
+    d = np.array([1.0, 1.0])
+    np.testing.assert_allclose(relabel(comps, d, 2.0, 5.0), [0.9, 0.9])                        # the paper
+    np.testing.assert_allclose(relabel(comps, d, 2.0, 5.0, GoalReward(fall_penalty=2.0)), [0.9, -1.1])
+
+
+def test_a_fall_is_charged_once_and_a_fallen_start_not_at_all():
+    config = goal_config(fall_penalty=2.0, fallen_start_prob=0.0)
+    task = GoalTask(config, num=2, seed=0)
+    task.reset()
+    zero = np.zeros((2, 12))
+    for _ in range(10):
+        _, _, _, _, comps, _ = task.step(zero)
+        assert not comps[:, COMPONENTS.index("fell")].any()
+    task.sim.reset_fallen([1], np.random.default_rng(0))       # knocked down between two steps
+    fell = []
+    for _ in range(10):
+        _, reward, _, _, comps, distance = task.step(zero)
+        fell.append(comps[:, COMPONENTS.index("fell")].copy())
+        np.testing.assert_allclose(reward, relabel(comps, distance, task.x1, task.x2, config.reward))
+    fell = np.array(fell)
+    assert fell[:, 0].sum() == 0 and fell[:, 1].sum() == 1 and fell[0, 1] == 1   # once, the step it went down
+    started_down = GoalTask(goal_config(fall_penalty=2.0, fallen_start_prob=1.0), num=2, seed=0)
+    started_down.reset()
+    assert started_down.fallen(started_down.sim.state).all()
+    for _ in range(10):
+        _, _, _, _, comps, _ = started_down.step(zero)
+        assert not comps[:, COMPONENTS.index("fell")].any()
 
 
 def test_env_reward_is_the_relabelled_components():

@@ -158,7 +158,7 @@ def test_candidate_fitness_follows_its_thresholds_identically_on_serial_and_ray(
     # random experts rarely match any pattern; give each pattern a distinct match so the bands differ
     batches["reward_components"][..., 2:5] = np.array([1.0, 0.0, 0.5], np.float32)
     context = {"state": state, "batches": batches, "component_names": trainee.component_names,
-               "weights": trainee.weights, "updates": 4, "eval_episodes": 1, "seed": 7,
+               "reward": trainee.reward, "updates": 4, "eval_episodes": 1, "seed": 7,
                "evaluate": trainee_evaluate(trainee)}
     serial = [branch_and_train_fitness(x1, x2, context) for x1, x2 in candidates]
     assert serial[0] != serial[1] and serial[0] == serial[2]

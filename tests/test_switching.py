@@ -103,7 +103,7 @@ def tiny_replay(n=512, seed=0):
     replay = ReplayBuffer(n, OBS, ACT, component_names=COMPONENTS, extra_names=("distance",))
     distance = rng.uniform(0, 15, n)
     distance[(distance >= 2.0) & (distance < 2.5)] += 0.5
-    components = np.tile([0.0, 0.0, 5.0, -5.0, 0.0, 0.0], (n, 1))
+    components = np.tile([0.0, 0.0, 5.0, -5.0, 0.0, 0.0, 0.0], (n, 1))
     replay.add_batch(obs=rng.normal(size=(n, OBS)), action=rng.uniform(-1, 1, (n, ACT)),
                      reward=np.zeros(n), next_obs=rng.normal(size=(n, OBS)), terminated=np.zeros(n),
                      reward_components=components, distance=distance)

@@ -26,10 +26,11 @@ import numpy as np
 
 from skillswitch.errors import SkillswitchError
 from skillswitch.evaluate.gait_classifier import classify_gait
-from skillswitch.evaluate.rollout import DT, RECOVERY_DEADLINE_S, RECOVERY_HOLD_S
+from skillswitch.evaluate.rollout import DT, RECOVERY_DEADLINE_S
 from skillswitch.policies.multiskill import (MultiSkillPolicy, expert_clocks, expert_features, load_multiskill,
                                             save_multiskill)
-from skillswitch.tasks.goal import EXPERTS, SWITCH_PATTERNS, GoalConfig, GoalTask, band_index, goal_config
+from skillswitch.tasks.goal import (EXPERTS, RESUMED_HOLD_S, SWITCH_PATTERNS, GoalConfig, GoalTask, band_index,
+                                   goal_config, on_its_feet)
 
 
 GOAL_REACHED_M = 0.5              # the trunk within this of the goal: reached
@@ -41,13 +42,7 @@ BANDS = ("near", "mid", "far")    # d < x1, x1 <= d < x2, d >= x2; reference pat
 AT_GOAL, DOWN = 3, 4              # further step contexts, after the band indices 0, 1, 2
 CONTEXTS = BANDS + ("at_goal", "down")
 
-# A fall in a goal episode ends when the robot is back on its feet for 0.5 s: not fallen, trunk
-# within 30 deg of upright and above 0.15 m.  Single-skill recovery's standing test (15 deg, 0.22 m)
-# is too strict here: the shipped pace and bound ride at 0.19-0.21 m and pitch to 20-24 deg, so
-# a robot that got up and bounded on counted as down for the rest of the run.
-RESUMED_TILT_DEG = 30.0
-RESUMED_HEIGHT_M = 0.15
-_HOLD_STEPS = int(round(RECOVERY_HOLD_S / DT))
+_HOLD_STEPS = int(round(RESUMED_HOLD_S / DT))
 _DEADLINE_STEPS = int(round(RECOVERY_DEADLINE_S / DT))
 
 EXPERT_COLORS = {"recovery": "tab:red", "trot": "tab:blue", "pace": "tab:purple", "bound": "tab:orange",
@@ -128,7 +123,7 @@ def robot_falls(fallen: np.ndarray, tilt_deg: np.ndarray, height: np.ndarray) ->
     robot is back on its feet for 0.5 s, so struggling on the floor is one fall, not many.  It
     counts as recovered if that hold is complete within 3 s of the onset, as in single-skill
     recovery."""
-    up = ~fallen & (tilt_deg < RESUMED_TILT_DEG) & (height > RESUMED_HEIGHT_M)
+    up = on_its_feet(fallen, tilt_deg, height)
     # hold_starts[t]: steps t .. t + 0.5 s are all up (only holds complete within the record)
     hold_starts = (np.lib.stride_tricks.sliding_window_view(up, _HOLD_STEPS).all(axis=1)
                    if len(up) >= _HOLD_STEPS else np.zeros(0, bool))

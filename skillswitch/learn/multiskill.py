@@ -167,8 +167,7 @@ class MultiSkillTrainee:
         self.task = GoalTask(config.goal, num=config.train.num_envs, seed=config.train.seed)
         self.search = SwitchSearch(config.switch, history_path=self.out / HISTORY_FILE)
         self.task.set_thresholds(*self.search.thresholds)
-        self.weights = (config.goal.weight_goal, config.goal.weight_contact, config.goal.weight_rest)
-        self.stand_radius = config.goal.stand_at_goal_m
+        self.reward = config.goal.reward
         self._executor = None
         self.probe_rng = np.random.default_rng([config.train.seed, 2])  # observations the logged expert weights are taken on
         self.expert_inputs = expert_inputs(config.goal.turning_experts, config.goal.previous_action_experts)
@@ -243,8 +242,7 @@ class MultiSkillTrainee:
 
     def prepare_batches(self, batches: dict) -> dict:
         """Rewards relabelled for the thresholds training uses now."""
-        reward = relabel(batches["reward_components"], batches["distance"], self.task.x1, self.task.x2, self.weights,
-                         self.stand_radius)
+        reward = relabel(batches["reward_components"], batches["distance"], self.task.x1, self.task.x2, self.reward)
         return {**batches, "reward": reward.astype(np.float32)}
 
     def epoch_end(self, epoch: int, state, replay, summary: dict) -> dict:
@@ -277,7 +275,7 @@ class MultiSkillTrainee:
         context = {"state": state, "batches": {k: batches[k] for k in
                                                ("obs", "action", "next_obs", "terminated", "reward", "reward_components",
                                                 "distance")},
-                   "component_names": COMPONENTS, "weights": self.weights, "stand_radius": self.stand_radius,
+                   "component_names": COMPONENTS, "reward": self.reward,
                    "evaluate": functools.partial(goal_return, goal=self.config.goal)}
         if self._executor is None:  # kept for the run: workers keep their imports and compiled updates
             self._executor = make_executor(c.executor, **c.executor_options())

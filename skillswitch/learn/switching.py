@@ -403,8 +403,7 @@ def branch_and_train_fitness(x1: float, x2: float, context: Mapping[str, Any]) -
                      r_g does not depend on them)
       updates (K), eval_episodes (E), seed: from the driver
       batch_size     default state.config.batch_size
-      weights        (w_g, w_f, w_e) of the goal reward, default (0.6, 0.2, 0.2)
-      stand_radius   GoalConfig.stand_at_goal_m, default 0
+      reward         a `tasks.goal.GoalReward` (GoalConfig.reward), default the paper's
 
     The branch is `copy_state(state)` with its PRNG key folded with `seed`, so
     the same context gives the same fitness anywhere. Returns -sum r_g.
@@ -412,7 +411,7 @@ def branch_and_train_fitness(x1: float, x2: float, context: Mapping[str, Any]) -
     import jax
 
     from skillswitch.learn import sac
-    from skillswitch.tasks.goal import COMPONENTS, relabel
+    from skillswitch.tasks.goal import COMPONENTS, GoalReward, relabel
 
     seed = int(context["seed"])
     updates = int(context["updates"])
@@ -433,9 +432,8 @@ def branch_and_train_fitness(x1: float, x2: float, context: Mapping[str, Any]) -
     if len(batches["reward"]) != updates:
         raise SkillswitchError(f"branch_and_train_fitness: {len(batches['reward'])} batches for K={updates} updates")
     components = np.asarray(batches["reward_components"])[..., [names.index(n) for n in COMPONENTS]]
-    weights = tuple(context.get("weights", (0.6, 0.2, 0.2)))
-    batches = {**batches, "reward": relabel(components, np.asarray(batches["distance"]), x1, x2, weights,
-                                            float(context.get("stand_radius", 0.0))).astype(np.float32)}
+    batches = {**batches, "reward": relabel(components, np.asarray(batches["distance"]), x1, x2,
+                                            context.get("reward", GoalReward())).astype(np.float32)}
     state = sac.copy_state(context["state"])
     state = state.replace(key=jax.random.fold_in(state.key, seed % 2**31))
     state, _ = sac.update_many(state, batches)

@@ -24,8 +24,10 @@ four feet down within that distance of the goal); r_e the remaining Table 1
 terms with the gait weights (velocity, yaw rate and contact excluded: speed and
 heading are the goal's business, contact is r_f), renormalised to sum to one.
 Each transition's components (r_g, r_e, the match under each of trot, bound,
-gallop and standing) and d are returned, so a reward for other thresholds is a cheap
-relabelling (`relabel`), which is what CMA-ES scores candidates with.
+gallop and standing, and whether the robot went down this step) and d are
+returned, so a reward for other thresholds is a cheap relabelling (`relabel`),
+which is what CMA-ES scores candidates with.  With `fall_penalty`, each fall
+(the step the robot goes down) costs that much on top.
 """
 from __future__ import annotations
 
@@ -46,10 +48,18 @@ from skillswitch.tasks.skills import DT, OBS_DIM, is_fallen, joint_targets, obse
 EXPERTS = ("recovery", "trot", "pace", "bound", "gallop")
 PERIODIC_EXPERTS = EXPERTS[1:]
 SWITCH_PATTERNS = ("trot", "bound", "gallop")   # near, mid, far
-COMPONENTS = ("r_g", "r_e", "match_trot", "match_bound", "match_gallop", "match_stand")
+COMPONENTS = ("r_g", "r_e", "match_trot", "match_bound", "match_gallop", "match_stand", "fell")
 GOAL_OBS = slice(OBS_DIM, OBS_DIM + 2)
 TURN_OBS = GOAL_OBS.stop + 2 * len(PERIODIC_EXPERTS)  # the turn command's index, after the clocks
 FALL_TILT_DEG = TaskConfig().fall_tilt_deg  # a fall means what it means in the single-skill tasks
+# A fall in a goal episode ends when the robot is back on its feet for 0.5 s: not fallen, trunk
+# within 30 deg of upright and above 0.15 m.  Single-skill recovery's standing test (15 deg, 0.22 m)
+# is too strict here: the shipped pace and bound ride at 0.19-0.21 m and pitch to 20-24 deg, so
+# a robot that got up and bounded on counted as down for the rest of the run.
+RESUMED_TILT_DEG = 30.0
+RESUMED_HEIGHT_M = 0.15
+RESUMED_HOLD_S = 0.5
+_RESUMED_HOLD_STEPS = int(round(RESUMED_HOLD_S / DT))
 R_E_TERMS = ("orientation", "height", "torque", "joint_velocity", "body_contact", "foot_placement", "swing_stance")
 
 
@@ -95,6 +105,12 @@ class GoalConfig:
     stand_at_goal_m: float = field(
         0.0, "within this distance of the goal r_f asks for all four feet down (standing) instead of the near "
         "band's trot; 0: the paper's trot up to the goal", non_negative, ">= 0")
+    # Nothing in the paper's r makes a fall cost more than the steps it loses: body contact is
+    # 0.034 of r_e's weight.  The shipped composite of runs/multiskill-t stumbled (a hip or a
+    # thigh on the floor for one step) at the bound -> trot switch in 3 of 20 episodes.
+    fall_penalty: float = field(
+        0.0, "subtracted from r at each fall, the step the trunk, a hip or a thigh reaches the floor or the trunk "
+        "tilts past the fall angle; 0: the paper's reward", non_negative, ">= 0")
     weight_goal: float = field(0.6, "weight of r_g", non_negative, ">= 0")
     weight_contact: float = field(0.2, "weight of r_f", non_negative, ">= 0")
     weight_rest: float = field(0.2, "weight of r_e", non_negative, ">= 0")
@@ -122,6 +138,24 @@ class GoalConfig:
         if not self.x1 < self.x2:
             raise SkillswitchError(f"GoalConfig needs x1 < x2, got x1={self.x1}, x2={self.x2}")
 
+    @property
+    def reward(self) -> GoalReward:
+        return GoalReward((self.weight_goal, self.weight_contact, self.weight_rest), self.stand_at_goal_m,
+                          self.fall_penalty)
+
+
+@dataclass(frozen=True)
+class GoalReward:
+    """How `relabel` makes r from the components: GoalConfig's reward settings (`GoalConfig.reward`)."""
+    weights: tuple[float, float, float] = (0.6, 0.2, 0.2)   # w_g, w_f, w_e
+    stand_radius: float = 0.0                               # stand_at_goal_m
+    fall_penalty: float = 0.0
+
+
+def on_its_feet(fallen: np.ndarray, tilt_deg: np.ndarray, height: np.ndarray) -> np.ndarray:
+    """Whether the robot stands as a fall's end asks (for `RESUMED_HOLD_S` in a row)."""
+    return ~fallen & (tilt_deg < RESUMED_TILT_DEG) & (height > RESUMED_HEIGHT_M)
+
 
 def previous_action_obs(turning_experts: tuple[str, ...] = ()) -> slice:
     """Where the goal-task observation holds the previous action (if any expert observes it)."""
@@ -146,15 +180,17 @@ def band_index(distance: np.ndarray, x1: float, x2: float) -> np.ndarray:
 
 
 def relabel(components: np.ndarray, distance: np.ndarray, x1: float, x2: float,
-            weights: tuple[float, float, float] = (0.6, 0.2, 0.2), stand_radius: float = 0.0) -> np.ndarray:
-    """r = w_g r_g + w_f r_f + w_e r_e with r_f the match under the pattern that
-    thresholds (x1, x2) choose at each transition's distance to the goal, or the
-    standing pattern within `stand_radius` of it."""
+            reward: GoalReward = GoalReward()) -> np.ndarray:
+    """r = w_g r_g + w_f r_f + w_e r_e - fall_penalty * fell, with r_f the match under
+    the pattern that thresholds (x1, x2) choose at each transition's distance to the
+    goal, or the standing pattern within `reward.stand_radius` of it."""
     band = band_index(distance, x1, x2)
     r_f = np.take_along_axis(components[..., 2:5], band[..., None], axis=-1)[..., 0]
-    if stand_radius > 0:
-        r_f = np.where(distance < stand_radius, components[..., 5], r_f)
-    return weights[0] * components[..., 0] + weights[1] * r_f + weights[2] * components[..., 1]
+    if reward.stand_radius > 0:
+        r_f = np.where(distance < reward.stand_radius, components[..., 5], r_f)
+    w_g, w_f, w_e = reward.weights
+    r = w_g * components[..., 0] + w_f * r_f + w_e * components[..., 1]
+    return r - reward.fall_penalty * components[..., 6] if reward.fall_penalty > 0 else r
 
 
 class GoalTask:
@@ -184,6 +220,7 @@ class GoalTask:
         self._never.setflags(write=False)
         self._standing = np.ones((self.num, 4), dtype=bool)
         self._cos_fall_tilt = np.cos(np.deg2rad(FALL_TILT_DEG))
+        self._steps_on_feet = np.zeros(self.num, dtype=np.int64)   # a fall can begin once this reaches the hold
 
     def set_thresholds(self, x1: float, x2: float) -> None:
         """The switch distances the contact reward uses from now on."""
@@ -234,6 +271,7 @@ class GoalTask:
             clock.reset(idx, self.rng.uniform(size=len(idx)))
         self.steps[idx] = 0
         self.previous_action[idx] = 0.0
+        self._steps_on_feet[idx] = np.where(fallen, 0, _RESUMED_HOLD_STEPS)   # a fallen start is no fall
         if self.pushes is not None:
             self.pushes.reset(idx)
         return self.observe(self.sim.state)
@@ -243,8 +281,8 @@ class GoalTask:
         self.goal_xy[np.atleast_1d(idx)] = goal_xy
 
     # ---------------------------------------------------------------- stepping
-    def components(self, s: RobotState, desired: dict[str, np.ndarray]) -> np.ndarray:
-        """(N, 6): r_g, r_e and the contact match under trot, bound, gallop and standing."""
+    def components(self, s: RobotState, desired: dict[str, np.ndarray], fell: np.ndarray) -> np.ndarray:
+        """(N, 7): r_g, r_e, the contact match under trot, bound, gallop and standing, and `fell`."""
         c = self.config
         out = np.empty((self.num, len(COMPONENTS)))
         out[:, 0] = rewards.goal_tracking(s, self.goal_xy, c.base_height_target, c.speed_cap,
@@ -257,10 +295,11 @@ class GoalTask:
         for k, name in enumerate(SWITCH_PATTERNS):
             out[:, 2 + k] = rewards.reference_contact(s.foot_contact, desired[name])
         out[:, 5] = rewards.reference_contact(s.foot_contact, self._standing)
+        out[:, 6] = fell
         return out
 
     def step(self, actions: np.ndarray):
-        """Returns obs, reward, terminated (never), truncated, components (N, 6), distance (N,)."""
+        """Returns obs, reward, terminated (never), truncated, components (N, 7), distance (N,)."""
         if self.pushes is not None:
             self.pushes.apply(self.sim, self.steps)
         desired = {name: self.patterns[name].desired_contact(self.clocks[name].phase) for name in SWITCH_PATTERNS}
@@ -269,10 +308,13 @@ class GoalTask:
         self.steps += 1
         for clock in self.clocks.values():
             clock.advance()
-        comps = self.components(s, desired)
+        fallen = self.fallen(s)
+        # a fall as evaluation counts them: down after 0.5 s on its feet (struggling on the floor is one fall)
+        fell = fallen & (self._steps_on_feet >= _RESUMED_HOLD_STEPS)
+        up = on_its_feet(fallen, np.rad2deg(s.tilt), s.base_pos[:, 2])
+        self._steps_on_feet = np.where(up, self._steps_on_feet + 1, 0)
+        comps = self.components(s, desired, fell)
         distance = self.distance(s)
-        c = self.config
-        reward = relabel(comps, distance, self.x1, self.x2, (c.weight_goal, c.weight_contact, c.weight_rest),
-                         c.stand_at_goal_m)
-        truncated = self.steps >= c.episode_steps
+        reward = relabel(comps, distance, self.x1, self.x2, self.config.reward)
+        truncated = self.steps >= self.config.episode_steps
         return self.observe(s), reward, self._never, truncated, comps, distance
