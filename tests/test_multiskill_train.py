@@ -13,7 +13,7 @@ from skillswitch.learn.multiskill import MultiSkillTrainee, multiskill_run_confi
 from skillswitch.learn.switching import branch_and_train_fitness, make_executor
 from skillswitch.npzio import load_npz
 from skillswitch.policies.multiskill import load_multiskill
-from skillswitch.tasks.goal import EXPERTS
+from skillswitch.tasks.goal import EXPERTS, relabel
 
 TINY = {"train": {"epoch_steps": 80, "warmup_steps": 0, "num_envs": 2, "updates_per_call": 10, "steps": 160},
         "goal": {"episode_steps": 40},
@@ -104,6 +104,17 @@ def test_a_run_can_start_from_another_runs_gating(tmp_path, random_experts_dir):
     a, b = load_npz(first / "gating.npz"), load_npz(tmp_path / "second" / "gating.npz")
     for k in a:
         np.testing.assert_allclose(b[k], a[k], atol=1e-6)
+    # a gating network that also observes the thresholds starts as the blind one: its new inputs weigh zero
+    told = {**frozen, "goal": {**TINY["goal"], "observe_thresholds": True}}
+    config.write_text(yaml.safe_dump(told))
+    train_multiskill(multiskill_run_config(random_experts_dir, config, steps=80), tmp_path / "told", progress_bar=False)
+    c = load_npz(tmp_path / "told" / "gating.npz")
+    assert c["w0"].shape[0] == a["w0"].shape[0] + 2
+    np.testing.assert_allclose(c["w0"][:-2], a["w0"], atol=1e-6)
+    np.testing.assert_allclose(c["w0"][-2:], 0.0, atol=1e-6)
+    blind, observing = load_multiskill(first), load_multiskill(tmp_path / "told")
+    obs = np.random.default_rng(0).normal(size=(6, observing.gating_input[-1] + 1)).astype(np.float32)
+    np.testing.assert_allclose(observing.gaussian(obs)[2], blind.gaussian(obs[:, :-2])[2], atol=1e-5)
     config.write_text(yaml.safe_dump({**TINY, "train": {**TINY["train"], "init_from": str(tmp_path / "tiny.yaml")}}))
     with pytest.raises(SkillswitchError, match="not from a run config"):
         train_multiskill(multiskill_run_config(random_experts_dir, config), tmp_path / "third", progress_bar=False)
@@ -168,6 +179,51 @@ def test_candidate_fitness_follows_its_thresholds_identically_on_serial_and_ray(
         remote = executor.map(branch_and_train_fitness, candidates, shared=context)
     assert not ray.is_initialized()
     assert remote == serial
+
+
+def test_an_observing_gating_trains_on_each_episodes_own_thresholds(tmp_path, random_experts_dir):
+    """With goal.observe_thresholds, episodes draw their thresholds from the search distribution,
+    the replay keeps them, rewards are relabelled with them, and a candidate's batches and
+    evaluation episodes observe the candidate's own."""
+    config = tmp_path / "told.yaml"
+    config.write_text(yaml.safe_dump({**TINY, "goal": {**TINY["goal"], "observe_thresholds": True}}))
+    run_config = multiskill_run_config(random_experts_dir, config)
+    trainee = MultiSkillTrainee(run_config, tmp_path / "run")
+    assert trainee.extra_names == ("distance", "x1", "x2")
+    obs = trainee.task.reset()
+    told = trainee.task.robot_thresholds
+    assert told.shape == (2, 2) and np.all(told[:, 0] < told[:, 1]) and not np.allclose(told, (2.0, 5.0))
+    np.testing.assert_allclose(obs[:, -2:], told / 15.0, rtol=1e-6)
+    _, _, _, _, comps, extras, _ = trainee.step(np.zeros((2, 12), np.float32))
+    np.testing.assert_allclose(np.stack((extras["x1"], extras["x2"]), axis=1), told)
+    batch = {"reward_components": comps, "distance": extras["distance"], "x1": extras["x1"], "x2": extras["x2"]}
+    np.testing.assert_allclose(trainee.prepare_batches(batch)["reward"],
+                               relabel(comps, extras["distance"], told[:, 0], told[:, 1], trainee.reward), rtol=1e-6)
+    state = trainee.init_state(jax.random.PRNGKey(0))
+    seen = []
+
+    def evaluate(branch, episodes, seed, thresholds):
+        seen.append(thresholds)
+        return 0.0
+
+    rng = np.random.default_rng(0)
+    batches = {"obs": rng.normal(size=(4, 32, trainee.task.obs_dim)).astype(np.float32),
+               "next_obs": rng.normal(size=(4, 32, trainee.task.obs_dim)).astype(np.float32),
+               "action": rng.uniform(-1, 1, (4, 32, 12)).astype(np.float32), "terminated": np.zeros((4, 32), np.float32),
+               "reward": np.zeros((4, 32), np.float32), "distance": rng.uniform(0, 15, (4, 32)),
+               "reward_components": np.zeros((4, 32, 7), np.float32)}
+    context = {"state": state, "batches": batches, "reward": trainee.reward, "updates": 4, "eval_episodes": 1,
+               "seed": 3, "evaluate": evaluate, "threshold_obs": slice(-2, None), "goal_distance_max": 15.0}
+    branch_and_train_fitness(3.0, 9.0, context)
+    assert seen == [(3.0, 9.0)]
+    assert np.all(batches["obs"][..., -2:] != np.float32(0.2))   # the shared batches stay as they were
+    # ... and the branch's see the candidate's: its fitness differs from one whose thresholds differ
+    # only in what the observation holds (the reward components are all zero)
+    from skillswitch.learn.multiskill import goal_return
+
+    context["evaluate"] = lambda branch, episodes, seed, thresholds: goal_return(
+        branch, episodes, seed, trainee.config.goal, thresholds)
+    assert branch_and_train_fitness(3.0, 9.0, context) != branch_and_train_fitness(0.5, 1.0, context)
 
 
 def trainee_evaluate(trainee):

@@ -114,7 +114,7 @@ def leaves(tree):
     return [np.array(x) for x in jax.tree.leaves(tree)]
 
 
-def probe_evaluate(branch, episodes, seed):
+def probe_evaluate(branch, episodes, seed, thresholds=None):
     """Stand-in for E goal-task episodes: a deterministic function of the branched policy."""
     return 1000.0 * float(jnp.sum(sac.act(branch, PROBE, None, deterministic=True)))
 
@@ -124,7 +124,7 @@ def test_branch_and_train_fitness_trains_a_branch_on_the_candidates_relabelled_r
     before = leaves(state)
     seen = []
 
-    def evaluate(branch, episodes, seed):
+    def evaluate(branch, episodes, seed, thresholds=None):
         seen.append((leaves(branch.critic_params), episodes, seed))
         return probe_evaluate(branch, episodes, seed)
 
@@ -162,7 +162,7 @@ def test_branch_and_train_fitness_takes_pre_drawn_batches():
     state = sac.init(jax.random.PRNGKey(1), OBS, ACT, TINY)
     replay = tiny_replay(seed=1)
 
-    def evaluate(branch, episodes, seed):
+    def evaluate(branch, episodes, seed, thresholds=None):
         return float(jnp.sum(sac.act(branch, PROBE, None, deterministic=True)))
 
     base = {"state": state, "evaluate": evaluate, "updates": K, "eval_episodes": 1, "seed": 7}

@@ -9,7 +9,6 @@ from __future__ import annotations
 import flax.linen as nn
 import jax.numpy as jnp
 
-from skillswitch.policies.composite import GATING_INPUT
 from skillswitch.policies.gaussian import numpy_actor_forward
 from skillswitch.policies.mcp import compose
 from skillswitch.tasks.goal import EXPERTS
@@ -21,10 +20,11 @@ class CompositeActor(nn.Module):
     hidden: tuple[int, ...]
     weighting: str
     inputs: tuple[tuple[int, ...], ...]  # each expert's observation indices (`composite.expert_inputs`)
+    gating_input: tuple[int, ...]        # the gating network's (`composite.gating_inputs`)
 
     @nn.compact
     def __call__(self, obs, experts):
-        x = obs[..., :GATING_INPUT]
+        x = obs[..., jnp.asarray(self.gating_input)]
         for width in self.hidden:
             x = nn.relu(nn.Dense(width)(x))
         weights = nn.softmax(nn.Dense(len(EXPERTS))(x))

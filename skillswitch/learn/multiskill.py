@@ -21,6 +21,7 @@ A run directory holds what a single-skill run holds, with `gating.npz` +
 """
 from __future__ import annotations
 
+import dataclasses
 import functools
 import os
 from dataclasses import dataclass
@@ -35,7 +36,7 @@ from skillswitch.learn.train import TrainConfig, is_run_config, run_training
 from skillswitch.policies.composite import expert_inputs
 from skillswitch.policies.mcp import WEIGHTINGS
 from skillswitch.policies.multiskill import expert_clocks, expert_features, file_sha256, load_experts
-from skillswitch.tasks.goal import COMPONENTS, EXPERTS, GoalConfig, GoalTask, relabel
+from skillswitch.tasks.goal import COMPONENTS, EXPERTS, GoalConfig, GoalTask, relabel, threshold_obs
 from skillswitch.tasks.skills import DT
 
 SECTIONS = ("train", "goal", "sac", "composite", "switch")
@@ -134,10 +135,13 @@ def multiskill_run_config(experts: str | os.PathLike, path: str | os.PathLike | 
 
 
 # ---------------------------------------------------------------- candidate evaluation
-def goal_return(state, episodes: int, seed: int, goal: GoalConfig) -> float:
-    """Sum of r_g over `episodes` deterministic episodes of `state`'s composite in the goal task."""
+def goal_return(state, episodes: int, seed: int, goal: GoalConfig, thresholds: tuple[float, float] | None = None) -> float:
+    """Sum of r_g over `episodes` deterministic episodes of `state`'s composite in the goal task,
+    switching at `thresholds` (default goal's): a gating network that observes them follows them."""
     from skillswitch.learn import sac
 
+    if thresholds is not None:
+        goal = dataclasses.replace(goal, x1=float(thresholds[0]), x2=float(thresholds[1]))
     task = GoalTask(goal, num=episodes, seed=seed)
     obs = task.reset()
     total = 0.0
@@ -167,6 +171,11 @@ class MultiSkillTrainee:
         self.task = GoalTask(config.goal, num=config.train.num_envs, seed=config.train.seed)
         self.search = SwitchSearch(config.switch, history_path=self.out / HISTORY_FILE)
         self.task.set_thresholds(*self.search.thresholds)
+        if config.goal.observe_thresholds:
+            # each episode switches where a candidate of the current search would, and its gating
+            # network is told where: it learns to follow the thresholds it is given
+            self.task.threshold_sampler = self.search.sample_thresholds
+            self.extra_names = ("distance", "x1", "x2")
         self.reward = config.goal.reward
         self._executor = None
         self.probe_rng = np.random.default_rng([config.train.seed, 2])  # observations the logged expert weights are taken on
@@ -191,11 +200,12 @@ class MultiSkillTrainee:
 
     def init_state(self, key):
         from skillswitch.learn import sac
-        from skillswitch.policies.composite import expert_inputs, make_composite_actor
+        from skillswitch.policies.composite import expert_inputs, gating_inputs, make_composite_actor
 
+        g = self.config.goal
         actor = make_composite_actor(self.config.composite.gating_hidden, self.config.composite.weighting,
-                                     expert_inputs(self.config.goal.turning_experts,
-                                                   self.config.goal.previous_action_experts))
+                                     expert_inputs(g.turning_experts, g.previous_action_experts),
+                                     gating_inputs(g.turning_experts, g.previous_action_experts, g.observe_thresholds))
         frozen = tuple(self.experts[name].weights for name in EXPERTS)
         return sac.init(key, self.task.obs_dim, self.task.act_dim, self.sac, actor=actor, frozen=frozen)
 
@@ -238,11 +248,16 @@ class MultiSkillTrainee:
         sums = {"goal/distance": float(distance.sum()), "goal/within_0.5m": float((distance < 0.5).sum()),
                 "goal/fallen": float(self.task.fallen(s).sum()),
                 "goal/forward_speed": float(s.lin_vel_heading[:, 0].sum())}
-        return obs, reward, terminated, truncated, components, {"distance": distance}, sums
+        extras = {"distance": distance}
+        if "x1" in self.extra_names:
+            extras.update(x1=self.task.robot_thresholds[:, 0].copy(), x2=self.task.robot_thresholds[:, 1].copy())
+        return obs, reward, terminated, truncated, components, extras, sums
 
     def prepare_batches(self, batches: dict) -> dict:
-        """Rewards relabelled for the thresholds training uses now."""
-        reward = relabel(batches["reward_components"], batches["distance"], self.task.x1, self.task.x2, self.reward)
+        """Rewards relabelled for the thresholds training uses now, or, for a gating network that
+        observes them, for each transition's own (those its observation holds)."""
+        x1, x2 = (batches["x1"], batches["x2"]) if "x1" in self.extra_names else (self.task.x1, self.task.x2)
+        reward = relabel(batches["reward_components"], batches["distance"], x1, x2, self.reward)
         return {**batches, "reward": reward.astype(np.float32)}
 
     def epoch_end(self, epoch: int, state, replay, summary: dict) -> dict:
@@ -269,13 +284,15 @@ class MultiSkillTrainee:
         """One CMA-ES generation; its candidates share one draw of replay batches (common random numbers)."""
         from skillswitch.learn.switching import branch_and_train_fitness
 
-        c = self.config.switch
+        c, g = self.config.switch, self.config.goal
         batches = replay.sample(np.random.default_rng(self.search.generation_seed()), self.sac.batch_size,
                                 c.candidate_updates)
         context = {"state": state, "batches": {k: batches[k] for k in
                                                ("obs", "action", "next_obs", "terminated", "reward", "reward_components",
                                                 "distance")},
                    "component_names": COMPONENTS, "reward": self.reward,
+                   "threshold_obs": threshold_obs(g.turning_experts, g.previous_action_experts) if g.observe_thresholds
+                   else None, "goal_distance_max": g.goal_distance_max,
                    "evaluate": functools.partial(goal_return, goal=self.config.goal)}
         if self._executor is None:  # kept for the run: workers keep their imports and compiled updates
             self._executor = make_executor(c.executor, **c.executor_options())

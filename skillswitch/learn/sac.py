@@ -514,11 +514,13 @@ def save_state(path: str | os.PathLike, state: SACState) -> None:
     save_npz_atomic(path, arrays)
 
 
-def load_state(path: str | os.PathLike, template: SACState) -> SACState:
+def load_state(path: str | os.PathLike, template: SACState, narrower_obs: bool = False) -> SACState:
     """Read a learner saved by `save_state`; `template` (e.g. from `init`) gives the structure.
 
     The result carries the template's config. Raises `SkillswitchError` if the
-    file is missing or corrupt, or holds other network sizes than the template.
+    file is missing or corrupt, or holds other network sizes than the template;
+    with `narrower_obs`, a learner that observes fewer entries than the template
+    (and is otherwise alike) is read with its own shapes, for `warm_start`.
     """
     data = load_npz(path)
     leaves, treedef = jax.tree.flatten(template)
@@ -526,9 +528,11 @@ def load_state(path: str | os.PathLike, template: SACState) -> SACState:
         saved = _layout(json.loads(str(data["meta"])))
     except (KeyError, TypeError, ValueError) as exc:
         raise SkillswitchError(f"{path} is not a SAC learner checkpoint") from exc
-    if saved != _layout(_meta(template)):
+    expected = _layout(_meta(template))
+    narrower = narrower_obs and saved["obs_dim"] < expected["obs_dim"] and {**saved, "obs_dim": 0} == {**expected, "obs_dim": 0}
+    if saved != expected and not narrower:
         raise SkillswitchError(
-            f"{path} holds another SAC network layout: {saved}, expected {_layout(_meta(template))}")
+            f"{path} holds another SAC network layout: {saved}, expected {expected}")
     if len(data) != len(leaves) + 1:
         raise SkillswitchError(
             f"{path} holds {len(data) - 1} arrays, expected {len(leaves)}: "
@@ -536,20 +540,22 @@ def load_state(path: str | os.PathLike, template: SACState) -> SACState:
     restored = []
     for i, leaf in enumerate(leaves):
         array = data[f"leaf_{i:04d}"]
-        if array.shape != leaf.shape or array.dtype != leaf.dtype:
+        if (array.shape != leaf.shape and not narrower) or array.dtype != leaf.dtype:
             raise SkillswitchError(
                 f"{path}: array {i} has shape {array.shape} {array.dtype}, "
                 f"expected {leaf.shape} {leaf.dtype}")
         restored.append(jnp.array(array))
-    return jax.tree.unflatten(treedef, restored)
+    state = jax.tree.unflatten(treedef, restored)
+    return state.replace(obs_dim=saved["obs_dim"]) if narrower else state
 
 
 def load_learner(path: str | os.PathLike, like: SACState | None = None) -> SACState:
     """A learner saved by `save_state` with the default MLP actor, rebuilt from its own header;
     or, if `like` has another actor (e.g. the composite, whose modules a header cannot
-    rebuild), one of `like`'s layout."""
+    rebuild), one of `like`'s layout, or one that observes fewer trailing entries (to
+    `warm_start` `like` from)."""
     if like is not None and not isinstance(like.actor, Actor):
-        return load_state(path, like)
+        return load_state(path, like, narrower_obs=True)
     data = load_npz(path)
     try:
         meta = json.loads(str(data["meta"]))
@@ -570,11 +576,12 @@ def warm_start(template: SACState, source: SACState) -> SACState:
     observation), and their first-layer weights are zero, so the widened
     networks compute exactly what `source`'s do until training uses the new
     inputs. Optimizer moments start fresh: the run's rewards may differ.  Other
-    actors (the composite) need the same layout on both sides, and keep the
-    template's frozen arrays (the experts this run composes).
+    actors (the composite) need the same layout on both sides but for such trailing
+    entries (which the gating network reads last), and keep the template's frozen
+    arrays (the experts this run composes).
     """
     if not isinstance(template.actor, Actor) or not isinstance(source.actor, Actor):
-        if _layout(_meta(template)) != _layout(_meta(source)):
+        if {**_layout(_meta(template)), "obs_dim": 0} != {**_layout(_meta(source)), "obs_dim": 0}:
             raise SkillswitchError(f"warm start of a {_meta(template).get('actor', 'Actor')} actor needs a learner of "
                                    f"the same layout: {_layout(_meta(template))}, got {_layout(_meta(source))}")
     extra = template.obs_dim - source.obs_dim
@@ -586,12 +593,14 @@ def warm_start(template: SACState, source: SACState) -> SACState:
             f"{list(template.config.hidden)} (only trailing observation entries may be added)")
 
     def widen(new, old):
-        # first-layer kernels read (obs[, action]) on axis -2: the old obs rows, zeros, then the old action rows
+        # first-layer kernels read (obs[, action]) on axis -2: the old obs rows, zeros, then the old
+        # action rows; a gating network reads fewer obs rows than source.obs_dim, the new ones last
         if new.shape == old.shape:
             return jnp.asarray(old, new.dtype)
+        obs_rows = min(old.shape[-2], source.obs_dim)
         rows = jnp.zeros(new.shape, new.dtype)
-        rows = rows.at[..., :source.obs_dim, :].set(old[..., :source.obs_dim, :])
-        return rows.at[..., source.obs_dim + extra:, :].set(old[..., source.obs_dim:, :])
+        rows = rows.at[..., :obs_rows, :].set(old[..., :obs_rows, :])
+        return rows.at[..., obs_rows + new.shape[-2] - old.shape[-2]:, :].set(old[..., obs_rows:, :])
 
     actor_params = jax.tree.map(widen, template.actor_params, source.actor_params)
     critic_params = jax.tree.map(widen, template.critic_params, source.critic_params)

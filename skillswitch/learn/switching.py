@@ -189,6 +189,14 @@ class SwitchSearch:
         """(x1, x2) training uses now: x0 before the first generation, then the last record's."""
         return self._thresholds
 
+    def sample_thresholds(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        """(n, 2) repaired draws from the search distribution the next candidates come from
+        (mean, sigma^2 C): where training episodes switch when the gating network observes
+        the thresholds (`GoalConfig.observe_thresholds`)."""
+        mean = np.asarray(self.es.result.xfavorite, float)
+        draws = rng.multivariate_normal(mean, self.es.sigma ** 2 * np.asarray(self.es.C), size=n, method="eigh")
+        return np.array([repair(x, self.config.bounds, self.config.min_gap) for x in draws])
+
     def due(self, rl_iteration: int) -> bool:
         """Whether a generation runs after RL iteration `rl_iteration` (counted from 1)."""
         return rl_iteration > 0 and rl_iteration % self.config.rl_iterations_per_generation == 0
@@ -398,9 +406,12 @@ def branch_and_train_fitness(x1: float, x2: float, context: Mapping[str, Any]) -
       batches        pre-drawn `replay.sample(...)` (K, B, ...) with "reward_components"
                      and "distance" (with common random numbers all candidates may share one
                      draw, ~8 MB instead of the buffer), and optionally "component_names"
-      evaluate       callable(state, episodes=E, seed=seed) -> sum of r_g over E episodes
-                     of `state`'s policy in the goal task (with thresholds (x1, x2), though
-                     r_g does not depend on them)
+      evaluate       callable(state, episodes=E, seed=seed, thresholds=(x1, x2)) -> sum of
+                     r_g over E episodes of `state`'s policy in the goal task switching at
+                     (x1, x2) (r_g itself does not depend on them)
+      threshold_obs  a slice of the observation that holds the switch distances, divided by
+                     goal_distance_max (`GoalConfig.observe_thresholds`), or None: the
+                     branch's batches observe the candidate's
       updates (K), eval_episodes (E), seed: from the driver
       batch_size     default state.config.batch_size
       reward         a `tasks.goal.GoalReward` (GoalConfig.reward), default the paper's
@@ -434,10 +445,15 @@ def branch_and_train_fitness(x1: float, x2: float, context: Mapping[str, Any]) -
     components = np.asarray(batches["reward_components"])[..., [names.index(n) for n in COMPONENTS]]
     batches = {**batches, "reward": relabel(components, np.asarray(batches["distance"]), x1, x2,
                                             context.get("reward", GoalReward())).astype(np.float32)}
+    if context.get("threshold_obs") is not None:
+        told = np.asarray((x1, x2), np.float32) / float(context["goal_distance_max"])
+        for key in ("obs", "next_obs"):
+            batches[key] = np.array(batches[key])
+            batches[key][..., context["threshold_obs"]] = told
     state = sac.copy_state(context["state"])
     state = state.replace(key=jax.random.fold_in(state.key, seed % 2**31))
     state, _ = sac.update_many(state, batches)
-    sum_r_g = context["evaluate"](state, episodes=int(context["eval_episodes"]), seed=seed)
+    sum_r_g = context["evaluate"](state, episodes=int(context["eval_episodes"]), seed=seed, thresholds=(x1, x2))
     return -float(sum_r_g)
 
 

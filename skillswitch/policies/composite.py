@@ -1,6 +1,6 @@
 """The multi-skill policy: a gating network over frozen experts, composed by MCP.
 
-    w = softmax(gating_mlp(obs[:23]))                     2 x 256 ReLU, one weight per expert
+    w = softmax(gating_mlp(obs[gating inputs]))           2 x 256 ReLU, one weight per expert
     (mu_k, log sigma_k) = expert_k(its own slice of obs)  frozen single-skill actors
     (mu, log sigma) = compose(mu_k, log sigma_k, w)       skillswitch.policies.mcp
     a = tanh(mu + sigma * eps)
@@ -18,10 +18,16 @@ import numpy as np
 
 from skillswitch.policies.gaussian import mlp_forward, numpy_actor_forward
 from skillswitch.policies.mcp import compose
-from skillswitch.tasks.goal import EXPERTS, GOAL_OBS, PERIODIC_EXPERTS, TURN_OBS, previous_action_obs
+from skillswitch.tasks.goal import EXPERTS, GOAL_OBS, PERIODIC_EXPERTS, TURN_OBS, previous_action_obs, threshold_obs
 from skillswitch.tasks.skills import OBS_DIM
 
-GATING_INPUT = GOAL_OBS.stop  # the gating network sees the shared state and the goal
+
+def gating_inputs(turning_experts: tuple[str, ...] = (), previous_action_experts: tuple[str, ...] = (),
+                  observe_thresholds: bool = False) -> tuple[int, ...]:
+    """Goal-task observation indices the gating network reads: the shared state and the goal
+    [0:23], then the switch distances if it observes them."""
+    extra = threshold_obs(turning_experts, previous_action_experts) if observe_thresholds else slice(0, 0)
+    return tuple(range(GOAL_OBS.stop)) + tuple(range(extra.start, extra.stop))
 
 
 def expert_inputs(turning_experts: tuple[str, ...] = (),
@@ -52,10 +58,12 @@ def softmax(x, xp=np):
 
 
 def composite_gaussian(gating: Mapping[str, np.ndarray], experts: Sequence[Mapping[str, np.ndarray]], obs,
-                       weighting: str = "product", xp=np, inputs: tuple[tuple[int, ...], ...] | None = None):
-    """(mean, log_std, expert weights) of the composite for goal-task `obs` (..., 31 or 32);
-    `inputs` are the experts' observation indices (default `expert_inputs()`)."""
-    weights = softmax(mlp_forward(gating, obs[..., :GATING_INPUT], xp), xp)
+                       weighting: str = "product", xp=np, inputs: tuple[tuple[int, ...], ...] | None = None,
+                       gating_input: tuple[int, ...] | None = None):
+    """(mean, log_std, expert weights) of the composite for goal-task `obs` (..., 31 or more);
+    `inputs` are the experts' observation indices (default `expert_inputs()`), `gating_input`
+    the gating network's (default `gating_inputs()`)."""
+    weights = softmax(mlp_forward(gating, obs[..., np.asarray(gating_input or gating_inputs())], xp), xp)
     return (*compose_experts(experts, obs, weights, weighting, xp, inputs), weights)
 
 
@@ -71,11 +79,11 @@ def compose_experts(experts: Sequence[Mapping[str, np.ndarray]], obs, weights, w
 
 
 def make_composite_actor(hidden: tuple[int, ...] = (256, 256), weighting: str = "product",
-                         inputs: tuple[tuple[int, ...], ...] | None = None):
+                         inputs: tuple[tuple[int, ...], ...] | None = None, gating_input: tuple[int, ...] | None = None):
     """A flax module `actor(obs, experts) -> (mean, log_std)` with the gating network's parameters only."""
     from skillswitch.learn.composite_actor import CompositeActor  # flax only where the learner runs
 
-    return CompositeActor(tuple(hidden), weighting, inputs or expert_inputs())
+    return CompositeActor(tuple(hidden), weighting, inputs or expert_inputs(), gating_input or gating_inputs())
 
 
 def export_gating(params) -> dict[str, np.ndarray]:

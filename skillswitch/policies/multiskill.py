@@ -25,7 +25,7 @@ import numpy as np
 
 from skillswitch.errors import SkillswitchError
 from skillswitch.npzio import load_npz, save_npz_atomic, write_text_atomic
-from skillswitch.policies.composite import compose_experts, composite_gaussian, expert_inputs
+from skillswitch.policies.composite import compose_experts, composite_gaussian, expert_inputs, gating_inputs
 from skillswitch.policies.mcp import WEIGHTINGS
 from skillswitch.policies.saved import SavedPolicy, check_compatible, load_policy, read_format_json
 from skillswitch.tasks.goal import (EXPERTS, FALL_TILT_DEG, GOAL_OBS, PERIODIC_EXPERTS, SWITCH_PATTERNS, band_index,
@@ -99,9 +99,19 @@ class MultiSkillPolicy(_ComposesExperts):
     def weighting(self) -> str:
         return self.metadata.get("weighting", "product")
 
+    @property
+    def observes_thresholds(self) -> bool:
+        """Whether the gating network reads the switch distances (`GoalConfig.observe_thresholds`)."""
+        return bool(self.metadata.get("goal_config", {}).get("observe_thresholds", False))
+
+    @cached_property
+    def gating_input(self) -> tuple[int, ...]:
+        return gating_inputs(**expert_features(self.experts), observe_thresholds=self.observes_thresholds)
+
     def gaussian(self, obs: np.ndarray):
         """(pre-tanh mean, log-std, expert weights) for goal-task observations."""
-        return composite_gaussian(self.gating, self.expert_weights, obs, self.weighting, inputs=self.expert_inputs)
+        return composite_gaussian(self.gating, self.expert_weights, obs, self.weighting, inputs=self.expert_inputs,
+                                  gating_input=self.gating_input)
 
 
 @dataclass(frozen=True)
@@ -178,13 +188,14 @@ def load_multiskill(path: str | os.PathLike) -> MultiSkillPolicy:
                                    f"(sha256 {digest[:12]}..., expected {refs[name]['sha256'][:12]}...)")
         experts[name] = policy
     gating = load_npz(directory / "gating.npz")
+    composite = MultiSkillPolicy(gating, experts, meta, directory)
     try:
-        features = expert_features(experts)
-        out = composite_gaussian(gating, [experts[n].weights for n in EXPERTS],
-                                 np.zeros((1, goal_obs_dim(**features)), np.float32), inputs=expert_inputs(**features))
+        obs = np.zeros((1, goal_obs_dim(**expert_features(experts), observe_thresholds=composite.observes_thresholds)),
+                       np.float32)
+        out = composite.gaussian(obs)
     except (KeyError, ValueError) as err:
         raise SkillswitchError(f"gating weights in {directory / 'gating.npz'} do not fit: {err}") from None
     if out[2].shape != (1, len(EXPERTS)):
         raise SkillswitchError(f"gating network in {directory / 'gating.npz'} gives {out[2].shape[-1]} weights, "
                                f"need {len(EXPERTS)}")
-    return MultiSkillPolicy(gating, experts, meta, directory)
+    return composite

@@ -14,7 +14,9 @@ Observation (one flat vector, sliced by the composite policy):
            command): the turn command clip(turn_gain * goal bearing, +-turn_rate_max),
            which those experts see after their clock entries
   [.. +12] only if some experts observe their previous action
-           (`previous_action_experts`): the composite's previous action, last
+           (`previous_action_experts`): the composite's previous action
+  [.. +2]  only with `observe_thresholds`: this robot's switch distances
+           (x1, x2) / 15 m, last; the gating network sees them after [0:23]
 
 Reward: r = 0.6 r_g + 0.2 r_f + 0.2 r_e.  r_g is the goal tracking term
 (`rewards.goal_tracking`); r_f the reference contact match with the pattern
@@ -111,6 +113,14 @@ class GoalConfig:
     fall_penalty: float = field(
         0.0, "subtracted from r at each fall, the step the trunk, a hip or a thigh reaches the floor or the trunk "
         "tilts past the fall angle; 0: the paper's reward", non_negative, ">= 0")
+    # Without it the gating network cannot know where the switches are: a CMA-ES candidate's
+    # thresholds reach its policy only through K updates on its relabelled reward, too few to
+    # change its episodes.  Scored on the same 8 episodes, candidates from (0.5, 1.5) to (5, 12)
+    # m ranked differently on every seed (runs/multiskill-u at 160k steps).
+    observe_thresholds: bool = field(
+        False, "the gating network observes each robot's switch distances (x1, x2), so it follows the thresholds "
+        "it is given: in training each episode draws its own from the CMA-ES search distribution, and a "
+        "candidate is scored with its own; false: the paper's gating, blind to them", boolean, "true/false")
     weight_goal: float = field(0.6, "weight of r_g", non_negative, ">= 0")
     weight_contact: float = field(0.2, "weight of r_f", non_negative, ">= 0")
     weight_rest: float = field(0.2, "weight of r_e", non_negative, ">= 0")
@@ -163,11 +173,19 @@ def previous_action_obs(turning_experts: tuple[str, ...] = ()) -> slice:
     return slice(start, start + NUM_JOINTS)
 
 
-def goal_obs_dim(turning_experts: tuple[str, ...] = (), previous_action_experts: tuple[str, ...] = ()) -> int:
-    """Goal-task observation width: 31, plus the turn command if any expert turns, plus
-    the previous action if any expert observes it."""
+def threshold_obs(turning_experts: tuple[str, ...] = (), previous_action_experts: tuple[str, ...] = ()) -> slice:
+    """Where the goal-task observation holds the switch distances (with `observe_thresholds`)."""
     previous = previous_action_obs(turning_experts)
-    return previous.stop if previous_action_experts else previous.start
+    start = previous.stop if previous_action_experts else previous.start
+    return slice(start, start + 2)
+
+
+def goal_obs_dim(turning_experts: tuple[str, ...] = (), previous_action_experts: tuple[str, ...] = (),
+                 observe_thresholds: bool = False) -> int:
+    """Goal-task observation width: 31, plus the turn command if any expert turns, plus
+    the previous action if any expert observes it, plus the switch distances if observed."""
+    thresholds = threshold_obs(turning_experts, previous_action_experts)
+    return thresholds.stop if observe_thresholds else thresholds.start
 
 
 def goal_config(**overrides) -> GoalConfig:
@@ -179,11 +197,11 @@ def band_index(distance: np.ndarray, x1: float, x2: float) -> np.ndarray:
     return np.where(distance < x1, 0, np.where(distance < x2, 1, 2))
 
 
-def relabel(components: np.ndarray, distance: np.ndarray, x1: float, x2: float,
-            reward: GoalReward = GoalReward()) -> np.ndarray:
+def relabel(components: np.ndarray, distance: np.ndarray, x1, x2, reward: GoalReward = GoalReward()) -> np.ndarray:
     """r = w_g r_g + w_f r_f + w_e r_e - fall_penalty * fell, with r_f the match under
     the pattern that thresholds (x1, x2) choose at each transition's distance to the
-    goal, or the standing pattern within `reward.stand_radius` of it."""
+    goal, or the standing pattern within `reward.stand_radius` of it.  x1 and x2 are numbers
+    or arrays like `distance` (each transition's own)."""
     band = band_index(distance, x1, x2)
     r_f = np.take_along_axis(components[..., 2:5], band[..., None], axis=-1)[..., 0]
     if reward.stand_radius > 0:
@@ -211,8 +229,12 @@ class GoalTask:
         self.rest_weights = {t: w[t] / total for t in R_E_TERMS}
         self.goal_xy = np.zeros((self.num, 2))
         self.steps = np.zeros(self.num, dtype=np.int64)
-        self.x1, self.x2 = config.x1, config.x2
-        self.obs_dim = goal_obs_dim(config.turning_experts, config.previous_action_experts)
+        self.x1, self.x2 = config.x1, config.x2   # the thresholds training uses (the CMA-ES mean)
+        self.robot_thresholds = np.tile((config.x1, config.x2), (self.num, 1))   # (N, 2): each robot's episode's
+        # callable(rng, n) -> (n, 2) thresholds for episodes that start; None: every robot uses (x1, x2)
+        self.threshold_sampler = None
+        self.obs_dim = goal_obs_dim(config.turning_experts, config.previous_action_experts, config.observe_thresholds)
+        self._threshold_obs = threshold_obs(config.turning_experts, config.previous_action_experts)
         self.previous_action = np.zeros((self.num, NUM_JOINTS))
         self.pushes = (RandomPushes(self.num, config.push_force, config.push_duration_s, config.push_interval_s, self.rng)
                        if config.push_force > 0 else None)
@@ -223,10 +245,12 @@ class GoalTask:
         self._steps_on_feet = np.zeros(self.num, dtype=np.int64)   # a fall can begin once this reaches the hold
 
     def set_thresholds(self, x1: float, x2: float) -> None:
-        """The switch distances the contact reward uses from now on."""
+        """The switch distances the contact reward uses from now on, on every robot (episodes
+        that start later draw their own if `threshold_sampler` is set)."""
         if not 0 <= x1 < x2:
             raise SkillswitchError(f"switch distances need 0 <= x1 < x2, got x1={x1}, x2={x2}")
         self.x1, self.x2 = float(x1), float(x2)
+        self.robot_thresholds[:] = (self.x1, self.x2)
 
     def fallen(self, s: RobotState) -> np.ndarray:
         """(N,) bool: down as the single-skill tasks define it (falls do not end goal episodes)."""
@@ -252,6 +276,8 @@ class GoalTask:
             obs[:, TURN_OBS] = np.clip(self.config.turn_gain * bearing, -self.config.turn_rate_max, self.config.turn_rate_max)
         if self.config.previous_action_experts:
             obs[:, previous_action_obs(self.config.turning_experts)] = self.previous_action
+        if self.config.observe_thresholds:
+            obs[:, self._threshold_obs] = self.robot_thresholds / self.config.goal_distance_max
         return obs
 
     # ---------------------------------------------------------------- episodes
@@ -269,6 +295,8 @@ class GoalTask:
         self.goal_xy[idx] = start + d[:, None] * np.stack((np.cos(theta), np.sin(theta)), axis=1)
         for clock in self.clocks.values():
             clock.reset(idx, self.rng.uniform(size=len(idx)))
+        if self.threshold_sampler is not None:
+            self.robot_thresholds[idx] = self.threshold_sampler(self.rng, len(idx))
         self.steps[idx] = 0
         self.previous_action[idx] = 0.0
         self._steps_on_feet[idx] = np.where(fallen, 0, _RESUMED_HOLD_STEPS)   # a fallen start is no fall
@@ -315,6 +343,6 @@ class GoalTask:
         self._steps_on_feet = np.where(up, self._steps_on_feet + 1, 0)
         comps = self.components(s, desired, fell)
         distance = self.distance(s)
-        reward = relabel(comps, distance, self.x1, self.x2, self.config.reward)
+        reward = relabel(comps, distance, self.robot_thresholds[:, 0], self.robot_thresholds[:, 1], self.config.reward)
         truncated = self.steps >= self.config.episode_steps
         return self.observe(s), reward, self._never, truncated, comps, distance
