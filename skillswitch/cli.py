@@ -88,7 +88,9 @@ def _eval_multiskill(args: argparse.Namespace) -> int:
         policy = switching_policy(args.policy, tuple(args.bands.split(",")), args.x1, args.x2, args.turn_gain)
     else:
         policy = load_multiskill(args.policy)
-    result = evaluate_multiskill(policy, episodes=args.episodes, seed=args.seed, push=args.push, friction=args.friction)
+    moved = (None, None) if args.skill == "switching" else (args.x1, args.x2)   # the baseline's are in its metadata
+    result = evaluate_multiskill(policy, episodes=args.episodes, seed=args.seed, push=args.push, friction=args.friction,
+                                 thresholds=moved)
     result = {**result, "policy": str(args.policy)}
     if args.skill == "switching":
         result["band_experts"] = dict(zip(("near", "mid", "far"), policy.bands))
@@ -207,8 +209,10 @@ def build_parser() -> argparse.ArgumentParser:
     goal = GoalConfig()
     ev.add_argument("--bands", default=",".join(SWITCH_PATTERNS), metavar="NEAR,MID,FAR",
                     help=f"switching: the expert for each distance band (default: {','.join(SWITCH_PATTERNS)})")
-    ev.add_argument("--x1", type=float, help=f"switching: near/mid switch distance, m (default: the goal task's, {goal.x1})")
-    ev.add_argument("--x2", type=float, help=f"switching: mid/far switch distance, m (default: the goal task's, {goal.x2})")
+    ev.add_argument("--x1", type=float, help=f"near/mid switch distance, m; switching: default the goal task's, {goal.x1}; "
+                                             "multiskill: default the policy's, and only for a gating network that "
+                                             "observes its switch distances (goal.observe_thresholds)")
+    ev.add_argument("--x2", type=float, help=f"mid/far switch distance, m (as --x1; switching default {goal.x2})")
     ev.add_argument("--turn-gain", type=float, metavar="G",
                     help="switching: the experts' turn command per radian of goal bearing "
                          f"(default: the goal task's, {goal.turn_gain:g})")

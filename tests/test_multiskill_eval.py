@@ -12,7 +12,7 @@ from skillswitch.cli import main
 from skillswitch.errors import SkillswitchError
 from skillswitch.evaluate.multiskill import (BANDS, CONTEXTS, evaluate_multiskill, robot_falls, showcase_run)
 from skillswitch.evaluate.rollout import DT
-from skillswitch.policies.composite import GATING_INPUT
+from skillswitch.policies.composite import gating_inputs
 from skillswitch.policies.multiskill import load_multiskill, save_multiskill, switching_policy
 from skillswitch.policies.saved import load_policy
 from skillswitch.tasks.goal import EXPERTS, GOAL_OBS, GoalConfig, GoalTask
@@ -27,8 +27,8 @@ def save_experts(root, scale=0.3, seed=0):
     return {name: load_policy(root / name) for name in EXPERTS}
 
 
-def gating_weights(rng, bias_to=None, hidden=16):
-    g = {"w0": rng.normal(0, 0.3, (GATING_INPUT, hidden)), "b0": np.zeros(hidden),
+def gating_weights(rng, bias_to=None, hidden=16, inputs=len(gating_inputs())):
+    g = {"w0": rng.normal(0, 0.3, (inputs, hidden)), "b0": np.zeros(hidden),
          "w1": rng.normal(0, 0.3, (hidden, hidden)), "b1": np.zeros(hidden),
          "w2": rng.normal(0, 0.3, (hidden, len(EXPERTS))), "b2": np.zeros(len(EXPERTS))}
     if bias_to is not None:
@@ -46,6 +46,26 @@ def policies_dir(tmp_path_factory):
     experts = save_experts(root)
     save_multiskill(root / "multiskill", gating_weights(np.random.default_rng(1)), experts, METADATA)
     return root
+
+
+def test_x1_x2_move_the_switches_of_a_gating_that_observes_them(policies_dir, tmp_path, capsys):
+    experts = {name: load_policy(policies_dir / name) for name in EXPERTS}
+    told = {**METADATA, "goal_config": {**METADATA["goal_config"], "observe_thresholds": True}}
+    g = gating_weights(np.random.default_rng(1), inputs=len(gating_inputs()) + 2)
+    g["w0"][-2:] *= 50.0   # weights that hang on the thresholds
+    save_multiskill(policies_dir / "told", g, experts, told)
+    policy = load_multiskill(policies_dir / "told")
+    assert policy.observes_thresholds and len(policy.gating_input) == len(gating_inputs()) + 2
+    own = evaluate_multiskill(policy, episodes=3, episode_steps=20)
+    moved = evaluate_multiskill(policy, episodes=3, episode_steps=20, thresholds=(0.5, 1.0))
+    assert (own["x1"], own["x2"], moved["x1"], moved["x2"]) == (2.0, 4.0, 0.5, 1.0)
+    obs = np.zeros((2, policy.gating_input[-1] + 1), np.float32)
+    obs[:, -2:] = [[2.0, 4.0], [0.5, 1.0]]
+    obs[:, -2:] /= 6.0
+    weights = policy.gaussian(obs)[2]
+    assert np.abs(weights[0] - weights[1]).max() > 0.1   # the gating network reads the thresholds
+    assert main(["eval", "multiskill", "--policy", str(policies_dir / "multiskill"), "--x1", "1"]) == 2
+    assert "does not observe the switch distances" in capsys.readouterr().err
 
 
 def test_falls_last_until_upright_and_recovery_needs_a_hold_within_three_seconds():

@@ -209,7 +209,8 @@ def _reach(r: GoalRollout) -> tuple[np.ndarray, np.ndarray]:
 
 
 def evaluate_multiskill(policy: MultiSkillPolicy, episodes: int = 20, seed: int = 1_000_000, push: float = 0.0,
-                        friction: float = 1.0, episode_steps: int | None = None) -> dict:
+                        friction: float = 1.0, episode_steps: int | None = None,
+                        thresholds: tuple[float | None, float | None] = (None, None)) -> dict:
     """Deterministic goal-reaching episodes of `policy`, standing starts, as one batch of robots.
 
     The first batch draws goals from the training distribution (d ~ U(0, 15) m,
@@ -217,10 +218,16 @@ def evaluate_multiskill(policy: MultiSkillPolicy, episodes: int = 20, seed: int 
     `goal_reach_rate_front`, from a second batch (seed + 1) whose goals lie
     within FRONT_ANGLE_DEG of the initial heading, which separates "cannot
     turn" from "cannot run".  `recovered_falls` counts only falls whose outcome
-    the episode shows (the robot got up, or had its 3 s to)."""
+    the episode shows (the robot got up, or had its 3 s to).  `thresholds` (x1, x2), either
+    None for the policy's own, move the switches of a gating network that observes them."""
     if episodes < 1:
         raise SkillswitchError(f"episodes must be >= 1, got {episodes}")
     overrides = {"friction": friction, "push_force": push}
+    if any(x is not None for x in thresholds):
+        if not getattr(policy, "observes_thresholds", False):
+            raise SkillswitchError(f"{policy.path}: its gating network does not observe the switch distances "
+                                   "(trained without goal.observe_thresholds), so --x1/--x2 cannot move them")
+        overrides.update({k: float(x) for k, x in zip(("x1", "x2"), thresholds) if x is not None})
     if episode_steps is not None:
         overrides["episode_steps"] = episode_steps
     config = evaluation_goal_config(policy, **overrides)
