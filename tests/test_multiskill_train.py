@@ -226,6 +226,19 @@ def test_an_observing_gating_trains_on_each_episodes_own_thresholds(tmp_path, ra
     assert branch_and_train_fitness(3.0, 9.0, context) != branch_and_train_fitness(0.5, 1.0, context)
 
 
+def test_a_fitness_on_the_whole_reward_counts_the_candidates_contact_pattern(tmp_path, random_experts_dir, tiny_config):
+    """switch.fitness "r": even a blind gating network's episodes score differently under other
+    thresholds, because r's contact term asks for their patterns; "r_g" does not see them."""
+    from skillswitch.learn.multiskill import goal_return
+
+    trainee = MultiSkillTrainee(multiskill_run_config(random_experts_dir, tiny_config), tmp_path / "run")
+    state = trainee.init_state(jax.random.PRNGKey(0))
+    goal = trainee.config.goal
+    r_g = [goal_return(state, 2, 5, goal, x) for x in ((0.5, 1.0), (10.0, 14.0))]
+    r = [goal_return(state, 2, 5, goal, x, term="r") for x in ((0.5, 1.0), (10.0, 14.0))]
+    assert r_g[0] == r_g[1] and r[0] != r[1] and r[0] != r_g[0]
+
+
 def trainee_evaluate(trainee):
     import functools
 

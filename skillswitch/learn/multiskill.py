@@ -13,7 +13,7 @@ The same training loop as the single skills (`train.run_training`) with a
   - every `switch.rl_iterations_per_generation` epochs one CMA-ES generation runs
     (`learn.switching`): each candidate branches the learner, trains K updates on
     one shared draw of replay batches relabelled for its thresholds, and is scored
-    by -sum r_g over E evaluation episodes; training goes on with the generation's
+    by -sum r_g (or -sum r, `switch.fitness`) over E evaluation episodes; training goes on with the generation's
     thresholds. Candidates run serially, in local processes or as Ray tasks.
 A run directory holds what a single-skill run holds, with `gating.npz` +
 `multiskill.json` (the exported composite, `policies.multiskill`) instead of
@@ -135,9 +135,11 @@ def multiskill_run_config(experts: str | os.PathLike, path: str | os.PathLike | 
 
 
 # ---------------------------------------------------------------- candidate evaluation
-def goal_return(state, episodes: int, seed: int, goal: GoalConfig, thresholds: tuple[float, float] | None = None) -> float:
-    """Sum of r_g over `episodes` deterministic episodes of `state`'s composite in the goal task,
-    switching at `thresholds` (default goal's): a gating network that observes them follows them."""
+def goal_return(state, episodes: int, seed: int, goal: GoalConfig, thresholds: tuple[float, float] | None = None,
+                term: str = "r_g") -> float:
+    """Sum of r_g (`term` "r": of the whole reward) over `episodes` deterministic episodes of
+    `state`'s composite in the goal task, switching at `thresholds` (default goal's): a gating
+    network that observes them follows them, and r's contact term asks for their patterns."""
     from skillswitch.learn import sac
 
     if thresholds is not None:
@@ -146,8 +148,8 @@ def goal_return(state, episodes: int, seed: int, goal: GoalConfig, thresholds: t
     obs = task.reset()
     total = 0.0
     for _ in range(goal.episode_steps):
-        obs, _, _, _, components, _ = task.step(np.asarray(sac.act(state, obs, None, deterministic=True)))
-        total += float(components[:, COMPONENTS.index("r_g")].sum())
+        obs, reward, _, _, components, _ = task.step(np.asarray(sac.act(state, obs, None, deterministic=True)))
+        total += float((reward if term == "r" else components[:, COMPONENTS.index("r_g")]).sum())
     return total
 
 
@@ -293,7 +295,7 @@ class MultiSkillTrainee:
                    "component_names": COMPONENTS, "reward": self.reward,
                    "threshold_obs": threshold_obs(g.turning_experts, g.previous_action_experts) if g.observe_thresholds
                    else None, "goal_distance_max": g.goal_distance_max,
-                   "evaluate": functools.partial(goal_return, goal=self.config.goal)}
+                   "evaluate": functools.partial(goal_return, goal=g, term=c.fitness)}
         if self._executor is None:  # kept for the run: workers keep their imports and compiled updates
             self._executor = make_executor(c.executor, **c.executor_options())
         return self.search.step(branch_and_train_fitness, context, self._executor)

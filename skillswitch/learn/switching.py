@@ -53,6 +53,7 @@ RECORD_KEYS = ("generation", "x1", "x2", "mean", "sigma", "stds", "best_x", "bes
                "generation_best_cost", "seed", "candidates")
 THRESHOLD_SOURCES = ("mean", "best")
 EXECUTORS = ("serial", "process", "ray")
+FITNESS_TERMS = ("r_g", "r")
 
 Fitness = Callable[[float, float, Mapping[str, Any]], float]
 
@@ -77,6 +78,11 @@ class SwitchSearchConfig:
     # Ours (DESIGN.md "CMA-ES fitness"): what a candidate's fitness costs.
     candidate_updates: int = field(200, "K: SAC updates of a candidate's branched learner", integer(1), "integer >= 1")
     eval_episodes: int = field(2, "E: evaluation episodes of a candidate's branched policy", integer(1), "integer >= 1")
+    # Ours: with a gating network that follows its thresholds (goal.observe_thresholds), -sum r_g
+    # moved the gallop in to ~1-1.5 m and left the bound no band (runs/multiskill-v).
+    fitness: str = field("r_g", "what a candidate's evaluation episodes sum, negated: r_g (the paper's goal tracking) "
+                         "or r (the whole reward, with the candidate's own contact pattern and the fall cost)",
+                         lambda x: x in FITNESS_TERMS, " or ".join(FITNESS_TERMS))
     common_random_numbers: bool = field(
         True, "all candidates of a generation share one seed (same replay batches, SAC noise and evaluation "
         "episodes), so their fitness differences come from the thresholds, not from sampling luck",
@@ -407,8 +413,8 @@ def branch_and_train_fitness(x1: float, x2: float, context: Mapping[str, Any]) -
                      and "distance" (with common random numbers all candidates may share one
                      draw, ~8 MB instead of the buffer), and optionally "component_names"
       evaluate       callable(state, episodes=E, seed=seed, thresholds=(x1, x2)) -> sum of
-                     r_g over E episodes of `state`'s policy in the goal task switching at
-                     (x1, x2) (r_g itself does not depend on them)
+                     r_g (or of r, `SwitchSearchConfig.fitness`) over E episodes of `state`'s
+                     policy in the goal task switching at (x1, x2)
       threshold_obs  a slice of the observation that holds the switch distances, divided by
                      goal_distance_max (`GoalConfig.observe_thresholds`), or None: the
                      branch's batches observe the candidate's
@@ -417,7 +423,7 @@ def branch_and_train_fitness(x1: float, x2: float, context: Mapping[str, Any]) -
       reward         a `tasks.goal.GoalReward` (GoalConfig.reward), default the paper's
 
     The branch is `copy_state(state)` with its PRNG key folded with `seed`, so
-    the same context gives the same fitness anywhere. Returns -sum r_g.
+    the same context gives the same fitness anywhere. Returns -(what `evaluate` sums): -sum r_g by default.
     """
     import jax
 
