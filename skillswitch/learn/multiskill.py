@@ -36,7 +36,7 @@ from skillswitch.learn.train import TrainConfig, is_run_config, run_training
 from skillswitch.policies.composite import expert_inputs
 from skillswitch.policies.mcp import WEIGHTINGS
 from skillswitch.policies.multiskill import expert_clocks, expert_features, file_sha256, load_experts
-from skillswitch.tasks.goal import COMPONENTS, EXPERTS, GoalConfig, GoalTask, relabel, threshold_obs
+from skillswitch.tasks.goal import COMPONENTS, EXPERTS, GoalConfig, GoalTask, relabel
 from skillswitch.tasks.skills import DT
 
 SECTIONS = ("train", "goal", "sac", "composite", "switch")
@@ -293,8 +293,7 @@ class MultiSkillTrainee:
                                                ("obs", "action", "next_obs", "terminated", "reward", "reward_components",
                                                 "distance")},
                    "component_names": COMPONENTS, "reward": self.reward,
-                   "threshold_obs": threshold_obs(g.turning_experts, g.previous_action_experts) if g.observe_thresholds
-                   else None, "goal_distance_max": g.goal_distance_max,
+                   "threshold_obs": self.task.threshold_slice, "goal_distance_max": g.goal_distance_max,
                    "evaluate": functools.partial(goal_return, goal=g, term=c.fitness)}
         if self._executor is None:  # kept for the run: workers keep their imports and compiled updates
             self._executor = make_executor(c.executor, **c.executor_options())

@@ -507,6 +507,11 @@ def _layout(meta: Mapping[str, Any]) -> dict[str, Any]:
             "actor": meta.get("actor", "Actor"), "frozen_leaves": meta.get("frozen_leaves", 0)}
 
 
+def _alike_but_obs(a: Mapping[str, Any], b: Mapping[str, Any]) -> bool:
+    """Whether two `_layout`s differ at most in obs_dim."""
+    return {**a, "obs_dim": 0} == {**b, "obs_dim": 0}
+
+
 def save_state(path: str | os.PathLike, state: SACState) -> None:
     """Write the learner to an `.npz` (one array per pytree leaf plus a JSON header), atomically."""
     arrays = {f"leaf_{i:04d}": np.asarray(leaf) for i, leaf in enumerate(jax.tree.leaves(state))}
@@ -529,7 +534,7 @@ def load_state(path: str | os.PathLike, template: SACState, narrower_obs: bool =
     except (KeyError, TypeError, ValueError) as exc:
         raise SkillswitchError(f"{path} is not a SAC learner checkpoint") from exc
     expected = _layout(_meta(template))
-    narrower = narrower_obs and saved["obs_dim"] < expected["obs_dim"] and {**saved, "obs_dim": 0} == {**expected, "obs_dim": 0}
+    narrower = narrower_obs and saved["obs_dim"] < expected["obs_dim"] and _alike_but_obs(saved, expected)
     if saved != expected and not narrower:
         raise SkillswitchError(
             f"{path} holds another SAC network layout: {saved}, expected {expected}")
@@ -581,7 +586,7 @@ def warm_start(template: SACState, source: SACState) -> SACState:
     arrays (the experts this run composes).
     """
     if not isinstance(template.actor, Actor) or not isinstance(source.actor, Actor):
-        if {**_layout(_meta(template)), "obs_dim": 0} != {**_layout(_meta(source)), "obs_dim": 0}:
+        if not _alike_but_obs(_layout(_meta(template)), _layout(_meta(source))):
             raise SkillswitchError(f"warm start of a {_meta(template).get('actor', 'Actor')} actor needs a learner of "
                                    f"the same layout: {_layout(_meta(template))}, got {_layout(_meta(source))}")
     extra = template.obs_dim - source.obs_dim

@@ -428,7 +428,7 @@ def branch_and_train_fitness(x1: float, x2: float, context: Mapping[str, Any]) -
     import jax
 
     from skillswitch.learn import sac
-    from skillswitch.tasks.goal import COMPONENTS, GoalReward, relabel
+    from skillswitch.tasks.goal import COMPONENTS, GoalReward, relabel, threshold_features
 
     seed = int(context["seed"])
     updates = int(context["updates"])
@@ -452,15 +452,15 @@ def branch_and_train_fitness(x1: float, x2: float, context: Mapping[str, Any]) -
     batches = {**batches, "reward": relabel(components, np.asarray(batches["distance"]), x1, x2,
                                             context.get("reward", GoalReward())).astype(np.float32)}
     if context.get("threshold_obs") is not None:
-        told = np.asarray((x1, x2), np.float32) / float(context["goal_distance_max"])
+        told = threshold_features((x1, x2), context["goal_distance_max"])
         for key in ("obs", "next_obs"):
             batches[key] = np.array(batches[key])
             batches[key][..., context["threshold_obs"]] = told
     state = sac.copy_state(context["state"])
     state = state.replace(key=jax.random.fold_in(state.key, seed % 2**31))
     state, _ = sac.update_many(state, batches)
-    sum_r_g = context["evaluate"](state, episodes=int(context["eval_episodes"]), seed=seed, thresholds=(x1, x2))
-    return -float(sum_r_g)
+    total = context["evaluate"](state, episodes=int(context["eval_episodes"]), seed=seed, thresholds=(x1, x2))
+    return -float(total)
 
 
 def synthetic_bowl_fitness(x1: float, x2: float, context: Mapping[str, Any]) -> float:

@@ -180,6 +180,11 @@ def threshold_obs(turning_experts: tuple[str, ...] = (), previous_action_experts
     return slice(start, start + 2)
 
 
+def threshold_features(thresholds, goal_distance_max: float) -> np.ndarray:
+    """What a gating network that observes its switch distances reads: (x1, x2) / goal_distance_max."""
+    return np.asarray(thresholds, np.float32) / np.float32(goal_distance_max)
+
+
 def goal_obs_dim(turning_experts: tuple[str, ...] = (), previous_action_experts: tuple[str, ...] = (),
                  observe_thresholds: bool = False) -> int:
     """Goal-task observation width: 31, plus the turn command if any expert turns, plus
@@ -234,7 +239,9 @@ class GoalTask:
         # callable(rng, n) -> (n, 2) thresholds for episodes that start; None: every robot uses (x1, x2)
         self.threshold_sampler = None
         self.obs_dim = goal_obs_dim(config.turning_experts, config.previous_action_experts, config.observe_thresholds)
-        self._threshold_obs = threshold_obs(config.turning_experts, config.previous_action_experts)
+        # where the observation holds the switch distances; None unless the gating network observes them
+        self.threshold_slice = (threshold_obs(config.turning_experts, config.previous_action_experts)
+                                if config.observe_thresholds else None)
         self.previous_action = np.zeros((self.num, NUM_JOINTS))
         self.pushes = (RandomPushes(self.num, config.push_force, config.push_duration_s, config.push_interval_s, self.rng)
                        if config.push_force > 0 else None)
@@ -276,8 +283,8 @@ class GoalTask:
             obs[:, TURN_OBS] = np.clip(self.config.turn_gain * bearing, -self.config.turn_rate_max, self.config.turn_rate_max)
         if self.config.previous_action_experts:
             obs[:, previous_action_obs(self.config.turning_experts)] = self.previous_action
-        if self.config.observe_thresholds:
-            obs[:, self._threshold_obs] = self.robot_thresholds / self.config.goal_distance_max
+        if self.threshold_slice is not None:
+            obs[:, self.threshold_slice] = threshold_features(self.robot_thresholds, self.config.goal_distance_max)
         return obs
 
     # ---------------------------------------------------------------- episodes
