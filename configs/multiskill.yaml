@@ -1,13 +1,13 @@
 # Run config for `skillswitch train-multiskill --experts policies --config configs/multiskill.yaml`.
 # Sections: train (the loop), goal (skillswitch.tasks.goal.GoalConfig), sac (SACConfig),
 # composite (gating network), switch (CMA-ES, skillswitch.learn.switching.SwitchSearchConfig).
-# One RL iteration = one epoch. 2000 steps on 8 robots is one 10 s episode per robot, so a
-# CMA-ES generation (every 20 iterations) comes every 40k env steps and 25 generations fit
-# in 1e6 steps; the paper's 5000-step epochs would need 2.5e6.
+# One RL iteration = one epoch. 1000 steps on 8 robots is half a 10 s episode per robot, so a
+# CMA-ES generation (every 20 iterations) comes every 20k env steps and 20 generations fit
+# in 400k steps; the paper's 5000-step epochs would need 2e6.
 train:
   steps: 1000000
   num_envs: 8
-  epoch_steps: 2000
+  epoch_steps: 1000
   # the experts already walk: no random-action warmup, learning starts with the first batch
   warmup_steps: 0
   updates_per_step: 0.5
@@ -30,6 +30,9 @@ goal:
   # each fall (down after 0.5 s on its feet) costs 3, ~7 steps of reward: in the paper's r a fall
   # costs only the steps it loses, and the composite stumbled at the bound -> trot switch
   fall_penalty: 3.0
+  # the gating network sees each episode's (x1, x2), drawn from the CMA-ES search distribution:
+  # blind to them, it hears of a candidate only through K updates and the fitness is noise
+  observe_thresholds: true
   weight_goal: 0.6
   weight_contact: 0.2
   weight_rest: 0.2
@@ -48,7 +51,10 @@ switch:
   rl_iterations_per_generation: 20
   # ours (DESIGN.md "CMA-ES fitness"): K updates and E evaluation episodes per candidate
   candidate_updates: 200
-  eval_episodes: 2
+  eval_episodes: 4
+  # -sum r, not the paper's -sum r_g: goal tracking alone prefers the fastest gait everywhere, and
+  # with a gating network that follows its thresholds -sum r_g left the bound no band
+  fitness: r
   common_random_numbers: true
   executor: process
   workers: 2

@@ -6,7 +6,7 @@ expert_sha256:
   bound: 25c3607b51a06e6523106491d9a3693902c1d845aa75e20f575e7e2431530fbc
   gallop: 5e0beeadd224544ffa962039cda25f68ea9c4f358e46a877f5c75af842e641d6
 train:
-  steps: 440000
+  steps: 1000000
   num_envs: 8
   epoch_steps: 1000
   warmup_steps: 0
@@ -15,7 +15,7 @@ train:
   replay_size: 1000000
   save_replay: true
   seed: 0
-  init_from: runs/multiskill-s
+  init_from: runs/multiskill-t
 goal:
   goal_distance_max: 15.0
   goal_angle_max_deg: 180.0
@@ -33,6 +33,8 @@ goal:
   speed_cap: 4.0
   normalized_goal_reward: true
   stand_at_goal_m: 0.25
+  fall_penalty: 3.0
+  observe_thresholds: true
   weight_goal: 0.6
   weight_contact: 0.2
   weight_rest: 0.2
@@ -102,7 +104,8 @@ switch:
   - 15.0
   rl_iterations_per_generation: 20
   candidate_updates: 200
-  eval_episodes: 2
+  eval_episodes: 4
+  fitness: r
   common_random_numbers: true
   min_gap: 0.05
   thresholds_from: mean
