@@ -5,7 +5,7 @@ from gymnasium.utils.env_checker import check_env
 
 import skillswitch
 from skillswitch.errors import SkillswitchError
-from skillswitch.tasks.goal import COMPONENTS, GOAL_OBS, GoalReward, GoalTask, goal_config, relabel
+from skillswitch.tasks.goal import COMPONENTS, GOAL_OBS, GoalReward, GoalTask, goal_bearing, goal_config, relabel
 
 
 def test_goal_env_passes_the_checker_and_never_terminates():
@@ -62,6 +62,43 @@ def test_relabel_charges_each_fall_when_told():
     d = np.array([1.0, 1.0])
     np.testing.assert_allclose(relabel(comps, d, 2.0, 5.0), [0.9, 0.9])                        # the paper
     np.testing.assert_allclose(relabel(comps, d, 2.0, 5.0, GoalReward(fall_penalty=2.0)), [0.9, -1.1])
+
+
+def test_relabel_asks_for_the_bound_when_a_far_goal_is_off_the_heading():
+    comps = np.array([[1.0, 0.5, 0.0, 1.0, 0.0, 0.0],    # bounding
+                      [1.0, 0.5, 0.0, 0.0, 1.0, 0.0]])   # galloping
+    far, mid = np.array([8.0, 8.0]), np.array([3.0, 3.0])
+    behind, ahead = np.full(2, np.deg2rad(-150.0)), np.full(2, np.deg2rad(30.0))
+    turn = GoalReward(gallop_heading_deg=90.0)
+    np.testing.assert_allclose(relabel(comps, far, 2.0, 5.0), [0.7, 0.9])                     # the paper: gallop
+    np.testing.assert_allclose(relabel(comps, far, 2.0, 5.0, turn, behind), [0.9, 0.7])       # turn on the bound
+    np.testing.assert_allclose(relabel(comps, far, 2.0, 5.0, turn, ahead), [0.7, 0.9])        # then gallop
+    np.testing.assert_allclose(relabel(comps, mid, 2.0, 5.0, turn, behind), [0.9, 0.7])       # the mid band's own
+    with pytest.raises(SkillswitchError, match="bearing"):
+        relabel(comps, far, 2.0, 5.0, turn)
+
+
+def test_the_env_rewards_the_bound_for_a_far_goal_behind_it_when_told():
+    config = goal_config(gallop_heading_deg=90.0, fallen_start_prob=0.0)
+    task = GoalTask(config, num=2, seed=0)
+    task.reset()
+    start = task.sim.state.base_pos[:, :2]
+    task.set_goal([0, 1], start + [[10.0, 0.0], [-10.0, 0.0]])   # 10 m ahead, 10 m behind
+    rng = np.random.default_rng(0)
+    r_f, asked, other = [], [], []
+    for _ in range(20):
+        obs, reward, _, _, comps, distance = task.step(rng.uniform(-0.3, 0.3, (2, 12)))
+        np.testing.assert_allclose(reward, relabel(comps, distance, task.x1, task.x2, config.reward, goal_bearing(obs)))
+        r_f.append((reward - 0.6 * comps[:, 0] - 0.2 * comps[:, 1]) / 0.2)
+        gallop, bound = comps[:, COMPONENTS.index("match_gallop")], comps[:, COMPONENTS.index("match_bound")]
+        asked.append([gallop[0], bound[1]])
+        other.append([bound[0], gallop[1]])
+        off = np.abs(np.rad2deg(goal_bearing(obs)))
+        assert off[0] < 90 < off[1]                        # the one ahead stays ahead, the other behind
+    np.testing.assert_allclose(r_f, asked, atol=1e-9)
+    assert (np.array(asked) != np.array(other)).any(axis=0).all()   # the other pattern would have paid otherwise
+    with pytest.raises(SkillswitchError, match="gallop_heading_deg"):
+        goal_config(gallop_heading_deg=0.0)
 
 
 def test_a_fall_is_charged_once_and_a_fallen_start_not_at_all():

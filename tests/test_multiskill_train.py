@@ -4,11 +4,13 @@ executor, and --resume continues exactly."""
 import json
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 import yaml
 
 from skillswitch.errors import SkillswitchError
+from skillswitch.learn import sac
 from skillswitch.learn.multiskill import MultiSkillTrainee, multiskill_run_config, train_multiskill
 from skillswitch.learn.switching import branch_and_train_fitness, make_executor
 from skillswitch.npzio import load_npz
@@ -237,6 +239,38 @@ def test_a_fitness_on_the_whole_reward_counts_the_candidates_contact_pattern(tmp
     r_g = [goal_return(state, 2, 5, goal, x) for x in ((0.5, 1.0), (10.0, 14.0))]
     r = [goal_return(state, 2, 5, goal, x, term="r") for x in ((0.5, 1.0), (10.0, 14.0))]
     assert r_g[0] == r_g[1] and r[0] != r[1] and r[0] != r_g[0]
+
+
+def test_a_far_goal_off_the_heading_asks_for_the_bound_in_training_and_in_candidates(tmp_path, random_experts_dir):
+    """goal.gallop_heading_deg: the trainee's batches and a candidate's are relabelled with each
+    transition's goal bearing, which the next observation holds."""
+    from skillswitch.tasks.goal import GOAL_OBS, GoalReward
+
+    config = tmp_path / "turn.yaml"
+    config.write_text(yaml.safe_dump({**TINY, "goal": {**TINY["goal"], "gallop_heading_deg": 90.0}}))
+    trainee = MultiSkillTrainee(multiskill_run_config(random_experts_dir, config), tmp_path / "run")
+    assert trainee.reward == GoalReward((0.6, 0.2, 0.2), 0.0, 0.0, 90.0)
+    rng = np.random.default_rng(0)
+    next_obs = rng.normal(size=(4, 32, trainee.task.obs_dim)).astype(np.float32)
+    next_obs[:, :16, GOAL_OBS] = (0.6, 0.0)     # 9 m ahead
+    next_obs[:, 16:, GOAL_OBS] = (-0.6, 0.1)    # 9 m behind
+    comps = np.zeros((4, 32, 7), np.float32)
+    comps[..., 3] = 1.0                          # the feet bound
+    batches = {"obs": rng.normal(size=(4, 32, trainee.task.obs_dim)).astype(np.float32), "next_obs": next_obs,
+               "action": rng.uniform(-1, 1, (4, 32, 12)).astype(np.float32), "terminated": np.zeros((4, 32), np.float32),
+               "reward": np.zeros((4, 32), np.float32), "distance": np.full((4, 32), 9.0), "reward_components": comps}
+    reward = trainee.prepare_batches(batches)["reward"]
+    np.testing.assert_allclose(reward[:, :16], 0.0)      # far ahead: the gallop's pattern, which they miss
+    np.testing.assert_allclose(reward[:, 16:], 0.2)      # far behind: the bound's
+    state = trainee.init_state(jax.random.PRNGKey(0))
+    probe = jnp.asarray(next_obs[0, :4])
+
+    def evaluate(branch, episodes, seed, thresholds):
+        return float(jnp.sum(sac.act(branch, probe, None, deterministic=True)))
+
+    context = {"state": state, "batches": batches, "updates": 4, "eval_episodes": 1, "seed": 3, "evaluate": evaluate}
+    assert (branch_and_train_fitness(2.0, 5.0, {**context, "reward": trainee.reward})
+            != branch_and_train_fitness(2.0, 5.0, {**context, "reward": GoalReward()}))
 
 
 def trainee_evaluate(trainee):

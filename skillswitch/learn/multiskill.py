@@ -36,7 +36,7 @@ from skillswitch.learn.train import TrainConfig, is_run_config, run_training
 from skillswitch.policies.composite import expert_inputs
 from skillswitch.policies.mcp import WEIGHTINGS
 from skillswitch.policies.multiskill import expert_clocks, expert_features, file_sha256, load_experts
-from skillswitch.tasks.goal import COMPONENTS, EXPERTS, GoalConfig, GoalTask, relabel
+from skillswitch.tasks.goal import COMPONENTS, EXPERTS, GoalConfig, GoalTask, goal_bearing, relabel
 from skillswitch.tasks.skills import DT
 
 SECTIONS = ("train", "goal", "sac", "composite", "switch")
@@ -259,7 +259,8 @@ class MultiSkillTrainee:
         """Rewards relabelled for the thresholds training uses now, or, for a gating network that
         observes them, for each transition's own (those its observation holds)."""
         x1, x2 = (batches["x1"], batches["x2"]) if "x1" in self.extra_names else (self.task.x1, self.task.x2)
-        reward = relabel(batches["reward_components"], batches["distance"], x1, x2, self.reward)
+        reward = relabel(batches["reward_components"], batches["distance"], x1, x2, self.reward,
+                         goal_bearing(np.asarray(batches["next_obs"])) if self.reward.needs_bearing else None)
         return {**batches, "reward": reward.astype(np.float32)}
 
     def epoch_end(self, epoch: int, state, replay, summary: dict) -> dict:

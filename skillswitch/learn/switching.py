@@ -428,7 +428,7 @@ def branch_and_train_fitness(x1: float, x2: float, context: Mapping[str, Any]) -
     import jax
 
     from skillswitch.learn import sac
-    from skillswitch.tasks.goal import COMPONENTS, GoalReward, relabel, threshold_features
+    from skillswitch.tasks.goal import COMPONENTS, GoalReward, goal_bearing, relabel, threshold_features
 
     seed = int(context["seed"])
     updates = int(context["updates"])
@@ -449,8 +449,10 @@ def branch_and_train_fitness(x1: float, x2: float, context: Mapping[str, Any]) -
     if len(batches["reward"]) != updates:
         raise SkillswitchError(f"branch_and_train_fitness: {len(batches['reward'])} batches for K={updates} updates")
     components = np.asarray(batches["reward_components"])[..., [names.index(n) for n in COMPONENTS]]
-    batches = {**batches, "reward": relabel(components, np.asarray(batches["distance"]), x1, x2,
-                                            context.get("reward", GoalReward())).astype(np.float32)}
+    reward = context.get("reward", GoalReward())
+    bearing = goal_bearing(np.asarray(batches["next_obs"])) if reward.needs_bearing else None
+    batches = {**batches, "reward": relabel(components, np.asarray(batches["distance"]), x1, x2, reward,
+                                            bearing).astype(np.float32)}
     if context.get("threshold_obs") is not None:
         told = threshold_features((x1, x2), context["goal_distance_max"])
         for key in ("obs", "next_obs"):

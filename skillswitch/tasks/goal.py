@@ -22,7 +22,8 @@ Reward: r = 0.6 r_g + 0.2 r_f + 0.2 r_e.  r_g is the goal tracking term
 (`rewards.goal_tracking`); r_f the reference contact match with the pattern
 chosen by the distance to the goal d: trot if d < x1, bound if x1 <= d < x2,
 gallop otherwise, each on its own expert's clock (with `stand_at_goal_m`, all
-four feet down within that distance of the goal); r_e the remaining Table 1
+four feet down within that distance of the goal; with `gallop_heading_deg`, the
+bound for a far goal further off the heading); r_e the remaining Table 1
 terms with the gait weights (velocity, yaw rate and contact excluded: speed and
 heading are the goal's business, contact is r_f), renormalised to sum to one.
 Each transition's components (r_g, r_e, the match under each of trot, bound,
@@ -121,6 +122,13 @@ class GoalConfig:
         False, "the gating network observes each robot's switch distances (x1, x2), so it follows the thresholds "
         "it is given: in training each episode draws its own from the CMA-ES search distribution, and a "
         "candidate is scored with its own; false: the paper's gating, blind to them", boolean, "true/false")
+    # The gallop hardly turns (0.04 rad/s at a 1 rad/s turn command; the bound 0.72, the trot 0.87),
+    # and the paper's r_f pays its pattern in the far band whichever way the robot runs: the
+    # composite of runs/multiskill-x galloped away from 7 of its 11 missed goals, all behind it.
+    gallop_heading_deg: float = field(
+        180.0, "the far band asks for the gallop only while the goal lies within this angle of the heading, "
+        "beyond it for the bound, which turns; 180: the paper's gallop whichever way the goal lies",
+        lambda x: 0 < x <= 180, "in (0, 180]")
     weight_goal: float = field(0.6, "weight of r_g", non_negative, ">= 0")
     weight_contact: float = field(0.2, "weight of r_f", non_negative, ">= 0")
     weight_rest: float = field(0.2, "weight of r_e", non_negative, ">= 0")
@@ -151,7 +159,7 @@ class GoalConfig:
     @property
     def reward(self) -> GoalReward:
         return GoalReward((self.weight_goal, self.weight_contact, self.weight_rest), self.stand_at_goal_m,
-                          self.fall_penalty)
+                          self.fall_penalty, self.gallop_heading_deg)
 
 
 @dataclass(frozen=True)
@@ -160,6 +168,11 @@ class GoalReward:
     weights: tuple[float, float, float] = (0.6, 0.2, 0.2)   # w_g, w_f, w_e
     stand_radius: float = 0.0                               # stand_at_goal_m
     fall_penalty: float = 0.0
+    gallop_heading_deg: float = 180.0                       # beyond it the far band asks for the bound
+
+    @property
+    def needs_bearing(self) -> bool:
+        return self.gallop_heading_deg < 180.0
 
 
 def on_its_feet(fallen: np.ndarray, tilt_deg: np.ndarray, height: np.ndarray) -> np.ndarray:
@@ -202,12 +215,24 @@ def band_index(distance: np.ndarray, x1: float, x2: float) -> np.ndarray:
     return np.where(distance < x1, 0, np.where(distance < x2, 1, 2))
 
 
-def relabel(components: np.ndarray, distance: np.ndarray, x1, x2, reward: GoalReward = GoalReward()) -> np.ndarray:
+def goal_bearing(obs: np.ndarray) -> np.ndarray:
+    """The goal's direction off the heading, rad in [-pi, pi], from goal-task observations."""
+    return np.arctan2(obs[..., GOAL_OBS.start + 1], obs[..., GOAL_OBS.start])
+
+
+def relabel(components: np.ndarray, distance: np.ndarray, x1, x2, reward: GoalReward = GoalReward(),
+            bearing: np.ndarray | None = None) -> np.ndarray:
     """r = w_g r_g + w_f r_f + w_e r_e - fall_penalty * fell, with r_f the match under
     the pattern that thresholds (x1, x2) choose at each transition's distance to the
     goal, or the standing pattern within `reward.stand_radius` of it.  x1 and x2 are numbers
-    or arrays like `distance` (each transition's own)."""
+    or arrays like `distance` (each transition's own).  With `reward.gallop_heading_deg` under
+    180, `bearing` (`goal_bearing` of the next observation, rad) is needed: a far goal
+    further off the heading asks for the bound."""
     band = band_index(distance, x1, x2)
+    if reward.needs_bearing:
+        if bearing is None:
+            raise SkillswitchError("relabel: gallop_heading_deg < 180 needs each transition's goal bearing")
+        band = np.where((band == 2) & (np.abs(bearing) > np.deg2rad(reward.gallop_heading_deg)), 1, band)
     r_f = np.take_along_axis(components[..., 2:5], band[..., None], axis=-1)[..., 0]
     if reward.stand_radius > 0:
         r_f = np.where(distance < reward.stand_radius, components[..., 5], r_f)
@@ -279,8 +304,7 @@ class GoalTask:
             start = GOAL_OBS.stop + 2 * k
             phase_features(self.clocks[name].phase, out=obs[:, start:start + 2])
         if self.config.turning_experts:
-            bearing = np.arctan2(obs[:, GOAL_OBS.start + 1], obs[:, GOAL_OBS.start])
-            obs[:, TURN_OBS] = np.clip(self.config.turn_gain * bearing, -self.config.turn_rate_max, self.config.turn_rate_max)
+            obs[:, TURN_OBS] = np.clip(self.config.turn_gain * goal_bearing(obs), -self.config.turn_rate_max, self.config.turn_rate_max)
         if self.config.previous_action_experts:
             obs[:, previous_action_obs(self.config.turning_experts)] = self.previous_action
         if self.threshold_slice is not None:
@@ -350,6 +374,8 @@ class GoalTask:
         self._steps_on_feet = np.where(up, self._steps_on_feet + 1, 0)
         comps = self.components(s, desired, fell)
         distance = self.distance(s)
-        reward = relabel(comps, distance, self.robot_thresholds[:, 0], self.robot_thresholds[:, 1], self.config.reward)
+        obs = self.observe(s)
+        reward = relabel(comps, distance, self.robot_thresholds[:, 0], self.robot_thresholds[:, 1], self.config.reward,
+                         goal_bearing(obs))
         truncated = self.steps >= self.config.episode_steps
-        return self.observe(s), reward, self._never, truncated, comps, distance
+        return obs, reward, self._never, truncated, comps, distance
