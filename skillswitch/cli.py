@@ -7,10 +7,50 @@ and print as one line.
 from __future__ import annotations
 
 import argparse
-import json
+import math
 import sys
+from pathlib import Path
 
+from skillswitch import jsonio
 from skillswitch.errors import SkillswitchError
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with its usage errors as one line (the usage itself is one `--help` away)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _integer(minimum: int):
+    """argparse type: an integer of at least `minimum`."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be an integer >= {minimum}, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be an integer >= {minimum}, got {value}")
+        return value
+    return parse
+
+
+def _number(lo: float = -math.inf, hi: float = math.inf, lo_open: bool = False):
+    """argparse type: a finite number in [lo, hi] ((lo, hi] if `lo_open`)."""
+    valid = f"a finite number {'>' if lo_open else '>='} {lo:g}" if hi == math.inf else \
+        f"a number in {'(' if lo_open else '['}{lo:g}, {hi:g}]"
+    if lo == -math.inf and hi == math.inf:
+        valid = "a finite number"
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be {valid}, got {text!r}") from None
+        if not (math.isfinite(value) and (lo < value if lo_open else lo <= value) and value <= hi):
+            raise argparse.ArgumentTypeError(f"must be {valid}, got {text}")
+        return value
+    return parse
 
 
 def _paragraphs(*texts: str) -> str:
@@ -22,7 +62,7 @@ def _paragraphs(*texts: str) -> str:
 
 def _print_result(result: dict, as_json: bool) -> int:
     if as_json:
-        print(json.dumps(result))
+        print(jsonio.dumps(result))
     else:
         for key, value in result.items():
             print(f"{key:>24}: {value}")
@@ -47,35 +87,69 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return _print_result(result, args.json)
 
 
+def _run_config_file(args: argparse.Namespace, out: str) -> str | None:
+    """--config, or on --resume without it the run's own saved config.yaml."""
+    if args.config is None and args.resume and (Path(out) / "config.yaml").is_file():
+        return str(Path(out) / "config.yaml")
+    return args.config
+
+
 def _cmd_train(args: argparse.Namespace) -> int:
     from skillswitch.learn.train import run_config, train
 
-    config = run_config(args.skill, args.config, steps=args.steps, seed=args.seed)
+    out = args.out or f"runs/{args.skill}-seed{args.seed or 0}"
+    config = run_config(args.skill, _run_config_file(args, out), steps=args.steps, seed=args.seed)
     out = args.out or f"runs/{args.skill}-seed{config.train.seed}"
-    summary = train(config, out, resume=args.resume, progress_bar=not args.quiet)
-    print(json.dumps({"out": str(out), **{k: v for k, v in summary.items() if not k.startswith("reward_terms/")}}))
+    summary = train(config, out, resume=args.resume, progress_bar=not args.quiet, stage_steps=args.steps)
+    print(jsonio.dumps({"out": str(out), **{k: v for k, v in summary.items() if not k.startswith("reward_terms/")}}))
     return 0
 
 
 def _cmd_train_multiskill(args: argparse.Namespace) -> int:
     from skillswitch.learn.multiskill import multiskill_run_config, train_multiskill
 
-    config = multiskill_run_config(args.experts, args.config, steps=args.steps, seed=args.seed,
+    out = args.out or f"runs/multiskill-seed{args.seed or 0}"
+    config_file = _run_config_file(args, out)
+    experts = args.experts
+    if experts is None:
+        if config_file is None or not args.resume:
+            raise SkillswitchError("--experts is required (it may be left out only on --resume, where the run's "
+                                   "config.yaml names them)")
+        from skillswitch.config import load_yaml
+
+        experts = load_yaml(config_file).get("experts")
+        if not isinstance(experts, str):
+            raise SkillswitchError(f"{config_file} names no experts; pass --experts")
+    config = multiskill_run_config(experts, config_file, steps=args.steps, seed=args.seed,
                                    executor=args.executor, ray_address=args.ray_address)
     out = args.out or f"runs/multiskill-seed{config.train.seed}"
     summary = train_multiskill(config, out, resume=args.resume, progress_bar=not args.quiet)
-    print(json.dumps({"out": str(out), **{k: v for k, v in summary.items() if not k.startswith("reward_terms/")}}))
+    print(jsonio.dumps({"out": str(out), **{k: v for k, v in summary.items() if not k.startswith("reward_terms/")}}))
     return 0
 
 
+# which eval options mean something for which kind of policy
+_EVAL_ONLY = {"x1": ("multiskill", "switching"), "x2": ("multiskill", "switching"), "bands": ("switching",),
+              "turn_gain": ("switching",), "yaw_rate": ("single",)}
+
+
 def _cmd_eval(args: argparse.Namespace) -> int:
-    if args.skill in ("multiskill", "switching"):
+    kind = args.skill if args.skill in ("multiskill", "switching") else "single"
+    for option, kinds in _EVAL_ONLY.items():
+        if getattr(args, option) is not None and kind not in kinds:
+            flag = "--" + option.replace("_", "-")
+            where = " and ".join("single skills" if k == "single" else f"eval {k}" for k in kinds)
+            raise SkillswitchError(f"{flag} applies to {where} only, not to eval {args.skill}")
+    if kind != "single":
         return _eval_multiskill(args)
     from skillswitch.evaluate.rollout import evaluate, evaluation_config
     from skillswitch.policies.saved import load_policy
+    from skillswitch.tasks.config import TASK_NAMES
 
+    if args.skill not in TASK_NAMES:
+        raise SkillswitchError(f"unknown skill {args.skill!r}; valid: {', '.join(TASK_NAMES)}, multiskill, switching")
     policy = load_policy(args.policy)
-    config = evaluation_config(policy, args.skill, friction=args.friction, push=args.push, yaw_rate=args.yaw_rate)
+    config = evaluation_config(policy, args.skill, friction=args.friction, push=args.push, yaw_rate=args.yaw_rate or 0.0)
     result = evaluate(config, policy.act, episodes=args.episodes, seed=args.seed)
     return _print_result({**result, "policy": str(args.policy)}, args.json)
 
@@ -83,9 +157,11 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 def _eval_multiskill(args: argparse.Namespace) -> int:
     from skillswitch.evaluate.multiskill import evaluate_multiskill, format_bands
     from skillswitch.policies.multiskill import load_multiskill, switching_policy
+    from skillswitch.tasks.goal import SWITCH_PATTERNS
 
     if args.skill == "switching":
-        policy = switching_policy(args.policy, tuple(args.bands.split(",")), args.x1, args.x2, args.turn_gain)
+        bands = args.bands or ",".join(SWITCH_PATTERNS)
+        policy = switching_policy(args.policy, tuple(bands.split(",")), args.x1, args.x2, args.turn_gain)
     else:
         policy = load_multiskill(args.policy)
     moved = (None, None) if args.skill == "switching" else (args.x1, args.x2)   # the baseline's are in its metadata
@@ -106,26 +182,32 @@ def _cmd_report(args: argparse.Namespace) -> int:
     if args.skill == "multiskill":
         from skillswitch.evaluate.multiskill import multiskill_report
 
-        result = multiskill_report(args.run, out, episodes=args.episodes)
+        result = multiskill_report(args.run, out, episodes=args.episodes, force=args.force)
     else:
         from skillswitch.evaluate.report import skill_report
+        from skillswitch.tasks.config import TASK_NAMES
 
-        result = skill_report(args.skill, args.run, out, episodes=args.episodes)
+        if args.skill not in TASK_NAMES:
+            raise SkillswitchError(f"unknown skill {args.skill!r}; valid: {', '.join(TASK_NAMES)}, multiskill")
+        result = skill_report(args.skill, args.run, out, episodes=args.episodes, force=args.force)
     return _print_result(result, True)
 
 
 def _add_run_arguments(parser: argparse.ArgumentParser, default_out: str, resume_note: str = "") -> None:
     """The options every training command shares: budget, run directory, seed, resume, quiet."""
-    parser.add_argument("--steps", type=int, help="total env steps (overrides train.steps)")
+    parser.add_argument("--steps", type=_integer(1), help="total env steps (overrides train.steps; in a staged recipe, "
+                                                         "whose train.init_from names a first stage's config, every "
+                                                         "stage's, as --seed does)")
     parser.add_argument("--out", help=f"run directory (default: {default_out})")
-    parser.add_argument("--seed", type=int, help="seed (overrides train.seed)")
+    parser.add_argument("--seed", type=_integer(0), help="seed (overrides train.seed; in a staged recipe every stage's)")
     parser.add_argument("--resume", action="store_true",
-                        help="continue the run in --out from its last checkpoint" + resume_note)
+                        help="continue the run in --out from its last complete checkpoint (the previous one if the "
+                             "last is unreadable), with its saved config.yaml unless --config is given" + resume_note)
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="skillswitch",
         description="Multi-skill quadruped locomotion for a simulated Unitree A1.",
     )
@@ -174,8 +256,8 @@ def build_parser() -> argparse.ArgumentParser:
                + "\n composite:\n" + describe(CompositeConfig)
                + "\n switch:\n" + describe(SwitchSearchConfig)
                + "\n sac: see skillswitch.learn.sac.SACConfig")
-    multi.add_argument("--experts", required=True, help="folder holding recovery/, trot/, pace/, bound/, gallop/ "
-                                                       "(e.g. policies)")
+    multi.add_argument("--experts", help="folder holding recovery/, trot/, pace/, bound/, gallop/ (e.g. policies); "
+                                         "required except on --resume, which reads it from the run's config.yaml")
     multi.add_argument("--config", help="YAML run config with sections train, goal, sac, composite, switch "
                                         "(see configs/multiskill.yaml)")
     _add_run_arguments(multi, "runs/multiskill-seedS", resume_note=" (the executor may change)")
@@ -207,20 +289,22 @@ def build_parser() -> argparse.ArgumentParser:
                                                     "the folder with gating.npz and multiskill.json; for switching the "
                                                     "folder holding the five experts")
     goal = GoalConfig()
-    ev.add_argument("--bands", default=",".join(SWITCH_PATTERNS), metavar="NEAR,MID,FAR",
+    ev.add_argument("--bands", metavar="NEAR,MID,FAR",
                     help=f"switching: the expert for each distance band (default: {','.join(SWITCH_PATTERNS)})")
-    ev.add_argument("--x1", type=float, help=f"near/mid switch distance, m; switching: default the goal task's, {goal.x1}; "
+    ev.add_argument("--x1", type=_number(0.0), help=f"near/mid switch distance, m; switching: default the goal task's, {goal.x1}; "
                                              "multiskill: default the policy's, and only for a gating network that "
                                              "observes its switch distances (goal.observe_thresholds)")
-    ev.add_argument("--x2", type=float, help=f"mid/far switch distance, m (as --x1; switching default {goal.x2})")
-    ev.add_argument("--turn-gain", type=float, metavar="G",
+    ev.add_argument("--x2", type=_number(0.0), help=f"mid/far switch distance, m, at most the goal task's "
+                                                    f"goal_distance_max ({goal.goal_distance_max:g}) (as --x1; "
+                                                    f"switching default {goal.x2})")
+    ev.add_argument("--turn-gain", type=_number(0.0, lo_open=True), metavar="G",
                     help="switching: the experts' turn command per radian of goal bearing "
                          f"(default: the goal task's, {goal.turn_gain:g})")
-    ev.add_argument("--episodes", type=int, default=20, help="episodes of 10 s (default: 20; multiskill runs two batches of N)")
-    ev.add_argument("--seed", type=int, default=1_000_000, help="evaluation seed (default: 1000000, unused by training)")
-    ev.add_argument("--push", type=float, default=0.0, metavar="N", help="random horizontal pushes of N newtons for 0.1 s, every ~2 s (default: none)")
-    ev.add_argument("--friction", type=float, default=1.0, metavar="F", help="floor friction coefficient (default: 1.0)")
-    ev.add_argument("--yaw-rate", type=float, default=0.0, metavar="R",
+    ev.add_argument("--episodes", type=_integer(1), default=20, help="episodes of 10 s (default: 20; multiskill runs two batches of N)")
+    ev.add_argument("--seed", type=_integer(0), default=1_000_000, help="evaluation seed (default: 1000000, unused by training)")
+    ev.add_argument("--push", type=_number(0.0), default=0.0, metavar="N", help="random horizontal pushes of N newtons for 0.1 s, every ~2 s (default: none)")
+    ev.add_argument("--friction", type=_number(0.0, lo_open=True), default=1.0, metavar="F", help="floor friction coefficient (default: 1.0)")
+    ev.add_argument("--yaw-rate", type=_number(), metavar="R",
                     help="single skills trained with a turn command: the commanded yaw rate, rad/s (default: 0, straight)")
     ev.add_argument("--json", action="store_true", help="print one JSON object (default: a table)")
     ev.set_defaults(func=_cmd_eval)
@@ -240,15 +324,18 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("skill", help="what the run trained: " + ", ".join(skills) + ", or multiskill")
     rep.add_argument("--run", required=True, help="run directory of `skillswitch train` (for multiskill: the folder with "
                                                  "gating.npz, multiskill.json and config.yaml)")
-    rep.add_argument("--out", help="destination folder (default: policies/SKILL)")
-    rep.add_argument("--episodes", type=int, default=20, help="evaluation episodes for eval.json (default: 20)")
+    rep.add_argument("--out", help="destination folder (default: policies/SKILL); a folder that already holds another "
+                                   "policy is only replaced with --force")
+    rep.add_argument("--force", action="store_true", help="replace a different policy in --out, even one that a "
+                                                          "composite beside it depends on")
+    rep.add_argument("--episodes", type=_integer(1), default=20, help="evaluation episodes for eval.json (default: 20)")
     rep.set_defaults(func=_cmd_report)
 
     bench = sub.add_parser("bench", help="measure throughput (env: our env vs raw MuJoCo; learner: our SAC vs SB3)")
     bench.add_argument("what", choices=["env", "learner"], help="what to benchmark")
     bench.add_argument("--task", default="trot", help="env bench: the task whose env is timed (default: trot)")
-    bench.add_argument("--seconds", type=float, default=3.0, help="time per measurement, seconds (default: 3)")
-    bench.add_argument("--repeats", type=int, default=3, help="interleaved repeats; the median is reported (default: 3)")
+    bench.add_argument("--seconds", type=_number(0.0, lo_open=True), default=3.0, help="time per measurement, seconds (default: 3)")
+    bench.add_argument("--repeats", type=_integer(1), default=3, help="interleaved repeats; the median is reported (default: 3)")
     bench.add_argument("--json", action="store_true", help="print one JSON object")
     bench.set_defaults(func=_cmd_bench)
     return parser

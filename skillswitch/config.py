@@ -7,6 +7,8 @@ validity check in their metadata; `build(cls, mapping)` rejects unknown keys
 from __future__ import annotations
 
 import dataclasses
+import math
+import re
 from pathlib import Path
 from typing import Any, Callable, Mapping, TypeVar
 
@@ -25,12 +27,17 @@ def field(default: Any, help: str, check: Callable[[Any], bool] | None = None, v
     return dataclasses.field(default=default, metadata=meta)
 
 
+def finite_number(x) -> bool:
+    """Check: a real number, not NaN or infinite, not a bool."""
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
 def positive(x) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and x > 0
+    return finite_number(x) and x > 0
 
 
 def non_negative(x) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and x >= 0
+    return finite_number(x) and x >= 0
 
 
 def integer(minimum: int) -> Callable[[Any], bool]:
@@ -70,7 +77,11 @@ def validate(config) -> None:
     for f in dataclasses.fields(config):
         check = f.metadata.get("check")
         value = getattr(config, f.name)
-        if check is not None and not check(value):
+        try:
+            ok = check is None or bool(check(value))
+        except (TypeError, ValueError):   # e.g. a string where a number belongs
+            ok = False
+        if not ok:
             raise SkillswitchError(
                 f"{type(config).__name__}.{f.name} = {value!r} is out of range; valid: {f.metadata['valid']}"
             )
@@ -86,9 +97,12 @@ def build(cls: type[T], mapping: Mapping[str, Any] | None = None, base: T | None
             f"unknown {cls.__name__} key(s) {', '.join(map(repr, unknown))}; valid keys: {', '.join(names)}"
         )
     values = dataclasses.asdict(base) if base is not None else {}
+    types = {f.name: f.type for f in dataclasses.fields(cls)}
     for name, value in mapping.items():
         if isinstance(value, list):
             value = tuple(value)
+        if types[name] == "int" and isinstance(value, float) and value.is_integer():
+            value = int(value)   # `steps: 1e6` as YAML writes it
         values[name] = value
     return cls(**values)
 
@@ -104,15 +118,44 @@ def to_dict(config) -> dict[str, Any]:
     return {k: plain(v) for k, v in dataclasses.asdict(config).items()}
 
 
+class _ConfigLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, reading `3e-4` and `1e6` as numbers.
+
+    PyYAML follows YAML 1.1, whose floats need a dot (`3.0e-4`), so `lr: 3e-4`, as
+    papers and our own comments write it, would arrive as the string "3e-4"."""
+
+
+_ConfigLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+                  |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+                  |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+                  |[-+]?\.(?:inf|Inf|INF)
+                  |\.(?:nan|NaN|NAN))$""", re.X),
+    list("-+0123456789."))
+
+
+def parse_yaml(text: str, source: str) -> Any:
+    """`text` parsed as YAML; a syntax error names `source`, the line and the column."""
+    try:
+        return yaml.load(text, Loader=_ConfigLoader)
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        problem = getattr(err, "problem", None) or str(err).splitlines()[0]
+        raise SkillswitchError(f"{source} is not valid YAML{where}: {problem}") from None
+
+
 def load_yaml(path: str | Path) -> dict[str, Any]:
     """A YAML mapping from `path`, with a one-line error when missing or malformed."""
     path = Path(path)
     if not path.is_file():
         raise SkillswitchError(f"config file {str(path)!r} does not exist")
     try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as err:
-        raise SkillswitchError(f"config file {str(path)!r} is not valid YAML: {str(err).splitlines()[0]}") from None
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as err:
+        raise SkillswitchError(f"config file {str(path)!r} cannot be read: {err}") from None
+    data = parse_yaml(text, f"config file {str(path)!r}")
     if data is None:
         return {}
     if not isinstance(data, dict):

@@ -216,7 +216,7 @@ def test_report_multiskill_cli_dispatches_to_the_multiskill_report(monkeypatch):
 
     monkeypatch.setenv("MUJOCO_GL", "egl")  # the command sets it; keep it from outliving the test
     calls = []
-    monkeypatch.setattr(multiskill, "multiskill_report", lambda run, out, episodes: calls.append((run, out, episodes)) or {})
+    monkeypatch.setattr(multiskill, "multiskill_report", lambda run, out, episodes, force: calls.append((run, out, episodes)) or {})
     assert main(["report", "multiskill", "--run", "runs/ms", "--episodes", "3"]) == 0
     assert calls == [("runs/ms", "policies/multiskill", 3)]
 

@@ -16,7 +16,6 @@ forced fall.  `showcase_figure`, `weight_bars_figure` and `multiskill_report`
 from __future__ import annotations
 
 import dataclasses
-import json
 import shutil
 from collections import Counter
 from collections.abc import Callable
@@ -24,13 +23,13 @@ from pathlib import Path
 
 import numpy as np
 
+from skillswitch import jsonio
 from skillswitch.errors import SkillswitchError
+from skillswitch.npzio import write_text_atomic
 from skillswitch.evaluate.gait_classifier import classify_gait
 from skillswitch.evaluate.rollout import DT, RECOVERY_DEADLINE_S
-from skillswitch.policies.multiskill import (MultiSkillPolicy, expert_clocks, expert_features, load_multiskill,
-                                            save_multiskill)
-from skillswitch.tasks.goal import (EXPERTS, RESUMED_HOLD_S, SWITCH_PATTERNS, GoalConfig, GoalTask, band_index,
-                                   goal_config, on_its_feet)
+from skillswitch.policies.multiskill import MultiSkillPolicy, load_multiskill, save_multiskill, trained_goal_config
+from skillswitch.tasks.goal import EXPERTS, RESUMED_HOLD_S, SWITCH_PATTERNS, GoalConfig, GoalTask, band_index, on_its_feet
 
 
 GOAL_REACHED_M = 0.5              # the trunk within this of the goal: reached
@@ -72,11 +71,7 @@ def evaluation_goal_config(policy: MultiSkillPolicy, **overrides) -> GoalConfig:
     """The goal task `policy` was trained on (its metadata's goal_config, defaults where absent),
     with the experts' own clocks, the policy's switch distances, and standing starts: an
     evaluation measures falls the policy causes, not ones it is started in."""
-    trained = dict(policy.metadata.get("goal_config") or {})
-    thresholds = {k: policy.metadata[k] for k in ("x1", "x2") if policy.metadata.get(k) is not None}
-    return goal_config(**{**trained, "clocks": expert_clocks(policy.experts),
-                          **expert_features(policy.experts), **thresholds,
-                          "fallen_start_prob": 0.0, **overrides})
+    return trained_goal_config(policy, **{"fallen_start_prob": 0.0, **overrides})
 
 
 def run_goal_episodes(policy: MultiSkillPolicy, task: GoalTask, steps: int, before_step: StepHook | None = None,
@@ -427,11 +422,13 @@ MULTISKILL_CURVES = (("episode/return", "episode return"), ("goal/distance", "me
 
 
 def multiskill_report(run: str | Path, out: str | Path, episodes: int = 20, showcase_s: float = 20.0,
-                      video_size: tuple[int, int] = (640, 480), episode_steps: int | None = None) -> dict:
+                      video_size: tuple[int, int] = (640, 480), episode_steps: int | None = None,
+                      force: bool = False) -> dict:
     """Ship a multi-skill training run as a folder: the policy (expert paths rewritten relative
     to `out`), config.yaml, cma_history.json, eval.json, the CMA-ES and learning curves, the
     showcase figure, weight bars, footfalls and video.mp4.  Returns what eval.json holds."""
     from skillswitch.evaluate.figures import footfall_diagram, learning_curve
+    from skillswitch.evaluate.report import check_destination
     from skillswitch.learn.switching import HISTORY_FILE, plot_history
 
     run, out = Path(run), Path(out)
@@ -439,6 +436,7 @@ def multiskill_report(run: str | Path, out: str | Path, episodes: int = 20, show
     if missing:
         raise SkillswitchError(f"no multi-skill run in {run} ({', '.join(missing)} missing)")
     policy = load_multiskill(run)
+    check_destination(out, {"gating.npz": (run / "gating.npz").read_bytes()}, force)
     out.mkdir(parents=True, exist_ok=True)
     save_multiskill(out, policy.gating, policy.experts,
                     {k: v for k, v in policy.metadata.items() if k not in ("format", "experts")})
@@ -448,7 +446,7 @@ def multiskill_report(run: str | Path, out: str | Path, episodes: int = 20, show
     policy = load_multiskill(out)  # what ships is what is evaluated
     result = evaluate_multiskill(policy, episodes=episodes, episode_steps=episode_steps)
     result["policy"] = str(out)
-    (out / "eval.json").write_text(json.dumps(result, indent=2) + "\n")
+    write_text_atomic(out / "eval.json", jsonio.dumps(result, indent=2) + "\n")
     if (out / HISTORY_FILE).is_file():
         plot_history(out / HISTORY_FILE, out / "cma_es.png")
     if (run / "metrics.jsonl").is_file():

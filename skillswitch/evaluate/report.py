@@ -8,17 +8,48 @@ curve, a footfall diagram and a short MP4 of one deterministic episode.
 """
 from __future__ import annotations
 
-import json
 import shutil
 from pathlib import Path
 
 import numpy as np
 
+from skillswitch import jsonio
 from skillswitch.errors import SkillswitchError
+from skillswitch.npzio import write_text_atomic
 
 # The skills issue's robustness bar: moderate pushes, and floor friction down to 0.5.
 ROBUSTNESS_PUSH_N = 50.0
 ROBUSTNESS_FRICTION = 0.5
+
+
+def composites_using(expert_dir: Path) -> list[Path]:
+    """The composites beside `expert_dir` (folders of its parent holding a multiskill.json) whose
+    experts include it: `policies/multiskill` for `policies/trot`."""
+    import json
+
+    users = []
+    for meta_path in sorted(expert_dir.resolve().parent.glob("*/multiskill.json")):
+        try:
+            refs = json.loads(meta_path.read_text()).get("experts") or {}
+            paths = [(meta_path.parent / ref["path"]).resolve() for ref in refs.values()]
+        except (OSError, ValueError, AttributeError, KeyError, TypeError):
+            continue   # not a composite we can read: it depends on nothing we can name
+        if expert_dir.resolve() in paths:
+            users.append(meta_path.parent)
+    return users
+
+
+def check_destination(out: Path, incoming: dict[str, bytes], force: bool) -> None:
+    """Refuse to replace a different policy in `out` (any of `incoming`'s files already there
+    with other contents) unless `force`; the error names the composites that depend on it."""
+    if force or not out.is_dir():
+        return
+    differing = [name for name, data in incoming.items() if (out / name).is_file() and (out / name).read_bytes() != data]
+    if differing:
+        users = composites_using(out)
+        depends = f"; {', '.join(map(str, users))} depend{'s' if len(users) == 1 else ''} on it" if users else ""
+        raise SkillswitchError(f"{out} already holds another policy ({', '.join(differing)} differ){depends}; "
+                               "pass --force to replace it or choose another --out")
 
 
 def _episode(env, policy, seconds: float, render: bool):
@@ -35,24 +66,28 @@ def _episode(env, policy, seconds: float, render: bool):
     return np.array(contacts), np.array(desired), frames
 
 
-def skill_report(skill: str, run: str | Path, out: str | Path, episodes: int = 20, video_s: float = 8.0) -> dict:
+def skill_report(skill: str, run: str | Path, out: str | Path, episodes: int = 20, video_s: float = 8.0,
+                 force: bool = False) -> dict:
     from skillswitch.evaluate.figures import footfall_diagram, learning_curve, write_video
     from skillswitch.evaluate.rollout import evaluate, evaluation_config
-    from skillswitch.policies.saved import load_policy
+    from skillswitch.policies.saved import BEHAVIOUR_FILES, check_compatible, load_policy
     from skillswitch.tasks import SkillEnv
 
     run, out = Path(run), Path(out)
-    if not (run / "policy.json").is_file():
-        raise SkillswitchError(f"no trained policy in {run} (policy.json missing)")
+    missing = [name for name in (*BEHAVIOUR_FILES, "config.yaml") if not (run / name).is_file()]
+    if missing:
+        raise SkillswitchError(f"no trained policy in {run} ({', '.join(missing)} missing)")
+    check_compatible(load_policy(run), skill)   # a broken or mismatched policy is refused before anything is copied
+    check_destination(out, {name: (run / name).read_bytes() for name in BEHAVIOUR_FILES}, force)
     out.mkdir(parents=True, exist_ok=True)
-    for name in ("policy.npz", "policy.json", "config.yaml"):
+    for name in (*BEHAVIOUR_FILES, "config.yaml"):
         if (run / name).resolve() != (out / name).resolve():
             shutil.copyfile(run / name, out / name)
     policy = load_policy(out)
     config = evaluation_config(policy, skill)
     result = evaluate(config, policy.act, episodes=episodes)
     result["policy"] = str(out)
-    (out / "eval.json").write_text(json.dumps(result, indent=2) + "\n")
+    write_text_atomic(out / "eval.json", jsonio.dumps(result, indent=2) + "\n")
     robustness = {f"push_{ROBUSTNESS_PUSH_N:.0f}n": evaluate(evaluation_config(policy, skill, push=ROBUSTNESS_PUSH_N),
                                                               policy.act, episodes=episodes),
                   f"friction_{ROBUSTNESS_FRICTION}": evaluate(evaluation_config(policy, skill, friction=ROBUSTNESS_FRICTION),
@@ -62,7 +97,7 @@ def skill_report(skill: str, run: str | Path, out: str | Path, episodes: int = 2
         for rate in (0.5 * trained_range[0], 0.5 * trained_range[1]):
             robustness[f"yaw_rate_{rate:+.2f}"] = evaluate(evaluation_config(policy, skill, yaw_rate=rate), policy.act,
                                                            episodes=episodes)
-    (out / "robustness.json").write_text(json.dumps(robustness, indent=2) + "\n")
+    write_text_atomic(out / "robustness.json", jsonio.dumps(robustness, indent=2) + "\n")
     if (run / "metrics.jsonl").is_file():
         learning_curve(run / "metrics.jsonl", out / "learning_curve.png", title=f"{skill}")
     env = SkillEnv(config, render_mode="rgb_array", width=480, height=360)

@@ -145,10 +145,8 @@ def evaluation_config(policy, skill: str, friction: float = 1.0, push: float = 0
     with random pushes of `push` newtons and, for a turning expert, the turn
     command fixed at `yaw_rate` rad/s; raises if the policy is for another
     skill or observation layout."""
-    from skillswitch.policies.saved import check_compatible
-    from skillswitch.tasks import task_config
+    from skillswitch.policies.saved import check_compatible, trained_task_config
 
-    trained = {k: v for k, v in (policy.metadata.get("task_config") or {}).items() if k != "name"}
     turning = policy.yaw_rate_command_range is not None
     check_compatible(policy, skill)
     if yaw_rate and not turning:
@@ -156,7 +154,7 @@ def evaluation_config(policy, skill: str, friction: float = 1.0, push: float = 0
     overrides = {"friction_range": None, "payload_range": None, "friction": friction, "push_force": push}
     if turning:
         overrides["yaw_rate_command_range"] = (yaw_rate, yaw_rate)
-    return task_config(skill, **{**trained, **overrides})
+    return trained_task_config(policy, **overrides)
 
 
 def evaluate(config: TaskConfig, policy: Policy, episodes: int = 20, seed: int = 1_000_000) -> dict:

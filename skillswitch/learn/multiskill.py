@@ -35,7 +35,7 @@ from skillswitch.learn.switching import EXECUTORS, HISTORY_FILE, SwitchSearch, S
 from skillswitch.learn.train import TrainConfig, is_run_config, run_training
 from skillswitch.policies.composite import expert_inputs
 from skillswitch.policies.mcp import WEIGHTINGS
-from skillswitch.policies.multiskill import expert_clocks, expert_features, file_sha256, load_experts
+from skillswitch.policies.multiskill import expert_clocks, expert_features, expert_hashes, load_experts
 from skillswitch.tasks.goal import COMPONENTS, EXPERTS, GoalConfig, GoalTask, goal_bearing, relabel
 from skillswitch.tasks.skills import DT
 
@@ -74,7 +74,7 @@ class CompositeConfig:
 @dataclass(frozen=True)
 class MultiSkillRunConfig:
     experts: str              # directory holding recovery/, trot/, pace/, bound/, gallop/
-    expert_sha256: dict       # each expert's policy.npz hash: a resumed run must compose the same experts
+    expert_sha256: dict       # each expert's policy file hashes: a resumed run must compose the same experts
     train: TrainConfig
     goal: GoalConfig
     sac: object               # SACConfig
@@ -129,7 +129,7 @@ def multiskill_run_config(experts: str | os.PathLike, path: str | os.PathLike | 
     goal = build(GoalConfig, {**goal_values, **start, "clocks": clocks, **features})
     return MultiSkillRunConfig(
         experts=str(experts),
-        expert_sha256={name: file_sha256(Path(p.path) / "policy.npz") for name, p in expert_policies.items()},
+        expert_sha256=expert_hashes(expert_policies),
         train=build(TrainConfig, train_values), goal=goal, sac=SACConfig.from_dict(data.get("sac", {})),
         composite=build(CompositeConfig, data.get("composite", {})), switch=switch)
 
@@ -166,7 +166,7 @@ class MultiSkillTrainee:
         self.train, self.sac = config.train, config.sac
         self.out = Path(out)
         self.experts = load_experts(config.experts)
-        hashes = {name: file_sha256(Path(p.path) / "policy.npz") for name, p in self.experts.items()}
+        hashes = expert_hashes(self.experts)
         if hashes != config.expert_sha256:
             changed = sorted(k for k in hashes if hashes[k] != config.expert_sha256.get(k))
             raise SkillswitchError(f"experts {', '.join(changed)} in {config.experts} differ from the run config's")
@@ -312,6 +312,7 @@ class MultiSkillTrainee:
 
         save_multiskill(out, export_gating(state.actor_params), self.experts, {
             "weighting": self.config.composite.weighting, "x1": self.task.x1, "x2": self.task.x2,
+            "gating_hidden": list(self.config.composite.gating_hidden),
             "goal_config": to_dict(self.config.goal), "cma_generations": self.search.generation,
             "env_steps": env_steps, "epoch": epoch, "code_version": __version__})
 

@@ -44,6 +44,7 @@ from typing import Any
 
 import numpy as np
 
+from skillswitch import jsonio
 from skillswitch.config import boolean, build, field, integer, positive, to_dict, validate
 from skillswitch.errors import SkillswitchError
 from skillswitch.npzio import load_npz, save_npz_atomic, write_text_atomic
@@ -308,7 +309,7 @@ class SwitchSearch:
 
     # ------------------------------------------------------------ files
     def write_history(self, path: str | os.PathLike) -> None:
-        write_text_atomic(path, json.dumps({"generations": self.history}, indent=1) + "\n")
+        write_text_atomic(path, jsonio.dumps({"generations": self.history}, indent=1) + "\n")
 
     def state_dict(self) -> dict[str, np.ndarray]:
         """The search between generations as arrays (for a `.npz` checkpoint).

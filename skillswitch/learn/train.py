@@ -4,7 +4,8 @@ A run directory holds:
   config.yaml          the resolved run config (skill, train, task, sac)
   tb/                  TensorBoard logs
   metrics.jsonl        one line of the same scalars per epoch (for figures and scripts)
-  checkpoint/          `latest` names the newest complete checkpoint folder
+  checkpoint/          `latest` names the newest complete checkpoint folder; the one before it is
+                       kept too, so one unreadable checkpoint does not lose the run
   policy.npz, .json    the exported actor (framework-free, numpy only)
 
 Epochs are `epoch_steps` env steps; every epoch starts with all robots reset,
@@ -25,6 +26,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import yaml
 
+from skillswitch import jsonio
 from skillswitch.config import boolean, build, field, integer, load_yaml, optional_text, positive, to_dict, validate
 from skillswitch.errors import SkillswitchError
 from skillswitch.npzio import load_npz, save_npz_atomic, write_text_atomic
@@ -104,10 +106,14 @@ def run_config(skill: str, path: str | os.PathLike | None = None, steps: int | N
 
 
 # ---------------------------------------------------------------- checkpoints
+KEPT_CHECKPOINTS = 2
+
+
 def _write_checkpoint(out: Path, epoch: int, state, replay, progress: dict, save_replay: bool,
                       trainee_state: dict[str, np.ndarray] | None = None) -> None:
     """Write checkpoint folder `epoch-N`, then point `latest` at it: a crash
-    mid-write leaves `latest` on the previous complete checkpoint."""
+    mid-write leaves `latest` on the previous complete checkpoint.  The newest
+    KEPT_CHECKPOINTS complete folders stay."""
     from skillswitch.learn.sac import save_state
 
     root = out / "checkpoint"
@@ -121,9 +127,10 @@ def _write_checkpoint(out: Path, epoch: int, state, replay, progress: dict, save
         save_npz_atomic(folder / "trainee.npz", trainee_state)
     write_text_atomic(folder / "progress.json", json.dumps(progress))
     write_text_atomic(root / "latest", folder.name)
-    for old in root.glob("epoch-*"):
-        if old.name != folder.name:
-            shutil.rmtree(old, ignore_errors=True)
+    # every folder before this one was `latest` once, so it is complete
+    older = sorted(p for p in root.glob("epoch-*") if p.name < folder.name)
+    for old in older[:max(len(older) - (KEPT_CHECKPOINTS - 1), 0)]:
+        shutil.rmtree(old, ignore_errors=True)
 
 
 def _latest_checkpoint(out: Path) -> Path:
@@ -131,6 +138,13 @@ def _latest_checkpoint(out: Path) -> Path:
     if not latest.is_file():
         raise SkillswitchError(f"nothing to resume: no checkpoint in {out}")
     return out / "checkpoint" / latest.read_text().strip()
+
+
+def _resumable_checkpoints(out: Path) -> list[Path]:
+    """The complete checkpoint folders of `out`, newest first: `latest`, then the ones before it."""
+    newest = _latest_checkpoint(out)
+    older = sorted((p for p in (out / "checkpoint").glob("epoch-*") if p.name < newest.name), reverse=True)
+    return [newest, *older]
 
 
 INIT_RUN = "init-run"   # where a first stage named by its run config trains, inside the run directory
@@ -144,7 +158,10 @@ def is_run_config(source: str | os.PathLike | None) -> bool:
 def _finished(out: Path, steps: int) -> bool:
     if not (out / "checkpoint" / "latest").is_file():
         return False
-    return json.loads((_latest_checkpoint(out) / "progress.json").read_text())["env_steps"] >= steps
+    try:
+        return json.loads((_latest_checkpoint(out) / "progress.json").read_text())["env_steps"] >= steps
+    except (OSError, json.JSONDecodeError, KeyError, TypeError):
+        return False   # unreadable: resuming it says what is wrong, or falls back to the checkpoint before
 
 
 def learner_path(source: str | os.PathLike) -> Path:
@@ -159,19 +176,38 @@ def learner_path(source: str | os.PathLike) -> Path:
     raise SkillswitchError(f"init_from {str(source)!r} is not a run directory, checkpoint folder or learner.npz")
 
 
-def _read_checkpoint(out: Path, template, replay):
+def _read_checkpoint_folder(folder: Path, template, replay):
     from skillswitch.learn.sac import load_state
 
-    folder = _latest_checkpoint(out)
     try:
         progress = json.loads((folder / "progress.json").read_text())
     except (OSError, json.JSONDecodeError) as err:
         raise SkillswitchError(f"corrupt checkpoint {folder}: {err}") from None
+    if not isinstance(progress, dict):
+        raise SkillswitchError(f"corrupt checkpoint {folder}: progress.json is not an object")
     state = load_state(folder / "learner.npz", template)
-    if progress["replay_saved"]:
+    if progress.get("replay_saved"):
         replay.load_state_dict(load_npz(folder / "replay.npz"))
     trainee_state = load_npz(folder / "trainee.npz") if (folder / "trainee.npz").is_file() else {}
     return state, progress, trainee_state
+
+
+def _read_checkpoint(out: Path, template, replay):
+    """The newest checkpoint of `out` that reads back whole; says so on stderr when it
+    had to fall back to an older one, and raises when none does."""
+    import sys
+
+    errors = []
+    for folder in _resumable_checkpoints(out):
+        try:
+            loaded = _read_checkpoint_folder(folder, template, replay)
+        except SkillswitchError as err:
+            errors.append(str(err))
+            continue
+        if errors:
+            print(f"skillswitch: warning: {errors[0]}; resuming from {folder.name} instead", file=sys.stderr)
+        return loaded
+    raise SkillswitchError(f"no readable checkpoint in {out / 'checkpoint'}: {errors[0]}")
 
 
 # ---------------------------------------------------------------- training
@@ -290,21 +326,23 @@ class SkillTrainee:
         pass
 
 
-def train(config: RunConfig, out: str | os.PathLike, resume: bool = False, progress_bar: bool = True) -> dict:
+def train(config: RunConfig, out: str | os.PathLike, resume: bool = False, progress_bar: bool = True,
+          stage_steps: int | None = None) -> dict:
     """Train `config.skill` into run directory `out`; returns the last epoch's summary.
 
     If `train.init_from` is a run config, that first stage trains into `out/init-run`
     before this one starts from it (recursively, so a stage may have its own first
-    stage); --resume continues whichever stage was interrupted."""
+    stage), with this run's seed and, if `stage_steps` is given (the CLI's --steps),
+    that many env steps; --resume continues whichever stage was interrupted."""
     out = Path(out)
     if is_run_config(config.train.init_from):
-        first = run_config(config.skill, config.train.init_from, seed=config.train.seed)
+        first = run_config(config.skill, config.train.init_from, steps=stage_steps, seed=config.train.seed)
         first_out = out / INIT_RUN
         started = (first_out / "checkpoint" / "latest").is_file()
         if not _finished(first_out, first.train.steps):
             if started and not resume:
                 raise SkillswitchError(f"{first_out} already holds a first stage; pass --resume to continue it")
-            train(first, first_out, resume=started, progress_bar=progress_bar)
+            train(first, first_out, resume=started, progress_bar=progress_bar, stage_steps=stage_steps)
         resume = resume and (out / "checkpoint" / "latest").is_file()  # interrupted between the stages
     return run_training(SkillTrainee(config), out, resume, progress_bar)
 
@@ -342,8 +380,6 @@ def _run_training(trainee, out: str | os.PathLike, resume: bool, progress_bar: b
     warm_source = None
     if tc.init_from is not None and not resume:
         warm_source = learner_path(out / INIT_RUN if is_run_config(tc.init_from) else tc.init_from)
-    out.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(config_path, yaml.safe_dump(trainee.config_dict(), sort_keys=False))
 
     rng = np.random.default_rng([tc.seed, 1])
     replay = ReplayBuffer(tc.replay_size, task.obs_dim, task.act_dim, component_names=trainee.component_names,
@@ -363,10 +399,13 @@ def _run_training(trainee, out: str | os.PathLike, resume: bool, progress_bar: b
             pending_updates = 0.0  # the buffer refills from the restored actor before updates resume
     elif warm_source is not None:
         state = sac.warm_start(state, sac.load_learner(warm_source, like=state))
+    # written once the run is known to start or resume: a failed --resume leaves the run as it was
+    out.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(config_path, yaml.safe_dump(trainee.config_dict(), sort_keys=False))
     writer = SummaryWriter(str(out / "tb"), purge_step=env_steps if resume else None)
     metrics_path = out / "metrics.jsonl"
     rows = [json.loads(line) for line in metrics_path.read_text().splitlines()] if resume and metrics_path.exists() else []
-    write_text_atomic(metrics_path, "".join(json.dumps(r) + "\n" for r in rows if r["env_steps"] <= env_steps))
+    write_text_atomic(metrics_path, "".join(jsonio.dumps(r) + "\n" for r in rows if r["env_steps"] <= env_steps))
     bar = tqdm(total=tc.steps, initial=env_steps, unit="step", disable=not progress_bar, dynamic_ncols=True,
                desc=f"train {trainee.name}")
     summary: dict = {}
@@ -420,7 +459,7 @@ def _run_training(trainee, out: str | os.PathLike, resume: bool, progress_bar: b
             writer.add_scalar(k, v, env_steps)
         writer.flush()
         with open(metrics_path, "a") as f:
-            f.write(json.dumps({"env_steps": env_steps, "epoch": epoch, "wall_s": wall_before + time.perf_counter() - t_start, **summary}) + "\n")
+            f.write(jsonio.dumps({"env_steps": env_steps, "epoch": epoch, "wall_s": wall_before + time.perf_counter() - t_start, **summary}) + "\n")
         if "episode/return" in summary:
             bar.set_postfix(trainee.postfix(summary))
         trainee.export(out, state, env_steps, epoch)

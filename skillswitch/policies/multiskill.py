@@ -4,17 +4,18 @@ A folder holds `gating.npz` (the gating network's `w0, b0, ...`, see
 `composite.export_gating`) and `multiskill.json`:
 
     {"format": "skillswitch-multiskill/1",
-     "experts": {"recovery": {"path": "../recovery", "sha256": "..."}, ...},   EXPERTS order
-     "weighting": "product", "x1": ..., "x2": ..., "goal_config": {...}, ...}
+     "experts": {"recovery": {"path": "../recovery",
+                              "sha256": {"policy.npz": "...", "policy.json": "..."}}, ...},   EXPERTS order
+     "weighting": "product", "x1": ..., "x2": ..., "gating_hidden": [256, 256], "goal_config": {...}, ...}
 
 Expert paths are relative to the folder, so `policies/multiskill` composes
-`policies/<skill>`; loading checks every expert's `policy.npz` against its
-recorded hash, so a retrained expert cannot silently change a shipped
-composite.  Loading needs numpy only.
+`policies/<skill>`; loading checks every file of an expert that decides what it
+does (its weights, and the metadata that sets its clock, turn command and
+observation) against the recorded hashes, so a retrained expert cannot
+silently change a shipped composite.  Loading needs numpy only.
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 from dataclasses import dataclass
@@ -27,15 +28,17 @@ from skillswitch.errors import SkillswitchError
 from skillswitch.npzio import load_npz, save_npz_atomic, write_text_atomic
 from skillswitch.policies.composite import compose_experts, composite_gaussian, expert_inputs, gating_inputs
 from skillswitch.policies.mcp import WEIGHTINGS
-from skillswitch.policies.saved import SavedPolicy, check_compatible, load_policy, read_format_json
-from skillswitch.tasks.goal import (EXPERTS, FALL_TILT_DEG, GOAL_OBS, PERIODIC_EXPERTS, SWITCH_PATTERNS, band_index,
-                                    goal_config, goal_obs_dim)
+from skillswitch.policies.gaussian import check_mlp
+from skillswitch.policies.saved import SavedPolicy, check_compatible, load_policy, policy_files_sha256, read_format_json
+from skillswitch.tasks.goal import (EXPERTS, FALL_TILT_DEG, GOAL_OBS, PERIODIC_EXPERTS, SWITCH_PATTERNS, GoalConfig,
+                                    band_index, goal_config)
 
 FORMAT = "skillswitch-multiskill/1"
 
 
-def file_sha256(path: str | os.PathLike) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+def expert_hashes(experts: dict[str, SavedPolicy]) -> dict[str, dict[str, str]]:
+    """Each expert's `policy_files_sha256`, by name."""
+    return {name: policy_files_sha256(policy.path) for name, policy in experts.items()}
 
 
 def load_experts(directory: str | os.PathLike) -> dict[str, SavedPolicy]:
@@ -162,7 +165,7 @@ def save_multiskill(directory: str | os.PathLike, gating: dict[str, np.ndarray],
     for name in EXPERTS:
         expert_dir = Path(experts[name].path).resolve()
         refs[name] = {"path": os.path.relpath(expert_dir, directory.resolve()),
-                      "sha256": file_sha256(expert_dir / "policy.npz")}
+                      "sha256": policy_files_sha256(expert_dir)}
     save_npz_atomic(directory / "gating.npz", gating)
     write_text_atomic(directory / "multiskill.json", json.dumps({"format": FORMAT, **metadata, "experts": refs}, indent=2))
     return directory
@@ -180,22 +183,32 @@ def load_multiskill(path: str | os.PathLike) -> MultiSkillPolicy:
         raise SkillswitchError(f"{json_path}: unknown weighting {meta.get('weighting')!r}; valid: {', '.join(WEIGHTINGS)}")
     experts = {}
     for name in EXPERTS:
-        expert_dir = directory / refs[name]["path"]
+        ref = refs[name]
+        if not (isinstance(ref, dict) and isinstance(ref.get("path"), str) and isinstance(ref.get("sha256"), dict)):
+            raise SkillswitchError(f"{json_path}: expert {name!r} needs a path and the sha256 of each of its files")
+        expert_dir = directory / ref["path"]
         policy = load_policy(expert_dir)
-        digest = file_sha256(expert_dir / "policy.npz")
-        if digest != refs[name]["sha256"]:
+        digests = policy_files_sha256(expert_dir)
+        changed = [f for f, digest in digests.items() if digest != ref["sha256"].get(f)]
+        if changed:
             raise SkillswitchError(f"expert {name!r} at {expert_dir} has changed since {json_path} was written "
-                                   f"(sha256 {digest[:12]}..., expected {refs[name]['sha256'][:12]}...)")
+                                   f"({', '.join(changed)}: sha256 differs)")
         experts[name] = policy
+    for key in ("x1", "x2"):
+        if meta.get(key) is not None and not (isinstance(meta[key], (int, float)) and np.isfinite(meta[key])):
+            raise SkillswitchError(f"{json_path}: {key} = {meta[key]!r} is not a finite number")
     gating = load_npz(directory / "gating.npz")
     composite = MultiSkillPolicy(gating, experts, meta, directory)
-    try:
-        obs = np.zeros((1, goal_obs_dim(**expert_features(experts), observe_thresholds=composite.observes_thresholds)),
-                       np.float32)
-        out = composite.gaussian(obs)
-    except (KeyError, ValueError) as err:
-        raise SkillswitchError(f"gating weights in {directory / 'gating.npz'} do not fit: {err}") from None
-    if out[2].shape != (1, len(EXPERTS)):
-        raise SkillswitchError(f"gating network in {directory / 'gating.npz'} gives {out[2].shape[-1]} weights, "
-                               f"need {len(EXPERTS)}")
+    hidden = meta.get("gating_hidden")
+    check_mlp(gating, len(composite.gating_input), len(EXPERTS), f"gating weights {directory / 'gating.npz'}",
+              hidden=tuple(hidden) if isinstance(hidden, list) else None)
     return composite
+
+
+def trained_goal_config(policy: MultiSkillPolicy, **overrides) -> GoalConfig:
+    """The goal task `policy` was trained on (its metadata's goal_config, defaults where absent),
+    with the experts' own clocks and features and the policy's switch distances, then `overrides`."""
+    trained = dict(policy.metadata.get("goal_config") or {})
+    thresholds = {k: policy.metadata[k] for k in ("x1", "x2") if policy.metadata.get(k) is not None}
+    return goal_config(**{**trained, "clocks": expert_clocks(policy.experts), **expert_features(policy.experts),
+                          **thresholds, **overrides})

@@ -9,6 +9,7 @@ needs numpy only.
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 from dataclasses import dataclass
@@ -18,10 +19,12 @@ import numpy as np
 
 from skillswitch.errors import SkillswitchError
 from skillswitch.npzio import load_npz, save_npz_atomic, write_text_atomic
-from skillswitch.policies.gaussian import numpy_actor_forward
+from skillswitch.policies.gaussian import check_mlp, numpy_actor_forward
 
 FORMAT = "skillswitch-policy/1"
 REQUIRED_KEYS = ("format", "skill", "obs_dim", "act_dim", "observation_layout", "action", "code_version")
+# the files of a saved policy that decide what it does (config.yaml, eval.json, figures do not)
+BEHAVIOUR_FILES = ("policy.npz", "policy.json")
 
 
 @dataclass(frozen=True)
@@ -80,6 +83,42 @@ def read_format_json(json_path: Path, fmt: str, what: str, missing: str | None =
     return metadata
 
 
+def _check_metadata(metadata: dict, json_path: Path) -> None:
+    """Raise unless the fields loading and running a policy read have their types and agree."""
+    from skillswitch.robot.constants import NUM_JOINTS
+    from skillswitch.tasks.config import TASK_NAMES
+
+    def bad(field: str, valid: str):
+        return SkillswitchError(f"policy metadata {json_path}: {field} = {metadata.get(field)!r} is invalid; "
+                                f"valid: {valid}")
+
+    def count(x) -> bool:
+        return isinstance(x, int) and not isinstance(x, bool) and x >= 1
+
+    if metadata["skill"] not in TASK_NAMES:
+        raise bad("skill", "one of " + ", ".join(TASK_NAMES))
+    if not count(metadata["obs_dim"]):
+        raise bad("obs_dim", "an integer >= 1")
+    if metadata["act_dim"] != NUM_JOINTS or isinstance(metadata["act_dim"], bool):
+        raise bad("act_dim", f"{NUM_JOINTS} (one target per joint)")
+    layout = metadata["observation_layout"]
+    if not (isinstance(layout, list) and all(isinstance(b, list) and len(b) == 2 and isinstance(b[0], str)
+                                             and count(b[1]) for b in layout)):
+        raise bad("observation_layout", "a list of [name, width >= 1] blocks")
+    if sum(b[1] for b in layout) != metadata["obs_dim"]:
+        raise SkillswitchError(f"policy metadata {json_path}: observation_layout spans {sum(b[1] for b in layout)} "
+                               f"entries, obs_dim says {metadata['obs_dim']}")
+    for field in ("task_config", "run_config", "gait"):
+        if metadata.get(field) is not None and not isinstance(metadata[field], dict):
+            raise bad(field, "an object or null")
+
+
+def _recorded_hidden(metadata: dict) -> tuple[int, ...] | None:
+    """The actor's hidden widths as the run config in the metadata records them (None: not recorded)."""
+    hidden = ((metadata.get("run_config") or {}).get("sac") or {}).get("hidden")
+    return tuple(hidden) if isinstance(hidden, list) else None
+
+
 def load_policy(path: str | os.PathLike) -> SavedPolicy:
     """Load a saved policy from its directory, its `policy.npz` or its `policy.json`."""
     path = Path(path)
@@ -91,16 +130,24 @@ def load_policy(path: str | os.PathLike) -> SavedPolicy:
     missing = [k for k in REQUIRED_KEYS if k not in metadata]
     if missing:
         raise SkillswitchError(f"policy metadata {json_path} lacks {', '.join(missing)}")
+    _check_metadata(metadata, json_path)
     weights = load_npz(directory / "policy.npz")
-    probe = np.zeros((1, metadata["obs_dim"]), np.float32)
-    try:
-        mean, log_std = numpy_actor_forward(weights, probe)
-    except (KeyError, ValueError) as err:
-        raise SkillswitchError(f"policy weights in {directory / 'policy.npz'} do not fit obs_dim "
-                               f"{metadata['obs_dim']}: {err}") from None
-    if mean.shape != (1, metadata["act_dim"]):
-        raise SkillswitchError(f"policy weights give {mean.shape[1]} actions, metadata says {metadata['act_dim']}")
+    check_mlp(weights, metadata["obs_dim"], 2 * metadata["act_dim"], f"policy weights {directory / 'policy.npz'}",
+              hidden=_recorded_hidden(metadata), scalars=("log_std_min", "log_std_max"))
     return SavedPolicy(weights, metadata, directory)
+
+
+def policy_files_sha256(directory: str | os.PathLike) -> dict[str, str]:
+    """sha256 of each of a saved policy's BEHAVIOUR_FILES, by file name."""
+    return {name: hashlib.sha256((Path(directory) / name).read_bytes()).hexdigest() for name in BEHAVIOUR_FILES}
+
+
+def trained_task_config(policy: SavedPolicy, **overrides):
+    """The single-skill task `policy` was trained on (its metadata's task config), with `overrides`."""
+    from skillswitch.tasks import task_config
+
+    trained = {k: v for k, v in (policy.metadata.get("task_config") or {}).items() if k != "name"}
+    return task_config(policy.skill, **{**trained, **overrides})
 
 
 def check_compatible(policy: SavedPolicy, skill: str) -> None:

@@ -155,6 +155,9 @@ class GoalConfig:
         validate(self)
         if not self.x1 < self.x2:
             raise SkillswitchError(f"GoalConfig needs x1 < x2, got x1={self.x1}, x2={self.x2}")
+        if self.x2 > self.goal_distance_max:
+            raise SkillswitchError(f"GoalConfig.x2 = {self.x2} lies beyond the farthest goal (goal_distance_max = "
+                                   f"{self.goal_distance_max}): the far band would never occur")
 
     @property
     def reward(self) -> GoalReward:
@@ -362,7 +365,7 @@ class GoalTask:
         if self.pushes is not None:
             self.pushes.apply(self.sim, self.steps)
         desired = {name: self.patterns[name].desired_contact(self.clocks[name].phase) for name in SWITCH_PATTERNS}
-        s = self.sim.step(joint_targets(actions, self.action_scale))
+        s = self.sim.step(joint_targets(actions, self.action_scale, self.num))
         self.previous_action = np.array(actions, dtype=float)
         self.steps += 1
         for clock in self.clocks.values():

@@ -10,6 +10,7 @@ import numpy as np
 
 from skillswitch import rewards
 from skillswitch.gaits import PhaseClock, pattern, phase_features
+from skillswitch.errors import SkillswitchError
 from skillswitch.robot.constants import CONTROL_HZ, NOMINAL_POSE, NUM_JOINTS
 from skillswitch.sim.physics import A1Batch, RobotState
 from skillswitch.tasks.pushes import RandomPushes
@@ -50,9 +51,19 @@ def is_fallen(s: RobotState, cos_fall_tilt: float) -> np.ndarray:
     return s.base_contact | (s.base_rot[:, 2, 2] < cos_fall_tilt)
 
 
-def joint_targets(actions: np.ndarray, action_scale: np.ndarray) -> np.ndarray:
-    """Desired joint positions: nominal pose + action_scale * clip(action, -1, 1)
-    (MuJoCo then clamps them to the joint ranges)."""
+def joint_targets(actions: np.ndarray, action_scale: np.ndarray, num: int) -> np.ndarray:
+    """Desired joint positions of `num` robots: nominal pose + action_scale * clip(action, -1, 1)
+    (MuJoCo then clamps them to the joint ranges).  Where actions enter the simulation: a
+    wrong shape or a NaN / infinite action raises here, not as NaN rewards later."""
+    actions = np.asarray(actions)
+    if actions.shape != (num, NUM_JOINTS) or not (np.issubdtype(actions.dtype, np.number)
+                                                  or actions.dtype == np.bool_):
+        raise SkillswitchError(f"actions must be numbers of shape ({num}, {NUM_JOINTS}), got {actions.dtype} "
+                               f"of shape {actions.shape}")
+    finite = np.isfinite(actions).all(axis=1)
+    if not finite.all():
+        raise SkillswitchError(f"actions must be finite; robot(s) {np.flatnonzero(~finite).tolist()} got NaN or "
+                               "infinite values")
     return NOMINAL_POSE + action_scale * np.minimum(np.maximum(actions, -1.0), 1.0)
 
 
@@ -167,7 +178,7 @@ class SkillTask:
         taken for; the clock then advances for the next observation."""
         if self.pushes is not None:
             self.pushes.apply(self.sim, self.steps)
-        s = self.sim.step(joint_targets(actions, self.action_scale))
+        s = self.sim.step(joint_targets(actions, self.action_scale, self.num))
         self.steps += 1
         terms = self.reward_terms(s, actions)
         self.previous_action = np.array(actions, dtype=float)
