@@ -342,12 +342,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    import os
-
-    # headless rendering for `report`; MuJoCo reads it when first imported, which building
-    # the parser already does (the config help comes from the task modules)
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    args = build_parser().parse_args(argv)
+    args = build_parser().parse_args(argv)   # importing skillswitch chose a headless GL backend
     try:
         return args.func(args)
     except SkillswitchError as err:

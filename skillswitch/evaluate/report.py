@@ -71,7 +71,7 @@ def skill_report(skill: str, run: str | Path, out: str | Path, episodes: int = 2
     from skillswitch.evaluate.figures import footfall_diagram, learning_curve, write_video
     from skillswitch.evaluate.rollout import evaluate, evaluation_config
     from skillswitch.policies.saved import BEHAVIOUR_FILES, check_compatible, load_policy
-    from skillswitch.tasks import SkillEnv
+    from skillswitch.tasks import SkillTask, TaskEnv
 
     run, out = Path(run), Path(out)
     missing = [name for name in (*BEHAVIOUR_FILES, "config.yaml") if not (run / name).is_file()]
@@ -100,7 +100,7 @@ def skill_report(skill: str, run: str | Path, out: str | Path, episodes: int = 2
     write_text_atomic(out / "robustness.json", jsonio.dumps(robustness, indent=2) + "\n")
     if (run / "metrics.jsonl").is_file():
         learning_curve(run / "metrics.jsonl", out / "learning_curve.png", title=f"{skill}")
-    env = SkillEnv(config, render_mode="rgb_array", width=480, height=360)
+    env = TaskEnv(SkillTask(config), render_mode="rgb_array", width=480, height=360)
     contact, desired, frames = _episode(env, policy.act, video_s, render=True)
     env.close()
     footfall_diagram(contact, out / "footfalls.png", title=f"{skill}: footfalls of one deterministic episode",

@@ -1,0 +1,292 @@
+"""Bad input gets one clear line and a non-zero exit; nothing half-written; the envs and saved
+policies fit gymnasium.  Each case here was a traceback, a silent wrong number or a lost run once."""
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium
+import numpy as np
+import pytest
+import yaml
+
+import skillswitch
+from skillswitch import jsonio
+from skillswitch.cli import main
+from skillswitch.config import load_yaml
+from skillswitch.errors import SkillswitchError
+from skillswitch.learn.train import INIT_RUN, run_config, train
+from skillswitch.policies.multiskill import load_multiskill
+from skillswitch.policies.saved import load_policy
+from skillswitch.tasks import goal_config, task_config
+
+ROOT = Path(__file__).resolve().parents[1]
+POLICIES = ROOT / "policies"
+TINY = {"train": {"epoch_steps": 200, "warmup_steps": 100, "num_envs": 2, "updates_per_call": 10},
+        "sac": {"hidden": [32, 32]}}
+
+
+def one_line_error(capsys, argv) -> str:
+    """Run the CLI; assert it failed with exit status 2 and one line on stderr; return that line."""
+    try:
+        code = main(argv)
+    except SystemExit as exit_:   # argparse's usage errors
+        code = exit_.code
+    captured = capsys.readouterr()
+    assert code == 2, captured
+    assert captured.err.count("\n") == 1 and "Traceback" not in captured.err, captured.err
+    return captured.err
+
+
+def edited_policy(tmp_path, name, edit) -> str:
+    """A copy of the shipped trot expert whose policy.npz arrays went through `edit`."""
+    folder = tmp_path / name
+    shutil.copytree(POLICIES / "trot", folder)
+    arrays = dict(np.load(folder / "policy.npz"))
+    edit(arrays)
+    np.savez(folder / "policy.npz", **arrays)
+    return str(folder)
+
+
+# ---------------------------------------------------------------- the command line
+@pytest.mark.parametrize("argv, says", [
+    (["eval", "trot", "--policy", "policies/trot", "--seed", "-1"], "--seed: must be an integer >= 0"),
+    (["eval", "multiskill", "--policy", "policies/multiskill", "--seed", "-1"], "--seed: must be an integer >= 0"),
+    (["eval", "trot", "--policy", "policies/trot", "--push", "inf"], "--push: must be a finite number"),
+    (["eval", "trot", "--policy", "policies/trot", "--friction", "nan"], "--friction"),
+    (["eval", "trot", "--policy", "policies/trot", "--episodes", "0"], "--episodes: must be an integer >= 1"),
+    (["eval", "trot", "--policy", "policies/trot", "--x1", "1"], "--x1 applies to eval multiskill and eval switching"),
+    (["eval", "multiskill", "--policy", "policies/multiskill", "--yaw-rate", "1"], "--yaw-rate applies to single"),
+    (["eval", "multiskill", "--policy", "policies/multiskill", "--x2", "100"], "beyond the farthest goal"),
+    (["eval", "walk", "--policy", "policies/trot"], "unknown skill 'walk'"),
+    (["train", "trot", "--steps", "0"], "--steps: must be an integer >= 1"),
+])
+def test_bad_options_are_one_line_errors(capsys, monkeypatch, argv, says):
+    monkeypatch.chdir(ROOT)
+    assert says in one_line_error(capsys, argv)
+
+
+@pytest.mark.parametrize("edit, says", [
+    (lambda a: a.update({k: np.full_like(v, np.nan) for k, v in a.items() if v.ndim}), "NaN or infinite"),
+    (lambda a: a.update(b0=np.array(["x"] * 256)), "not floating point"),
+    (lambda a: a.update(w3=a["w2"], b3=a["b2"], w2=np.eye(256, dtype=np.float32), b2=np.zeros(256, np.float32)),
+     "hidden layers [256, 256, 256], its metadata records [256, 256]"),
+    (lambda a: a.update(extra=np.zeros(3, np.float32)), "unexpected extra"),
+    (lambda a: a.pop("log_std_max"), "missing log_std_max"),
+])
+def test_broken_policy_weights_are_refused_where_they_load(tmp_path, capsys, edit, says):
+    assert says in one_line_error(capsys, ["eval", "trot", "--policy", edited_policy(tmp_path, "p", edit)])
+
+
+@pytest.mark.parametrize("field, value", [("obs_dim", "24"), ("obs_dim", 23), ("act_dim", 11), ("skill", "walk"),
+                                          ("observation_layout", [["gravity_base", "3"]])])
+def test_policy_metadata_of_the_wrong_type_is_refused(tmp_path, capsys, field, value):
+    folder = tmp_path / "p"
+    shutil.copytree(POLICIES / "trot", folder)
+    meta = json.loads((folder / "policy.json").read_text())
+    (folder / "policy.json").write_text(json.dumps({**meta, field: value}))
+    err = one_line_error(capsys, ["eval", "trot", "--policy", str(folder)])
+    assert "policy metadata" in err and ("obs_dim" in err or field in err)
+
+
+def test_json_output_is_strict(capsys, monkeypatch):
+    from skillswitch.evaluate import rollout
+
+    monkeypatch.setattr(rollout, "evaluate", lambda *a, **k: {"cost_of_transport": math.nan, "x": [math.inf, 1.0],
+                                                              "n": np.float32(2.5)})
+    assert main(["eval", "trot", "--policy", str(POLICIES / "trot"), "--json"]) == 0
+    out = capsys.readouterr().out
+    assert json.loads(out, parse_constant=lambda c: pytest.fail(f"non-JSON constant {c}")) == {
+        "cost_of_transport": None, "x": [None, 1.0], "n": 2.5, "policy": str(POLICIES / "trot")}
+    assert jsonio.dumps({"a": float("-inf")}) == '{"a": null}'
+
+
+def test_non_finite_actions_and_settings_are_refused_where_they_enter():
+    env = skillswitch.make("trot")
+    env.reset(seed=0)
+    action = np.zeros(12, np.float32)
+    action[3] = np.nan
+    with pytest.raises(SkillswitchError, match=r"robot\(s\) \[0\] got NaN"):
+        env.step(action)
+    with pytest.raises(SkillswitchError, match="shape"):
+        env.step(np.zeros(11))
+    goal = skillswitch.make("goal")
+    goal.reset(seed=0)
+    with pytest.raises(SkillswitchError, match="finite"):
+        goal.step(np.full(12, np.inf))
+    for bad in ({"push_force": math.inf}, {"friction": math.nan}, {"gait_period": "0.4"}):
+        with pytest.raises(SkillswitchError, match="out of range"):
+            task_config("trot", **bad)
+    with pytest.raises(SkillswitchError, match="out of range"):
+        goal_config(gallop_heading_deg="90")   # was a TypeError from its comparison
+    with pytest.raises(SkillswitchError, match="beyond the farthest goal"):
+        goal_config(x2=15.5)
+
+
+# ---------------------------------------------------------------- configs and runs
+def test_yaml_reads_exponents_as_numbers_and_keeps_error_positions(tmp_path):
+    path = tmp_path / "c.yaml"
+    path.write_text("train:\n  steps: 1e4\nsac:\n  lr: 3e-4\n  init_alpha: .5\n")
+    config = run_config("trot", path)
+    assert config.sac.lr == 3e-4 and config.sac.init_alpha == 0.5
+    assert config.train.steps == 10_000 and isinstance(config.train.steps, int)
+    path.write_text("train:\n  steps: 100\n  seed: [1, 2\n")
+    with pytest.raises(SkillswitchError, match=r"not valid YAML at line 4, column 1: expected ',' or ']'"):
+        load_yaml(path)
+
+
+def write_tiny(path: Path, **train_values) -> Path:
+    path.write_text(yaml.safe_dump({**TINY, "train": {**TINY["train"], **train_values}}))
+    return path
+
+
+def test_steps_and_seed_reach_every_stage_of_a_staged_recipe(tmp_path):
+    stage1 = write_tiny(tmp_path / "stage1.yaml", steps=100_000)
+    stage2 = write_tiny(tmp_path / "stage2.yaml", init_from=str(stage1), warmup_steps=0, steps=100_000)
+    code = main(["train", "trot", "--config", str(stage2), "--steps", "200", "--seed", "3", "--out",
+                 str(tmp_path / "run"), "--quiet"])
+    assert code == 0
+    for run in (tmp_path / "run" / INIT_RUN, tmp_path / "run"):
+        saved = yaml.safe_load((run / "config.yaml").read_text())
+        assert saved["train"]["steps"] == 200 and saved["train"]["seed"] == 3
+        assert json.loads((run / "checkpoint" / "epoch-00001" / "progress.json").read_text())["env_steps"] == 200
+
+
+def test_resume_reuses_the_saved_config_keeps_two_checkpoints_and_a_failed_resume_writes_nothing(tmp_path, capsys):
+    run = tmp_path / "run"
+    config = write_tiny(tmp_path / "tiny.yaml")
+    assert main(["train", "trot", "--config", str(config), "--steps", "400", "--out", str(run), "--quiet"]) == 0
+    # no --config: the run's own config.yaml, extended by --steps (it used to say the settings differ)
+    assert main(["train", "trot", "--steps", "600", "--out", str(run), "--resume", "--quiet"]) == 0
+    checkpoints = run / "checkpoint"
+    assert sorted(p.name for p in checkpoints.glob("epoch-*")) == ["epoch-00002", "epoch-00003"]
+    # an unreadable newest checkpoint: resume from the one before, and say so
+    (checkpoints / "epoch-00003" / "learner.npz").write_bytes(b"torn")
+    capsys.readouterr()
+    assert main(["train", "trot", "--steps", "800", "--out", str(run), "--resume", "--quiet"]) == 0
+    assert "resuming from epoch-00002 instead" in capsys.readouterr().err
+    rows = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
+    assert [r["env_steps"] for r in rows] == [200, 400, 600, 800]
+    # both kept checkpoints unreadable: one line, and config.yaml, metrics and logs as they were
+    for folder in checkpoints.glob("epoch-*"):
+        (folder / "learner.npz").write_bytes(b"torn")
+    before = {p: p.read_bytes() for p in run.rglob("*") if p.is_file()}
+    assert "no readable checkpoint" in one_line_error(
+        capsys, ["train", "trot", "--steps", "1000", "--out", str(run), "--resume", "--quiet"])
+    assert {p: p.read_bytes() for p in run.rglob("*") if p.is_file()} == before
+
+
+# ---------------------------------------------------------------- shipped files
+def shipped_copy(tmp_path) -> Path:
+    """The shipped experts and composite, without their figures and videos."""
+    root = tmp_path / "policies"
+    for folder in POLICIES.iterdir():
+        (root / folder.name).mkdir(parents=True)
+        for name in ("policy.npz", "policy.json", "config.yaml", "gating.npz", "multiskill.json"):
+            if (folder / name).is_file():
+                shutil.copyfile(folder / name, root / folder.name / name)
+    return root
+
+
+def test_report_does_not_replace_an_expert_a_composite_depends_on(tmp_path, capsys):
+    from skillswitch.evaluate.report import skill_report
+
+    shipped = shipped_copy(tmp_path)
+    other = Path(edited_policy(tmp_path, "retrained", lambda a: a.update(b0=a["b0"] + 0.01)))
+    before = (shipped / "trot" / "policy.npz").read_bytes()
+    err = one_line_error(capsys, ["report", "trot", "--run", str(other), "--out", str(shipped / "trot")])
+    assert "already holds another policy" in err and "multiskill depends on it" in err and "--force" in err
+    assert (shipped / "trot" / "policy.npz").read_bytes() == before
+    load_multiskill(shipped / "multiskill")   # still loads
+    # the same policy again is no replacement
+    skill_report("trot", shipped / "trot", shipped / "trot", episodes=1, video_s=0.2)
+
+
+@pytest.mark.parametrize("edit", ["policy.json", "policy.npz"])
+def test_composite_hashes_cover_every_file_that_changes_an_expert(tmp_path, edit):
+    shipped = shipped_copy(tmp_path)
+    if edit == "policy.json":   # a different clock would change what the composite does, with the same weights
+        meta = json.loads((shipped / "bound" / "policy.json").read_text())
+        meta["gait"]["period_s"] = 0.5
+        (shipped / "bound" / "policy.json").write_text(json.dumps(meta))
+    else:
+        arrays = dict(np.load(shipped / "bound" / "policy.npz"))
+        arrays["b0"] = arrays["b0"] + 1e-3
+        np.savez(shipped / "bound" / "policy.npz", **arrays)
+    with pytest.raises(SkillswitchError, match=f"expert 'bound' .* has changed .*{edit}"):
+        load_multiskill(shipped / "multiskill")
+
+
+# ---------------------------------------------------------------- standard tools
+def test_gymnasium_ids_are_registered_and_make_takes_a_policy():
+    for task, env_id in skillswitch.ENV_IDS.items():
+        assert env_id in gymnasium.registry
+    for skill in ("recovery", "trot", "pace", "bound", "gallop"):
+        policy = load_policy(POLICIES / skill)
+        env = gymnasium.make(skillswitch.ENV_IDS[skill], policy=POLICIES / skill)
+        obs, _ = env.reset(seed=0)
+        assert obs.shape == (policy.metadata["obs_dim"],)
+        obs, reward, *_ = env.step(policy.act(obs[None])[0])
+        assert np.isfinite(reward)
+    composite = load_multiskill(POLICIES / "multiskill")
+    env = skillswitch.make("goal", policy=POLICIES / "multiskill")
+    obs, _ = env.reset(seed=0)
+    obs, reward, _, _, info = env.step(composite.act(obs[None])[0])
+    assert np.isfinite(reward) and set(info) == {"components", "distance"}
+    # a folder of experts gives the goal task they are composed in
+    assert skillswitch.make("goal", policy=POLICIES).observation_space.shape[0] == obs.shape[0] - 2  # no thresholds
+    with pytest.raises(SkillswitchError, match="trained for 'trot', not 'pace'"):
+        skillswitch.make("pace", policy=POLICIES / "trot")
+
+
+def test_vector_env_offers_next_step_autoreset_for_gymnasium_wrappers():
+    from gymnasium.wrappers.vector import NormalizeObservation, RecordEpisodeStatistics
+
+    with pytest.raises(ValueError, match="NEXT_STEP"):   # what gymnasium says of a same-step env
+        NormalizeObservation(skillswitch.make_vec("bound", num_envs=2))
+    vec = gymnasium.make_vec("skillswitch/Bound-v0", num_envs=3, vectorization_mode="vector_entry_point",
+                             autoreset_mode="next_step", episode_steps=3)
+    vec = RecordEpisodeStatistics(NormalizeObservation(vec))
+    vec.reset(seed=1)
+    ended = []
+    for t in range(5):
+        _, reward, terminated, truncated, info = vec.step(np.zeros((3, 12), np.float32))
+        ended.append(bool((terminated | truncated).all()))
+        if t == 3:   # the step after the episodes ended starts new ones
+            assert np.all(reward == 0.0) and not (terminated | truncated).any()
+    assert ended == [False, False, True, False, False]
+
+
+def test_make_and_make_vec_take_the_same_tasks():
+    for task in skillswitch.ENV_IDS:
+        env, vec = skillswitch.make(task), skillswitch.make_vec(task, num_envs=2)
+        assert vec.single_observation_space == env.observation_space
+    vec = skillswitch.make_vec("goal", num_envs=2, episode_steps=2)
+    vec.reset(seed=0)
+    for _ in range(2):
+        obs, reward, terminated, truncated, infos = vec.step(np.zeros((2, 12)))
+    assert truncated.all() and "final_obs" in infos and infos["components"].shape == (2, 7)
+    with pytest.raises(SkillswitchError, match=r"^unknown task 'walk'; valid tasks: recovery, trot, pace, bound, "
+                                               r"gallop, goal$"):
+        skillswitch.make_vec("walk", num_envs=2)
+
+
+def test_render_modes_are_validated(monkeypatch):
+    with pytest.raises(SkillswitchError, match="unknown render_mode 'rgb'"):
+        skillswitch.make("trot", render_mode="rgb")
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    with pytest.raises(SkillswitchError, match="needs a display"):
+        skillswitch.make("trot", render_mode="human")
+
+
+def test_rendering_finds_a_headless_backend_by_itself():
+    environment = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "DISPLAY", "WAYLAND_DISPLAY")}
+    code = ("import skillswitch; env = skillswitch.make('trot', render_mode='rgb_array'); env.reset(seed=0); "
+            "frame = env.render(); print(frame.shape, int(frame.std() > 1))")
+    out = subprocess.run([sys.executable, "-c", code], env=environment, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["(480,", "640,", "3)", "1"]
