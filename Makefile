@@ -18,8 +18,8 @@ $(STAMP): pyproject.toml
 test: setup
 	$(BIN)/python -m pytest
 
-# Until a multi-skill policy is shipped: the robot's facts, the env benchmark,
-# and every shipped expert evaluated on unseen seeds.
+# The robot's facts, the env benchmark,
+# every shipped expert, the composite and the rule-switched baseline evaluated on unseen seeds.
 demo: setup
 	$(BIN)/skillswitch info
 	$(BIN)/skillswitch bench env --seconds 2

@@ -218,7 +218,7 @@ def build_parser() -> argparse.ArgumentParser:
     info.set_defaults(func=_cmd_info)
 
     skills = ["recovery", "trot", "pace", "bound", "gallop"]
-    from skillswitch.config import describe
+    from skillswitch.config import PUSH_FORCE_MAX_N, describe
     from skillswitch.learn.train import TrainConfig
     from skillswitch.tasks.config import TaskConfig
 
@@ -302,7 +302,7 @@ def build_parser() -> argparse.ArgumentParser:
                          f"(default: the goal task's, {goal.turn_gain:g})")
     ev.add_argument("--episodes", type=_integer(1), default=20, help="episodes of 10 s (default: 20; multiskill runs two batches of N)")
     ev.add_argument("--seed", type=_integer(0), default=1_000_000, help="evaluation seed (default: 1000000, unused by training)")
-    ev.add_argument("--push", type=_number(0.0), default=0.0, metavar="N", help="random horizontal pushes of N newtons for 0.1 s, every ~2 s (default: none)")
+    ev.add_argument("--push", type=_number(0.0, PUSH_FORCE_MAX_N), default=0.0, metavar="N", help="random horizontal pushes of N newtons for 0.1 s, every ~2 s (default: none)")
     ev.add_argument("--friction", type=_number(0.0, lo_open=True), default=1.0, metavar="F", help="floor friction coefficient (default: 1.0)")
     ev.add_argument("--yaw-rate", type=_number(), metavar="R",
                     help="single skills trained with a turn command: the commanded yaw rate, rad/s (default: 0, straight)")

@@ -58,6 +58,11 @@ def interval(lo: float, hi: float, lo_open: bool = False, hi_open: bool = False)
     return f"a number in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
 
 
+# Pushes beyond this are no longer a disturbance but a throw (8 times the A1's weight for 0.1 s
+# gives it 8 m/s), and from about 1e5 N MuJoCo's integration becomes unstable.
+PUSH_FORCE_MAX_N = 1000.0
+
+
 def boolean(x) -> bool:
     return isinstance(x, bool)
 

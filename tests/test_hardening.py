@@ -57,6 +57,8 @@ def edited_policy(tmp_path, name, edit) -> str:
     (["eval", "multiskill", "--policy", "policies/multiskill", "--seed", "-1"], "--seed: must be an integer >= 0"),
     (["eval", "trot", "--policy", "policies/trot", "--push", "inf"], "--push: must be a finite number"),
     (["eval", "trot", "--policy", "policies/trot", "--friction", "nan"], "--friction"),
+    (["eval", "trot", "--policy", "policies/trot", "--push", "5000"], "--push: must be a number in [0, 1000]"),
+    (["eval", "trot", "--policy", "policies/trot", "--yaw-rate", "3"], "outside the turn commands"),
     (["eval", "trot", "--policy", "policies/trot", "--episodes", "0"], "--episodes: must be an integer >= 1"),
     (["eval", "trot", "--policy", "policies/trot", "--x1", "1"], "--x1 applies to eval multiskill and eval switching"),
     (["eval", "multiskill", "--policy", "policies/multiskill", "--yaw-rate", "1"], "--yaw-rate applies to single"),
@@ -124,6 +126,17 @@ def test_non_finite_actions_and_settings_are_refused_where_they_enter():
         goal_config(gallop_heading_deg="90")   # was a TypeError from its comparison
     with pytest.raises(SkillswitchError, match="beyond the farthest goal"):
         goal_config(x2=15.5)
+
+
+def test_an_unstable_simulation_raises_instead_of_resetting_silently():
+    from skillswitch.tasks.goal import GoalTask
+
+    task = GoalTask(goal_config(), num=2, seed=0)
+    task.reset()
+    task.sim.push(1, [1e9, 0.0, 0.0], 0.2)   # far beyond any config's bound: MuJoCo would reset robot 1
+    with pytest.raises(SkillswitchError, match="simulation of robot 1 went unstable"):
+        for _ in range(5):
+            task.step(np.zeros((2, 12)))
 
 
 # ---------------------------------------------------------------- configs and runs

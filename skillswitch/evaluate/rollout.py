@@ -151,6 +151,10 @@ def evaluation_config(policy, skill: str, friction: float = 1.0, push: float = 0
     check_compatible(policy, skill)
     if yaw_rate and not turning:
         raise SkillswitchError(f"policy {policy.path} was trained without a turn command; it cannot take yaw_rate={yaw_rate}")
+    if turning and not policy.yaw_rate_command_range[0] <= yaw_rate <= policy.yaw_rate_command_range[1]:
+        lo, hi = policy.yaw_rate_command_range
+        raise SkillswitchError(f"yaw_rate={yaw_rate} lies outside the turn commands policy {policy.path} was trained "
+                               f"on, [{lo:g}, {hi:g}] rad/s")
     overrides = {"friction_range": None, "payload_range": None, "friction": friction, "push_force": push}
     if turning:
         overrides["yaw_rate_command_range"] = (yaw_rate, yaw_rate)

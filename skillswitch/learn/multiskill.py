@@ -190,9 +190,7 @@ class MultiSkillTrainee:
         return self.config.to_dict()
 
     def saved_config_dict(self, path: Path) -> dict:
-        import yaml
-
-        saved = yaml.safe_load(path.read_text())
+        saved = load_yaml(path)
         if saved.get("expert_sha256") != self.config.expert_sha256:
             raise SkillswitchError(f"--resume with other experts than {path} names (their hashes differ)")
         config = multiskill_run_config(saved["experts"], path, executor=self.config.switch.executor,

@@ -36,6 +36,8 @@ from skillswitch.robot.constants import (
 FOOT_CONTACT_FORCE_N = 1.0
 
 _SENSORS_OFF = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+# MuJoCo resets a robot whose accelerations become non-finite or huge, and only counts a warning
+_UNSTABLE = int(mujoco.mjtWarning.mjWARN_BADQACC)
 
 
 @dataclass(frozen=True)
@@ -242,6 +244,10 @@ class A1Batch:
             self._advance(i, SUBSTEPS - 1)
             model.opt.disableflags &= ~_SENSORS_OFF
             self._advance(i, 1)
+            if data.warning[_UNSTABLE].number:
+                raise SkillswitchError(f"the simulation of robot {i} went unstable (non-finite or huge accelerations, "
+                                       "which MuJoCo answers by resetting the robot): a force or setting is beyond "
+                                       "what the model can take")
             self._sensors[i] = data.sensordata
         self.state = self._snapshot()
         return self.state

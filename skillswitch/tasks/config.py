@@ -9,7 +9,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from skillswitch.config import boolean, field, integer, non_negative, positive, positive_triple, validate
+from skillswitch.config import (PUSH_FORCE_MAX_N, boolean, field, integer, interval, non_negative, number_in, positive,
+                                positive_triple, validate)
 from skillswitch.errors import SkillswitchError
 from skillswitch.gaits import PATTERNS
 from skillswitch.rewards import ALPHA_VELOCITY, GAIT_WEIGHTS, RECOVERY_WEIGHTS, TERM_NAMES
@@ -50,7 +51,8 @@ class TaskConfig:
     friction_range: tuple[float, float] | None = field(None, "if set, floor friction drawn uniformly per episode from [lo, hi]", _is_range, "None or [lo, hi] with 0 < lo <= hi")
     payload_range: tuple[float, float] | None = field(None, "if set, a trunk payload drawn uniformly per episode from [lo, hi] kg (lo may be negative)",
                                                       lambda x: x is None or (isinstance(x, tuple) and len(x) == 2 and x[0] <= x[1]), "None or [lo, hi] with lo <= hi")
-    push_force: float = field(0.0, "random horizontal pushes on the trunk, N (0: none)", non_negative, ">= 0")
+    push_force: float = field(0.0, "random horizontal pushes on the trunk, N (0: none)",
+                              number_in(0.0, PUSH_FORCE_MAX_N), interval(0.0, PUSH_FORCE_MAX_N))
     push_duration_s: float = field(0.1, "duration of each push, s", positive, "> 0")
     push_interval_s: float = field(2.0, "mean time between pushes, s (drawn uniformly in [0.5, 1.5] x)", positive, "> 0")
     # Desired joint position = nominal pose + action_scale * action (per leg: abduction, hip, knee);

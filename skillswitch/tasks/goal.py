@@ -39,7 +39,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from skillswitch import rewards
-from skillswitch.config import boolean, build, field, integer, non_negative, positive, positive_triple, validate
+from skillswitch.config import (PUSH_FORCE_MAX_N, boolean, build, field, integer, interval, non_negative, number_in, positive,
+                                positive_triple, validate)
 from skillswitch.errors import SkillswitchError
 from skillswitch.gaits import PhaseClock, pattern, phase_features
 from skillswitch.robot.constants import NUM_JOINTS
@@ -91,7 +92,7 @@ class GoalConfig:
     reset_joint_noise: float = field(0.05, "standing reset: uniform joint noise, rad", non_negative, ">= 0")
     friction: float = field(1.0, "floor friction coefficient", positive, "> 0")
     push_force: float = field(0.0, "random horizontal pushes on the trunk, N (0: none), as in the single-skill tasks",
-                              non_negative, ">= 0")
+                              number_in(0.0, PUSH_FORCE_MAX_N), interval(0.0, PUSH_FORCE_MAX_N))
     push_duration_s: float = field(0.1, "duration of each push, s", positive, "> 0")
     push_interval_s: float = field(2.0, "mean time between pushes, s (drawn uniformly in [0.5, 1.5] x)", positive, "> 0")
     base_height_target: float = field(0.25, "reference trunk height, m (as the single skills)", positive, "> 0")
