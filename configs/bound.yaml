@@ -1,7 +1,7 @@
 # Run config for `skillswitch train bound --config configs/bound.yaml`.
 # Sections: train (the loop), task (skillswitch.tasks.TaskConfig), sac (skillswitch.learn.sac.SACConfig).
 # Paper defaults: batch 128, lr 3e-4, weight decay 1e-6, tau 0.001, gamma 0.955,
-# 5000 env steps per epoch. LayerNorm critics: DESIGN.md (fast SAC on A1).
+# 5000 env steps per epoch. LayerNorm critics (docs/design.md, "SAC budgets").
 # init_alpha 0.05: rewards are at most ~1 per step, so alpha = 1 would let the entropy
 # bonus swamp them for the ~10k updates auto-tuning needs to bring it down.
 # Speed weighted 0.40 instead of Table 2's 0.17: at 0.17 the bound traded speed for

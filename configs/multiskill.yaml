@@ -21,7 +21,7 @@ goal:
   episode_steps: 250
   fallen_start_prob: 0.2
   # r_g scaled to [0, 1]: with the paper's raw r_g (up to 76 a step) the contact term never
-  # chose a gait (runs/multiskill: recovery led near the goal, gallop in the mid band)
+  # chose a gait (docs/design.md, "goal reward scale")
   normalized_goal_reward: true
   # all four feet down on the goal, not the paper's trot: a trot that runs at 0.8 m/s can only
   # honour a trot there by circling the goal.  Half the 0.5 m that counts as reached: at 0.5 the
@@ -39,7 +39,7 @@ goal:
 composite:
   gating_hidden: [256, 256]
   weighting: product
-  # a first run without it (runs/multiskill-a) put pace first everywhere for 176k steps
+  # a first run without it put pace first everywhere for 176k steps (docs/experiments.md)
   expert_exploration: 0.3
   exploration_segment_s: [1.0, 3.0]
 switch:
@@ -49,7 +49,7 @@ switch:
   x0: [2.0, 5.0]
   bounds: [0.0, 15.0]
   rl_iterations_per_generation: 20
-  # ours (DESIGN.md "CMA-ES fitness"): K updates and E evaluation episodes per candidate
+  # ours (docs/design.md, "CMA-ES fitness"): K updates and E evaluation episodes per candidate
   candidate_updates: 200
   eval_episodes: 4
   # -sum r, not the paper's -sum r_g: goal tracking alone prefers the fastest gait everywhere, and

@@ -14,6 +14,8 @@ from pathlib import Path
 from skillswitch import jsonio
 from skillswitch.errors import SkillswitchError
 
+RUNS = Path("runs")   # where runs go by default (git-ignored)
+
 
 class _Parser(argparse.ArgumentParser):
     """argparse with its usage errors as one line (the usage itself is one `--help` away)."""
@@ -97,9 +99,9 @@ def _run_config_file(args: argparse.Namespace, out: str) -> str | None:
 def _cmd_train(args: argparse.Namespace) -> int:
     from skillswitch.learn.train import run_config, train
 
-    out = args.out or f"runs/{args.skill}-seed{args.seed or 0}"
+    out = args.out or str(RUNS / f"{args.skill}-seed{args.seed or 0}")
     config = run_config(args.skill, _run_config_file(args, out), steps=args.steps, seed=args.seed)
-    out = args.out or f"runs/{args.skill}-seed{config.train.seed}"
+    out = args.out or str(RUNS / f"{args.skill}-seed{config.train.seed}")
     summary = train(config, out, resume=args.resume, progress_bar=not args.quiet, stage_steps=args.steps)
     print(jsonio.dumps({"out": str(out), **{k: v for k, v in summary.items() if not k.startswith("reward_terms/")}}))
     return 0
@@ -108,7 +110,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
 def _cmd_train_multiskill(args: argparse.Namespace) -> int:
     from skillswitch.learn.multiskill import multiskill_run_config, train_multiskill
 
-    out = args.out or f"runs/multiskill-seed{args.seed or 0}"
+    out = args.out or str(RUNS / f"multiskill-seed{args.seed or 0}")
     config_file = _run_config_file(args, out)
     experts = args.experts
     if experts is None:
@@ -122,7 +124,7 @@ def _cmd_train_multiskill(args: argparse.Namespace) -> int:
             raise SkillswitchError(f"{config_file} names no experts; pass --experts")
     config = multiskill_run_config(experts, config_file, steps=args.steps, seed=args.seed,
                                    executor=args.executor, ray_address=args.ray_address)
-    out = args.out or f"runs/multiskill-seed{config.train.seed}"
+    out = args.out or str(RUNS / f"multiskill-seed{config.train.seed}")
     summary = train_multiskill(config, out, resume=args.resume, progress_bar=not args.quiet)
     print(jsonio.dumps({"out": str(out), **{k: v for k, v in summary.items() if not k.startswith("reward_terms/")}}))
     return 0
@@ -233,7 +235,7 @@ def build_parser() -> argparse.ArgumentParser:
                                     "init_alpha, target_entropy, critic_layernorm, log_std_min, log_std_max, matmul_dtype)")
     train.add_argument("skill", help="recovery, trot, pace, bound or gallop")
     train.add_argument("--config", help="YAML run config with sections train, task, sac (see configs/)")
-    _add_run_arguments(train, "runs/SKILL-seedS")
+    _add_run_arguments(train, str(RUNS / "SKILL-seedS"))
     train.set_defaults(func=_cmd_train)
 
     from skillswitch.learn.multiskill import CompositeConfig
@@ -260,7 +262,7 @@ def build_parser() -> argparse.ArgumentParser:
                                          "required except on --resume, which reads it from the run's config.yaml")
     multi.add_argument("--config", help="YAML run config with sections train, goal, sac, composite, switch "
                                         "(see configs/multiskill.yaml)")
-    _add_run_arguments(multi, "runs/multiskill-seedS", resume_note=" (the executor may change)")
+    _add_run_arguments(multi, str(RUNS / "multiskill-seedS"), resume_note=" (the executor may change)")
     multi.add_argument("--executor", choices=EXECUTORS, help="where CMA-ES candidates run (overrides switch.executor): "
                                                              "serial, process (local worker processes) or ray")
     multi.add_argument("--ray-address", help="with --executor ray: address of a running Ray cluster "

@@ -2,7 +2,7 @@
 
 A gait is a stride period, a duty factor (fraction of the stride a foot is in
 stance) and, per foot, the phase at which its stance starts.  Gait literature
-(and DESIGN.md's reference table) lists feet FL, FR, RL, RR; skillswitch arrays
+(and docs/design.md's gait timing) lists feet FL, FR, RL, RR; skillswitch arrays
 are FR, FL, RR, RL, and the conversion happens here, once.
 
 Foot i is in stance at phase phi when (phi - offset_i) mod 1 < duty.
@@ -48,7 +48,7 @@ def _from_literature(name: str, fl: float, fr: float, rl: float, rr: float, duty
     return ContactPattern(name, tuple(offsets), duty)
 
 
-# Stance starts as a fraction of the stride, listed FL, FR, RL, RR (DESIGN.md).
+# Stance starts as a fraction of the stride, listed FL, FR, RL, RR.
 PATTERNS: dict[str, ContactPattern] = {
     p.name: p
     for p in (

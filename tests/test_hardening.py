@@ -55,7 +55,7 @@ def edited_policy(tmp_path, name, edit) -> str:
 @pytest.mark.parametrize("argv, says", [
     (["eval", "trot", "--policy", "policies/trot", "--seed", "-1"], "--seed: must be an integer >= 0"),
     (["eval", "multiskill", "--policy", "policies/multiskill", "--seed", "-1"], "--seed: must be an integer >= 0"),
-    (["eval", "trot", "--policy", "policies/trot", "--push", "inf"], "--push: must be a finite number"),
+    (["eval", "trot", "--policy", "policies/trot", "--push", "inf"], "--push: must be a number in [0, 1000], got inf"),
     (["eval", "trot", "--policy", "policies/trot", "--friction", "nan"], "--friction"),
     (["eval", "trot", "--policy", "policies/trot", "--push", "5000"], "--push: must be a number in [0, 1000]"),
     (["eval", "trot", "--policy", "policies/trot", "--yaw-rate", "3"], "outside the turn commands"),

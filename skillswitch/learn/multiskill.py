@@ -127,6 +127,9 @@ def multiskill_run_config(experts: str | os.PathLike, path: str | os.PathLike | 
         if tuple(goal_values.get(key, value)) != value:
             raise SkillswitchError(f"goal.{key} comes from the experts' policy files; remove it from the config")
     goal = build(GoalConfig, {**goal_values, **start, "clocks": clocks, **features})
+    if switch.bounds[1] > goal.goal_distance_max:
+        raise SkillswitchError(f"switch.bounds {list(switch.bounds)} reach beyond goal.goal_distance_max "
+                               f"({goal.goal_distance_max:g} m): a switch there would never happen")
     return MultiSkillRunConfig(
         experts=str(experts),
         expert_sha256=expert_hashes(expert_policies),

@@ -83,7 +83,7 @@ class SACConfig:
     target_entropy: float | None = field(None, "entropy target of the temperature tuning (None: -act_dim)",
                                          lambda x: x is None or number_in(-math.inf, math.inf, True, True)(x),
                                          "None or a finite number")
-    critic_layernorm: bool = field(False, "LayerNorm in the critics (DESIGN.md: fast SAC on A1)", boolean, "true or false")
+    critic_layernorm: bool = field(False, "LayerNorm in the critics (fast, stable SAC at small budgets)", boolean, "true or false")
     log_std_min: float = field(-5.0, "lower clip of the actor's log-std", *_number(-20.0, 5.0))
     log_std_max: float = field(2.0, "upper clip of the actor's log-std (> log_std_min)", *_number(-20.0, 5.0))
     matmul_dtype: str = field("float32", "hidden-layer matmul precision: " + " or ".join(MATMUL_DTYPES),

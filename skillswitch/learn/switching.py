@@ -8,7 +8,7 @@ multi-skill training loop, which then trains with the generation's thresholds
 (`search.thresholds`).
 
 Candidate fitness is pluggable, `fitness(x1, x2, context) -> float`, lower is
-better. `branch_and_train_fitness` is DESIGN.md's: branch the learner, run K
+better. `branch_and_train_fitness` is ours (docs/design.md): branch the learner, run K
 SAC updates on replay batches whose reward is relabelled for the candidate's
 thresholds, roll out E evaluation episodes, fitness = -sum r_g. The rollout is
 the caller's `evaluate(state, episodes=E, seed=seed) -> sum r_g` (this module
@@ -76,11 +76,11 @@ class SwitchSearchConfig:
     bounds: tuple[float, float] = field((0.0, 15.0), "box bounds of x1 and x2, m (the goal distance range)", _is_pair,
                                         "two finite numbers")
     rl_iterations_per_generation: int = field(20, "RL iterations between CMA-ES generations", integer(1), "integer >= 1")
-    # Ours (DESIGN.md "CMA-ES fitness"): what a candidate's fitness costs.
+    # Ours (docs/design.md, "CMA-ES fitness"): what a candidate's fitness costs.
     candidate_updates: int = field(200, "K: SAC updates of a candidate's branched learner", integer(1), "integer >= 1")
     eval_episodes: int = field(2, "E: evaluation episodes of a candidate's branched policy", integer(1), "integer >= 1")
     # Ours: with a gating network that follows its thresholds (goal.observe_thresholds), -sum r_g
-    # moved the gallop in to ~1-1.5 m and left the bound no band (runs/multiskill-v).
+    # prefers the fastest gait everywhere and leaves the bound no band (docs/experiments.md).
     fitness: str = field("r_g", "what a candidate's evaluation episodes sum, negated: r_g (the paper's goal tracking) "
                          "or r (the whole reward, with the candidate's own contact pattern and the fall cost)",
                          lambda x: x in FITNESS_TERMS, " or ".join(FITNESS_TERMS))
@@ -404,7 +404,7 @@ def _run_candidate(fitness: Fitness, x1: float, x2: float, own: Mapping[str, Any
 
 # ---------------------------------------------------------------------- fitness
 def branch_and_train_fitness(x1: float, x2: float, context: Mapping[str, Any]) -> float:
-    """DESIGN.md's fitness: what K SAC updates with (x1, x2)'s reward make of the learner.
+    """Our fitness (docs/design.md): what K SAC updates with (x1, x2)'s reward make of the learner.
 
     context:
       state          the shared SACState (gating + critics + optimizers); never modified

@@ -32,7 +32,7 @@ class TaskConfig:
     name: str = field("trot", "task name", lambda x: x in TASK_NAMES, "one of " + ", ".join(TASK_NAMES))
     gait: str | None = field("trot", "reference contact pattern (None for recovery)",
                              lambda x: x is None or x in PATTERNS, "None or one of " + ", ".join(PATTERNS))
-    # DESIGN.md: stride periods of 0.35-0.5 s for a ~12 kg robot; 0.4 s is 10 policy steps.
+    # Stride periods of 0.35-0.5 s are usual for a ~12 kg robot; 0.4 s is 10 policy steps.
     gait_period: float = field(0.4, "stride period of the phase clock, s", positive, "> 0")
     gait_duty: float | None = field(None, "duty factor override (None: the pattern's own)",
                                     lambda x: x is None or (positive(x) and x < 1), "None or in (0, 1)")
@@ -57,7 +57,7 @@ class TaskConfig:
     push_interval_s: float = field(2.0, "mean time between pushes, s (drawn uniformly in [0.5, 1.5] x)", positive, "> 0")
     # Desired joint position = nominal pose + action_scale * action (per leg: abduction, hip, knee);
     # MuJoCo clamps it to the joint range.  Offsets around the nominal pose keep early SAC
-    # exploration near a standing posture (DESIGN.md: constrained action spaces learn fast).
+    # exploration near a standing posture (constrained action spaces learn fast).
     # One scale for every skill: the multi-skill policy composes the experts' Gaussians in one
     # action space, which only means something if an action means the same joint target to all.
     # Wide enough for recovery: the knee spans its whole range, the hip -0.3..2.1 rad.
@@ -94,7 +94,7 @@ class TaskConfig:
     # a function of what the actor and critics see.
     observe_previous_action: bool = field(
         False, "append the previous policy action (12) to the observation, after the yaw-rate command", boolean, "true/false")
-    # DESIGN.md: a physical maximum of ~4 m/s for the A1.
+    # About the A1's physical top speed.
     speed_cap: float = field(4.0, "cap on the speed in v^2 rewards, m/s", positive, "> 0")
     per_foot_contact_reward: bool = field(False, "reference contact reward as the fraction of matching feet (default: all four must match, Table 1)",
                                           boolean, "true/false")
@@ -128,7 +128,7 @@ TASK_DEFAULTS: dict[str, dict] = {
     "trot": dict(name="trot", gait="trot", target_speed=0.8),
     "pace": dict(name="pace", gait="pace", target_speed=0.8),
     "bound": dict(name="bound", gait="bound", target_speed=1.4),
-    # gallop: stride 0.36 s, faster than the trot's, within DESIGN.md's 0.35-0.5 s
+    # gallop: stride 0.36 s, faster than the trot's, within the usual 0.35-0.5 s
     "gallop": dict(name="gallop", gait="gallop", target_speed=None, gait_period=0.36),
 }
 

@@ -98,34 +98,31 @@ class GoalConfig:
     base_height_target: float = field(0.25, "reference trunk height, m (as the single skills)", positive, "> 0")
     foot_swing_height: float = field(0.08, "reference swing height of the foot centre, m", positive, "> 0")
     speed_cap: float = field(4.0, "cap on the speed towards the goal in r_vg, m/s", positive, "> 0")
-    # The paper's raw r_g (up to 8 + 4 cap^2 + 4) drowned the contact term: runs/multiskill
-    # trained with it put recovery first near the goal and gallop in the mid band.
+    # The paper's raw r_g (up to 8 + 4 cap^2 + 4 a step) drowns the contact term (at most 1), so
+    # r_f cannot choose the gait (docs/design.md, "goal reward scale").
     normalized_goal_reward: bool = field(
         False, "scale r_g to [0, 1] (r_vg by 1 / speed_cap^2, the sum by 1 / 16) so the reference contact "
         "term can choose the gait; false: the paper's raw r_g", boolean, "true/false")
     # The paper asks for the trot pattern on the goal too, which a trot trained to run at 0.8 m/s
-    # can only honour by circling it: runs/multiskill-n trotted 1.3-1.7 m around its goals, and
-    # CMA-ES, scoring -sum r_g, shrank x1 from 1.84 to 0.28 m in 8 generations, removing the near band.
+    # can only honour by circling it (docs/design.md, "standing on the goal").
     stand_at_goal_m: float = field(
         0.0, "within this distance of the goal r_f asks for all four feet down (standing) instead of the near "
         "band's trot; 0: the paper's trot up to the goal", non_negative, ">= 0")
     # Nothing in the paper's r makes a fall cost more than the steps it loses: body contact is
-    # 0.034 of r_e's weight.  The shipped composite of runs/multiskill-t stumbled (a hip or a
-    # thigh on the floor for one step) at the bound -> trot switch in 3 of 20 episodes.
+    # 0.034 of r_e's weight (docs/design.md, "fall cost").
     fall_penalty: float = field(
         0.0, "subtracted from r at each fall, the step the trunk, a hip or a thigh reaches the floor or the trunk "
         "tilts past the fall angle; 0: the paper's reward", non_negative, ">= 0")
     # Without it the gating network cannot know where the switches are: a CMA-ES candidate's
     # thresholds reach its policy only through K updates on its relabelled reward, too few to
-    # change its episodes.  Scored on the same 8 episodes, candidates from (0.5, 1.5) to (5, 12)
-    # m ranked differently on every seed (runs/multiskill-u at 160k steps).
+    # change its episodes (docs/design.md, "thresholds observed").
     observe_thresholds: bool = field(
         False, "the gating network observes each robot's switch distances (x1, x2), so it follows the thresholds "
         "it is given: in training each episode draws its own from the CMA-ES search distribution, and a "
         "candidate is scored with its own; false: the paper's gating, blind to them", boolean, "true/false")
     # The gallop hardly turns (0.04 rad/s at a 1 rad/s turn command; the bound 0.72, the trot 0.87),
-    # and the paper's r_f pays its pattern in the far band whichever way the robot runs: the
-    # composite of runs/multiskill-x galloped away from 7 of its 11 missed goals, all behind it.
+    # and the paper's r_f pays its pattern in the far band whichever way the robot runs, so a
+    # galloping composite runs away from goals behind it.
     gallop_heading_deg: float = field(
         180.0, "the far band asks for the gallop only while the goal lies within this angle of the heading, "
         "beyond it for the bound, which turns; 180: the paper's gallop whichever way the goal lies",
