@@ -87,7 +87,8 @@ def test_the_env_rewards_the_bound_for_a_far_goal_behind_it_when_told():
     rng = np.random.default_rng(0)
     r_f, asked, other = [], [], []
     for _ in range(20):
-        obs, reward, _, _, comps, distance = task.step(rng.uniform(-0.3, 0.3, (2, 12)))
+        obs, reward, _, _, info = task.step(rng.uniform(-0.3, 0.3, (2, 12)))
+        comps, distance = info["components"], info["distance"]
         np.testing.assert_allclose(reward, relabel(comps, distance, task.x1, task.x2, config.reward, goal_bearing(obs)))
         r_f.append((reward - 0.6 * comps[:, 0] - 0.2 * comps[:, 1]) / 0.2)
         gallop, bound = comps[:, COMPONENTS.index("match_gallop")], comps[:, COMPONENTS.index("match_bound")]
@@ -107,12 +108,13 @@ def test_a_fall_is_charged_once_and_a_fallen_start_not_at_all():
     task.reset()
     zero = np.zeros((2, 12))
     for _ in range(10):
-        _, _, _, _, comps, _ = task.step(zero)
+        comps = task.step(zero)[4]["components"]
         assert not comps[:, COMPONENTS.index("fell")].any()
     task.sim.reset_fallen([1], np.random.default_rng(0))       # knocked down between two steps
     fell = []
     for _ in range(10):
-        _, reward, _, _, comps, distance = task.step(zero)
+        _, reward, _, _, info = task.step(zero)
+        comps, distance = info["components"], info["distance"]
         fell.append(comps[:, COMPONENTS.index("fell")].copy())
         np.testing.assert_allclose(reward, relabel(comps, distance, task.x1, task.x2, config.reward))
     fell = np.array(fell)
@@ -121,7 +123,7 @@ def test_a_fall_is_charged_once_and_a_fallen_start_not_at_all():
     started_down.reset()
     assert started_down.fallen(started_down.sim.state).all()
     for _ in range(10):
-        _, _, _, _, comps, _ = started_down.step(zero)
+        comps = started_down.step(zero)[4]["components"]
         assert not comps[:, COMPONENTS.index("fell")].any()
 
 
@@ -130,7 +132,8 @@ def test_env_reward_is_the_relabelled_components():
     task.reset()
     rng = np.random.default_rng(0)
     for _ in range(30):
-        _, reward, _, _, comps, distance = task.step(rng.uniform(-0.3, 0.3, (4, 12)))
+        _, reward, _, _, info = task.step(rng.uniform(-0.3, 0.3, (4, 12)))
+        comps, distance = info["components"], info["distance"]
         np.testing.assert_allclose(reward, relabel(comps, distance, 1.5, 6.0))
     task.set_thresholds(0.5, 1.0)
     assert task.x1 == 0.5

@@ -31,6 +31,15 @@ def tiny_config(tmp_path):
     return path
 
 
+def one_step(trainee, actions):
+    """One step of the trainee's task through the episode runner, as training takes it."""
+    from skillswitch.tasks.runner import run
+
+    steps = []
+    run(trainee.task, lambda obs, t: actions, 1, on_step=steps.append)
+    return steps[0]
+
+
 def test_training_exports_the_composite_logs_expert_weights_and_runs_cma_es(tmp_path, random_experts_dir, tiny_config):
     run = tmp_path / "run"
     summary = train_multiskill(multiskill_run_config(random_experts_dir, tiny_config), run, progress_bar=False)
@@ -162,9 +171,10 @@ def test_candidate_fitness_follows_its_thresholds_identically_on_serial_and_ray(
     rng = np.random.default_rng(0)
     for _ in range(60):
         actions = rng.uniform(-1, 1, (2, 12)).astype(np.float32)
-        next_obs, reward, term, trunc, comps, extras, _ = trainee.step(actions)
-        replay.add_batch(obs, actions, reward, next_obs, term, reward_components=comps, **extras)
-        obs = next_obs
+        step = one_step(trainee, actions)
+        comps, extras, _ = trainee.record(step)
+        replay.add_batch(obs, actions, step.reward, step.next_obs, step.terminated, reward_components=comps, **extras)
+        obs = step.next_obs
     # distances in this buffer are 0-15 m: (0.1, 0.2) makes nearly everything gallop, (14, 14.9) trot
     candidates = [(0.1, 0.2), (14.0, 14.9), (0.1, 0.2)]
     batches = replay.sample(np.random.default_rng(1), 32, 4)
@@ -196,7 +206,7 @@ def test_an_observing_gating_trains_on_each_episodes_own_thresholds(tmp_path, ra
     told = trainee.task.robot_thresholds
     assert told.shape == (2, 2) and np.all(told[:, 0] < told[:, 1]) and not np.allclose(told, (2.0, 5.0))
     np.testing.assert_allclose(obs[:, -2:], told / 15.0, rtol=1e-6)
-    _, _, _, _, comps, extras, _ = trainee.step(np.zeros((2, 12), np.float32))
+    comps, extras, _ = trainee.record(one_step(trainee, np.zeros((2, 12), np.float32)))
     np.testing.assert_allclose(np.stack((extras["x1"], extras["x2"]), axis=1), told)
     batch = {"reward_components": comps, "distance": extras["distance"], "x1": extras["x1"], "x2": extras["x2"]}
     np.testing.assert_allclose(trainee.prepare_batches(batch)["reward"],

@@ -183,15 +183,15 @@ def test_action_rate_term_scores_how_much_the_action_changed():
     task.reset()
     rate = TERM_NAMES.index("action_rate")
     same = np.zeros((2, 12), np.float32)
-    _, _, _, _, terms = task.step(same)
+    terms = task.step(same)[4]["reward_terms"]
     assert terms[:, rate] == pytest.approx(1.0)
     jump = np.full((2, 12), 0.3, np.float32)
-    _, _, _, _, terms = task.step(jump)
+    terms = task.step(jump)[4]["reward_terms"]
     assert terms[:, rate] == pytest.approx(np.exp(-1.0 * 12 * 0.09))
-    _, _, _, _, terms = task.step(jump)
+    terms = task.step(jump)[4]["reward_terms"]
     assert terms[:, rate] == pytest.approx(1.0)
     task.reset([0])  # a new episode starts from the nominal pose's action
-    _, _, _, _, terms = task.step(jump)
+    terms = task.step(jump)[4]["reward_terms"]
     assert terms[0, rate] == pytest.approx(np.exp(-1.0 * 12 * 0.09)) and terms[1, rate] == pytest.approx(1.0)
     assert action_rate(jump, same).shape == (2,)
 

@@ -30,6 +30,7 @@ from skillswitch.evaluate.gait_classifier import classify_gait
 from skillswitch.evaluate.rollout import DT, RECOVERY_DEADLINE_S
 from skillswitch.policies.multiskill import MultiSkillPolicy, load_multiskill, save_multiskill, trained_goal_config
 from skillswitch.tasks.goal import EXPERTS, RESUMED_HOLD_S, SWITCH_PATTERNS, GoalConfig, GoalTask, band_index, on_its_feet
+from skillswitch.tasks.runner import Step, run
 
 
 GOAL_REACHED_M = 0.5              # the trunk within this of the goal: reached
@@ -80,18 +81,17 @@ def run_goal_episodes(policy: MultiSkillPolicy, task: GoalTask, steps: int, befo
 
     `before_step(task, t)` may push robots or move goals before step t; the
     observation is then taken again, so the policy sees the goal it is judged on."""
-    obs = task.observe(task.sim.state)
     rec = {k: [] for k in ("distance", "weights", "foot_contact", "forward_speed", "tilt_deg", "height", "fallen",
                            "goal_xy", "qpos")}
-    for t in range(steps):
-        if before_step is not None:
-            before_step(task, t)
-            obs = task.observe(task.sim.state)
+
+    def act(obs: np.ndarray, t: int) -> np.ndarray:
         mean, _, weights = policy.gaussian(obs)
-        obs, _, _, _, _, distance = task.step(np.tanh(mean))  # np.tanh(mean) is policy.act(obs), weights from the same pass
-        s = task.sim.state
-        rec["distance"].append(distance)
         rec["weights"].append(weights)
+        return np.tanh(mean)   # policy.act(obs), with the weights from the same pass
+
+    def record(step: Step) -> None:
+        s = step.state
+        rec["distance"].append(step.info["distance"])
         rec["foot_contact"].append(s.foot_contact)
         rec["forward_speed"].append(s.lin_vel_heading[:, 0])
         rec["tilt_deg"].append(np.rad2deg(s.tilt))
@@ -100,6 +100,8 @@ def run_goal_episodes(policy: MultiSkillPolicy, task: GoalTask, steps: int, befo
         rec["goal_xy"].append(task.goal_xy.copy())
         if record_qpos:
             rec["qpos"].append(np.array([d.qpos for d in task.sim.datas]))
+
+    run(task, act, steps, on_step=record, before_step=before_step)
     out = {k: np.array(v) for k, v in rec.items()}
     out["qpos"] = out["qpos"] if record_qpos else None
     return GoalRollout(**out)

@@ -52,17 +52,21 @@ def check_destination(out: Path, incoming: dict[str, bytes], force: bool) -> Non
                                "pass --force to replace it or choose another --out")
 
 
-def _episode(env, policy, seconds: float, render: bool):
-    obs, _ = env.reset(seed=2_000_000)
+def _episode(env, policy, seconds: float):
+    """One deterministic episode of one robot (seed 2000000), up to `seconds`: its footfalls,
+    the reference pattern and the rendered frames."""
+    from skillswitch.tasks.runner import run
+
+    env.reset(seed=2_000_000)
     contacts, desired, frames = [], [], []
-    for _ in range(int(seconds * env.metadata["render_fps"])):
-        desired.append(env.task.desired_contact[0].copy())
-        obs, _, terminated, truncated, _ = env.step(policy(obs[None])[0])
-        contacts.append(env.task.sim.state.foot_contact[0].copy())
-        if render:
-            frames.append(env.render())
-        if terminated or truncated:
-            break
+
+    def record(step) -> None:
+        desired.append(step.info.get("desired_contact", np.zeros((1, 4), bool))[0].copy())
+        contacts.append(step.state.foot_contact[0].copy())
+        frames.append(env.render())
+
+    run(env.task, lambda obs, t: policy(obs), int(seconds * env.metadata["render_fps"]), on_step=record,
+        stop_when_done=True)
     return np.array(contacts), np.array(desired), frames
 
 
@@ -101,7 +105,7 @@ def skill_report(skill: str, run: str | Path, out: str | Path, episodes: int = 2
     if (run / "metrics.jsonl").is_file():
         learning_curve(run / "metrics.jsonl", out / "learning_curve.png", title=f"{skill}")
     env = TaskEnv(SkillTask(config), render_mode="rgb_array", width=480, height=360)
-    contact, desired, frames = _episode(env, policy.act, video_s, render=True)
+    contact, desired, frames = _episode(env, policy.act, video_s)
     env.close()
     footfall_diagram(contact, out / "footfalls.png", title=f"{skill}: footfalls of one deterministic episode",
                      desired=desired if config.gait else None)

@@ -17,6 +17,7 @@ from skillswitch.errors import SkillswitchError
 from skillswitch.evaluate.gait_classifier import classify_gait
 from skillswitch.robot.constants import CONTROL_HZ
 from skillswitch.tasks.config import TaskConfig
+from skillswitch.tasks.runner import Step, run
 from skillswitch.tasks.skills import SkillTask
 
 DT = 1.0 / CONTROL_HZ
@@ -51,28 +52,28 @@ class Rollout:
 def run_episodes(config: TaskConfig, policy: Policy, episodes: int, seed: int) -> Rollout:
     task = SkillTask(config, num=episodes, seed=seed)
     obs = task.reset()
-    T = config.episode_steps
     alive = np.ones(episodes, dtype=bool)
     rec = {k: [] for k in ("alive", "reward", "forward_speed", "yaw_rate", "foot_contact", "desired", "power", "xy", "tilt",
                            "height")}
     rec["xy"].append(task.sim.state.base_pos[:, :2].copy())
     fell = np.zeros(episodes, dtype=bool)
-    for _ in range(T):
-        desired = task.desired_contact.copy()
-        obs, reward, terminated, truncated, _ = task.step(policy(obs))
-        s = task.sim.state
+
+    def record(step: Step) -> None:
+        s = step.state
         rec["alive"].append(alive.copy())
-        rec["reward"].append(reward)
+        rec["reward"].append(step.reward)
         rec["forward_speed"].append(s.lin_vel_heading[:, 0].copy())
         rec["yaw_rate"].append(s.yaw_rate.copy())
         rec["foot_contact"].append(s.foot_contact.copy())
-        rec["desired"].append(desired)
+        rec["desired"].append(step.info.get("desired_contact", task.desired_contact).copy())
         rec["power"].append(np.abs(s.joint_torque * s.joint_vel).sum(axis=1))
         rec["xy"].append(s.base_pos[:, :2].copy())
         rec["tilt"].append(np.rad2deg(s.tilt))
         rec["height"].append(s.base_pos[:, 2].copy())
-        fell |= terminated & alive
-        alive &= ~terminated
+        fell[:] |= step.terminated & alive
+        alive[:] &= ~step.terminated
+
+    run(task, lambda o, t: policy(o), config.episode_steps, obs=obs, on_step=record)
     if not config.terminate_on_fall:
         fell = task.fallen(task.sim.state)
     stack = {k: np.array(v) for k, v in rec.items()}

@@ -37,6 +37,7 @@ from skillswitch.policies.composite import expert_inputs
 from skillswitch.policies.mcp import WEIGHTINGS
 from skillswitch.policies.multiskill import expert_clocks, expert_features, expert_hashes, load_experts
 from skillswitch.tasks.goal import COMPONENTS, EXPERTS, GoalConfig, GoalTask, goal_bearing, relabel
+from skillswitch.tasks.runner import Step, run
 from skillswitch.tasks.skills import DT
 
 SECTIONS = ("train", "goal", "sac", "composite", "switch")
@@ -148,12 +149,14 @@ def goal_return(state, episodes: int, seed: int, goal: GoalConfig, thresholds: t
     if thresholds is not None:
         goal = dataclasses.replace(goal, x1=float(thresholds[0]), x2=float(thresholds[1]))
     task = GoalTask(goal, num=episodes, seed=seed)
-    obs = task.reset()
-    total = 0.0
-    for _ in range(goal.episode_steps):
-        obs, reward, _, _, components, _ = task.step(np.asarray(sac.act(state, obs, None, deterministic=True)))
-        total += float((reward if term == "r" else components[:, COMPONENTS.index("r_g")]).sum())
-    return total
+    total = [0.0]
+
+    def add(step: Step) -> None:
+        total[0] += float((step.reward if term == "r" else step.info["components"][:, COMPONENTS.index("r_g")]).sum())
+
+    run(task, lambda obs, t: np.asarray(sac.act(state, obs, None, deterministic=True)), goal.episode_steps,
+        obs=task.reset(), on_step=add)
+    return total[0]
 
 
 # ---------------------------------------------------------------- the trainee
@@ -245,16 +248,15 @@ class MultiSkillTrainee:
         self.explore_left[exploring] -= 1
         return actions
 
-    def step(self, actions):
-        obs, reward, terminated, truncated, components, distance = self.task.step(actions)
-        s = self.task.sim.state
+    def record(self, step: Step):
+        distance, s = step.info["distance"], step.state
         sums = {"goal/distance": float(distance.sum()), "goal/within_0.5m": float((distance < 0.5).sum()),
                 "goal/fallen": float(self.task.fallen(s).sum()),
                 "goal/forward_speed": float(s.lin_vel_heading[:, 0].sum())}
         extras = {"distance": distance}
         if "x1" in self.extra_names:
             extras.update(x1=self.task.robot_thresholds[:, 0].copy(), x2=self.task.robot_thresholds[:, 1].copy())
-        return obs, reward, terminated, truncated, components, extras, sums
+        return step.info["components"], extras, sums
 
     def prepare_batches(self, batches: dict) -> dict:
         """Rewards relabelled for the thresholds training uses now, or, for a gating network that

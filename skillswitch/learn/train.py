@@ -215,19 +215,30 @@ class EpochStats:
     """Running sums over one epoch for the logs: reward components, the trainee's
     per-step sums (divided by the robot-steps) and episode returns and lengths."""
 
-    def __init__(self, component_names: tuple[str, ...]):
+    def __init__(self, component_names: tuple[str, ...], num_envs: int):
         self.component_names = component_names
         self.returns, self.lengths = [], []
         self.components = np.zeros(len(component_names))
         self.sums: dict[str, float] = {}
         self.steps = 0
         self.learn: dict[str, list] = {}
+        self.ep_return = np.zeros(num_envs)
+        self.ep_length = np.zeros(num_envs, dtype=np.int64)
 
-    def add_step(self, components: np.ndarray, sums: dict[str, float]) -> None:
+    def add_step(self, step, components: np.ndarray, sums: dict[str, float]) -> None:
+        """One `tasks.runner.Step`: its components and sums, and the returns of episodes it ends."""
         self.steps += len(components)
         self.components += components.sum(axis=0)
         for k, v in sums.items():
             self.sums[k] = self.sums.get(k, 0.0) + v
+        self.ep_return += step.reward
+        self.ep_length += 1
+        done = np.flatnonzero(step.done)
+        if len(done):
+            self.returns.extend(self.ep_return[done].tolist())
+            self.lengths.extend(self.ep_length[done].tolist())
+            self.ep_return[done] = 0.0
+            self.ep_length[done] = 0
 
     def summary(self) -> dict[str, float]:
         n = max(self.steps, 1)
@@ -250,8 +261,9 @@ class SkillTrainee:
     `extra_names`, `init_state(key)`, `epoch_start(env_steps)`,
     `behaviour(obs, actions, env_steps)` (the actions the robots take, given
     the learner's; SAC is off-policy, so exploration may replace some),
-    `step(actions) -> obs, reward, terminated, truncated, components, extras,
-    sums`, `prepare_batches(batches)` (e.g. relabel rewards),
+    `record(step) -> components, extras, sums` (what the replay buffer and the
+    logs keep of a `tasks.runner.Step`), `prepare_batches(batches)` (e.g.
+    relabel rewards),
     `epoch_end(epoch, state, replay, summary) -> summary additions`,
     `export(out, state, env_steps, epoch)`, `postfix(summary)`,
     `state_dict()` / `load_state_dict(d)` (extra checkpoint state as arrays)
@@ -287,14 +299,11 @@ class SkillTrainee:
     def behaviour(self, obs: np.ndarray, actions: np.ndarray, env_steps: int) -> np.ndarray:
         return actions
 
-    def step(self, actions):
-        task = self.task
-        desired = task.desired_contact.copy()
-        obs, reward, terminated, truncated, terms = task.step(actions)
-        s = task.sim.state
-        sums = {"gait/contact_match": float((s.foot_contact == desired).all(axis=1).sum()) if task.pattern else 0.0,
-                "gait/forward_speed": float(s.lin_vel_heading[:, 0].sum())}
-        return obs, reward, terminated, truncated, terms, {}, sums
+    def record(self, step):
+        s = step.state
+        matched = (s.foot_contact == step.info["desired_contact"]).all(axis=1).sum() if self.task.pattern else 0.0
+        sums = {"gait/contact_match": float(matched), "gait/forward_speed": float(s.lin_vel_heading[:, 0].sum())}
+        return step.info["reward_terms"], {}, sums
 
     def prepare_batches(self, batches: dict) -> dict:
         return batches
@@ -362,6 +371,7 @@ def _run_training(trainee, out: str | os.PathLike, resume: bool, progress_bar: b
 
     from skillswitch.learn import sac
     from skillswitch.learn.replay import ReplayBuffer
+    from skillswitch.tasks.runner import run
 
     out = Path(out)
     tc, sc, task = trainee.train, trainee.sac, trainee.task
@@ -410,44 +420,37 @@ def _run_training(trainee, out: str | os.PathLike, resume: bool, progress_bar: b
                desc=f"train {trainee.name}")
     summary: dict = {}
     t_start = time.perf_counter()
+    def act(obs: np.ndarray, t: int) -> np.ndarray:
+        if env_steps < tc.warmup_steps:
+            return rng.uniform(-1.0, 1.0, size=(tc.num_envs, task.act_dim)).astype(np.float32)
+        key = jax.random.fold_in(act_key, env_steps)
+        return trainee.behaviour(obs, np.asarray(sac.act(state, obs, key, deterministic=False)), env_steps)
+
+    def learn_from(step) -> None:
+        """Keep the step in the replay buffer and the logs, then run the updates it is owed."""
+        nonlocal env_steps, state, updates, pending_updates
+        components, extras, sums = trainee.record(step)
+        replay.add_batch(step.obs, step.action, step.reward, step.next_obs, step.terminated,
+                         reward_components=components, **extras)
+        stats.add_step(step, components, sums)
+        env_steps += tc.num_envs
+        bar.update(tc.num_envs)
+        if env_steps >= tc.warmup_steps and len(replay) >= sc.batch_size:
+            pending_updates += tc.num_envs * tc.updates_per_step
+            while pending_updates >= tc.updates_per_call:
+                batches = replay.sample(rng, sc.batch_size, tc.updates_per_call)
+                state, metrics = sac.update_many(state, trainee.prepare_batches(batches))
+                for k, v in metrics.items():
+                    stats.learn.setdefault(k, []).append(float(v))
+                updates += tc.updates_per_call
+                pending_updates -= tc.updates_per_call
+
     while env_steps < tc.steps:
         trainee.epoch_start(env_steps)
-        obs = task.reset()
-        stats = EpochStats(trainee.component_names)
-        ep_return = np.zeros(tc.num_envs)
-        ep_length = np.zeros(tc.num_envs, dtype=np.int64)
+        stats = EpochStats(trainee.component_names, tc.num_envs)
         epoch_end = min((epoch + 1) * tc.epoch_steps, tc.steps)
         t0, updates0 = time.perf_counter(), updates
-        while env_steps < epoch_end:
-            if env_steps < tc.warmup_steps:
-                actions = rng.uniform(-1.0, 1.0, size=(tc.num_envs, task.act_dim)).astype(np.float32)
-            else:
-                key = jax.random.fold_in(act_key, env_steps)
-                actions = trainee.behaviour(obs, np.asarray(sac.act(state, obs, key, deterministic=False)), env_steps)
-            next_obs, reward, terminated, truncated, components, extras, sums = trainee.step(actions)
-            replay.add_batch(obs, actions, reward, next_obs, terminated, reward_components=components, **extras)
-            stats.add_step(components, sums)
-            ep_return += reward
-            ep_length += 1
-            done = np.flatnonzero(terminated | truncated)
-            if len(done):
-                stats.returns.extend(ep_return[done].tolist())
-                stats.lengths.extend(ep_length[done].tolist())
-                ep_return[done] = 0.0
-                ep_length[done] = 0
-                next_obs = task.reset(done)
-            obs = next_obs
-            env_steps += tc.num_envs
-            bar.update(tc.num_envs)
-            if env_steps >= tc.warmup_steps and len(replay) >= sc.batch_size:
-                pending_updates += tc.num_envs * tc.updates_per_step
-                while pending_updates >= tc.updates_per_call:
-                    batches = replay.sample(rng, sc.batch_size, tc.updates_per_call)
-                    state, metrics = sac.update_many(state, trainee.prepare_batches(batches))
-                    for k, v in metrics.items():
-                        stats.learn.setdefault(k, []).append(float(v))
-                    updates += tc.updates_per_call
-                    pending_updates -= tc.updates_per_call
+        run(task, act, -(-(epoch_end - env_steps) // tc.num_envs), obs=task.reset(), on_step=learn_from, autoreset=True)
         epoch += 1
         elapsed = time.perf_counter() - t0
         summary = stats.summary()

@@ -9,7 +9,9 @@ such as `NormalizeObservation` expect: the step after an episode ended returns
 the new episode's first observation with reward 0).
 
 Single skills carry the unweighted reward terms in `info["reward_terms"]`
-(names in `skillswitch.rewards.TERM_NAMES`); the goal task carries its reward
+(names in `skillswitch.rewards.TERM_NAMES`) and, for gaits, the reference
+contact pattern the feet were compared with in `info["desired_contact"]`;
+the goal task carries its reward
 components in `info["components"]` (names in `skillswitch.tasks.goal.COMPONENTS`)
 and the distance to the goal in `info["distance"]`.
 """
@@ -36,15 +38,6 @@ def _spaces(task: SkillTask | GoalTask) -> tuple[spaces.Box, spaces.Box]:
     obs = spaces.Box(-np.inf, np.inf, shape=(task.obs_dim,), dtype=np.float32)
     act = spaces.Box(-1.0, 1.0, shape=(task.act_dim,), dtype=np.float32)
     return obs, act
-
-
-def _task_step(task: SkillTask | GoalTask, actions) -> tuple:
-    """One batched step: obs, reward, terminated, truncated and the per-robot info arrays."""
-    if isinstance(task, GoalTask):
-        obs, reward, terminated, truncated, components, distance = task.step(actions)
-        return obs, reward, terminated, truncated, {"components": components, "distance": distance}
-    obs, reward, terminated, truncated, terms = task.step(actions)
-    return obs, reward, terminated, truncated, {"reward_terms": terms}
 
 
 def has_display() -> bool:
@@ -81,7 +74,7 @@ class TaskEnv(gymnasium.Env):
         return obs[0], {}
 
     def step(self, action):
-        obs, reward, terminated, truncated, infos = _task_step(self.task, np.asarray(action)[None])
+        obs, reward, terminated, truncated, infos = self.task.step(np.asarray(action)[None])
         info = {k: (float(v[0]) if v.ndim == 1 else v[0]) for k, v in infos.items()}
         if self.render_mode == "human":
             self.render()
@@ -145,7 +138,7 @@ class TaskVecEnv(VectorEnv):
         return self.task.reset(), {}
 
     def step(self, actions):
-        obs, reward, terminated, truncated, infos = _task_step(self.task, np.asarray(actions))
+        obs, reward, terminated, truncated, infos = self.task.step(np.asarray(actions))
         if self.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP:
             return self._next_step_reset(obs, reward, terminated, truncated, infos)
         done = terminated | truncated

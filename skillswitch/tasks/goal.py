@@ -359,7 +359,8 @@ class GoalTask:
         return out
 
     def step(self, actions: np.ndarray):
-        """Returns obs, reward, terminated (never), truncated, components (N, 7), distance (N,)."""
+        """Returns obs, reward, terminated (never), truncated and info: "components" (N, 7) and
+        "distance" (N,) to the goal."""
         if self.pushes is not None:
             self.pushes.apply(self.sim, self.steps)
         desired = {name: self.patterns[name].desired_contact(self.clocks[name].phase) for name in SWITCH_PATTERNS}
@@ -379,4 +380,4 @@ class GoalTask:
         reward = relabel(comps, distance, self.robot_thresholds[:, 0], self.robot_thresholds[:, 1], self.config.reward,
                          goal_bearing(obs))
         truncated = self.steps >= self.config.episode_steps
-        return obs, reward, self._never, truncated, comps, distance
+        return obs, reward, self._never, truncated, {"components": comps, "distance": distance}

@@ -93,7 +93,7 @@ class SkillTask:
         self.yaw_rate_command = np.zeros(self.num) if config.yaw_rate_command_range is not None else None
         self.act_dim = NUM_JOINTS
         self.previous_action = np.zeros((self.num, self.act_dim))
-        self.obs_dim = self._observe(self.sim.state).shape[1]
+        self.obs_dim = self.observe(self.sim.state).shape[1]
         self.steps = np.zeros(self.num, dtype=np.int64)
         self.pushes = (RandomPushes(self.num, config.push_force, config.push_duration_s, config.push_interval_s, self.rng)
                        if config.push_force > 0 else None)
@@ -132,9 +132,10 @@ class SkillTask:
             self.pushes.reset(idx)
         if self.yaw_rate_command is not None:
             self.yaw_rate_command[idx] = self.rng.uniform(*c.yaw_rate_command_range, size=len(idx))
-        return self._observe(self.sim.state)
+        return self.observe(self.sim.state)
 
-    def _observe(self, s: RobotState) -> np.ndarray:
+    def observe(self, s: RobotState) -> np.ndarray:
+        """(N, obs_dim) observation of state `s` (the robots' current state after a step or reset)."""
         return observe(s, None if self.clock is None else self.clock.phase, self.yaw_rate_command,
                        self.previous_action if self.config.observe_previous_action else None)
 
@@ -173,16 +174,19 @@ class SkillTask:
 
     def step(self, actions: np.ndarray):
         """One policy step for all robots.  Returns obs (N, obs_dim), reward (N,),
-        terminated (N,), truncated (N,), reward terms (N, 12).  The contact
-        reward compares the feet with the pattern at the phase the action was
-        taken for; the clock then advances for the next observation."""
+        terminated (N,), truncated (N,) and info: "reward_terms" (N, 12) and, for
+        gaits, "desired_contact" (N, 4), the pattern at the phase the action was
+        taken for, which the contact reward compared the feet with; the clock then
+        advances for the next observation."""
         if self.pushes is not None:
             self.pushes.apply(self.sim, self.steps)
         s = self.sim.step(joint_targets(actions, self.action_scale, self.num))
         self.steps += 1
         terms = self.reward_terms(s, actions)
         self.previous_action = np.array(actions, dtype=float)
+        info = {"reward_terms": terms}
         if self.clock is not None:
+            info["desired_contact"] = self.desired_contact
             self.desired_contact = self.pattern.desired_contact(self.clock.advance())
         truncated = self.steps >= self.config.episode_steps
         if self.config.terminate_on_fall:
@@ -190,7 +194,7 @@ class SkillTask:
             truncated &= ~terminated
         else:
             terminated = self._never
-        return self._observe(s), terms @ self.weights, terminated, truncated, terms
+        return self.observe(s), terms @ self.weights, terminated, truncated, info
 
 
 def policy_metadata(task: SkillTask, run_config: dict | None = None) -> dict:
