@@ -158,3 +158,17 @@ def test_goal_task_pushes_move_the_robots():
     displacement = lambda t: np.linalg.norm(t.sim.state.base_pos[:, :2] - t.sim.models[0].qpos0[:2], axis=1)
     assert pushed.pushes is not None and calm.pushes is None
     assert (displacement(pushed) > displacement(calm) + 0.05).all()
+
+
+def test_rest_weights_are_configurable_by_name():
+    from skillswitch import rewards
+    from skillswitch.tasks.goal import R_E_TERMS
+
+    only_height = {t: float(t == "height") for t in R_E_TERMS}
+    task = GoalTask(goal_config(rest_weights=only_height), num=2, seed=0)
+    task.reset()
+    _, _, _, _, info = task.step(np.zeros((2, 12)))
+    np.testing.assert_allclose(info["components"][:, COMPONENTS.index("r_e")],
+                               rewards.height(task.sim.state, task.config.base_height_target))
+    with pytest.raises(SkillswitchError, match="rest_weights"):
+        goal_config(rest_weights={"height": 1.0})

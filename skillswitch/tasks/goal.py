@@ -67,6 +67,11 @@ _RESUMED_HOLD_STEPS = int(round(RESUMED_HOLD_S / DT))
 R_E_TERMS = ("orientation", "height", "torque", "joint_velocity", "body_contact", "foot_placement", "swing_stance")
 
 
+def _is_rest_weights(x) -> bool:
+    return (isinstance(x, dict) and set(x) == set(R_E_TERMS) and all(non_negative(v) for v in x.values())
+            and sum(x.values()) > 0)
+
+
 def _default_clocks() -> dict:
     """Each periodic expert's clock as its single-skill task defines it."""
     out = {}
@@ -130,6 +135,10 @@ class GoalConfig:
     weight_goal: float = field(0.6, "weight of r_g", non_negative, ">= 0")
     weight_contact: float = field(0.2, "weight of r_f", non_negative, ">= 0")
     weight_rest: float = field(0.2, "weight of r_e", non_negative, ">= 0")
+    # The paper's r_e: Table 2's gait row over the terms that do not track a gait or a speed.
+    rest_weights: dict = field({t: rewards.GAIT_WEIGHTS[t] for t in R_E_TERMS},
+                               "r_e's weight of each term (scaled to sum to 1): " + ", ".join(R_E_TERMS), _is_rest_weights,
+                               "a weight >= 0 for each of " + ", ".join(R_E_TERMS) + ", not all 0")
     action_scale: tuple[float, float, float] = field((0.6, 1.2, 0.9), "per-leg action scale; must equal the experts'",
                                                       positive_triple, "three values > 0")
     turning_experts: tuple[str, ...] = field((), "periodic experts trained with a yaw-rate command (from their policy files)",
@@ -255,9 +264,8 @@ class GoalTask:
         self.patterns = {k: pattern(v["pattern"], v["duty"]) for k, v in config.clocks.items()}
         self.clocks = {k: PhaseClock(self.num, v["period"], DT) for k, v in config.clocks.items()}
         self.action_scale = np.tile(np.asarray(config.action_scale), 4)
-        w = rewards.GAIT_WEIGHTS
-        total = sum(w[t] for t in R_E_TERMS)
-        self.rest_weights = {t: w[t] / total for t in R_E_TERMS}
+        total = sum(config.rest_weights.values())
+        self.rest_weights = {t: config.rest_weights[t] / total for t in R_E_TERMS}
         self.goal_xy = np.zeros((self.num, 2))
         self.steps = np.zeros(self.num, dtype=np.int64)
         self.x1, self.x2 = config.x1, config.x2   # the thresholds training uses (the CMA-ES mean)
