@@ -114,9 +114,11 @@ def _cmd_train_multiskill(args: argparse.Namespace) -> int:
     config_file = _run_config_file(args, out)
     experts = args.experts
     if experts is None:
-        if config_file is None or not args.resume:
+        if not args.resume:
             raise SkillswitchError("--experts is required (it may be left out only on --resume, where the run's "
                                    "config.yaml names them)")
+        if config_file is None:
+            raise SkillswitchError(f"nothing to resume: {Path(out) / 'config.yaml'} does not exist")
         from skillswitch.config import load_yaml
 
         experts = load_yaml(config_file).get("experts")

@@ -37,7 +37,8 @@ def _interleaved_rates(step_a, step_b, seconds: float, block: int = 25) -> tuple
 
 
 def bench_env(task: str = "trot", seconds: float = 3.0, repeats: int = 3) -> dict:
-    env = skillswitch.make(task, terminate_on_fall=False)
+    # falls do not end goal episodes; single skills are kept from ending theirs
+    env = skillswitch.make(task) if task == "goal" else skillswitch.make(task, terminate_on_fall=False)
     env.reset(seed=0)
     # a fixed small action keeps the robot in a realistic contact state without falling
     action = np.zeros(env.action_space.shape, dtype=np.float32)
