@@ -15,7 +15,10 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
+# Debian's xvfb gives the viewer test a display (skipped where it cannot be installed).
 test: setup
+	command -v Xvfb > /dev/null || apt-get install -y -q xvfb > /dev/null 2>&1 \
+	  || { apt-get update -q > /dev/null 2>&1 && apt-get install -y -q xvfb > /dev/null 2>&1; } || true
 	$(BIN)/python -m pytest
 
 # The robot's facts, the env benchmark,

@@ -6,6 +6,7 @@ import os
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import gymnasium
@@ -303,3 +304,27 @@ def test_rendering_finds_a_headless_backend_by_itself():
     out = subprocess.run([sys.executable, "-c", code], env=environment, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["(480,", "640,", "3)", "1"]
+
+
+@pytest.mark.skipif(shutil.which("Xvfb") is None, reason="needs Xvfb (make test installs Debian's xvfb)")
+def test_human_render_mode_opens_the_mujoco_viewer_where_a_display_exists(tmp_path):
+    display = f":{os.getpid() % 500 + 100}"
+    server = subprocess.Popen(["Xvfb", display, "-screen", "0", "800x600x24", "-nolisten", "tcp"],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        environment = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+        environment["DISPLAY"] = display
+        code = ("import numpy as np, skillswitch; env = skillswitch.make('trot', render_mode='human'); "
+                "env.reset(seed=0); [env.step(np.zeros(12)) for _ in range(5)]; "
+                "print(env._viewer.is_running()); env.close()")
+        for _ in range(20):   # Xvfb takes a moment to accept clients
+            out = subprocess.run([sys.executable, "-c", code], env=environment, capture_output=True, text=True,
+                                 timeout=120)
+            if out.returncode == 0:
+                break
+            time.sleep(0.5)
+        assert out.returncode == 0, out.stderr
+        assert out.stdout.split()[-1] == "True"
+    finally:
+        server.terminate()
+        server.wait()
