@@ -309,14 +309,14 @@ def test_experts_that_observe_their_previous_action_get_the_composites(tmp_path,
 
     from skillswitch.policies.composite import expert_inputs
     from skillswitch.policies.gaussian import numpy_actor_forward
-    from skillswitch.tasks.goal import TURN_OBS, previous_action_obs
+    TURN_OBS = 31   # after the state (21), the goal (2) and four clocks (8)
 
     experts = write_random_experts(tmp_path / "experts", turning=("trot",), previous_action=("pace", "trot"))
     config = multiskill_run_config(experts, tiny_config)
     assert config.goal.previous_action_experts == ("trot", "pace")
     trainee = MultiSkillTrainee(config, tmp_path / "run")
     obs = trainee.task.reset()
-    previous = previous_action_obs(("trot",))
+    previous = trainee.task.layout.slice("previous_action")
     assert obs.shape == (2, 44) and previous == slice(32, 44)
     np.testing.assert_array_equal(obs[:, previous], 0.0)
     action = np.linspace(-0.6, 0.6, 24, dtype=np.float32).reshape(2, 12)
@@ -339,7 +339,9 @@ def test_turning_experts_get_the_goal_bearing_as_their_turn_command(tmp_path, ti
 
     from skillswitch.policies.composite import expert_inputs
     from skillswitch.policies.gaussian import numpy_actor_forward
-    from skillswitch.tasks.goal import GOAL_OBS, TURN_OBS
+    from skillswitch.tasks.goal import GOAL_OBS
+
+    TURN_OBS = 31
 
     experts = write_random_experts(tmp_path / "experts", turning=("trot", "bound", "gallop"))
     config = multiskill_run_config(experts, tiny_config)

@@ -6,7 +6,7 @@ from gymnasium.utils.env_checker import check_env
 import skillswitch
 from skillswitch.errors import SkillswitchError
 from skillswitch.rewards import GAIT_WEIGHTS, TERM_NAMES, weight_vector
-from skillswitch.tasks import TASK_NAMES, observation_layout
+from skillswitch.tasks import TASK_NAMES, skill_layout
 from skillswitch.tasks.config import task_config
 from skillswitch.tasks.skills import SkillTask
 
@@ -18,7 +18,7 @@ def test_env_passes_gymnasium_checker(name):
     env = skillswitch.make(name)
     check_env(env, skip_render_check=True)
     periodic = name != "recovery"
-    assert env.observation_space.shape == (sum(n for _, n in observation_layout(periodic)),)
+    assert env.observation_space.shape == (sum(n for _, n in skill_layout(periodic).blocks),)
     assert env.action_space.shape == (12,) and env.action_space.low.min() == -1.0
 
 
@@ -158,7 +158,7 @@ def test_a_turn_command_is_observed_tracked_and_recorded():
     task = env.task
     assert obs.shape == (24,) and obs[-1] == pytest.approx(task.yaw_rate_command[0])
     assert -1.0 <= task.yaw_rate_command[0] <= 1.0
-    assert observation_layout(True, True)[-1] == ("yaw_rate_command", 1)
+    assert skill_layout(True, True).blocks[-1] == ("yaw_rate_command", 1)
     s = task.sim.state
     yaw = TERM_NAMES.index("yaw_rate")
     task.yaw_rate_command[:] = 0.0
@@ -205,4 +205,4 @@ def test_previous_action_is_observed_last_when_asked():
     obs, *_ = task.step(action)
     np.testing.assert_allclose(obs[:, -12:], action)
     assert obs[0, 23] == pytest.approx(0.5)  # the turn command keeps its place
-    assert [name for name, _ in observation_layout(True, True, True)][-2:] == ["yaw_rate_command", "previous_action"]
+    assert [name for name, _ in skill_layout(True, True, True).blocks][-2:] == ["yaw_rate_command", "previous_action"]

@@ -16,7 +16,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-OBS_DIM = 23  # trot task observation
+from skillswitch.tasks.layout import skill_layout
+
+OBS_DIM = skill_layout(periodic=True).dim  # a gait's observation
 ACT_DIM = 12  # one target per joint
 BATCH = 128
 FILL = 20_000  # random transitions in each replay buffer

@@ -18,38 +18,28 @@ import numpy as np
 
 from skillswitch.policies.gaussian import mlp_forward, numpy_actor_forward
 from skillswitch.policies.mcp import compose
-from skillswitch.tasks.goal import EXPERTS, GOAL_OBS, PERIODIC_EXPERTS, TURN_OBS, previous_action_obs, threshold_obs
-from skillswitch.tasks.skills import OBS_DIM
+from skillswitch.tasks.goal import EXPERTS, PERIODIC_EXPERTS, expert_blocks, goal_layout
+from skillswitch.tasks.layout import STATE_BLOCKS, skill_layout
 
 
 def gating_inputs(turning_experts: tuple[str, ...] = (), previous_action_experts: tuple[str, ...] = (),
                   observe_thresholds: bool = False) -> tuple[int, ...]:
-    """Goal-task observation indices the gating network reads: the shared state and the goal
-    [0:23], then the switch distances if it observes them."""
-    extra = threshold_obs(turning_experts, previous_action_experts) if observe_thresholds else slice(0, 0)
-    return tuple(range(GOAL_OBS.stop)) + tuple(range(extra.start, extra.stop))
+    """Goal-task observation indices the gating network reads: the shared state and the goal,
+    then the switch distances if it observes them."""
+    layout = goal_layout(turning_experts, previous_action_experts, observe_thresholds)
+    blocks = tuple(name for name, _ in STATE_BLOCKS) + ("goal_xy",) + ("switch_distances",) * observe_thresholds
+    return layout.indices(blocks)
 
 
 def expert_inputs(turning_experts: tuple[str, ...] = (),
                   previous_action_experts: tuple[str, ...] = ()) -> tuple[tuple[int, ...], ...]:
-    """Goal-task observation indices each expert reads, in EXPERTS order: the shared
-    state, a periodic expert's clock, a turning expert's turn command, and the
-    previous action for an expert that observes it (each expert's own layout)."""
-    previous_slice = previous_action_obs(turning_experts)
-    previous = tuple(range(previous_slice.start, previous_slice.stop))
-    base = tuple(range(OBS_DIM))
-    out = []
-    for name in EXPERTS:
-        idx = base
-        if name in PERIODIC_EXPERTS:
-            start = GOAL_OBS.stop + 2 * PERIODIC_EXPERTS.index(name)
-            idx = idx + (start, start + 1)
-        if name in turning_experts:
-            idx = idx + (TURN_OBS,)
-        if name in previous_action_experts:
-            idx = idx + previous
-        out.append(idx)
-    return tuple(out)
+    """Goal-task observation indices each expert reads, in EXPERTS order: the blocks of its own
+    layout (the state, a periodic expert's clock, a turning expert's turn command, and the
+    previous action for an expert that observes it)."""
+    layout = goal_layout(turning_experts, previous_action_experts)
+    return tuple(layout.indices(expert_blocks(name, skill_layout(name in PERIODIC_EXPERTS, name in turning_experts,
+                                                                 name in previous_action_experts)))
+                 for name in EXPERTS)
 
 
 def softmax(x, xp=np):

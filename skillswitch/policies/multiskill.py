@@ -31,7 +31,7 @@ from skillswitch.policies.mcp import WEIGHTINGS
 from skillswitch.policies.gaussian import check_mlp
 from skillswitch.policies.saved import SavedPolicy, check_compatible, load_policy, policy_files_sha256, read_format_json
 from skillswitch.tasks.goal import (EXPERTS, FALL_TILT_DEG, GOAL_OBS, PERIODIC_EXPERTS, SWITCH_PATTERNS, GoalConfig,
-                                    band_index, goal_config)
+                                    band_index, goal_config, goal_layout)
 
 FORMAT = "skillswitch-multiskill/1"
 
@@ -134,7 +134,8 @@ class SwitchingPolicy(_ComposesExperts):
         distance = np.linalg.norm(obs[..., GOAL_OBS], axis=-1) * self.metadata["goal_config"]["goal_distance_max"]
         chosen = np.asarray([EXPERTS.index(n) for n in self.bands])[band_index(distance, self.metadata["x1"],
                                                                                 self.metadata["x2"])]
-        tilted = obs[..., 2] > -np.cos(np.deg2rad(FALL_TILT_DEG))   # gravity in the base frame: (0, 0, -1) upright
+        gravity = obs[..., goal_layout().slice("gravity_base")]
+        tilted = gravity[..., 2] > -np.cos(np.deg2rad(FALL_TILT_DEG))   # gravity in the base frame: (0, 0, -1) upright
         chosen = np.where(tilted, EXPERTS.index("recovery"), chosen)
         weights = np.eye(len(EXPERTS), dtype=np.float32)[chosen]
         mean, log_std = compose_experts(self.expert_weights, obs, weights, self.weighting, inputs=self.expert_inputs)

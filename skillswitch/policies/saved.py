@@ -153,12 +153,12 @@ def trained_task_config(policy: SavedPolicy, **overrides):
 def check_compatible(policy: SavedPolicy, skill: str) -> None:
     """Raise when `policy` was trained for another skill, or records another observation
     layout than today's task gives for that skill with the policy's own options."""
-    from skillswitch.tasks import observation_layout
+    from skillswitch.tasks.layout import skill_layout
 
     if policy.skill != skill:
         raise SkillswitchError(f"policy {policy.path} was trained for {policy.skill!r}, not {skill!r}")
-    layout = observation_layout(skill != "recovery", policy.yaw_rate_command_range is not None,
-                                policy.observes_previous_action)
+    layout = list(skill_layout(skill != "recovery", policy.yaw_rate_command_range is not None,
+                               policy.observes_previous_action).blocks)
     saved = [tuple(x) for x in policy.metadata["observation_layout"]]
     if saved != [tuple(x) for x in layout]:
         raise SkillswitchError(f"policy {policy.path} expects observation layout {saved}, this task gives {layout}")

@@ -2,7 +2,8 @@
 from skillswitch.tasks.config import TASK_NAMES, TaskConfig, task_config
 from skillswitch.tasks.envs import TaskEnv, TaskVecEnv
 from skillswitch.tasks.goal import GoalConfig, GoalTask, goal_config
-from skillswitch.tasks.skills import SkillTask, observation_layout, observe
+from skillswitch.tasks.layout import ObservationLayout, skill_layout
+from skillswitch.tasks.skills import SkillTask, observe
 
 __all__ = ["TASK_NAMES", "GoalConfig", "GoalTask", "goal_config", "SkillTask", "TaskConfig", "TaskEnv", "TaskVecEnv",
-           "observation_layout", "observe", "task_config"]
+           "ObservationLayout", "observe", "skill_layout", "task_config"]

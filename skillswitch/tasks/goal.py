@@ -47,14 +47,13 @@ from skillswitch.robot.constants import NUM_JOINTS
 from skillswitch.sim.physics import A1Batch, RobotState
 from skillswitch.tasks.config import TASK_DEFAULTS, TaskConfig
 from skillswitch.tasks.pushes import RandomPushes
-from skillswitch.tasks.skills import DT, OBS_DIM, is_fallen, joint_targets, observe
+from skillswitch.tasks.layout import STATE_BLOCKS, ObservationLayout, write_state
+from skillswitch.tasks.skills import DT, is_fallen, joint_targets
 
 EXPERTS = ("recovery", "trot", "pace", "bound", "gallop")
 PERIODIC_EXPERTS = EXPERTS[1:]
 SWITCH_PATTERNS = ("trot", "bound", "gallop")   # near, mid, far
 COMPONENTS = ("r_g", "r_e", "match_trot", "match_bound", "match_gallop", "match_stand", "fell")
-GOAL_OBS = slice(OBS_DIM, OBS_DIM + 2)
-TURN_OBS = GOAL_OBS.stop + 2 * len(PERIODIC_EXPERTS)  # the turn command's index, after the clocks
 FALL_TILT_DEG = TaskConfig().fall_tilt_deg  # a fall means what it means in the single-skill tasks
 # A fall in a goal episode ends when the robot is back on its feet for 0.5 s: not fallen, trunk
 # within 30 deg of upright and above 0.15 m.  Single-skill recovery's standing test (15 deg, 0.22 m)
@@ -190,30 +189,31 @@ def on_its_feet(fallen: np.ndarray, tilt_deg: np.ndarray, height: np.ndarray) ->
     return ~fallen & (tilt_deg < RESUMED_TILT_DEG) & (height > RESUMED_HEIGHT_M)
 
 
-def previous_action_obs(turning_experts: tuple[str, ...] = ()) -> slice:
-    """Where the goal-task observation holds the previous action (if any expert observes it)."""
-    start = TURN_OBS + (1 if turning_experts else 0)
-    return slice(start, start + NUM_JOINTS)
+def goal_layout(turning_experts: tuple[str, ...] = (), previous_action_experts: tuple[str, ...] = (),
+                observe_thresholds: bool = False) -> ObservationLayout:
+    """The goal task's observation: the state, the goal in the heading frame / goal_distance_max,
+    each periodic expert's clock, the turn command if any expert turns, the previous action if
+    any expert observes it, and the switch distances / goal_distance_max if the gating network
+    observes them.  Each expert reads its own layout's blocks of it (`expert_blocks`)."""
+    return ObservationLayout(STATE_BLOCKS + (("goal_xy", 2),) + tuple((f"phase_{n}", 2) for n in PERIODIC_EXPERTS)
+                             + (("turn_command", 1),) * bool(turning_experts)
+                             + (("previous_action", NUM_JOINTS),) * bool(previous_action_experts)
+                             + (("switch_distances", 2),) * observe_thresholds)
 
 
-def threshold_obs(turning_experts: tuple[str, ...] = (), previous_action_experts: tuple[str, ...] = ()) -> slice:
-    """Where the goal-task observation holds the switch distances (with `observe_thresholds`)."""
-    previous = previous_action_obs(turning_experts)
-    start = previous.stop if previous_action_experts else previous.start
-    return slice(start, start + 2)
+def expert_blocks(name: str, own: ObservationLayout) -> tuple[str, ...]:
+    """The goal-layout blocks that make up expert `name`'s own observation (`own`), in its order."""
+    renamed = {"phase_sin_cos": f"phase_{name}", "yaw_rate_command": "turn_command"}
+    return tuple(renamed.get(block, block) for block in own.names)
+
+
+# the goal block lies where it does in every goal layout
+GOAL_OBS = goal_layout().slice("goal_xy")
 
 
 def threshold_features(thresholds, goal_distance_max: float) -> np.ndarray:
     """What a gating network that observes its switch distances reads: (x1, x2) / goal_distance_max."""
     return np.asarray(thresholds, np.float32) / np.float32(goal_distance_max)
-
-
-def goal_obs_dim(turning_experts: tuple[str, ...] = (), previous_action_experts: tuple[str, ...] = (),
-                 observe_thresholds: bool = False) -> int:
-    """Goal-task observation width: 31, plus the turn command if any expert turns, plus
-    the previous action if any expert observes it, plus the switch distances if observed."""
-    thresholds = threshold_obs(turning_experts, previous_action_experts)
-    return thresholds.stop if observe_thresholds else thresholds.start
 
 
 def goal_config(**overrides) -> GoalConfig:
@@ -272,10 +272,10 @@ class GoalTask:
         self.robot_thresholds = np.tile((config.x1, config.x2), (self.num, 1))   # (N, 2): each robot's episode's
         # callable(rng, n) -> (n, 2) thresholds for episodes that start; None: every robot uses (x1, x2)
         self.threshold_sampler = None
-        self.obs_dim = goal_obs_dim(config.turning_experts, config.previous_action_experts, config.observe_thresholds)
+        self.layout = goal_layout(config.turning_experts, config.previous_action_experts, config.observe_thresholds)
+        self.obs_dim = self.layout.dim
         # where the observation holds the switch distances; None unless the gating network observes them
-        self.threshold_slice = (threshold_obs(config.turning_experts, config.previous_action_experts)
-                                if config.observe_thresholds else None)
+        self.threshold_slice = self.layout.slice("switch_distances") if config.observe_thresholds else None
         self.previous_action = np.zeros((self.num, NUM_JOINTS))
         self.pushes = (RandomPushes(self.num, config.push_force, config.push_duration_s, config.push_interval_s, self.rng)
                        if config.push_force > 0 else None)
@@ -302,20 +302,22 @@ class GoalTask:
         return np.linalg.norm(self.goal_xy - s.base_pos[:, :2], axis=1)
 
     def observe(self, s: RobotState) -> np.ndarray:
-        obs = np.empty((self.num, self.obs_dim), dtype=np.float32)
-        obs[:, :OBS_DIM] = observe(s, None)
+        layout = self.layout
+        obs = np.empty((self.num, layout.dim), dtype=np.float32)
+        write_state(obs, layout, s)
         delta = self.goal_xy - s.base_pos[:, :2]
         c, si = s.base_rot[:, 0, 0], s.base_rot[:, 1, 0]
         norm = np.maximum(np.hypot(c, si), 1e-9) * self.config.goal_distance_max
-        obs[:, GOAL_OBS.start] = (c * delta[:, 0] + si * delta[:, 1]) / norm
-        obs[:, GOAL_OBS.start + 1] = (c * delta[:, 1] - si * delta[:, 0]) / norm
-        for k, name in enumerate(PERIODIC_EXPERTS):
-            start = GOAL_OBS.stop + 2 * k
-            phase_features(self.clocks[name].phase, out=obs[:, start:start + 2])
+        goal = layout.slice("goal_xy")
+        obs[:, goal.start] = (c * delta[:, 0] + si * delta[:, 1]) / norm
+        obs[:, goal.start + 1] = (c * delta[:, 1] - si * delta[:, 0]) / norm
+        for name in PERIODIC_EXPERTS:
+            phase_features(self.clocks[name].phase, out=obs[:, layout.slice(f"phase_{name}")])
         if self.config.turning_experts:
-            obs[:, TURN_OBS] = np.clip(self.config.turn_gain * goal_bearing(obs), -self.config.turn_rate_max, self.config.turn_rate_max)
+            turn = np.clip(self.config.turn_gain * goal_bearing(obs), -self.config.turn_rate_max, self.config.turn_rate_max)
+            obs[:, layout.slice("turn_command")] = turn[:, None]
         if self.config.previous_action_experts:
-            obs[:, previous_action_obs(self.config.turning_experts)] = self.previous_action
+            obs[:, layout.slice("previous_action")] = self.previous_action
         if self.threshold_slice is not None:
             obs[:, self.threshold_slice] = threshold_features(self.robot_thresholds, self.config.goal_distance_max)
         return obs

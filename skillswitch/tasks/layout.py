@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass
+from functools import cached_property
 
 from skillswitch.robot.constants import NUM_JOINTS
 
@@ -32,22 +33,37 @@ class ObservationLayout:
     def __contains__(self, name: str) -> bool:
         return name in self.names
 
+    @cached_property
+    def _slices(self) -> dict[str, slice]:
+        out, start = {}, 0
+        for name, size in self.blocks:
+            out[name] = slice(start, start + size)
+            start += size
+        return out
+
     def slice(self, name: str) -> slice:
         """Where block `name` lies in the observation (KeyError if this layout has none)."""
-        start = 0
-        for block, size in self.blocks:
-            if block == name:
-                return slice(start, start + size)
-            start += size
-        raise KeyError(f"observation layout {list(self.names)} has no block {name!r}")
+        if name not in self._slices:
+            raise KeyError(f"observation layout {list(self.names)} has no block {name!r}")
+        return self._slices[name]
 
     def indices(self, names: Iterable[str]) -> tuple[int, ...]:
         """The observation indices of blocks `names`, in the order given."""
-        return tuple(i for name in names for i in range(*self.slice(name).indices(self.dim)))
+        return tuple(i for name in names for i in range(self.slice(name).start, self.slice(name).stop))
 
     def to_list(self) -> list[list]:
         """`[[name, size], ...]`, as saved-policy metadata records it."""
         return [[name, size] for name, size in self.blocks]
+
+
+def write_state(obs, layout: ObservationLayout, s) -> None:
+    """Fill `layout`'s STATE_BLOCKS of `obs` (N, dim) from the RobotState `s`."""
+    from skillswitch.robot.constants import NOMINAL_POSE
+
+    obs[:, layout.slice("gravity_base")] = s.gravity_base
+    obs[:, layout.slice("ang_vel_base")] = s.ang_vel_base
+    obs[:, layout.slice("lin_vel_heading")] = s.lin_vel_heading
+    obs[:, layout.slice("joint_pos_minus_nominal")] = s.joint_pos - NOMINAL_POSE
 
 
 def skill_layout(periodic: bool, turning: bool = False, previous_action: bool = False) -> ObservationLayout:

@@ -15,31 +15,25 @@ from skillswitch.robot.constants import CONTROL_HZ, NOMINAL_POSE, NUM_JOINTS
 from skillswitch.sim.physics import A1Batch, RobotState
 from skillswitch.tasks.pushes import RandomPushes
 from skillswitch.tasks.config import TaskConfig
+from skillswitch.tasks.layout import skill_layout, write_state
 
 DT = 1.0 / CONTROL_HZ
-OBS_DIM = 21  # without the clock
-
-
 def observe(s: RobotState, phase: np.ndarray | None, yaw_rate_command: np.ndarray | None = None,
             previous_action: np.ndarray | None = None) -> np.ndarray:
-    """The paper's actor input: gravity in the base frame (3), base angular
-    velocity in the base frame (3), base linear velocity in the heading frame
-    (3), joint positions relative to the nominal pose (12), for periodic
-    skills the clock (sin 2 pi phi, cos 2 pi phi) (2), for turning experts
-    the commanded yaw rate, rad/s (1), and if asked the previous action (12)."""
-    width = (OBS_DIM + (0 if phase is None else 2) + (0 if yaw_rate_command is None else 1)
-             + (0 if previous_action is None else NUM_JOINTS))
-    obs = np.empty((s.num, width), dtype=np.float32)
-    obs[:, 0:3] = s.gravity_base
-    obs[:, 3:6] = s.ang_vel_base
-    obs[:, 6:9] = s.lin_vel_heading
-    obs[:, 9:21] = s.joint_pos - NOMINAL_POSE
+    """The paper's actor input, in `skill_layout`'s blocks: gravity in the base frame (3), base
+    angular velocity in the base frame (3), base linear velocity in the heading frame (3),
+    joint positions relative to the nominal pose (12), for periodic skills the clock
+    (sin 2 pi phi, cos 2 pi phi) (2), for turning experts the commanded yaw rate, rad/s (1),
+    and if asked the previous action (12)."""
+    layout = skill_layout(phase is not None, yaw_rate_command is not None, previous_action is not None)
+    obs = np.empty((s.num, layout.dim), dtype=np.float32)
+    write_state(obs, layout, s)
     if phase is not None:
-        phase_features(phase, out=obs[:, 21:23])
+        phase_features(phase, out=obs[:, layout.slice("phase_sin_cos")])
     if yaw_rate_command is not None:
-        obs[:, OBS_DIM + (0 if phase is None else 2)] = yaw_rate_command
+        obs[:, layout.slice("yaw_rate_command")] = yaw_rate_command[:, None]
     if previous_action is not None:
-        obs[:, -NUM_JOINTS:] = previous_action
+        obs[:, layout.slice("previous_action")] = previous_action
     return obs
 
 
@@ -67,13 +61,6 @@ def joint_targets(actions: np.ndarray, action_scale: np.ndarray, num: int) -> np
     return NOMINAL_POSE + action_scale * np.minimum(np.maximum(actions, -1.0), 1.0)
 
 
-def observation_layout(periodic: bool, turning: bool = False, previous_action: bool = False) -> list[tuple[str, int]]:
-    """(name, size) of each observation block, in order (for saved-policy metadata)."""
-    layout = [("gravity_base", 3), ("ang_vel_base", 3), ("lin_vel_heading", 3), ("joint_pos_minus_nominal", 12)]
-    return (layout + [("phase_sin_cos", 2)] * periodic + [("yaw_rate_command", 1)] * turning
-            + [("previous_action", NUM_JOINTS)] * previous_action)
-
-
 class SkillTask:
     """N robots doing one single-skill task."""
 
@@ -93,7 +80,9 @@ class SkillTask:
         self.yaw_rate_command = np.zeros(self.num) if config.yaw_rate_command_range is not None else None
         self.act_dim = NUM_JOINTS
         self.previous_action = np.zeros((self.num, self.act_dim))
-        self.obs_dim = self.observe(self.sim.state).shape[1]
+        self.layout = skill_layout(self.pattern is not None, self.yaw_rate_command is not None,
+                                   config.observe_previous_action)
+        self.obs_dim = self.layout.dim
         self.steps = np.zeros(self.num, dtype=np.int64)
         self.pushes = (RandomPushes(self.num, config.push_force, config.push_duration_s, config.push_interval_s, self.rng)
                        if config.push_force > 0 else None)
@@ -209,8 +198,7 @@ def policy_metadata(task: SkillTask, run_config: dict | None = None) -> dict:
         "skill": c.name,
         "obs_dim": task.obs_dim,
         "act_dim": task.act_dim,
-        "observation_layout": observation_layout(task.pattern is not None, task.yaw_rate_command is not None,
-                                                 c.observe_previous_action),
+        "observation_layout": task.layout.to_list(),
         "action": {
             "mapping": "q_desired = clip(nominal + scale * clip(action, -1, 1), joint_lower, joint_upper)",
             "joint_names": list(JOINT_NAMES),
