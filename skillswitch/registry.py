@@ -27,7 +27,7 @@ ENV_IDS = {"recovery": "skillswitch/Recovery-v0", "trot": "skillswitch/Trot-v0",
 def env_task_config(task: str, policy: str | os.PathLike | None = None, **overrides):
     """The TaskConfig (single skills) or GoalConfig (`"goal"`) of an env of `task`, from the
     defaults or from the saved `policy`, with `overrides`."""
-    from skillswitch.tasks import TASK_NAMES, goal_config, task_config
+    from skillswitch.tasks import goal_config, task_config
 
     if task not in ENV_IDS:
         raise SkillswitchError(f"unknown task {task!r}; valid tasks: {', '.join(ENV_IDS)}")

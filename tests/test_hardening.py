@@ -19,7 +19,7 @@ from skillswitch import jsonio
 from skillswitch.cli import main
 from skillswitch.config import load_yaml
 from skillswitch.errors import SkillswitchError
-from skillswitch.learn.train import INIT_RUN, run_config, train
+from skillswitch.learn.train import INIT_RUN, run_config
 from skillswitch.policies.multiskill import load_multiskill
 from skillswitch.policies.saved import load_policy
 from skillswitch.tasks import goal_config, task_config

@@ -12,7 +12,7 @@ from skillswitch.errors import SkillswitchError
 from skillswitch.learn import sac
 from skillswitch.learn.replay import ReplayBuffer
 from skillswitch.learn.switching import (
-    EXECUTORS, RECORD_KEYS, SwitchSearch, branch_and_train_fitness, make_executor, plot_history, repair,
+    EXECUTORS, RECORD_KEYS, SwitchSearch, branch_and_train_fitness, make_executor, repair,
     switch_search_config, synthetic_bowl_fitness)
 from skillswitch.tasks.goal import COMPONENTS
 
@@ -283,6 +283,8 @@ def test_config_defaults_are_the_papers():
 
 
 def test_plot_history_draws_the_three_panels(tmp_path):
+    from skillswitch.evaluate.figures import plot_history
+
     path = tmp_path / "cma_history.json"
     run(SwitchSearch(switch_search_config(population=10), history_path=path), 3)
     png = plot_history(path, tmp_path / "cma.png")

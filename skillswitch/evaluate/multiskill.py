@@ -429,9 +429,9 @@ def multiskill_report(run: str | Path, out: str | Path, episodes: int = 20, show
     """Ship a multi-skill training run as a folder: the policy (expert paths rewritten relative
     to `out`), config.yaml, cma_history.json, eval.json, the CMA-ES and learning curves, the
     showcase figure, weight bars, footfalls and video.mp4.  Returns what eval.json holds."""
-    from skillswitch.evaluate.figures import footfall_diagram, learning_curve
+    from skillswitch.evaluate.figures import footfall_diagram, learning_curve, plot_history
     from skillswitch.evaluate.report import check_destination
-    from skillswitch.learn.switching import HISTORY_FILE, plot_history
+    from skillswitch.learn.switching import HISTORY_FILE
 
     run, out = Path(run), Path(out)
     missing = [name for name in REPORT_FILES if not (run / name).is_file()]

@@ -24,8 +24,8 @@ Outputs: `cma_history.json` (`{"generations": [record, ...]}`, rewritten
 atomically after every generation; see `SwitchSearch.tell` for the record's
 keys), resumable either from a checkpoint (`state_dict`, holding the pickled
 CMA-ES object) or from the history file alone (`SwitchSearch.resume`, which
-replays the recorded generations); `plot_history` draws the paper's Fig. 4
-(best cost, x1, x2 per generation).
+replays the recorded generations); `evaluate.figures.plot_history` draws the
+paper's Fig. 4 from it (best cost, x1, x2 per generation).
 """
 from __future__ import annotations
 
@@ -609,46 +609,3 @@ def make_executor(kind: str, **options) -> Executor:
 
 
 # ---------------------------------------------------------------------- figure
-def plot_history(history_json: str | os.PathLike | Mapping[str, Any], png: str | os.PathLike) -> Path:
-    """The paper's Fig. 4 from a `cma_history.json` (path or loaded dict): best cost, x1, x2 per generation.
-
-    Each generation's candidates are the grey dots behind the x1 and x2 curves.
-    """
-    import matplotlib
-
-    matplotlib.use("Agg")  # headless: files only
-    import matplotlib.pyplot as plt
-
-    if isinstance(history_json, Mapping):
-        data = history_json
-    else:
-        try:
-            data = json.loads(Path(history_json).read_text())
-        except (OSError, ValueError) as exc:
-            raise SkillswitchError(f"cannot read CMA-ES history {history_json}: {exc}") from None
-    rows = data.get("generations", [])
-    gen = np.array([r["generation"] for r in rows], dtype=float)
-
-    def column(key):
-        return np.array([np.nan if r[key] is None else r[key] for r in rows], dtype=float)
-
-    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
-    axes[0].plot(gen, column("best_cost"), color="tab:blue", label="best so far")
-    axes[0].plot(gen, column("generation_best_cost"), ".", color="tab:blue", alpha=0.4, label="generation best")
-    axes[0].set_title("best cost")
-    axes[0].legend(fontsize=8)
-    for ax, key, k, color in ((axes[1], "x1", 0, "tab:orange"), (axes[2], "x2", 1, "tab:green")):
-        for r in rows:
-            ax.plot([r["generation"]] * len(r["candidates"]), [c[k] for c in r["candidates"]], ".",
-                    color="0.75", markersize=2, zorder=1)
-        ax.plot(gen, column(key), color=color, zorder=2)
-        ax.set_title(f"{key}, m")
-        if len(gen):
-            ax.annotate(f"{column(key)[-1]:.2f}", (gen[-1], column(key)[-1]), fontsize=8)
-    for ax in axes:
-        ax.set_xlabel("generation")
-        ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(png, dpi=110)
-    plt.close(fig)
-    return Path(png)
