@@ -151,20 +151,61 @@ def parse_yaml(text: str, source: str) -> Any:
         raise SkillswitchError(f"{source} is not valid YAML{where}: {problem}") from None
 
 
-def load_yaml(path: str | Path) -> dict[str, Any]:
-    """A YAML mapping from `path`, with a one-line error when missing or malformed."""
+EXTENDS = "extends"   # a config file's key naming the file it builds on
+
+
+def merged(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str, Any]:
+    """`override` on top of `base`, mappings merged key by key (a section's keys, a weights table's terms)."""
+    out = dict(base)
+    for key, value in override.items():
+        out[key] = merged(out[key], value) if isinstance(value, Mapping) and isinstance(out.get(key), Mapping) else value
+    return out
+
+
+def load_yaml(path: str | Path, _chain: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """A YAML mapping from `path`, with a one-line error when missing or malformed.
+
+    `extends: OTHER.yaml` (relative to this file) builds on another config file: this file's
+    keys override it, mappings key by key, so a variant states only what it changes."""
     path = Path(path)
     if not path.is_file():
-        raise SkillswitchError(f"config file {str(path)!r} does not exist")
+        raise SkillswitchError(f"config file {str(path)!r} does not exist"
+                               + (f" (extended by {str(_chain[-1])!r})" if _chain else ""))
     try:
         text = path.read_text()
     except (OSError, UnicodeDecodeError) as err:
         raise SkillswitchError(f"config file {str(path)!r} cannot be read: {err}") from None
     data = parse_yaml(text, f"config file {str(path)!r}")
     if data is None:
-        return {}
+        data = {}
     if not isinstance(data, dict):
         raise SkillswitchError(f"config file {str(path)!r} must hold a mapping of keys to values")
+    if EXTENDS not in data:
+        return data
+    base = data.pop(EXTENDS)
+    if not isinstance(base, str) or not base:
+        raise SkillswitchError(f"config file {str(path)!r}: {EXTENDS} must name a YAML file, got {base!r}")
+    base_path = path.parent / base
+    if base_path.resolve() in {p.resolve() for p in (*_chain, path)}:
+        raise SkillswitchError(f"config file {str(path)!r}: {EXTENDS} {base!r} makes a cycle")
+    return merged(load_yaml(base_path, (*_chain, path)), data)
+
+
+def load_run_file(path: str | Path | None, sections: tuple[str, ...], keys: tuple[str, ...] = (),
+                  steps: int | None = None, seed: int | None = None) -> dict[str, Any]:
+    """A run config file (sections of config fields, plus top-level `keys`) as a dict whose every
+    section is a mapping (empty where absent), with the command line's `steps` and `seed`
+    put into its train section: what both trainers' run configs are built from."""
+    data = load_yaml(path) if path is not None else {}
+    unknown = sorted(set(data) - set(sections) - set(keys))
+    if unknown:
+        raise SkillswitchError(f"unknown run config section(s) {', '.join(map(repr, unknown))} in {path}; "
+                               f"valid: {', '.join((*keys, *sections))}")
+    for section in sections:
+        if not isinstance(data.get(section, {}), dict):
+            raise SkillswitchError(f"config section {section!r} in {path} must be a mapping")
+        data[section] = dict(data.get(section) or {})
+    data["train"].update({k: v for k, v in (("steps", steps), ("seed", seed)) if v is not None})
     return data
 
 

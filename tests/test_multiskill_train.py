@@ -144,7 +144,7 @@ def test_resume_refuses_changed_experts(tmp_path, random_experts_dir, tiny_confi
 @pytest.mark.parametrize("overrides, match", [
     ({"goal": {"x1": 3.0}}, "the starting thresholds are switch.x0"),
     ({"composite": {"weighting": "sum"}}, "CompositeConfig.weighting = 'sum' is out of range"),
-    ({"gating": {}}, "unknown multi-skill config section"),
+    ({"gating": {}}, "unknown run config section"),
     ({"switch": {"population": 1}}, "SwitchSearchConfig.population = 1 is out of range"),
 ])
 def test_bad_config_is_one_line_error(tmp_path, random_experts_dir, overrides, match):

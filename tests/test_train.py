@@ -213,3 +213,28 @@ def test_init_from_a_run_config_trains_the_first_stage_then_this_one_and_resumes
     train(run_config("trot", stage2, steps=800), tmp_path / "fresh", resume=True, progress_bar=False)
     assert learner_path(tmp_path / "fresh" / INIT_RUN).stat().st_mtime_ns == before
     assert sac.load_learner(learner_path(tmp_path / "fresh")).obs_dim == 24
+
+
+def test_a_config_extends_its_base_and_states_only_what_it_changes(tmp_path):
+    from pathlib import Path
+
+    (tmp_path / "base.yaml").write_text(yaml.safe_dump({**TINY, "task": {"velocity_alpha": -8.0,
+                                                                        "weights": {"velocity": 0.3}}}))
+    (tmp_path / "child.yaml").write_text("extends: base.yaml\ntrain:\n  steps: 1200\ntask:\n  weights:\n"
+                                         "    yaw_rate: 0.2\n")
+    child, base = run_config("trot", tmp_path / "child.yaml"), run_config("trot", tmp_path / "base.yaml")
+    assert child.train.steps == 1200 and child.train.epoch_steps == 400 and child.sac.hidden == (32, 32)
+    assert child.task.velocity_alpha == -8.0
+    assert child.task.weights == {**base.task.weights, "yaw_rate": 0.2}   # merged term by term
+    (tmp_path / "base.yaml").write_text("extends: child.yaml\n")
+    with pytest.raises(SkillswitchError, match="makes a cycle"):
+        run_config("trot", tmp_path / "child.yaml")
+    (tmp_path / "child.yaml").write_text("extends: gone.yaml\n")
+    with pytest.raises(SkillswitchError, match="gone.yaml' does not exist \\(extended by"):
+        run_config("trot", tmp_path / "child.yaml")
+    # the shipped second stages are their first stage with what the header says changed
+    configs = Path(__file__).resolve().parents[1] / "configs"
+    for skill in ("trot", "gallop"):
+        stage1, stage2 = run_config(skill, configs / f"{skill}-stage1.yaml"), run_config(skill, configs / f"{skill}.yaml")
+        assert stage2.sac == stage1.sac and stage2.train.num_envs == stage1.train.num_envs
+        assert stage2.task.yaw_rate_command_range == (-1.0, 1.0) and stage2.task.weights["yaw_rate"] == 0.15

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from skillswitch.config import build, field, interval, load_yaml, number_in, to_dict, validate
+from skillswitch.config import build, field, interval, load_run_file, load_yaml, number_in, to_dict, validate
 from skillswitch.errors import SkillswitchError
 from skillswitch.learn.switching import EXECUTORS, HISTORY_FILE, SwitchSearch, SwitchSearchConfig, make_executor
 from skillswitch.learn.train import TrainConfig, is_run_config, run_training
@@ -94,25 +94,13 @@ def multiskill_run_config(experts: str | os.PathLike, path: str | os.PathLike | 
     """Defaults, then the YAML at `path` (sections train, goal, sac, composite, switch), then the flags."""
     from skillswitch.learn.sac import SACConfig
 
-    data = load_yaml(path) if path is not None else {}
-    unknown = sorted(set(data) - set(SECTIONS) - {"experts", "expert_sha256"})
-    if unknown:
-        raise SkillswitchError(f"unknown multi-skill config section(s) {', '.join(map(repr, unknown))} in {path}; "
-                               f"valid: {', '.join(SECTIONS)}")
-    for section in SECTIONS:
-        if not isinstance(data.get(section, {}), dict):
-            raise SkillswitchError(f"config section {section!r} in {path} must be a mapping")
+    data = load_run_file(path, SECTIONS, keys=("experts", "expert_sha256"), steps=steps, seed=seed)
     expert_policies = load_experts(experts)
-    goal_values = dict(data.get("goal", {}))
+    goal_values = data["goal"]
     clocks = expert_clocks(expert_policies)
     if goal_values.get("clocks", clocks) != clocks:
         raise SkillswitchError("goal.clocks must be the experts' own clocks (from their policy files); remove it from the config")
-    train_values = dict(data.get("train", {}))
-    if steps is not None:
-        train_values["steps"] = steps
-    if seed is not None:
-        train_values["seed"] = seed
-    switch_values = dict(data.get("switch", {}))
+    switch_values = data["switch"]
     if executor is not None:
         if executor not in EXECUTORS:
             raise SkillswitchError(f"unknown executor {executor!r}; valid executors: {', '.join(EXECUTORS)}")
@@ -134,8 +122,8 @@ def multiskill_run_config(experts: str | os.PathLike, path: str | os.PathLike | 
     return MultiSkillRunConfig(
         experts=str(experts),
         expert_sha256=expert_hashes(expert_policies),
-        train=build(TrainConfig, train_values), goal=goal, sac=SACConfig.from_dict(data.get("sac", {})),
-        composite=build(CompositeConfig, data.get("composite", {})), switch=switch)
+        train=build(TrainConfig, data["train"]), goal=goal, sac=SACConfig.from_dict(data["sac"]),
+        composite=build(CompositeConfig, data["composite"]), switch=switch)
 
 
 # ---------------------------------------------------------------- candidate evaluation

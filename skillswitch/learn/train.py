@@ -27,7 +27,7 @@ import numpy as np
 import yaml
 
 from skillswitch import jsonio
-from skillswitch.config import boolean, build, field, integer, load_yaml, optional_text, positive, to_dict, validate
+from skillswitch.config import boolean, build, field, integer, load_run_file, optional_text, positive, to_dict, validate
 from skillswitch.errors import SkillswitchError
 from skillswitch.npzio import load_npz, save_npz_atomic, write_text_atomic
 from skillswitch.rewards import TERM_NAMES
@@ -82,27 +82,12 @@ def run_config(skill: str, path: str | os.PathLike | None = None, steps: int | N
 
     if skill not in TASK_NAMES:
         raise SkillswitchError(f"unknown skill {skill!r}; valid skills: {', '.join(TASK_NAMES)}")
-    data = load_yaml(path) if path is not None else {}
-    unknown = sorted(set(data) - {"skill", "train", "task", "sac"})
-    if unknown:
-        raise SkillswitchError(f"unknown run config section(s) {', '.join(map(repr, unknown))} in {path}; valid: skill, train, task, sac")
+    data = load_run_file(path, ("train", "task", "sac"), keys=("skill",), steps=steps, seed=seed)
     if data.get("skill", skill) != skill:
         raise SkillswitchError(f"config {path} is for skill {data['skill']!r}, not {skill!r}")
-    for section in ("train", "task", "sac"):
-        if not isinstance(data.get(section, {}), dict):
-            raise SkillswitchError(f"config section {section!r} in {path} must be a mapping")
-    train_values = dict(data.get("train", {}))
-    if steps is not None:
-        train_values["steps"] = steps
-    if seed is not None:
-        train_values["seed"] = seed
-    sac_values = {"gamma": RECOVERY_GAMMA if skill == "recovery" else SACConfig().gamma, **data.get("sac", {})}
-    return RunConfig(
-        skill=skill,
-        train=build(TrainConfig, train_values),
-        task=task_config(skill, **data.get("task", {})),
-        sac=SACConfig.from_dict(sac_values),
-    )
+    sac_values = {"gamma": RECOVERY_GAMMA if skill == "recovery" else SACConfig().gamma, **data["sac"]}
+    return RunConfig(skill=skill, train=build(TrainConfig, data["train"]), task=task_config(skill, **data["task"]),
+                     sac=SACConfig.from_dict(sac_values))
 
 
 # ---------------------------------------------------------------- checkpoints
