@@ -223,6 +223,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     skills = ["recovery", "trot", "pace", "bound", "gallop"]
     from skillswitch.config import PUSH_FORCE_MAX_N, describe
+    from skillswitch.learn.sac_config import SACConfig
     from skillswitch.learn.train import TrainConfig
     from skillswitch.tasks.config import TaskConfig
 
@@ -233,8 +234,7 @@ def build_parser() -> argparse.ArgumentParser:
                                        "(policy.npz + policy.json).",
                            epilog="config file sections and keys:\n train:\n" + describe(TrainConfig)
                                   + "\n task:\n" + describe(TaskConfig)
-                                  + "\n sac: see skillswitch.learn.sac.SACConfig (hidden, batch_size, lr, weight_decay, tau, gamma, "
-                                    "init_alpha, target_entropy, critic_layernorm, log_std_min, log_std_max, matmul_dtype)")
+                                  + "\n sac:\n" + describe(SACConfig))
     train.add_argument("skill", help="recovery, trot, pace, bound or gallop")
     train.add_argument("--config", help="YAML run config with sections train, task, sac (see configs/)")
     _add_run_arguments(train, str(RUNS / "SKILL-seedS"))
@@ -259,7 +259,7 @@ def build_parser() -> argparse.ArgumentParser:
                + "\n goal (x1, x2 start at switch.x0; clocks come from the experts):\n" + describe(GoalConfig)
                + "\n composite:\n" + describe(CompositeConfig)
                + "\n switch:\n" + describe(SwitchSearchConfig)
-               + "\n sac: see skillswitch.learn.sac.SACConfig")
+               + "\n sac:\n" + describe(SACConfig))
     multi.add_argument("--experts", help="folder holding recovery/, trot/, pace/, bound/, gallop/ (e.g. policies); "
                                          "required except on --resume, which reads it from the run's config.yaml")
     multi.add_argument("--config", help="YAML run config with sections train, goal, sac, composite, switch "

@@ -7,6 +7,7 @@ import pytest
 
 from skillswitch.errors import SkillswitchError
 from skillswitch.learn import sac
+from skillswitch.learn.sac_config import MATMUL_DTYPES
 from skillswitch.learn.replay import ReplayBuffer
 from skillswitch.policies.gaussian import numpy_actor_forward
 
@@ -301,7 +302,7 @@ def train_pendulum(config, seed=0):
     return best
 
 
-@pytest.mark.parametrize("matmul_dtype", sac.MATMUL_DTYPES)
+@pytest.mark.parametrize("matmul_dtype", MATMUL_DTYPES)
 def test_sac_solves_pendulum_within_10k_steps(matmul_dtype):
     config = sac.SACConfig(gamma=0.99, tau=0.005, lr=1e-3, matmul_dtype=matmul_dtype)
     score, step = train_pendulum(config)

@@ -92,7 +92,7 @@ def multiskill_run_config(experts: str | os.PathLike, path: str | os.PathLike | 
                           steps: int | None = None, seed: int | None = None, executor: str | None = None,
                           ray_address: str | None = None) -> MultiSkillRunConfig:
     """Defaults, then the YAML at `path` (sections train, goal, sac, composite, switch), then the flags."""
-    from skillswitch.learn.sac import SACConfig
+    from skillswitch.learn.sac_config import SACConfig
 
     data = load_run_file(path, SECTIONS, keys=("experts", "expert_sha256"), steps=steps, seed=seed)
     expert_policies = load_experts(experts)

@@ -34,7 +34,7 @@ from skillswitch.rewards import TERM_NAMES
 from skillswitch.tasks.config import TASK_NAMES, TaskConfig, task_config
 
 if TYPE_CHECKING:  # the learner (jax) is imported only when training starts
-    from skillswitch.learn.sac import SACConfig
+    from skillswitch.learn.sac_config import SACConfig
 
 RECOVERY_GAMMA = 0.995  # paper: discount 0.995 for fall recovery, 0.955 for gaits
 
@@ -78,7 +78,7 @@ class RunConfig:
 
 def run_config(skill: str, path: str | os.PathLike | None = None, steps: int | None = None, seed: int | None = None) -> RunConfig:
     """The run config for `skill`: defaults, then the YAML file at `path`, then `steps`/`seed`."""
-    from skillswitch.learn.sac import SACConfig
+    from skillswitch.learn.sac_config import SACConfig
 
     if skill not in TASK_NAMES:
         raise SkillswitchError(f"unknown skill {skill!r}; valid skills: {', '.join(TASK_NAMES)}")

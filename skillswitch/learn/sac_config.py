@@ -1,0 +1,71 @@
+"""SAC's hyperparameters as a config class, apart from the learner so that reading a run
+config or printing `--help` needs no JAX."""
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from skillswitch.config import boolean, build, field, integer, interval, number_in, to_dict, validate
+from skillswitch.errors import SkillswitchError
+
+MATMUL_DTYPES = ("float32", "bfloat16")
+
+
+def _is_hidden(x: Any) -> bool:
+    return (isinstance(x, (list, tuple)) and len(x) > 0
+            and all(isinstance(h, (int, np.integer)) and not isinstance(h, bool) and h >= 1 for h in x))
+
+
+def _number(lo: float, hi: float, lo_open: bool = False, hi_open: bool = False) -> tuple:
+    """(check, valid) for a field confined to an interval."""
+    return number_in(lo, hi, lo_open, hi_open), interval(lo, hi, lo_open, hi_open)
+
+
+@dataclasses.dataclass(frozen=True)
+class SACConfig:
+    """SAC hyperparameters; the defaults are the paper's (gait skills).
+
+    Recovery uses `gamma=0.995`. `target_entropy=None` means `-act_dim`.
+    `matmul_dtype="bfloat16"` runs the learner's hidden-layer products in
+    bfloat16 with float32 sums (parameters, optimizer state, first layers and
+    acting stay float32): ~1.5x the updates/s on CPUs with AVX512-BF16/AMX,
+    same learning on Pendulum; float32 is the default because other CPUs may
+    lack fast (or any) XLA kernels for it.
+    """
+
+    hidden: tuple[int, ...] = field((256, 256), "hidden widths of the actor and the critics", _is_hidden,
+                                    "a non-empty list of positive integers")
+    batch_size: int = field(128, "transitions per update", integer(1), "an integer >= 1")
+    lr: float = field(3e-4, "AdamW learning rate (actor, critics, temperature)", *_number(0.0, 1.0, lo_open=True))
+    weight_decay: float = field(1e-6, "AdamW weight decay", *_number(0.0, 1.0, hi_open=True))
+    tau: float = field(0.001, "soft target update rate", *_number(0.0, 1.0, lo_open=True))
+    gamma: float = field(0.955, "discount (paper: 0.955 gaits, 0.995 recovery)", *_number(0.0, 1.0, hi_open=True))
+    init_alpha: float = field(1.0, "initial entropy temperature", *_number(0.0, math.inf, lo_open=True, hi_open=True))
+    target_entropy: float | None = field(None, "entropy target of the temperature tuning (None: -act_dim)",
+                                         lambda x: x is None or number_in(-math.inf, math.inf, True, True)(x),
+                                         "None or a finite number")
+    critic_layernorm: bool = field(False, "LayerNorm in the critics (fast, stable SAC at small budgets)", boolean, "true or false")
+    log_std_min: float = field(-5.0, "lower clip of the actor's log-std", *_number(-20.0, 5.0))
+    log_std_max: float = field(2.0, "upper clip of the actor's log-std (> log_std_min)", *_number(-20.0, 5.0))
+    matmul_dtype: str = field("float32", "hidden-layer matmul precision: " + " or ".join(MATMUL_DTYPES),
+                              lambda x: x in MATMUL_DTYPES, "one of " + ", ".join(MATMUL_DTYPES))
+
+    def __post_init__(self) -> None:
+        validate(self)
+        if not self.log_std_max > self.log_std_min:
+            raise SkillswitchError(f"SACConfig.log_std_max = {self.log_std_max!r} must exceed log_std_min = {self.log_std_min!r}")
+        # YAML gives lists; a tuple keeps the config hashable (it is a jit static).
+        object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
+
+    @classmethod
+    def from_dict(cls, values: Mapping[str, Any]) -> SACConfig:
+        """Build a config from a mapping (e.g. a YAML section); unknown keys raise."""
+        return build(cls, values)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The config as plain Python values (JSON-serialisable)."""
+        return to_dict(self)
