@@ -172,3 +172,22 @@ def test_rest_weights_are_configurable_by_name():
                                rewards.height(task.sim.state, task.config.base_height_target))
     with pytest.raises(SkillswitchError, match="rest_weights"):
         goal_config(rest_weights={"height": 1.0})
+
+
+def test_a_fall_is_one_rule_for_the_task_and_the_evaluation():
+    from skillswitch.evaluate.multiskill import robot_falls
+    from skillswitch.tasks.falls import FallCounter
+
+    # on its feet, one tilted step, down, briefly up, down again, 0.6 s up, down
+    state = ["up"] * 15 + ["tilted"] + ["down"] * 3 + ["up"] * 5 + ["down"] * 2 + ["up"] * 15 + ["down"] * 3
+    fallen = np.array([s == "down" for s in state])
+    tilt = np.array([{"up": 5.0, "tilted": 45.0, "down": 80.0}[s] for s in state])
+    height = np.where(fallen, 0.08, 0.25)
+    counter = FallCounter(1)
+    up = ~fallen & (tilt < 30)
+    fell = [bool(counter.update(fallen[t:t + 1], up[t:t + 1])[0]) for t in range(len(state))]
+    assert np.flatnonzero(fell).tolist() == [16, 41]   # the tilted step does not hide the first fall
+    assert [f.onset for f in robot_falls(fallen, tilt, height)] == [16, 41]
+    started_down = FallCounter(1)
+    started_down.reset([0], started_down=np.array([True]))
+    assert not started_down.update(np.array([True]), np.array([False]))[0]

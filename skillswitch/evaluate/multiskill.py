@@ -27,9 +27,10 @@ from skillswitch import jsonio
 from skillswitch.errors import SkillswitchError
 from skillswitch.npzio import write_text_atomic
 from skillswitch.evaluate.gait_classifier import classify_gait
-from skillswitch.evaluate.rollout import DT, RECOVERY_DEADLINE_S
+from skillswitch.evaluate.rollout import DT
 from skillswitch.policies.multiskill import MultiSkillPolicy, load_multiskill, save_multiskill, trained_goal_config
-from skillswitch.tasks.goal import EXPERTS, RESUMED_HOLD_S, SWITCH_PATTERNS, GoalConfig, GoalTask, band_index, on_its_feet
+from skillswitch.tasks.falls import ON_FEET_HOLD_STEPS, RECOVERY_DEADLINE_S, FallCounter, on_its_feet
+from skillswitch.tasks.goal import EXPERTS, SWITCH_PATTERNS, GoalConfig, GoalTask, band_index
 from skillswitch.tasks.runner import Step, run
 
 
@@ -42,7 +43,7 @@ BANDS = ("near", "mid", "far")    # d < x1, x1 <= d < x2, d >= x2; reference pat
 AT_GOAL, DOWN = 3, 4              # further step contexts, after the band indices 0, 1, 2
 CONTEXTS = BANDS + ("at_goal", "down")
 
-_HOLD_STEPS = int(round(RESUMED_HOLD_S / DT))
+_HOLD_STEPS = ON_FEET_HOLD_STEPS
 _DEADLINE_STEPS = int(round(RECOVERY_DEADLINE_S / DT))
 
 EXPERT_COLORS = {"recovery": "tab:red", "trot": "tab:blue", "pace": "tab:purple", "bound": "tab:orange",
@@ -116,27 +117,23 @@ class Fall:
 
 
 def robot_falls(fallen: np.ndarray, tilt_deg: np.ndarray, height: np.ndarray) -> list[Fall]:
-    """The falls of one robot's record (T,): a fall starts at a fallen step and lasts until the
-    robot is back on its feet for 0.5 s, so struggling on the floor is one fall, not many.  It
-    counts as recovered if that hold is complete within 3 s of the onset, as in single-skill
-    recovery."""
+    """The falls of one robot's record (T,) of a standing start, as the goal task counts them
+    (`tasks.falls.FallCounter`: down after 0.5 s on its feet).  A fall lasts until the robot is
+    back on its feet for 0.5 s, and counts as recovered if that hold is complete within 3 s of
+    the onset, as in single-skill recovery."""
     up = on_its_feet(fallen, tilt_deg, height)
+    counter = FallCounter(1)
+    onsets = [t for t in range(len(fallen)) if counter.update(fallen[t:t + 1], up[t:t + 1])[0]]
     # hold_starts[t]: steps t .. t + 0.5 s are all up (only holds complete within the record)
     hold_starts = (np.lib.stride_tricks.sliding_window_view(up, _HOLD_STEPS).all(axis=1)
                    if len(up) >= _HOLD_STEPS else np.zeros(0, bool))
-    falls, t, T = [], 0, len(fallen)
-    while t < T:
-        if not fallen[t]:
-            t += 1
-            continue
+    falls = []
+    for t in onsets:
         later = np.flatnonzero(hold_starts[t:])
         upright = t + int(later[0]) if later.size else None
         in_time = upright is not None and upright + _HOLD_STEPS <= t + _DEADLINE_STEPS
-        told = in_time or T - t >= _DEADLINE_STEPS
+        told = in_time or len(fallen) - t >= _DEADLINE_STEPS
         falls.append(Fall(t, upright, in_time if told else None))
-        if upright is None:
-            break
-        t = max(upright, t + 1)
     return falls
 
 

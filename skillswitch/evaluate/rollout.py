@@ -17,16 +17,12 @@ from skillswitch.errors import SkillswitchError
 from skillswitch.evaluate.gait_classifier import classify_gait
 from skillswitch.robot.constants import CONTROL_HZ
 from skillswitch.tasks.config import TaskConfig
+from skillswitch.tasks.falls import ON_FEET_HOLD_STEPS, RECOVERY_DEADLINE_S, recovered_upright
 from skillswitch.tasks.runner import Step, run
 from skillswitch.tasks.skills import SkillTask
 
 DT = 1.0 / CONTROL_HZ
 GRAVITY = 9.81
-# Recovered: upright within 15 deg, trunk above 0.22 m, held 0.5 s, complete within 3 s.
-RECOVERY_TILT_DEG = 15.0
-RECOVERY_HEIGHT_M = 0.22
-RECOVERY_HOLD_S = 0.5
-RECOVERY_DEADLINE_S = 3.0
 
 Policy = Callable[[np.ndarray], np.ndarray]
 
@@ -89,8 +85,8 @@ def run_episodes(config: TaskConfig, policy: Policy, episodes: int, seed: int) -
 def recovery_times(tilt_deg: np.ndarray, height: np.ndarray) -> np.ndarray:
     """(N,) time at which each robot began a 0.5 s upright hold completed within
     3 s of the start, NaN where it did not recover."""
-    upright = (tilt_deg < RECOVERY_TILT_DEG) & (height > RECOVERY_HEIGHT_M)
-    hold = int(round(RECOVERY_HOLD_S / DT))
+    upright = recovered_upright(tilt_deg, height)
+    hold = ON_FEET_HOLD_STEPS
     last_start = int(round(RECOVERY_DEADLINE_S / DT)) - hold
     times = np.full(upright.shape[1], np.nan)
     for n in range(upright.shape[1]):

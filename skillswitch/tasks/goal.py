@@ -48,21 +48,14 @@ from skillswitch.sim.physics import A1Batch, RobotState
 from skillswitch.tasks.config import TASK_DEFAULTS, TaskConfig
 from skillswitch.tasks.pushes import RandomPushes
 from skillswitch.tasks.layout import STATE_BLOCKS, ObservationLayout, write_state
-from skillswitch.tasks.skills import DT, is_fallen, joint_targets
+from skillswitch.tasks.falls import FallCounter, is_fallen, on_its_feet
+from skillswitch.tasks.skills import DT, joint_targets
 
 EXPERTS = ("recovery", "trot", "pace", "bound", "gallop")
 PERIODIC_EXPERTS = EXPERTS[1:]
 SWITCH_PATTERNS = ("trot", "bound", "gallop")   # near, mid, far
 COMPONENTS = ("r_g", "r_e", "match_trot", "match_bound", "match_gallop", "match_stand", "fell")
 FALL_TILT_DEG = TaskConfig().fall_tilt_deg  # a fall means what it means in the single-skill tasks
-# A fall in a goal episode ends when the robot is back on its feet for 0.5 s: not fallen, trunk
-# within 30 deg of upright and above 0.15 m.  Single-skill recovery's standing test (15 deg, 0.22 m)
-# is too strict here: the shipped pace and bound ride at 0.19-0.21 m and pitch to 20-24 deg, so
-# a robot that got up and bounded on counted as down for the rest of the run.
-RESUMED_TILT_DEG = 30.0
-RESUMED_HEIGHT_M = 0.15
-RESUMED_HOLD_S = 0.5
-_RESUMED_HOLD_STEPS = int(round(RESUMED_HOLD_S / DT))
 R_E_TERMS = ("orientation", "height", "torque", "joint_velocity", "body_contact", "foot_placement", "swing_stance")
 
 
@@ -184,11 +177,6 @@ class GoalReward:
         return self.gallop_heading_deg < 180.0
 
 
-def on_its_feet(fallen: np.ndarray, tilt_deg: np.ndarray, height: np.ndarray) -> np.ndarray:
-    """Whether the robot stands as a fall's end asks (for `RESUMED_HOLD_S` in a row)."""
-    return ~fallen & (tilt_deg < RESUMED_TILT_DEG) & (height > RESUMED_HEIGHT_M)
-
-
 def goal_layout(turning_experts: tuple[str, ...] = (), previous_action_experts: tuple[str, ...] = (),
                 observe_thresholds: bool = False) -> ObservationLayout:
     """The goal task's observation: the state, the goal in the heading frame / goal_distance_max,
@@ -283,7 +271,7 @@ class GoalTask:
         self._never.setflags(write=False)
         self._standing = np.ones((self.num, 4), dtype=bool)
         self._cos_fall_tilt = np.cos(np.deg2rad(FALL_TILT_DEG))
-        self._steps_on_feet = np.zeros(self.num, dtype=np.int64)   # a fall can begin once this reaches the hold
+        self.falls = FallCounter(self.num)
 
     def set_thresholds(self, x1: float, x2: float) -> None:
         """The switch distances the contact reward uses from now on, on every robot (episodes
@@ -341,7 +329,7 @@ class GoalTask:
             self.robot_thresholds[idx] = self.threshold_sampler(self.rng, len(idx))
         self.steps[idx] = 0
         self.previous_action[idx] = 0.0
-        self._steps_on_feet[idx] = np.where(fallen, 0, _RESUMED_HOLD_STEPS)   # a fallen start is no fall
+        self.falls.reset(idx, started_down=fallen)
         if self.pushes is not None:
             self.pushes.reset(idx)
         return self.observe(self.sim.state)
@@ -380,10 +368,7 @@ class GoalTask:
         for clock in self.clocks.values():
             clock.advance()
         fallen = self.fallen(s)
-        # a fall as evaluation counts them: down after 0.5 s on its feet (struggling on the floor is one fall)
-        fell = fallen & (self._steps_on_feet >= _RESUMED_HOLD_STEPS)
-        up = on_its_feet(fallen, np.rad2deg(s.tilt), s.base_pos[:, 2])
-        self._steps_on_feet = np.where(up, self._steps_on_feet + 1, 0)
+        fell = self.falls.update(fallen, on_its_feet(fallen, np.rad2deg(s.tilt), s.base_pos[:, 2]))
         comps = self.components(s, desired, fell)
         distance = self.distance(s)
         obs = self.observe(s)

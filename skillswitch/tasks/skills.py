@@ -15,6 +15,7 @@ from skillswitch.robot.constants import CONTROL_HZ, NOMINAL_POSE, NUM_JOINTS
 from skillswitch.sim.physics import A1Batch, RobotState
 from skillswitch.tasks.pushes import RandomPushes
 from skillswitch.tasks.config import TaskConfig
+from skillswitch.tasks.falls import is_fallen
 from skillswitch.tasks.layout import skill_layout, write_state
 
 DT = 1.0 / CONTROL_HZ
@@ -35,14 +36,6 @@ def observe(s: RobotState, phase: np.ndarray | None, yaw_rate_command: np.ndarra
     if previous_action is not None:
         obs[:, layout.slice("previous_action")] = previous_action
     return obs
-
-
-def is_fallen(s: RobotState, cos_fall_tilt: float) -> np.ndarray:
-    """(N,) bool: the trunk, a hip or a thigh touches the floor, or the trunk tilts
-    past the angle whose cosine is `cos_fall_tilt`.  A calf brushing the floor is
-    no fall (it costs the body-contact reward), so early exploration is not cut
-    short by it."""
-    return s.base_contact | (s.base_rot[:, 2, 2] < cos_fall_tilt)
 
 
 def joint_targets(actions: np.ndarray, action_scale: np.ndarray, num: int) -> np.ndarray:
