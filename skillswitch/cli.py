@@ -241,7 +241,8 @@ def build_parser() -> argparse.ArgumentParser:
     train.set_defaults(func=_cmd_train)
 
     from skillswitch.learn.multiskill import CompositeConfig
-    from skillswitch.learn.switching import EXECUTORS, SwitchSearchConfig
+    from skillswitch.learn.executors import EXECUTORS
+    from skillswitch.learn.switching import SwitchSearchConfig
     from skillswitch.tasks.goal import SWITCH_PATTERNS, GoalConfig
 
     multi = sub.add_parser(

@@ -12,7 +12,8 @@ import yaml
 from skillswitch.errors import SkillswitchError
 from skillswitch.learn import sac
 from skillswitch.learn.multiskill import MultiSkillTrainee, multiskill_run_config, train_multiskill
-from skillswitch.learn.switching import branch_and_train_fitness, make_executor
+from skillswitch.learn.executors import make_executor
+from skillswitch.learn.fitness import branch_and_train_fitness
 from skillswitch.npzio import load_npz
 from skillswitch.policies.multiskill import load_multiskill
 from skillswitch.tasks.goal import EXPERTS, relabel

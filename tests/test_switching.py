@@ -11,9 +11,9 @@ import pytest
 from skillswitch.errors import SkillswitchError
 from skillswitch.learn import sac
 from skillswitch.learn.replay import ReplayBuffer
-from skillswitch.learn.switching import (
-    EXECUTORS, RECORD_KEYS, SwitchSearch, branch_and_train_fitness, make_executor, repair,
-    switch_search_config, synthetic_bowl_fitness)
+from skillswitch.learn.executors import EXECUTORS, make_executor
+from skillswitch.learn.fitness import branch_and_train_fitness, synthetic_bowl_fitness
+from skillswitch.learn.switching import RECORD_KEYS, SwitchSearch, repair, switch_search_config
 from skillswitch.tasks.goal import COMPONENTS
 
 

@@ -31,7 +31,8 @@ import numpy as np
 
 from skillswitch.config import build, field, interval, load_run_file, load_yaml, number_in, to_dict, validate
 from skillswitch.errors import SkillswitchError
-from skillswitch.learn.switching import EXECUTORS, HISTORY_FILE, SwitchSearch, SwitchSearchConfig, make_executor
+from skillswitch.learn.executors import EXECUTORS, make_executor
+from skillswitch.learn.switching import HISTORY_FILE, SwitchSearch, SwitchSearchConfig
 from skillswitch.learn.train import TrainConfig, is_run_config, run_training
 from skillswitch.policies.composite import expert_inputs
 from skillswitch.policies.mcp import WEIGHTINGS
@@ -276,7 +277,7 @@ class MultiSkillTrainee:
 
     def run_generation(self, state, replay) -> dict:
         """One CMA-ES generation; its candidates share one draw of replay batches (common random numbers)."""
-        from skillswitch.learn.switching import branch_and_train_fitness
+        from skillswitch.learn.fitness import branch_and_train_fitness
 
         c, g = self.config.switch, self.config.goal
         batches = replay.sample(np.random.default_rng(self.search.generation_seed()), self.sac.batch_size,

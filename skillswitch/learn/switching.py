@@ -8,7 +8,7 @@ multi-skill training loop, which then trains with the generation's thresholds
 (`search.thresholds`).
 
 Candidate fitness is pluggable, `fitness(x1, x2, context) -> float`, lower is
-better. `branch_and_train_fitness` is ours (docs/design.md): branch the learner, run K
+better (`learn.fitness`). `branch_and_train_fitness` is ours (docs/design.md): branch the learner, run K
 SAC updates on replay batches whose reward is relabelled for the candidate's
 thresholds, roll out E evaluation episodes, fitness = -sum r_g. The rollout is
 the caller's `evaluate(state, episodes=E, seed=seed) -> sum r_g` (this module
@@ -18,7 +18,7 @@ with a known optimum, for tests and smoke runs.
 Candidates are independent: each gets its inputs and its seed from the driver
 (derived from `config.seed`, the generation and, without common random
 numbers, its index), so the fitness values do not depend on the executor
-(`make_executor("serial" | "process" | "ray")`) that runs them.
+(`learn.executors.make_executor("serial" | "process" | "ray")`) that runs them.
 
 Outputs: `cma_history.json` (`{"generations": [record, ...]}`, rewritten
 atomically after every generation; see `SwitchSearch.tell` for the record's
@@ -29,14 +29,10 @@ paper's Fig. 4 from it (best cost, x1, x2 per generation).
 """
 from __future__ import annotations
 
-import concurrent.futures
 import json
 import math
-import multiprocessing
 import os
 import pickle
-import tempfile
-import uuid
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -47,13 +43,13 @@ import numpy as np
 from skillswitch import jsonio
 from skillswitch.config import boolean, build, field, integer, positive, to_dict, validate
 from skillswitch.errors import SkillswitchError
+from skillswitch.learn.executors import EXECUTORS, Executor, SerialExecutor
 from skillswitch.npzio import load_npz, save_npz_atomic, write_text_atomic
 
 HISTORY_FILE = "cma_history.json"
 RECORD_KEYS = ("generation", "x1", "x2", "mean", "sigma", "stds", "best_x", "best_cost",
                "generation_best_cost", "seed", "candidates")
 THRESHOLD_SOURCES = ("mean", "best")
-EXECUTORS = ("serial", "process", "ray")
 FITNESS_TERMS = ("r_g", "r")
 
 Fitness = Callable[[float, float, Mapping[str, Any]], float]
@@ -400,212 +396,3 @@ def _json_number(v: float) -> float | None:
 def _run_candidate(fitness: Fitness, x1: float, x2: float, own: Mapping[str, Any],
                    shared: Mapping[str, Any]) -> float:
     return float(fitness(x1, x2, {**shared, **own}))
-
-
-# ---------------------------------------------------------------------- fitness
-def branch_and_train_fitness(x1: float, x2: float, context: Mapping[str, Any]) -> float:
-    """Our fitness (docs/design.md): what K SAC updates with (x1, x2)'s reward make of the learner.
-
-    context:
-      state          the shared SACState (gating + critics + optimizers); never modified
-      replay         a ReplayBuffer whose components include `tasks.goal.COMPONENTS` and
-                     with an extra named "distance"; or instead
-      batches        pre-drawn `replay.sample(...)` (K, B, ...) with "reward_components"
-                     and "distance" (with common random numbers all candidates may share one
-                     draw, ~8 MB instead of the buffer), and optionally "component_names"
-      evaluate       callable(state, episodes=E, seed=seed, thresholds=(x1, x2)) -> sum of
-                     r_g (or of r, `SwitchSearchConfig.fitness`) over E episodes of `state`'s
-                     policy in the goal task switching at (x1, x2)
-      threshold_obs  a slice of the observation that holds the switch distances, divided by
-                     goal_distance_max (`GoalConfig.observe_thresholds`), or None: the
-                     branch's batches observe the candidate's
-      updates (K), eval_episodes (E), seed: from the driver
-      batch_size     default state.config.batch_size
-      reward         a `tasks.goal.GoalReward` (GoalConfig.reward), default the paper's
-
-    The branch is `copy_state(state)` with its PRNG key folded with `seed`, so
-    the same context gives the same fitness anywhere. Returns -(what `evaluate` sums): -sum r_g by default.
-    """
-    import jax
-
-    from skillswitch.learn import sac
-    from skillswitch.tasks.goal import COMPONENTS, GoalReward, goal_bearing, relabel, threshold_features
-
-    seed = int(context["seed"])
-    updates = int(context["updates"])
-    rng = np.random.default_rng(seed)
-    if "batches" in context:
-        batches = context["batches"]
-        names = tuple(context.get("component_names", COMPONENTS))
-    else:
-        replay = context["replay"]
-        names = replay.component_names
-        if "distance" not in replay.extra_names:
-            raise SkillswitchError("branch_and_train_fitness: the replay buffer needs a 'distance' extra")
-        batch_size = int(context.get("batch_size", context["state"].config.batch_size))
-        batches = replay.sample(rng, batch_size, updates)
-    missing = [n for n in COMPONENTS if n not in names]
-    if missing:
-        raise SkillswitchError(f"branch_and_train_fitness: reward components {missing} missing; have {list(names)}")
-    if len(batches["reward"]) != updates:
-        raise SkillswitchError(f"branch_and_train_fitness: {len(batches['reward'])} batches for K={updates} updates")
-    components = np.asarray(batches["reward_components"])[..., [names.index(n) for n in COMPONENTS]]
-    reward = context.get("reward", GoalReward())
-    bearing = goal_bearing(np.asarray(batches["next_obs"])) if reward.needs_bearing else None
-    batches = {**batches, "reward": relabel(components, np.asarray(batches["distance"]), x1, x2, reward,
-                                            bearing).astype(np.float32)}
-    if context.get("threshold_obs") is not None:
-        told = threshold_features((x1, x2), context["goal_distance_max"])
-        for key in ("obs", "next_obs"):
-            batches[key] = np.array(batches[key])
-            batches[key][..., context["threshold_obs"]] = told
-    state = sac.copy_state(context["state"])
-    state = state.replace(key=jax.random.fold_in(state.key, seed % 2**31))
-    state, _ = sac.update_many(state, batches)
-    total = context["evaluate"](state, episodes=int(context["eval_episodes"]), seed=seed, thresholds=(x1, x2))
-    return -float(total)
-
-
-def synthetic_bowl_fitness(x1: float, x2: float, context: Mapping[str, Any]) -> float:
-    """A quadratic bowl with its minimum 0 at context["optimum"] (default the paper's (2.2, 4.3)).
-
-    context["noise"] (default 0) adds Gaussian noise of that std, drawn from
-    context["seed"]: a stand-in for the RL fitness in tests and smoke runs.
-    """
-    o1, o2 = context.get("optimum", (2.2, 4.3))
-    cost = (x1 - o1) ** 2 + (x2 - o2) ** 2
-    noise = float(context.get("noise", 0.0))
-    if noise:
-        cost += noise * float(np.random.default_rng(int(context["seed"])).normal())
-    return cost
-
-
-# ---------------------------------------------------------------------- executors
-class Executor:
-    """`map(fn, list_of_args, shared=None) -> [fn(*args) ...]` in order; `close()` when done.
-
-    With `shared`, each call is `fn(*args, shared)`, and `shared` travels to
-    the workers once per `map`, not once per call. `fn` and the arguments must
-    pickle for "process" (plain pickle: module-level functions, no lambdas) and
-    "ray" (cloudpickle).
-    """
-
-    kind = ""
-
-    def map(self, fn: Callable, list_of_args: Sequence[Sequence[Any]], shared: Any = None) -> list:
-        raise NotImplementedError
-
-    def close(self) -> None:
-        pass
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
-
-
-def _call(fn, args, has_shared, shared):
-    return fn(*args, shared) if has_shared else fn(*args)
-
-
-class SerialExecutor(Executor):
-    kind = "serial"
-
-    def map(self, fn, list_of_args, shared=None):
-        return [_call(fn, tuple(args), shared is not None, shared) for args in list_of_args]
-
-
-_worker_shared: tuple[str, Any] = ("", None)  # a process worker's cached shared object: (file, value)
-
-
-def _process_call(fn, args, shared_file):
-    global _worker_shared
-    if shared_file is None:
-        return fn(*args)
-    if _worker_shared[0] != shared_file:
-        with open(shared_file, "rb") as f:
-            _worker_shared = (shared_file, pickle.load(f))
-    return fn(*args, _worker_shared[1])
-
-
-class ProcessExecutor(Executor):
-    """Local worker processes (spawn: no forked JAX/MuJoCo state); `shared` goes through a temp file."""
-
-    kind = "process"
-
-    def __init__(self, max_workers: int | None = None):
-        if max_workers is not None and not (isinstance(max_workers, int) and max_workers >= 1):
-            raise SkillswitchError(f"process executor: max_workers must be an integer >= 1, got {max_workers!r}")
-        self._pool = concurrent.futures.ProcessPoolExecutor(
-            max_workers=max_workers, mp_context=multiprocessing.get_context("spawn"))
-
-    def map(self, fn, list_of_args, shared=None):
-        path = None
-        try:
-            if shared is not None:
-                fd, path = tempfile.mkstemp(prefix=f"skillswitch-shared-{uuid.uuid4().hex}-", suffix=".pkl")
-                with os.fdopen(fd, "wb") as f:
-                    pickle.dump(shared, f, protocol=pickle.HIGHEST_PROTOCOL)
-            futures = [self._pool.submit(_process_call, fn, tuple(args), path) for args in list_of_args]
-            return [f.result() for f in futures]
-        finally:
-            if path is not None:
-                os.unlink(path)
-
-    def close(self):
-        self._pool.shutdown(wait=True, cancel_futures=True)
-
-
-class RayExecutor(Executor):
-    """Ray tasks on a cluster (`ray_address`) or a local Ray started with `num_cpus`.
-
-    `shared` is `ray.put` once per map; a Ray started here is shut down by `close()`.
-    """
-
-    kind = "ray"
-
-    def __init__(self, ray_address: str | None = None, num_cpus: int | None = None,
-                 num_cpus_per_task: float = 1):
-        try:
-            import ray
-        except ImportError:
-            raise SkillswitchError("the ray executor needs ray: pip install 'skillswitch[ray]'") from None
-        self._ray = ray
-        self._started = False
-        if not ray.is_initialized():
-            if ray_address:
-                ray.init(address=ray_address)  # a cluster's resources are its own: no num_cpus
-            else:
-                ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
-                self._started = True
-        self._remote = ray.remote(num_cpus=num_cpus_per_task)(_call)
-
-    def map(self, fn, list_of_args, shared=None):
-        # A top-level ObjectRef argument reaches the task as its value.
-        ref = None if shared is None else self._ray.put(shared)
-        return self._ray.get([self._remote.remote(fn, tuple(args), shared is not None, ref)
-                              for args in list_of_args])
-
-    def close(self):
-        if self._started and self._ray.is_initialized():
-            self._ray.shutdown()
-        self._started = False
-
-
-_EXECUTOR_CLASSES = {"serial": SerialExecutor, "process": ProcessExecutor, "ray": RayExecutor}
-_EXECUTOR_OPTIONS = {"serial": (), "process": ("max_workers",), "ray": ("ray_address", "num_cpus", "num_cpus_per_task")}
-
-
-def make_executor(kind: str, **options) -> Executor:
-    """An executor: "serial"; "process" (max_workers); "ray" (ray_address, num_cpus, num_cpus_per_task)."""
-    if kind not in _EXECUTOR_CLASSES:
-        raise SkillswitchError(f"unknown executor {kind!r}; valid executors: {', '.join(EXECUTORS)}")
-    unknown = sorted(set(options) - set(_EXECUTOR_OPTIONS[kind]))
-    if unknown:
-        valid = ", ".join(_EXECUTOR_OPTIONS[kind]) or "none"
-        raise SkillswitchError(f"unknown {kind} executor option(s) {', '.join(unknown)}; valid: {valid}")
-    return _EXECUTOR_CLASSES[kind](**options)
-
-
-# ---------------------------------------------------------------------- figure
