@@ -238,3 +238,16 @@ def test_a_config_extends_its_base_and_states_only_what_it_changes(tmp_path):
         stage1, stage2 = run_config(skill, configs / f"{skill}-stage1.yaml"), run_config(skill, configs / f"{skill}.yaml")
         assert stage2.sac == stage1.sac and stage2.train.num_envs == stage1.train.num_envs
         assert stage2.task.yaw_rate_command_range == (-1.0, 1.0) and stage2.task.weights["yaw_rate"] == 0.15
+
+
+def test_both_trainees_are_what_the_training_loop_takes(random_experts_dir, tmp_path):
+    from skillswitch.learn.multiskill import MultiSkillTrainee, multiskill_run_config
+    from skillswitch.learn.train import SkillTrainee, Trainee
+
+    assert isinstance(SkillTrainee(run_config("trot")), Trainee)
+    multi = MultiSkillTrainee(multiskill_run_config(random_experts_dir), tmp_path / "run")
+    try:
+        assert isinstance(multi, Trainee)
+    finally:
+        multi.close()
+    assert not isinstance(object(), Trainee)

@@ -150,7 +150,7 @@ def goal_return(state, episodes: int, seed: int, goal: GoalConfig, thresholds: t
 
 # ---------------------------------------------------------------- the trainee
 class MultiSkillTrainee:
-    """The gating network of the composite on the goal task (see `train.SkillTrainee`)."""
+    """The `train.Trainee` of the composite's gating network on the goal task."""
 
     component_names = COMPONENTS
     extra_names = ("distance",)

@@ -21,7 +21,7 @@ import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 import yaml
@@ -236,24 +236,62 @@ class EpochStats:
         return out
 
 
-class SkillTrainee:
-    """What the training loop trains: here one single-skill task and its MLP actor.
+@runtime_checkable
+class Trainee(Protocol):
+    """What the training loop (`run_training`) trains: a task, an actor and what to log.
 
-    The loop (`run_training`) needs of a trainee: `name`, `train` (TrainConfig),
-    `sac` (SACConfig), `config_dict()` and `saved_config_dict(path)` (the run
-    config, and one read back from a run's config.yaml, for --resume checks),
-    `task` (obs_dim, act_dim, rng, reset(idx)), `component_names`,
-    `extra_names`, `init_state(key)`, `epoch_start(env_steps)`,
-    `behaviour(obs, actions, env_steps)` (the actions the robots take, given
-    the learner's; SAC is off-policy, so exploration may replace some),
-    `record(step) -> components, extras, sums` (what the replay buffer and the
-    logs keep of a `tasks.runner.Step`), `prepare_batches(batches)` (e.g.
-    relabel rewards),
-    `epoch_end(epoch, state, replay, summary) -> summary additions`,
-    `export(out, state, env_steps, epoch)`, `postfix(summary)`,
-    `state_dict()` / `load_state_dict(d)` (extra checkpoint state as arrays)
-    and `close()` (release workers; called however the run ends).
-    """
+    `SkillTrainee` (one single skill) and `learn.multiskill.MultiSkillTrainee` (the gating
+    network over frozen experts, with CMA-ES) are the two; the loop only orchestrates."""
+
+    name: str
+    train: TrainConfig
+    sac: SACConfig
+    task: Any                          # a task core: obs_dim, act_dim, rng, reset(idx), step (tasks.runner)
+    component_names: tuple[str, ...]   # the reward components the replay buffer keeps per transition
+    extra_names: tuple[str, ...]       # further per-transition arrays (e.g. the distance to the goal)
+
+    def config_dict(self) -> dict:
+        """The run config, as config.yaml holds it."""
+
+    def saved_config_dict(self, path: Path) -> dict:
+        """A run's config.yaml read back through today's defaults (for --resume checks)."""
+
+    def init_state(self, key) -> Any:
+        """A fresh SAC learner state."""
+
+    def epoch_start(self, env_steps: int) -> None:
+        """Called before each epoch's first step (every epoch starts with all robots reset)."""
+
+    def behaviour(self, obs: np.ndarray, actions: np.ndarray, env_steps: int) -> np.ndarray:
+        """The actions the robots take, given the learner's (SAC is off-policy: exploration may replace some)."""
+
+    def record(self, step) -> tuple[np.ndarray, dict[str, np.ndarray], dict[str, float]]:
+        """What the replay buffer and the logs keep of a `tasks.runner.Step`: components, extras, sums."""
+
+    def prepare_batches(self, batches: dict) -> dict:
+        """Sampled batches as the update takes them (e.g. rewards relabelled)."""
+
+    def epoch_end(self, epoch: int, state, replay, summary: dict) -> dict:
+        """Summary additions at the end of an epoch (curricula, CMA-ES generations, expert weights)."""
+
+    def export(self, out: Path, state, env_steps: int, epoch: int) -> None:
+        """Write the run's policy files into `out`."""
+
+    def postfix(self, summary: dict) -> dict:
+        """What the progress bar shows."""
+
+    def state_dict(self) -> dict[str, np.ndarray]:
+        """Extra checkpoint state, as arrays."""
+
+    def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
+        """Restore what `state_dict` gave."""
+
+    def close(self) -> None:
+        """Release workers; called however the run ends."""
+
+
+class SkillTrainee:
+    """The `Trainee` of one single-skill task and its MLP actor."""
 
     component_names = TERM_NAMES
     extra_names: tuple[str, ...] = ()
@@ -341,15 +379,15 @@ def train(config: RunConfig, out: str | os.PathLike, resume: bool = False, progr
     return run_training(SkillTrainee(config), out, resume, progress_bar)
 
 
-def run_training(trainee, out: str | os.PathLike, resume: bool = False, progress_bar: bool = True) -> dict:
-    """SAC on `trainee` (see `SkillTrainee`) into run directory `out`; returns the last epoch's summary."""
+def run_training(trainee: Trainee, out: str | os.PathLike, resume: bool = False, progress_bar: bool = True) -> dict:
+    """SAC on `trainee` into run directory `out`; returns the last epoch's summary."""
     try:
         return _run_training(trainee, out, resume, progress_bar)
     finally:
         trainee.close()
 
 
-def _run_training(trainee, out: str | os.PathLike, resume: bool, progress_bar: bool) -> dict:
+def _run_training(trainee: Trainee, out: str | os.PathLike, resume: bool, progress_bar: bool) -> dict:
     import jax
     from tensorboardX import SummaryWriter
     from tqdm import tqdm
