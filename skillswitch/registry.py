@@ -41,12 +41,12 @@ def env_task_config(task: str, policy: str | os.PathLike | None = None, **overri
         return trained_task_config(saved, **overrides)
     if policy is None:
         return goal_config(**overrides)
-    from skillswitch.policies.multiskill import expert_clocks, expert_features, load_experts, load_multiskill, trained_goal_config
+    from skillswitch.policies.multiskill import experts_goal_config, load_experts, load_multiskill, trained_goal_config
 
     if (Path(policy) / "multiskill.json").is_file():
         return trained_goal_config(load_multiskill(policy), **overrides)
-    experts = load_experts(policy)   # a folder of the five experts, as train-multiskill takes it
-    return goal_config(**{"clocks": expert_clocks(experts), **expert_features(experts), **overrides})
+    return experts_goal_config(load_experts(policy), **overrides)   # a folder of the five experts
+
 
 
 def _task(task: str, num: int, policy, overrides: dict):

@@ -43,7 +43,6 @@ BANDS = ("near", "mid", "far")    # d < x1, x1 <= d < x2, d >= x2; reference pat
 AT_GOAL, DOWN = 3, 4              # further step contexts, after the band indices 0, 1, 2
 CONTEXTS = BANDS + ("at_goal", "down")
 
-_HOLD_STEPS = ON_FEET_HOLD_STEPS
 _DEADLINE_STEPS = int(round(RECOVERY_DEADLINE_S / DT))
 
 EXPERT_COLORS = {"recovery": "tab:red", "trot": "tab:blue", "pace": "tab:purple", "bound": "tab:orange",
@@ -125,13 +124,13 @@ def robot_falls(fallen: np.ndarray, tilt_deg: np.ndarray, height: np.ndarray) ->
     counter = FallCounter(1)
     onsets = [t for t in range(len(fallen)) if counter.update(fallen[t:t + 1], up[t:t + 1])[0]]
     # hold_starts[t]: steps t .. t + 0.5 s are all up (only holds complete within the record)
-    hold_starts = (np.lib.stride_tricks.sliding_window_view(up, _HOLD_STEPS).all(axis=1)
-                   if len(up) >= _HOLD_STEPS else np.zeros(0, bool))
+    hold_starts = (np.lib.stride_tricks.sliding_window_view(up, ON_FEET_HOLD_STEPS).all(axis=1)
+                   if len(up) >= ON_FEET_HOLD_STEPS else np.zeros(0, bool))
     falls = []
     for t in onsets:
         later = np.flatnonzero(hold_starts[t:])
         upright = t + int(later[0]) if later.size else None
-        in_time = upright is not None and upright + _HOLD_STEPS <= t + _DEADLINE_STEPS
+        in_time = upright is not None and upright + ON_FEET_HOLD_STEPS <= t + _DEADLINE_STEPS
         told = in_time or len(fallen) - t >= _DEADLINE_STEPS
         falls.append(Fall(t, upright, in_time if told else None))
     return falls

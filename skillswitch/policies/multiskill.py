@@ -206,10 +206,15 @@ def load_multiskill(path: str | os.PathLike) -> MultiSkillPolicy:
     return composite
 
 
+def experts_goal_config(experts: dict[str, SavedPolicy], trained: dict | None = None, **overrides) -> GoalConfig:
+    """The goal task that composes `experts`: `trained` settings, the experts' own clocks and
+    features, then `overrides`."""
+    return goal_config(**{**(trained or {}), "clocks": expert_clocks(experts), **expert_features(experts),
+                          **overrides})
+
+
 def trained_goal_config(policy: MultiSkillPolicy, **overrides) -> GoalConfig:
     """The goal task `policy` was trained on (its metadata's goal_config, defaults where absent),
     with the experts' own clocks and features and the policy's switch distances, then `overrides`."""
-    trained = dict(policy.metadata.get("goal_config") or {})
     thresholds = {k: policy.metadata[k] for k in ("x1", "x2") if policy.metadata.get(k) is not None}
-    return goal_config(**{**trained, "clocks": expert_clocks(policy.experts), **expert_features(policy.experts),
-                          **thresholds, **overrides})
+    return experts_goal_config(policy.experts, policy.metadata.get("goal_config"), **{**thresholds, **overrides})
