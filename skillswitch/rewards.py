@@ -145,9 +145,28 @@ def action_rate(action: np.ndarray, previous_action: np.ndarray) -> np.ndarray:
     return rbf(action, previous_action, ALPHA_ACTION_RATE)
 
 
-def weight_vector(weights: dict[str, float]) -> np.ndarray:
-    """Table 2 row as an array in TERM_NAMES order."""
-    return np.array([weights[name] for name in TERM_NAMES])
+# ---------------------------------------------------------------- composing terms by name
+def posture_terms(s: RobotState, base_height_target: float, foot_swing_height: float) -> dict[str, np.ndarray]:
+    """The Table 1 terms that need only the state and the two references, by name: every
+    task's posture and effort terms (the single skills' and the goal task's r_e)."""
+    return {
+        "orientation": orientation(s),
+        "height": height(s, base_height_target),
+        "torque": torque(s),
+        "joint_velocity": joint_velocity(s),
+        "body_contact": body_contact(s),
+        "foot_contact": foot_contact(s),
+        "swing_stance": swing_stance(s, foot_swing_height),
+    }
+
+
+def weighted_sum(terms: dict[str, np.ndarray], weights: dict[str, float]) -> np.ndarray:
+    """sum_name weights[name] * terms[name] over the weights' names (each term must be there)."""
+    total = 0.0
+    for name, w in weights.items():
+        if w:
+            total = total + w * terms[name]
+    return np.broadcast_to(np.asarray(total, float), np.shape(next(iter(terms.values()))))
 
 
 # ---------------------------------------------------------------- goal tracking

@@ -5,7 +5,7 @@ from gymnasium.utils.env_checker import check_env
 
 import skillswitch
 from skillswitch.errors import SkillswitchError
-from skillswitch.tasks.goal import COMPONENTS, GOAL_OBS, GoalReward, GoalTask, goal_bearing, goal_config, relabel
+from skillswitch.tasks.goal import COMPONENTS, GOAL_OBS, GoalTask, goal_bearing, goal_config, relabel
 
 
 def test_goal_env_passes_the_checker_and_never_terminates():
@@ -16,7 +16,7 @@ def test_goal_env_passes_the_checker_and_never_terminates():
     for step in range(1, 251):
         _, reward, terminated, truncated, info = env.step(fold)
         assert not terminated and np.isfinite(reward)
-        assert info["components"].shape == (len(COMPONENTS),)
+        assert set(info["components"]) == set(COMPONENTS) and isinstance(info["components"]["r_g"], float)
     assert truncated and step == 250
 
 
@@ -37,40 +37,54 @@ def test_goal_observation_is_in_the_heading_frame():
     np.testing.assert_allclose(obs[0, GOAL_OBS], [0.0, 6.0 / 15.0], atol=0.01)
 
 
+PAPER = goal_config()
+
+
+def components(*rows):
+    """Named components from rows of (r_g, r_e, match_trot, match_bound, match_gallop, match_stand, fell),
+    missing trailing values 0."""
+    table = np.array([list(r) + [0.0] * (len(COMPONENTS) - len(r)) for r in rows])
+    return dict(zip(COMPONENTS, table.T))
+
+
 def test_relabel_picks_the_pattern_by_distance():
-    comps = np.array([[1.0, 0.5, 1.0, 0.0, 0.0, 0.0],   # only the trot pattern matches
-                      [1.0, 0.5, 0.0, 1.0, 0.0, 0.0],   # only bound
-                      [1.0, 0.5, 0.0, 0.0, 1.0, 0.0]])  # only gallop
+    comps = components([1.0, 0.5, 1.0, 0.0, 0.0],   # only the trot pattern matches
+                       [1.0, 0.5, 0.0, 1.0, 0.0],   # only bound
+                       [1.0, 0.5, 0.0, 0.0, 1.0])   # only gallop
     d = np.array([1.0, 3.0, 8.0])
-    np.testing.assert_allclose(relabel(comps, d, 2.0, 5.0), 0.6 + 0.2 * 1.0 + 0.1)
+    np.testing.assert_allclose(relabel(comps, d, 2.0, 5.0, PAPER), 0.6 + 0.2 * 1.0 + 0.1)
     # with x1 = 4 m the 3 m transition falls in the trot band, where its feet do not match
-    np.testing.assert_allclose(relabel(comps, d, 4.0, 5.0), [0.7 + 0.2, 0.7, 0.7 + 0.2])
+    np.testing.assert_allclose(relabel(comps, d, 4.0, 5.0, PAPER), [0.7 + 0.2, 0.7, 0.7 + 0.2])
+    # the weights are GoalConfig's, by name
+    only_contact = goal_config(weight_goal=0.0, weight_contact=1.0, weight_rest=0.0)
+    np.testing.assert_allclose(relabel(comps, d, 2.0, 5.0, only_contact), 1.0)
 
 
 def test_relabel_asks_for_standing_on_the_goal_when_told():
-    comps = np.array([[1.0, 0.5, 1.0, 0.0, 0.0, 0.0],    # trotting
-                      [1.0, 0.5, 0.0, 0.0, 0.0, 1.0]])   # standing
+    comps = components([1.0, 0.5, 1.0, 0.0, 0.0, 0.0],    # trotting
+                       [1.0, 0.5, 0.0, 0.0, 0.0, 1.0])    # standing
     d = np.array([0.3, 0.3])
-    np.testing.assert_allclose(relabel(comps, d, 2.0, 5.0), [0.9, 0.7])                     # the paper: trot
-    np.testing.assert_allclose(relabel(comps, d, 2.0, 5.0, GoalReward(stand_radius=0.5)), [0.7, 0.9])   # stand on the goal
-    np.testing.assert_allclose(relabel(comps, d + 1.0, 2.0, 5.0, GoalReward(stand_radius=0.5)), [0.9, 0.7])
+    stand = goal_config(stand_at_goal_m=0.5)
+    np.testing.assert_allclose(relabel(comps, d, 2.0, 5.0, PAPER), [0.9, 0.7])           # the paper: trot
+    np.testing.assert_allclose(relabel(comps, d, 2.0, 5.0, stand), [0.7, 0.9])           # stand on the goal
+    np.testing.assert_allclose(relabel(comps, d + 1.0, 2.0, 5.0, stand), [0.9, 0.7])
 
 
 def test_relabel_charges_each_fall_when_told():
-    comps = np.array([[1.0, 0.5, 1.0, 0.0, 0.0, 0.0, 0.0],    # trotting on
-                      [1.0, 0.5, 1.0, 0.0, 0.0, 0.0, 1.0]])   # the same, but it went down this step
+    comps = components([1.0, 0.5, 1.0, 0.0, 0.0, 0.0, 0.0],    # trotting on
+                       [1.0, 0.5, 1.0, 0.0, 0.0, 0.0, 1.0])    # the same, but it went down this step
     d = np.array([1.0, 1.0])
-    np.testing.assert_allclose(relabel(comps, d, 2.0, 5.0), [0.9, 0.9])                        # the paper
-    np.testing.assert_allclose(relabel(comps, d, 2.0, 5.0, GoalReward(fall_penalty=2.0)), [0.9, -1.1])
+    np.testing.assert_allclose(relabel(comps, d, 2.0, 5.0, PAPER), [0.9, 0.9])                        # the paper
+    np.testing.assert_allclose(relabel(comps, d, 2.0, 5.0, goal_config(fall_penalty=2.0)), [0.9, -1.1])
 
 
 def test_relabel_asks_for_the_bound_when_a_far_goal_is_off_the_heading():
-    comps = np.array([[1.0, 0.5, 0.0, 1.0, 0.0, 0.0],    # bounding
-                      [1.0, 0.5, 0.0, 0.0, 1.0, 0.0]])   # galloping
+    comps = components([1.0, 0.5, 0.0, 1.0, 0.0],    # bounding
+                       [1.0, 0.5, 0.0, 0.0, 1.0])    # galloping
     far, mid = np.array([8.0, 8.0]), np.array([3.0, 3.0])
     behind, ahead = np.full(2, np.deg2rad(-150.0)), np.full(2, np.deg2rad(30.0))
-    turn = GoalReward(gallop_heading_deg=90.0)
-    np.testing.assert_allclose(relabel(comps, far, 2.0, 5.0), [0.7, 0.9])                     # the paper: gallop
+    turn = goal_config(gallop_heading_deg=90.0)
+    np.testing.assert_allclose(relabel(comps, far, 2.0, 5.0, PAPER), [0.7, 0.9])              # the paper: gallop
     np.testing.assert_allclose(relabel(comps, far, 2.0, 5.0, turn, behind), [0.9, 0.7])       # turn on the bound
     np.testing.assert_allclose(relabel(comps, far, 2.0, 5.0, turn, ahead), [0.7, 0.9])        # then gallop
     np.testing.assert_allclose(relabel(comps, mid, 2.0, 5.0, turn, behind), [0.9, 0.7])       # the mid band's own
@@ -89,9 +103,9 @@ def test_the_env_rewards_the_bound_for_a_far_goal_behind_it_when_told():
     for _ in range(20):
         obs, reward, _, _, info = task.step(rng.uniform(-0.3, 0.3, (2, 12)))
         comps, distance = info["components"], info["distance"]
-        np.testing.assert_allclose(reward, relabel(comps, distance, task.x1, task.x2, config.reward, goal_bearing(obs)))
-        r_f.append((reward - 0.6 * comps[:, 0] - 0.2 * comps[:, 1]) / 0.2)
-        gallop, bound = comps[:, COMPONENTS.index("match_gallop")], comps[:, COMPONENTS.index("match_bound")]
+        np.testing.assert_allclose(reward, relabel(comps, distance, task.x1, task.x2, config, goal_bearing(obs)))
+        r_f.append((reward - 0.6 * comps["r_g"] - 0.2 * comps["r_e"]) / 0.2)
+        gallop, bound = comps["match_gallop"], comps["match_bound"]
         asked.append([gallop[0], bound[1]])
         other.append([bound[0], gallop[1]])
         off = np.abs(np.rad2deg(goal_bearing(obs)))
@@ -109,14 +123,14 @@ def test_a_fall_is_charged_once_and_a_fallen_start_not_at_all():
     zero = np.zeros((2, 12))
     for _ in range(10):
         comps = task.step(zero)[4]["components"]
-        assert not comps[:, COMPONENTS.index("fell")].any()
+        assert not comps["fell"].any()
     task.sim.reset_fallen([1], np.random.default_rng(0))       # knocked down between two steps
     fell = []
     for _ in range(10):
         _, reward, _, _, info = task.step(zero)
         comps, distance = info["components"], info["distance"]
-        fell.append(comps[:, COMPONENTS.index("fell")].copy())
-        np.testing.assert_allclose(reward, relabel(comps, distance, task.x1, task.x2, config.reward))
+        fell.append(comps["fell"].copy())
+        np.testing.assert_allclose(reward, relabel(comps, distance, task.x1, task.x2, config))
     fell = np.array(fell)
     assert fell[:, 0].sum() == 0 and fell[:, 1].sum() == 1 and fell[0, 1] == 1   # once, the step it went down
     started_down = GoalTask(goal_config(fall_penalty=2.0, fallen_start_prob=1.0), num=2, seed=0)
@@ -124,7 +138,7 @@ def test_a_fall_is_charged_once_and_a_fallen_start_not_at_all():
     assert started_down.fallen(started_down.sim.state).all()
     for _ in range(10):
         comps = started_down.step(zero)[4]["components"]
-        assert not comps[:, COMPONENTS.index("fell")].any()
+        assert not comps["fell"].any()
 
 
 def test_env_reward_is_the_relabelled_components():
@@ -134,7 +148,7 @@ def test_env_reward_is_the_relabelled_components():
     for _ in range(30):
         _, reward, _, _, info = task.step(rng.uniform(-0.3, 0.3, (4, 12)))
         comps, distance = info["components"], info["distance"]
-        np.testing.assert_allclose(reward, relabel(comps, distance, 1.5, 6.0))
+        np.testing.assert_allclose(reward, relabel(comps, distance, 1.5, 6.0, task.config))
     task.set_thresholds(0.5, 1.0)
     assert task.x1 == 0.5
     with pytest.raises(SkillswitchError, match="x1 < x2"):
@@ -168,7 +182,7 @@ def test_rest_weights_are_configurable_by_name():
     task = GoalTask(goal_config(rest_weights=only_height), num=2, seed=0)
     task.reset()
     _, _, _, _, info = task.step(np.zeros((2, 12)))
-    np.testing.assert_allclose(info["components"][:, COMPONENTS.index("r_e")],
+    np.testing.assert_allclose(info["components"]["r_e"],
                                rewards.height(task.sim.state, task.config.base_height_target))
     with pytest.raises(SkillswitchError, match="rest_weights"):
         goal_config(rest_weights={"height": 1.0})

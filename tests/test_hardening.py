@@ -282,7 +282,7 @@ def test_make_and_make_vec_take_the_same_tasks():
     vec.reset(seed=0)
     for _ in range(2):
         obs, reward, terminated, truncated, infos = vec.step(np.zeros((2, 12)))
-    assert truncated.all() and "final_obs" in infos and infos["components"].shape == (2, 7)
+    assert truncated.all() and "final_obs" in infos and infos["components"]["r_g"].shape == (2,)
     with pytest.raises(SkillswitchError, match=r"^unknown task 'walk'; valid tasks: recovery, trot, pace, bound, "
                                                r"gallop, goal$"):
         skillswitch.make_vec("walk", num_envs=2)

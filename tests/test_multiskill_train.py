@@ -13,10 +13,11 @@ from skillswitch.errors import SkillswitchError
 from skillswitch.learn import sac
 from skillswitch.learn.multiskill import MultiSkillTrainee, multiskill_run_config, train_multiskill
 from skillswitch.learn.executors import make_executor
-from skillswitch.learn.fitness import branch_and_train_fitness
+from skillswitch.learn.fitness import BranchAndTrainFitness, Candidate, goal_return
+from skillswitch.learn.switching import score_candidate
 from skillswitch.npzio import load_npz
 from skillswitch.policies.multiskill import load_multiskill
-from skillswitch.tasks.goal import EXPERTS, relabel
+from skillswitch.tasks.goal import COMPONENTS, EXPERTS, goal_config, relabel
 
 TINY = {"train": {"epoch_steps": 80, "warmup_steps": 0, "num_envs": 2, "updates_per_call": 10, "steps": 160},
         "goal": {"episode_steps": 40},
@@ -180,16 +181,15 @@ def test_candidate_fitness_follows_its_thresholds_identically_on_serial_and_ray(
     candidates = [(0.1, 0.2), (14.0, 14.9), (0.1, 0.2)]
     batches = replay.sample(np.random.default_rng(1), 32, 4)
     # random experts rarely match any pattern; give each pattern a distinct match so the bands differ
-    batches["reward_components"][..., 2:5] = np.array([1.0, 0.0, 0.5], np.float32)
-    context = {"state": state, "batches": batches, "component_names": trainee.component_names,
-               "reward": trainee.reward, "updates": 4, "eval_episodes": 1, "seed": 7,
-               "evaluate": trainee_evaluate(trainee)}
-    serial = [branch_and_train_fitness(x1, x2, context) for x1, x2 in candidates]
+    columns = [trainee.component_names.index(f"match_{p}") for p in ("trot", "bound", "gallop")]
+    batches["reward_components"][..., columns] = np.array([1.0, 0.0, 0.5], np.float32)
+    fitness = BranchAndTrainFitness(state, batches, trainee.component_names, trainee.config.goal)
+    serial = [fitness(candidate(*x)) for x in candidates]
     assert serial[0] != serial[1] and serial[0] == serial[2]
     import ray
 
     with make_executor("ray", num_cpus=2) as executor:
-        remote = executor.map(branch_and_train_fitness, candidates, shared=context)
+        remote = executor.map(score_candidate, [(candidate(*x),) for x in candidates], shared=fitness)
     assert not ray.is_initialized()
     assert remote == serial
 
@@ -209,9 +209,10 @@ def test_an_observing_gating_trains_on_each_episodes_own_thresholds(tmp_path, ra
     np.testing.assert_allclose(obs[:, -2:], told / 15.0, rtol=1e-6)
     comps, extras, _ = trainee.record(one_step(trainee, np.zeros((2, 12), np.float32)))
     np.testing.assert_allclose(np.stack((extras["x1"], extras["x2"]), axis=1), told)
-    batch = {"reward_components": comps, "distance": extras["distance"], "x1": extras["x1"], "x2": extras["x2"]}
+    columns = np.stack([comps[name] for name in COMPONENTS], axis=-1)
+    batch = {"reward_components": columns, "distance": extras["distance"], "x1": extras["x1"], "x2": extras["x2"]}
     np.testing.assert_allclose(trainee.prepare_batches(batch)["reward"],
-                               relabel(comps, extras["distance"], told[:, 0], told[:, 1], trainee.reward), rtol=1e-6)
+                               relabel(comps, extras["distance"], told[:, 0], told[:, 1], run_config.goal), rtol=1e-6)
     state = trainee.init_state(jax.random.PRNGKey(0))
     seen = []
 
@@ -225,25 +226,19 @@ def test_an_observing_gating_trains_on_each_episodes_own_thresholds(tmp_path, ra
                "action": rng.uniform(-1, 1, (4, 32, 12)).astype(np.float32), "terminated": np.zeros((4, 32), np.float32),
                "reward": np.zeros((4, 32), np.float32), "distance": rng.uniform(0, 15, (4, 32)),
                "reward_components": np.zeros((4, 32, 7), np.float32)}
-    context = {"state": state, "batches": batches, "reward": trainee.reward, "updates": 4, "eval_episodes": 1,
-               "seed": 3, "evaluate": evaluate, "threshold_obs": slice(-2, None), "goal_distance_max": 15.0}
-    branch_and_train_fitness(3.0, 9.0, context)
+    probe = BranchAndTrainFitness(state, batches, COMPONENTS, run_config.goal, evaluate=evaluate)
+    probe(candidate(3.0, 9.0, seed=3))
     assert seen == [(3.0, 9.0)]
     assert np.all(batches["obs"][..., -2:] != np.float32(0.2))   # the shared batches stay as they were
     # ... and the branch's see the candidate's: its fitness differs from one whose thresholds differ
     # only in what the observation holds (the reward components are all zero)
-    from skillswitch.learn.multiskill import goal_return
-
-    context["evaluate"] = lambda branch, episodes, seed, thresholds: goal_return(
-        branch, episodes, seed, trainee.config.goal, thresholds)
-    assert branch_and_train_fitness(3.0, 9.0, context) != branch_and_train_fitness(0.5, 1.0, context)
+    fitness = BranchAndTrainFitness(state, batches, COMPONENTS, run_config.goal)
+    assert fitness(candidate(3.0, 9.0, seed=3)) != fitness(candidate(0.5, 1.0, seed=3))
 
 
 def test_a_fitness_on_the_whole_reward_counts_the_candidates_contact_pattern(tmp_path, random_experts_dir, tiny_config):
     """switch.fitness "r": even a blind gating network's episodes score differently under other
     thresholds, because r's contact term asks for their patterns; "r_g" does not see them."""
-    from skillswitch.learn.multiskill import goal_return
-
     trainee = MultiSkillTrainee(multiskill_run_config(random_experts_dir, tiny_config), tmp_path / "run")
     state = trainee.init_state(jax.random.PRNGKey(0))
     goal = trainee.config.goal
@@ -255,18 +250,18 @@ def test_a_fitness_on_the_whole_reward_counts_the_candidates_contact_pattern(tmp
 def test_a_far_goal_off_the_heading_asks_for_the_bound_in_training_and_in_candidates(tmp_path, random_experts_dir):
     """goal.gallop_heading_deg: the trainee's batches and a candidate's are relabelled with each
     transition's goal bearing, which the next observation holds."""
-    from skillswitch.tasks.goal import GOAL_OBS, GoalReward
+    from skillswitch.tasks.goal import GOAL_OBS
 
     config = tmp_path / "turn.yaml"
     config.write_text(yaml.safe_dump({**TINY, "goal": {**TINY["goal"], "gallop_heading_deg": 90.0}}))
     trainee = MultiSkillTrainee(multiskill_run_config(random_experts_dir, config), tmp_path / "run")
-    assert trainee.reward == GoalReward((0.6, 0.2, 0.2), 0.0, 0.0, 90.0)
+    assert trainee.config.goal.needs_bearing
     rng = np.random.default_rng(0)
     next_obs = rng.normal(size=(4, 32, trainee.task.obs_dim)).astype(np.float32)
     next_obs[:, :16, GOAL_OBS] = (0.6, 0.0)     # 9 m ahead
     next_obs[:, 16:, GOAL_OBS] = (-0.6, 0.1)    # 9 m behind
     comps = np.zeros((4, 32, 7), np.float32)
-    comps[..., 3] = 1.0                          # the feet bound
+    comps[..., COMPONENTS.index("match_bound")] = 1.0   # the feet bound
     batches = {"obs": rng.normal(size=(4, 32, trainee.task.obs_dim)).astype(np.float32), "next_obs": next_obs,
                "action": rng.uniform(-1, 1, (4, 32, 12)).astype(np.float32), "terminated": np.zeros((4, 32), np.float32),
                "reward": np.zeros((4, 32), np.float32), "distance": np.full((4, 32), 9.0), "reward_components": comps}
@@ -279,17 +274,13 @@ def test_a_far_goal_off_the_heading_asks_for_the_bound_in_training_and_in_candid
     def evaluate(branch, episodes, seed, thresholds):
         return float(jnp.sum(sac.act(branch, probe, None, deterministic=True)))
 
-    context = {"state": state, "batches": batches, "updates": 4, "eval_episodes": 1, "seed": 3, "evaluate": evaluate}
-    assert (branch_and_train_fitness(2.0, 5.0, {**context, "reward": trainee.reward})
-            != branch_and_train_fitness(2.0, 5.0, {**context, "reward": GoalReward()}))
+    told = BranchAndTrainFitness(state, batches, COMPONENTS, trainee.config.goal, evaluate=evaluate)
+    paper = BranchAndTrainFitness(state, batches, COMPONENTS, goal_config(), evaluate=evaluate)
+    assert told(candidate(2.0, 5.0, seed=3)) != paper(candidate(2.0, 5.0, seed=3))
 
 
-def trainee_evaluate(trainee):
-    import functools
-
-    from skillswitch.learn.multiskill import goal_return
-
-    return functools.partial(goal_return, goal=trainee.config.goal)
+def candidate(x1, x2, seed=7, updates=4, episodes=1):
+    return Candidate(x1, x2, seed=seed, generation=0, index=0, updates=updates, eval_episodes=episodes)
 
 
 def test_cli_trains_and_names_a_missing_expert(tmp_path, random_experts_dir, tiny_config, capsys):

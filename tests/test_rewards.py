@@ -123,8 +123,17 @@ def test_reference_contact():
 
 
 def test_weight_rows_are_table_2():
-    assert R.weight_vector(R.RECOVERY_WEIGHTS).tolist() == [0.189, 0.189, 0.114, 0.076, 0.076, 0.083, 0.083, 0.189, 0, 0, 0, 0]  # + action rate (not in Table 2)
-    assert R.weight_vector(R.GAIT_WEIGHTS).tolist() == [0.068, 0.068, 0.170, 0.017, 0.017, 0.048, 0, 0.034, 0.034, 0.068, 0.476, 0]
+    row = lambda weights: [weights[name] for name in R.TERM_NAMES]
+    assert row(R.RECOVERY_WEIGHTS) == [0.189, 0.189, 0.114, 0.076, 0.076, 0.083, 0.083, 0.189, 0, 0, 0, 0]  # + action rate (not in Table 2)
+    assert row(R.GAIT_WEIGHTS) == [0.068, 0.068, 0.170, 0.017, 0.017, 0.048, 0, 0.034, 0.034, 0.068, 0.476, 0]
+
+
+def test_weighted_sum_applies_weights_by_name():
+    terms = {"height": np.array([1.0, 0.5]), "torque": np.array([0.2, 0.0]), "velocity": np.array([9.0, 9.0])}
+    np.testing.assert_allclose(R.weighted_sum(terms, {"height": 2.0, "torque": 10.0}), [4.0, 1.0])
+    np.testing.assert_allclose(R.weighted_sum(terms, {"height": 0.0}), [0.0, 0.0])
+    with pytest.raises(KeyError, match="foot_contact"):
+        R.weighted_sum(terms, {"foot_contact": 1.0})
     assert sum(R.GAIT_WEIGHTS.values()) == pytest.approx(1.0)
 
 

@@ -8,7 +8,7 @@ import pytest
 from skillswitch.errors import SkillswitchError
 from skillswitch.learn import sac
 from skillswitch.learn.sac_config import MATMUL_DTYPES
-from skillswitch.learn.replay import ReplayBuffer
+from skillswitch.learn.replay import ReplayBuffer, named_components
 from skillswitch.policies.gaussian import numpy_actor_forward
 
 OBS, ACT, K, B = 5, 3, 4, 16
@@ -182,7 +182,7 @@ def test_replay_wraps_around_and_samples_stacked_batches(tmp_path):
     def add(start, n):
         i = np.arange(start, start + n, dtype=np.float32)
         buffer.add_batch(np.stack([i, i], 1), i[:, None], i, np.stack([i, i], 1) + 1, i % 2,
-                         reward_components=np.stack([i, -i], 1), goal_distance=10 * i)
+                         reward_components={"a": i, "b": -i}, goal_distance=10 * i)
 
     add(0, 3)
     assert len(buffer) == 3
@@ -197,6 +197,8 @@ def test_replay_wraps_around_and_samples_stacked_batches(tmp_path):
     assert batch["obs"].shape == (3, 8, 2) and batch["action"].shape == (3, 8, 1)
     assert batch["reward"].shape == (3, 8) and batch["reward_components"].shape == (3, 8, 2)
     assert batch["goal_distance"].shape == (3, 8) and batch["obs"].dtype == np.float32
+    named = named_components(batch["reward_components"], buffer.component_names)
+    np.testing.assert_array_equal(named["b"], -batch["reward"])
     assert set(np.unique(batch["reward"])) <= {2, 3, 4, 5, 6}
     np.testing.assert_array_equal(batch["next_obs"][..., 0], batch["reward"] + 1)
     np.testing.assert_array_equal(batch["terminated"], batch["reward"] % 2)
@@ -215,10 +217,13 @@ def test_replay_wraps_around_and_samples_stacked_batches(tmp_path):
 
     with pytest.raises(SkillswitchError, match="goal_distance"):
         buffer.add_batch(np.zeros((1, 2)), np.zeros((1, 1)), np.zeros(1), np.zeros((1, 2)),
-                         np.zeros(1), reward_components=np.zeros((1, 2)))
+                         np.zeros(1), reward_components={"a": np.zeros(1), "b": np.zeros(1)})
+    with pytest.raises(SkillswitchError, match="reward components must be exactly"):
+        buffer.add_batch(np.zeros((1, 2)), np.zeros((1, 1)), np.zeros(1), np.zeros((1, 2)),
+                         np.zeros(1), reward_components={"a": np.zeros(1)}, goal_distance=np.zeros(1))
     with pytest.raises(SkillswitchError, match="obs"):
         buffer.add_batch(np.zeros((1, 3)), np.zeros((1, 1)), np.zeros(1), np.zeros((1, 2)),
-                         np.zeros(1), reward_components=np.zeros((1, 2)), goal_distance=np.zeros(1))
+                         np.zeros(1), reward_components={"a": np.zeros(1), "b": np.zeros(1)}, goal_distance=np.zeros(1))
     with pytest.raises(SkillswitchError, match="empty"):
         ReplayBuffer(4, 2, 1).sample(np.random.default_rng(0), 2)
 
@@ -317,7 +322,7 @@ def test_wrapped_replay_resumes_with_identical_samples():
     for _ in range(7):  # 14 transitions into 10 rows: wrapped
         n = 2
         buf.add_batch(rng.normal(size=(n, 2)), rng.normal(size=(n, 1)), rng.normal(size=n),
-                      rng.normal(size=(n, 2)), np.zeros(n), reward_components=rng.normal(size=(n, 1)))
+                      rng.normal(size=(n, 2)), np.zeros(n), reward_components={"a": rng.normal(size=n)})
     restored = ReplayBuffer(10, 2, 1, component_names=("a",))
     restored.load_state_dict(buf.state_dict())
     a = buf.sample(np.random.default_rng(5), 4, 3)

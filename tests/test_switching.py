@@ -12,13 +12,13 @@ from skillswitch.errors import SkillswitchError
 from skillswitch.learn import sac
 from skillswitch.learn.replay import ReplayBuffer
 from skillswitch.learn.executors import EXECUTORS, make_executor
-from skillswitch.learn.fitness import branch_and_train_fitness, synthetic_bowl_fitness
+from skillswitch.learn.fitness import BranchAndTrainFitness, Candidate, SyntheticBowlFitness
 from skillswitch.learn.switching import RECORD_KEYS, SwitchSearch, repair, switch_search_config
-from skillswitch.tasks.goal import COMPONENTS
+from skillswitch.tasks.goal import COMPONENTS, goal_config
 
 
-def run(search, generations, fitness=synthetic_bowl_fitness, context=None, executor=None):
-    return [search.step(fitness, context, executor) for _ in range(generations)]
+def run(search, generations, fitness=SyntheticBowlFitness(), executor=None):
+    return [search.step(fitness, executor) for _ in range(generations)]
 
 
 def assert_feasible(records, min_gap=0.05, bounds=(0.0, 15.0)):
@@ -34,7 +34,7 @@ def test_converges_to_the_bowl_minimum_and_writes_the_history(tmp_path):
     path = tmp_path / "cma_history.json"
     search = SwitchSearch(switch_search_config(seed=0), history_path=path)  # paper settings: population 50
     assert search.thresholds == (2.0, 5.0)
-    records = run(search, 12, context={"optimum": (2.2, 4.3)})
+    records = run(search, 12, SyntheticBowlFitness(optimum=(2.2, 4.3)))
     assert_feasible(records)
     errors = [math.hypot(r["x1"] - 2.2, r["x2"] - 4.3) for r in records]
     assert errors[-1] < 1e-3, errors
@@ -56,7 +56,7 @@ def test_an_optimum_beyond_x1_equal_x2_is_approached_along_the_diagonal():
     # The bowl's minimum (6, 3) has x1 > x2: the best feasible thresholds are the narrowest
     # bound band at the point of the diagonal nearest to it, (4.5 -+ min_gap / 2).
     config = switch_search_config(seed=1, population=20)
-    records = run(SwitchSearch(config), 25, context={"optimum": (6.0, 3.0)})
+    records = run(SwitchSearch(config), 25, SyntheticBowlFitness(optimum=(6.0, 3.0)))
     assert_feasible(records, config.min_gap)
     assert abs(records[-1]["x1"] - 4.475) < 0.05 and abs(records[-1]["x2"] - 4.525) < 0.05
     costs = [r["best_cost"] for r in records]
@@ -66,7 +66,7 @@ def test_an_optimum_beyond_x1_equal_x2_is_approached_along_the_diagonal():
 
 def test_thresholds_from_best_follow_the_best_candidate():
     search = SwitchSearch(switch_search_config(seed=2, population=10, thresholds_from="best"))
-    for r in run(search, 4, context={"noise": 0.3}):
+    for r in run(search, 4, SyntheticBowlFitness(noise=0.3)):
         assert [r["x1"], r["x2"]] == r["best_x"]
 
 
@@ -80,8 +80,8 @@ def test_repair_sorts_and_keeps_a_minimum_gap_inside_the_bounds():
 
 
 def test_non_finite_fitness_counts_as_the_worst():
-    def fitness(x1, x2, context):
-        return math.nan if context["candidate"] % 2 else synthetic_bowl_fitness(x1, x2, context)
+    def fitness(candidate):
+        return math.nan if candidate.index % 2 else SyntheticBowlFitness()(candidate)
 
     search = SwitchSearch(switch_search_config(seed=3, population=8))
     r = run(search, 2, fitness)[-1]
@@ -94,6 +94,7 @@ def test_non_finite_fitness_counts_as_the_worst():
 OBS, ACT, B, K = 31, 12, 32, 20
 TINY = sac.SACConfig(hidden=(16, 16), batch_size=B)
 PROBE = np.random.default_rng(9).normal(size=(8, OBS)).astype(np.float32)
+PAPER = goal_config()
 
 
 def tiny_replay(n=512, seed=0):
@@ -103,7 +104,7 @@ def tiny_replay(n=512, seed=0):
     replay = ReplayBuffer(n, OBS, ACT, component_names=COMPONENTS, extra_names=("distance",))
     distance = rng.uniform(0, 15, n)
     distance[(distance >= 2.0) & (distance < 2.5)] += 0.5
-    components = np.tile([0.0, 0.0, 5.0, -5.0, 0.0, 0.0, 0.0], (n, 1))
+    components = {name: np.full(n, {"match_trot": 5.0, "match_bound": -5.0}.get(name, 0.0)) for name in COMPONENTS}
     replay.add_batch(obs=rng.normal(size=(n, OBS)), action=rng.uniform(-1, 1, (n, ACT)),
                      reward=np.zeros(n), next_obs=rng.normal(size=(n, OBS)), terminated=np.zeros(n),
                      reward_components=components, distance=distance)
@@ -129,10 +130,12 @@ def test_branch_and_train_fitness_trains_a_branch_on_the_candidates_relabelled_r
         return probe_evaluate(branch, episodes, seed)
 
     replay = tiny_replay()
-    context = {"state": state, "replay": replay, "evaluate": evaluate, "batch_size": B}
     search = SwitchSearch(switch_search_config(population=4, candidate_updates=K, eval_episodes=3))
+    seed = search.generation_seed()
+    batches = replay.sample(np.random.default_rng(seed), B, K)
+    fitness = BranchAndTrainFitness(state, batches, COMPONENTS, PAPER, evaluate=evaluate)
     candidates = [(1.0, 2.0), (10.0, 14.0), (2.1, 8.0), (2.4, 8.0)]
-    values = search.evaluate(branch_and_train_fitness, candidates, context)
+    values = search.evaluate(fitness, candidates)
 
     # Other thresholds, other reward, other learner, other fitness ...
     assert values[0] != values[1]
@@ -144,10 +147,10 @@ def test_branch_and_train_fitness_trains_a_branch_on_the_candidates_relabelled_r
     assert {(e, s) for _, e, s in seen} == {(3, search.generation_seed())}  # common random numbers
 
     # The branch is exactly K SAC updates on the relabelled batches.
+    from skillswitch.learn.replay import named_components
     from skillswitch.tasks.goal import relabel
-    seed = search.generation_seed()
-    batches = replay.sample(np.random.default_rng(seed), B, K)
-    batches["reward"] = relabel(batches["reward_components"], batches["distance"], 10.0, 14.0).astype(np.float32)
+    batches = {**batches, "reward": relabel(named_components(batches["reward_components"], COMPONENTS),
+                                            batches["distance"], 10.0, 14.0, PAPER).astype(np.float32)}
     reference = sac.copy_state(state)
     reference, _ = sac.update_many(reference.replace(key=jax.random.fold_in(reference.key, seed % 2**31)), batches)
     assert all(np.array_equal(a, b) for a, b in zip(leaves(reference.critic_params), seen[1][0]))
@@ -158,21 +161,16 @@ def test_branch_and_train_fitness_trains_a_branch_on_the_candidates_relabelled_r
     sac.act(state, PROBE, None, deterministic=True).block_until_ready()
 
 
-def test_branch_and_train_fitness_takes_pre_drawn_batches():
+def test_branch_and_train_fitness_names_what_its_batches_lack():
     state = sac.init(jax.random.PRNGKey(1), OBS, ACT, TINY)
-    replay = tiny_replay(seed=1)
-
-    def evaluate(branch, episodes, seed, thresholds=None):
-        return float(jnp.sum(sac.act(branch, PROBE, None, deterministic=True)))
-
-    base = {"state": state, "evaluate": evaluate, "updates": K, "eval_episodes": 1, "seed": 7}
-    drawn = replay.sample(np.random.default_rng(7), B, K)
-    for x in ((1.0, 2.0), (10.0, 14.0)):
-        assert (branch_and_train_fitness(*x, {**base, "replay": replay, "batch_size": B})
-                == branch_and_train_fitness(*x, {**base, "batches": drawn}))
+    drawn = tiny_replay(seed=1).sample(np.random.default_rng(7), B, K)
     with pytest.raises(SkillswitchError, match="distance"):
-        bad = ReplayBuffer(8, OBS, ACT, component_names=COMPONENTS)
-        branch_and_train_fitness(1.0, 2.0, {**base, "replay": bad})
+        BranchAndTrainFitness(state, {k: v for k, v in drawn.items() if k != "distance"}, COMPONENTS, PAPER)
+    with pytest.raises(SkillswitchError, match="'fell'"):
+        BranchAndTrainFitness(state, drawn, COMPONENTS[:-1], PAPER)
+    fitness = BranchAndTrainFitness(state, drawn, COMPONENTS, PAPER, evaluate=probe_evaluate)
+    with pytest.raises(SkillswitchError, match="20 batches for K=5"):
+        fitness(Candidate(1.0, 2.0, seed=7, generation=0, index=0, updates=5, eval_episodes=1))
 
 
 # ---------------------------------------------------------------------- executors
@@ -184,11 +182,10 @@ def test_serial_process_and_ray_give_identical_fitness():
     # Own seeds per candidate (no common random numbers), so the values differ by seed too.
     search = SwitchSearch(switch_search_config(seed=4, population=8, common_random_numbers=False))
     candidates = search.ask()
-    context = {"noise": 1.0, "pad": np.zeros(50_000)}  # > 100 kB: travels by ray.put / temp file
     results = {}
     for kind, options in (("serial", {}), ("process", {"max_workers": 2}), ("ray", {"num_cpus": 2})):
         with make_executor(kind, **options) as executor:
-            results[kind] = search.evaluate(synthetic_bowl_fitness, candidates, context, executor)
+            results[kind] = search.evaluate(SyntheticBowlFitness(noise=1.0), candidates, executor)
             if kind == "ray":
                 # Plain map without a shared object, too.
                 assert executor.map(pow, [(2, 3), (3, 2)]) == [8, 9]
@@ -202,12 +199,13 @@ def test_serial_process_and_ray_give_identical_fitness():
 def test_branch_and_train_fitness_is_the_same_in_a_worker_process():
     # The learner, the replay buffer and the evaluation travel to a spawned process.
     state = sac.init(jax.random.PRNGKey(2), OBS, ACT, TINY)
-    context = {"state": state, "replay": tiny_replay(seed=2), "evaluate": probe_evaluate, "batch_size": B}
+    batches = tiny_replay(seed=2).sample(np.random.default_rng(2), B, K)
+    fitness = BranchAndTrainFitness(state, batches, COMPONENTS, PAPER, evaluate=probe_evaluate)
     search = SwitchSearch(switch_search_config(population=2, candidate_updates=K, common_random_numbers=False))
     candidates = [(1.0, 2.0), (10.0, 14.0)]
-    serial = search.evaluate(branch_and_train_fitness, candidates, context)
+    serial = search.evaluate(fitness, candidates)
     with make_executor("process", max_workers=1) as executor:
-        assert search.evaluate(branch_and_train_fitness, candidates, context, executor) == serial
+        assert search.evaluate(fitness, candidates, executor) == serial
 
 
 def test_make_executor_names_the_valid_kinds_and_options():
@@ -222,20 +220,20 @@ def test_make_executor_names_the_valid_kinds_and_options():
 # ---------------------------------------------------------------------- resume
 def test_resume_from_a_checkpoint_or_the_history_file_continues_identically(tmp_path):
     config = switch_search_config(seed=5, population=10, common_random_numbers=False)
-    context = {"noise": 0.5}
-    straight = run(SwitchSearch(config), 6, context=context)
+    noisy = SyntheticBowlFitness(noise=0.5)
+    straight = run(SwitchSearch(config), 6, noisy)
 
     first = SwitchSearch(config, history_path=tmp_path / "a.json")
-    run(first, 3, context=context)
+    run(first, 3, noisy)
     first.save(tmp_path / "search.npz")
     from_checkpoint = SwitchSearch.load(tmp_path / "search.npz", config)
     assert from_checkpoint.thresholds == first.thresholds and from_checkpoint.generation == 3
-    run(from_checkpoint, 3, context=context)
+    run(from_checkpoint, 3, noisy)
     assert from_checkpoint.history == straight
 
     from_history = SwitchSearch.resume(config, tmp_path / "a.json")
     assert from_history.best_cost == first.best_cost and from_history.thresholds == first.thresholds
-    run(from_history, 3, context=context)
+    run(from_history, 3, noisy)
     assert json.loads((tmp_path / "a.json").read_text())["generations"] == straight
 
     fresh = SwitchSearch.resume(config, tmp_path / "missing.json")

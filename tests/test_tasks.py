@@ -5,7 +5,7 @@ from gymnasium.utils.env_checker import check_env
 
 import skillswitch
 from skillswitch.errors import SkillswitchError
-from skillswitch.rewards import GAIT_WEIGHTS, TERM_NAMES, weight_vector
+from skillswitch.rewards import GAIT_WEIGHTS, TERM_NAMES
 from skillswitch.tasks import TASK_NAMES, skill_layout
 from skillswitch.tasks.config import task_config
 from skillswitch.tasks.skills import SkillTask
@@ -26,14 +26,13 @@ def test_env_passes_gymnasium_checker(name):
 def test_random_rollout_of_250_steps_has_no_nans(name):
     env = skillswitch.make(name)
     obs, _ = env.reset(seed=3)
-    weights = weight_vector(env.config.weights)
     rng = np.random.default_rng(0)
     for _ in range(250):
         obs, reward, terminated, truncated, info = env.step(rng.uniform(-1, 1, 12).astype(np.float32))
         terms = info["reward_terms"]
-        assert np.all(np.isfinite(obs)) and np.isfinite(reward) and np.all(np.isfinite(terms))
-        assert reward == pytest.approx(float(terms @ weights))
-        assert np.all(terms >= 0) and np.all(np.delete(terms, TERM_NAMES.index("velocity")) <= 1.0)
+        assert set(terms) == set(TERM_NAMES) and np.all(np.isfinite(obs)) and np.isfinite(reward)
+        assert reward == pytest.approx(sum(w * terms[name] for name, w in env.config.weights.items()))
+        assert all(0 <= v <= (np.inf if name == "velocity" else 1.0) for name, v in terms.items())
         if terminated or truncated:
             obs, _ = env.reset()
 
@@ -95,7 +94,7 @@ def test_vector_env_autoresets_with_final_obs_and_is_seeded():
     trace, truncated, infos = run(7)
     assert truncated.all() and "final_obs" in infos and infos["_final_obs"].all()
     assert not np.allclose(infos["final_obs"], trace[-1])  # obs is the new episode's first
-    assert infos["reward_terms"].shape == (3, len(TERM_NAMES))
+    assert set(infos["reward_terms"]) == set(TERM_NAMES) and infos["reward_terms"]["height"].shape == (3,)
     again, _, _ = run(7)
     np.testing.assert_array_equal(trace, again)
     assert not np.array_equal(trace, run(8)[0])
@@ -125,11 +124,10 @@ def test_speed_curriculum_leads_the_measured_speed_and_never_drops():
     assert c.next_speed_target(0.8, 0.2) == pytest.approx(0.8)    # a bad epoch does not lower it
     assert c.next_speed_target(1.2, 1.5) == pytest.approx(1.6)    # capped at target_speed
     env.reset(seed=0)
-    velocity = TERM_NAMES.index("velocity")
     task.set_speed_target(0.4)
-    slow = task.reward_terms(task.sim.state, task.previous_action)[:, velocity]
+    slow = task.reward_terms(task.sim.state, task.previous_action)["velocity"]
     task.set_speed_target(None)
-    fast = task.reward_terms(task.sim.state, task.previous_action)[:, velocity]
+    fast = task.reward_terms(task.sim.state, task.previous_action)["velocity"]
     # a standing robot: exp(-6 * 0.4^2) against exp(-6 * 1.6^2)
     assert slow[0] == pytest.approx(np.exp(-6 * 0.16), abs=0.02) and fast[0] == pytest.approx(np.exp(-6 * 2.56), abs=1e-3)
 
@@ -160,11 +158,10 @@ def test_a_turn_command_is_observed_tracked_and_recorded():
     assert -1.0 <= task.yaw_rate_command[0] <= 1.0
     assert skill_layout(True, True).blocks[-1] == ("yaw_rate_command", 1)
     s = task.sim.state
-    yaw = TERM_NAMES.index("yaw_rate")
     task.yaw_rate_command[:] = 0.0
-    still = task.reward_terms(s, task.previous_action)[0, yaw]
+    still = task.reward_terms(s, task.previous_action)["yaw_rate"][0]
     task.yaw_rate_command[:] = 1.0
-    turning = task.reward_terms(s, task.previous_action)[0, yaw]
+    turning = task.reward_terms(s, task.previous_action)["yaw_rate"][0]
     # a robot standing still holds its heading: paid for a zero command, not for a turn of 1 rad/s
     assert still > 0.95 and turning == pytest.approx(np.exp(-7.47), rel=0.2)
     from skillswitch.tasks.skills import policy_metadata
@@ -181,18 +178,17 @@ def test_action_rate_term_scores_how_much_the_action_changed():
     assert GAIT_WEIGHTS["action_rate"] == 0.0 and RECOVERY_WEIGHTS["action_rate"] == 0.0
     task = SkillTask(task_config("pace", weights={"action_rate": 0.1}), num=2, seed=0)
     task.reset()
-    rate = TERM_NAMES.index("action_rate")
     same = np.zeros((2, 12), np.float32)
-    terms = task.step(same)[4]["reward_terms"]
-    assert terms[:, rate] == pytest.approx(1.0)
+    rate = task.step(same)[4]["reward_terms"]["action_rate"]
+    assert rate == pytest.approx(1.0)
     jump = np.full((2, 12), 0.3, np.float32)
-    terms = task.step(jump)[4]["reward_terms"]
-    assert terms[:, rate] == pytest.approx(np.exp(-1.0 * 12 * 0.09))
-    terms = task.step(jump)[4]["reward_terms"]
-    assert terms[:, rate] == pytest.approx(1.0)
+    rate = task.step(jump)[4]["reward_terms"]["action_rate"]
+    assert rate == pytest.approx(np.exp(-1.0 * 12 * 0.09))
+    rate = task.step(jump)[4]["reward_terms"]["action_rate"]
+    assert rate == pytest.approx(1.0)
     task.reset([0])  # a new episode starts from the nominal pose's action
-    terms = task.step(jump)[4]["reward_terms"]
-    assert terms[0, rate] == pytest.approx(np.exp(-1.0 * 12 * 0.09)) and terms[1, rate] == pytest.approx(1.0)
+    rate = task.step(jump)[4]["reward_terms"]["action_rate"]
+    assert rate[0] == pytest.approx(np.exp(-1.0 * 12 * 0.09)) and rate[1] == pytest.approx(1.0)
     assert action_rate(jump, same).shape == (2,)
 
 

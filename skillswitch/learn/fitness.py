@@ -1,94 +1,139 @@
-"""CMA-ES candidate fitness, `fitness(x1, x2, context) -> float`, lower is better.
+"""CMA-ES candidate fitness: a callable `fitness(candidate: Candidate) -> float`, lower is better.
 
-`branch_and_train_fitness` is ours (docs/design.md): branch the learner, train K
-SAC updates on replay batches relabelled for the candidate's thresholds, score E
-evaluation episodes.  `synthetic_bowl_fitness` has a known optimum, for tests
-and smoke runs.
+A fitness is an object that holds what every candidate of a generation shares
+(the learner's state, replay batches, the goal task's config); the search sends
+it to the workers once per generation and calls it with each typed `Candidate`
+(its thresholds, seed and budget), so a value depends on nothing but the two.
+
+`BranchAndTrainFitness` is ours for a gating network blind to its thresholds
+(docs/design.md): branch the learner, train K SAC updates on replay batches
+relabelled for the candidate's thresholds, score E evaluation episodes.
+`SyntheticBowlFitness` has a known optimum, for tests and smoke runs.
 """
 from __future__ import annotations
 
-from collections.abc import Mapping
+import dataclasses
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from skillswitch.errors import SkillswitchError
+from skillswitch.tasks.goal import COMPONENTS, GoalConfig, GoalTask, goal_bearing, goal_layout, relabel, threshold_features
+from skillswitch.tasks.runner import Step, run
+
+FITNESS_TERMS = ("r_g", "r")   # what an evaluation sums: the goal term or the whole reward
 
 
-def branch_and_train_fitness(x1: float, x2: float, context: Mapping[str, Any]) -> float:
-    """Our fitness (docs/design.md): what K SAC updates with (x1, x2)'s reward make of the learner.
+@dataclass(frozen=True)
+class Candidate:
+    """What the search gives one candidate (`learn.switching.SwitchSearch.evaluate`)."""
+    x1: float
+    x2: float
+    seed: int            # the generation's under common random numbers, else the candidate's own
+    generation: int      # 0-based
+    index: int           # within the generation
+    updates: int         # K: SAC updates of a branch
+    eval_episodes: int   # E: evaluation episodes
 
-    context:
-      state          the shared SACState (gating + critics + optimizers); never modified
-      replay         a ReplayBuffer whose components include `tasks.goal.COMPONENTS` and
-                     with an extra named "distance"; or instead
-      batches        pre-drawn `replay.sample(...)` (K, B, ...) with "reward_components"
-                     and "distance" (with common random numbers all candidates may share one
-                     draw, ~8 MB instead of the buffer), and optionally "component_names"
-      evaluate       callable(state, episodes=E, seed=seed, thresholds=(x1, x2)) -> sum of
-                     r_g (or of r, `SwitchSearchConfig.fitness`) over E episodes of `state`'s
-                     policy in the goal task switching at (x1, x2)
-      threshold_obs  a slice of the observation that holds the switch distances, divided by
-                     goal_distance_max (`GoalConfig.observe_thresholds`), or None: the
-                     branch's batches observe the candidate's
-      updates (K), eval_episodes (E), seed: from the driver
-      batch_size     default state.config.batch_size
-      reward         a `tasks.goal.GoalReward` (GoalConfig.reward), default the paper's
+    @property
+    def thresholds(self) -> tuple[float, float]:
+        return self.x1, self.x2
 
-    The branch is `copy_state(state)` with its PRNG key folded with `seed`, so
-    the same context gives the same fitness anywhere. Returns -(what `evaluate` sums): -sum r_g by default.
-    """
-    import jax
 
+Fitness = Callable[[Candidate], float]
+
+
+def goal_return(state, episodes: int, seed: int, goal: GoalConfig, thresholds: tuple[float, float] | None = None,
+                term: str = "r_g") -> float:
+    """Sum of r_g (`term` "r": of the whole reward) over `episodes` deterministic episodes of
+    `state`'s composite in the goal task, switching at `thresholds` (default goal's): a gating
+    network that observes them follows them, and r's contact term asks for their patterns."""
     from skillswitch.learn import sac
-    from skillswitch.tasks.goal import COMPONENTS, GoalReward, goal_bearing, relabel, threshold_features
 
-    seed = int(context["seed"])
-    updates = int(context["updates"])
-    rng = np.random.default_rng(seed)
-    if "batches" in context:
-        batches = context["batches"]
-        names = tuple(context.get("component_names", COMPONENTS))
-    else:
-        replay = context["replay"]
-        names = replay.component_names
-        if "distance" not in replay.extra_names:
-            raise SkillswitchError("branch_and_train_fitness: the replay buffer needs a 'distance' extra")
-        batch_size = int(context.get("batch_size", context["state"].config.batch_size))
-        batches = replay.sample(rng, batch_size, updates)
-    missing = [n for n in COMPONENTS if n not in names]
-    if missing:
-        raise SkillswitchError(f"branch_and_train_fitness: reward components {missing} missing; have {list(names)}")
-    if len(batches["reward"]) != updates:
-        raise SkillswitchError(f"branch_and_train_fitness: {len(batches['reward'])} batches for K={updates} updates")
-    components = np.asarray(batches["reward_components"])[..., [names.index(n) for n in COMPONENTS]]
-    reward = context.get("reward", GoalReward())
-    bearing = goal_bearing(np.asarray(batches["next_obs"])) if reward.needs_bearing else None
-    batches = {**batches, "reward": relabel(components, np.asarray(batches["distance"]), x1, x2, reward,
-                                            bearing).astype(np.float32)}
-    if context.get("threshold_obs") is not None:
-        told = threshold_features((x1, x2), context["goal_distance_max"])
-        for key in ("obs", "next_obs"):
-            batches[key] = np.array(batches[key])
-            batches[key][..., context["threshold_obs"]] = told
-    state = sac.copy_state(context["state"])
-    state = state.replace(key=jax.random.fold_in(state.key, seed % 2**31))
-    state, _ = sac.update_many(state, batches)
-    total = context["evaluate"](state, episodes=int(context["eval_episodes"]), seed=seed, thresholds=(x1, x2))
-    return -float(total)
+    if term not in FITNESS_TERMS:
+        raise SkillswitchError(f"unknown fitness term {term!r}; valid: {', '.join(FITNESS_TERMS)}")
+    if thresholds is not None:
+        goal = dataclasses.replace(goal, x1=float(thresholds[0]), x2=float(thresholds[1]))
+    task = GoalTask(goal, num=episodes, seed=seed)
+    total = [0.0]
+
+    def add(step: Step) -> None:
+        total[0] += float((step.reward if term == "r" else step.info["components"]["r_g"]).sum())
+
+    run(task, lambda obs, t: np.asarray(sac.act(state, obs, None, deterministic=True)), goal.episode_steps,
+        obs=task.reset(), on_step=add)
+    return total[0]
 
 
-def synthetic_bowl_fitness(x1: float, x2: float, context: Mapping[str, Any]) -> float:
-    """A quadratic bowl with its minimum 0 at context["optimum"] (default the paper's (2.2, 4.3)).
+@dataclass(frozen=True)
+class BranchAndTrainFitness:
+    """What K SAC updates with the candidate's reward make of the learner (docs/design.md).
 
-    context["noise"] (default 0) adds Gaussian noise of that std, drawn from
-    context["seed"]: a stand-in for the RL fitness in tests and smoke runs.
-    """
-    o1, o2 = context.get("optimum", (2.2, 4.3))
-    cost = (x1 - o1) ** 2 + (x2 - o2) ** 2
-    noise = float(context.get("noise", 0.0))
-    if noise:
-        cost += noise * float(np.random.default_rng(int(context["seed"])).normal())
-    return cost
+    The branch is a copy of `state` with its PRNG key folded with the candidate's seed; it
+    trains on `batches` (K pre-drawn `ReplayBuffer.sample` batches shared by the generation:
+    common random numbers) relabelled for the candidate's thresholds, and, if the gating
+    network observes its thresholds, observing the candidate's.  Returns -(sum of `term` over
+    E episodes of the branch at the candidate's thresholds), via `evaluate`."""
+    state: Any                           # the shared SACState (gating + critics + optimizers); never modified
+    batches: Mapping[str, np.ndarray]    # (K, B, ...) with "reward_components" and "distance"
+    component_names: tuple[str, ...]     # the columns of batches["reward_components"]
+    goal: GoalConfig                     # reward settings, threshold observation, evaluation task
+    term: str = "r_g"                    # FITNESS_TERMS
+    # evaluate(state, episodes, seed, thresholds) -> sum; None: `goal_return` on `goal` summing `term`
+    evaluate: Callable[..., float] | None = None
+
+    def __post_init__(self):
+        missing = [n for n in COMPONENTS if n not in self.component_names]
+        if missing:
+            raise SkillswitchError(f"branch-and-train fitness: reward components {missing} missing; "
+                                   f"have {list(self.component_names)}")
+        if "distance" not in self.batches:
+            raise SkillswitchError("branch-and-train fitness: the batches need each transition's 'distance'")
+        if self.term not in FITNESS_TERMS:
+            raise SkillswitchError(f"unknown fitness term {self.term!r}; valid: {', '.join(FITNESS_TERMS)}")
+
+    def __call__(self, candidate: Candidate) -> float:
+        import jax
+
+        from skillswitch.learn import sac
+        from skillswitch.learn.replay import named_components
+
+        if len(self.batches["reward"]) != candidate.updates:
+            raise SkillswitchError(f"branch-and-train fitness: {len(self.batches['reward'])} batches for "
+                                   f"K={candidate.updates} updates")
+        x1, x2 = candidate.thresholds
+        components = named_components(self.batches["reward_components"], self.component_names)
+        bearing = goal_bearing(np.asarray(self.batches["next_obs"])) if self.goal.needs_bearing else None
+        batches = {**self.batches, "reward": relabel(components, np.asarray(self.batches["distance"]), x1, x2,
+                                                     self.goal, bearing).astype(np.float32)}
+        if self.goal.observe_thresholds:
+            observed = goal_layout(self.goal.turning_experts, self.goal.previous_action_experts,
+                                   True).slice("switch_distances")
+            told = threshold_features((x1, x2), self.goal.goal_distance_max)
+            for key in ("obs", "next_obs"):
+                batches[key] = np.array(batches[key])
+                batches[key][..., observed] = told
+        state = sac.copy_state(self.state)
+        state = state.replace(key=jax.random.fold_in(state.key, candidate.seed % 2**31))
+        state, _ = sac.update_many(state, batches)
+        evaluate = self.evaluate or (lambda branch, **kw: goal_return(branch, goal=self.goal, term=self.term, **kw))
+        return -float(evaluate(state, episodes=candidate.eval_episodes, seed=candidate.seed, thresholds=(x1, x2)))
 
 
+@dataclass(frozen=True)
+class SyntheticBowlFitness:
+    """A quadratic bowl with its minimum 0 at `optimum` (default the paper's (2.2, 4.3)), plus
+    Gaussian noise of std `noise` drawn from the candidate's seed: a stand-in for the RL
+    fitness in tests and smoke runs.  `pad` is ballast (tests of how fitness travels)."""
+    optimum: tuple[float, float] = (2.2, 4.3)
+    noise: float = 0.0
+    pad: Any = None
+
+    def __call__(self, candidate: Candidate) -> float:
+        o1, o2 = self.optimum
+        cost = (candidate.x1 - o1) ** 2 + (candidate.x2 - o2) ** 2
+        if self.noise:
+            cost += self.noise * float(np.random.default_rng(candidate.seed).normal())
+        return cost

@@ -21,8 +21,6 @@ A run directory holds what a single-skill run holds, with `gating.npz` +
 """
 from __future__ import annotations
 
-import dataclasses
-import functools
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,13 +30,15 @@ import numpy as np
 from skillswitch.config import build, field, interval, load_run_file, load_yaml, number_in, to_dict, validate
 from skillswitch.errors import SkillswitchError
 from skillswitch.learn.executors import EXECUTORS, make_executor
+from skillswitch.learn.fitness import BranchAndTrainFitness
+from skillswitch.learn.replay import named_components
 from skillswitch.learn.switching import HISTORY_FILE, SwitchSearch, SwitchSearchConfig
 from skillswitch.learn.train import TrainConfig, is_run_config, run_training
 from skillswitch.policies.composite import expert_inputs
 from skillswitch.policies.mcp import WEIGHTINGS
 from skillswitch.policies.multiskill import expert_clocks, expert_features, expert_hashes, load_experts
 from skillswitch.tasks.goal import COMPONENTS, EXPERTS, GoalConfig, GoalTask, goal_bearing, relabel
-from skillswitch.tasks.runner import Step, run
+from skillswitch.tasks.runner import Step
 from skillswitch.tasks.skills import DT
 
 SECTIONS = ("train", "goal", "sac", "composite", "switch")
@@ -127,27 +127,6 @@ def multiskill_run_config(experts: str | os.PathLike, path: str | os.PathLike | 
         composite=build(CompositeConfig, data["composite"]), switch=switch)
 
 
-# ---------------------------------------------------------------- candidate evaluation
-def goal_return(state, episodes: int, seed: int, goal: GoalConfig, thresholds: tuple[float, float] | None = None,
-                term: str = "r_g") -> float:
-    """Sum of r_g (`term` "r": of the whole reward) over `episodes` deterministic episodes of
-    `state`'s composite in the goal task, switching at `thresholds` (default goal's): a gating
-    network that observes them follows them, and r's contact term asks for their patterns."""
-    from skillswitch.learn import sac
-
-    if thresholds is not None:
-        goal = dataclasses.replace(goal, x1=float(thresholds[0]), x2=float(thresholds[1]))
-    task = GoalTask(goal, num=episodes, seed=seed)
-    total = [0.0]
-
-    def add(step: Step) -> None:
-        total[0] += float((step.reward if term == "r" else step.info["components"][:, COMPONENTS.index("r_g")]).sum())
-
-    run(task, lambda obs, t: np.asarray(sac.act(state, obs, None, deterministic=True)), goal.episode_steps,
-        obs=task.reset(), on_step=add)
-    return total[0]
-
-
 # ---------------------------------------------------------------- the trainee
 class MultiSkillTrainee:
     """The `train.Trainee` of the composite's gating network on the goal task."""
@@ -173,7 +152,6 @@ class MultiSkillTrainee:
             # network is told where: it learns to follow the thresholds it is given
             self.task.threshold_sampler = self.search.sample_thresholds
             self.extra_names = ("distance", "x1", "x2")
-        self.reward = config.goal.reward
         self._executor = None
         self.probe_rng = np.random.default_rng([config.train.seed, 2])  # observations the logged expert weights are taken on
         self.expert_inputs = expert_inputs(config.goal.turning_experts, config.goal.previous_action_experts)
@@ -251,8 +229,9 @@ class MultiSkillTrainee:
         """Rewards relabelled for the thresholds training uses now, or, for a gating network that
         observes them, for each transition's own (those its observation holds)."""
         x1, x2 = (batches["x1"], batches["x2"]) if "x1" in self.extra_names else (self.task.x1, self.task.x2)
-        reward = relabel(batches["reward_components"], batches["distance"], x1, x2, self.reward,
-                         goal_bearing(np.asarray(batches["next_obs"])) if self.reward.needs_bearing else None)
+        goal = self.config.goal
+        reward = relabel(named_components(batches["reward_components"], COMPONENTS), batches["distance"], x1, x2, goal,
+                         goal_bearing(np.asarray(batches["next_obs"])) if goal.needs_bearing else None)
         return {**batches, "reward": reward.astype(np.float32)}
 
     def epoch_end(self, epoch: int, state, replay, summary: dict) -> dict:
@@ -277,20 +256,15 @@ class MultiSkillTrainee:
 
     def run_generation(self, state, replay) -> dict:
         """One CMA-ES generation; its candidates share one draw of replay batches (common random numbers)."""
-        from skillswitch.learn.fitness import branch_and_train_fitness
-
-        c, g = self.config.switch, self.config.goal
+        c = self.config.switch
         batches = replay.sample(np.random.default_rng(self.search.generation_seed()), self.sac.batch_size,
                                 c.candidate_updates)
-        context = {"state": state, "batches": {k: batches[k] for k in
-                                               ("obs", "action", "next_obs", "terminated", "reward", "reward_components",
-                                                "distance")},
-                   "component_names": COMPONENTS, "reward": self.reward,
-                   "threshold_obs": self.task.threshold_slice, "goal_distance_max": g.goal_distance_max,
-                   "evaluate": functools.partial(goal_return, goal=g, term=c.fitness)}
+        fitness = BranchAndTrainFitness(state, {k: batches[k] for k in ("obs", "action", "next_obs", "terminated", "reward",
+                                                                        "reward_components", "distance")},
+                                        COMPONENTS, self.config.goal, term=c.fitness)
         if self._executor is None:  # kept for the run: workers keep their imports and compiled updates
             self._executor = make_executor(c.executor, **c.executor_options())
-        return self.search.step(branch_and_train_fitness, context, self._executor)
+        return self.search.step(fitness, self._executor)
 
     def close(self) -> None:
         if self._executor is not None:
@@ -331,5 +305,5 @@ def train_multiskill(config: MultiSkillRunConfig, out: str | os.PathLike, resume
     return run_training(MultiSkillTrainee(config, out), out, resume, progress_bar)
 
 
-__all__ = ["CompositeConfig", "MultiSkillRunConfig", "MultiSkillTrainee", "goal_return", "multiskill_run_config",
+__all__ = ["CompositeConfig", "MultiSkillRunConfig", "MultiSkillTrainee", "multiskill_run_config",
            "train_multiskill"]

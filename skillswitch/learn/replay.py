@@ -1,9 +1,11 @@
 """Ring replay buffer in numpy, with reward components kept for relabelling.
 
 Besides the SAC fields (obs, action, reward, next_obs, terminated) every
-transition stores a float32 row of named reward components, so rewards can be
-recomputed later with other weights or thresholds (CMA-ES relabelling), and
-any number of named float32 scalar extras (e.g. the goal distance).
+transition stores its named reward components (one float32 row, columns in
+`component_names` order; `named_components` reads a sampled batch's back by
+name), so rewards can be recomputed later with other weights or thresholds
+(CMA-ES relabelling), and any number of named float32 scalar extras (e.g. the
+goal distance).
 """
 
 from __future__ import annotations
@@ -50,22 +52,21 @@ class ReplayBuffer:
 
     def add_batch(self, obs: np.ndarray, action: np.ndarray, reward: np.ndarray,
                   next_obs: np.ndarray, terminated: np.ndarray,
-                  reward_components: np.ndarray | None = None, **extras: np.ndarray) -> None:
+                  reward_components: Mapping[str, np.ndarray] | None = None, **extras: np.ndarray) -> None:
         """Append N transitions (leading axis N), e.g. one step of N vectorized envs.
 
         `terminated` is true only for real episode ends, not time-limit
-        truncations. `reward_components` is (N, n_components) and may be
-        omitted only when the buffer has no components; every extra named at
-        construction must be given, shape (N,).
+        truncations. `reward_components` maps each of `component_names` to
+        shape (N,) and may be omitted only when the buffer has none; every
+        extra named at construction must be given, shape (N,).
         """
         if set(extras) != set(self.extra_names):
             raise SkillswitchError(
                 f"replay extras must be exactly {list(self.extra_names)}, got {sorted(extras)}")
-        if reward_components is None:
-            if self.component_names:
-                raise SkillswitchError(
-                    f"replay needs reward_components {list(self.component_names)}")
-            reward_components = np.zeros((len(reward), 0), np.float32)
+        if set(reward_components or ()) != set(self.component_names):
+            raise SkillswitchError(f"replay reward components must be exactly {list(self.component_names)}, "
+                                   f"got {sorted(reward_components or ())}")
+        reward_components = self._stack(reward_components or {}, len(reward))
         columns = {"obs": obs, "action": action, "reward": reward, "next_obs": next_obs,
                    "terminated": terminated, "reward_components": reward_components, **extras}
         n = len(reward)
@@ -83,6 +84,11 @@ class ReplayBuffer:
             self._data[name][index] = array
         self._ptr = (self._ptr + n) % self.capacity
         self._size = min(self._size + n, self.capacity)
+
+    def _stack(self, components: Mapping[str, np.ndarray], n: int) -> np.ndarray:
+        if not self.component_names:
+            return np.zeros((n, 0), np.float32)
+        return np.stack([np.asarray(components[name], np.float32) for name in self.component_names], axis=-1)
 
     def sample(self, rng: np.random.Generator, batch_size: int,
                n_batches: int = 1) -> dict[str, np.ndarray]:
@@ -133,9 +139,19 @@ class ReplayBuffer:
             return
         self._ptr = 0
         self._size = 0
-        self.add_batch(**{name: state[name] for name in self._data})
+        saved = {name: state[name] for name in self._data}
+        saved["reward_components"] = named_components(saved["reward_components"], self.component_names)
+        self.add_batch(**saved)
 
     def _layout(self) -> dict:
         return {"obs_dim": self.obs_dim, "act_dim": self.act_dim,
                 "component_names": list(self.component_names),
                 "extra_names": list(self.extra_names)}
+
+
+def named_components(columns: np.ndarray, names: Sequence[str]) -> dict[str, np.ndarray]:
+    """A sampled batch's "reward_components" (..., len(names)) back as {name: (...)}."""
+    columns = np.asarray(columns)
+    if columns.shape[-1] != len(names):
+        raise SkillswitchError(f"reward components have {columns.shape[-1]} columns for the names {list(names)}")
+    return {name: columns[..., k] for k, name in enumerate(names)}

@@ -7,16 +7,12 @@ one generation every `rl_iterations_per_generation` RL iterations of the
 multi-skill training loop, which then trains with the generation's thresholds
 (`search.thresholds`).
 
-Candidate fitness is pluggable, `fitness(x1, x2, context) -> float`, lower is
-better (`learn.fitness`). `branch_and_train_fitness` is ours (docs/design.md): branch the learner, run K
-SAC updates on replay batches whose reward is relabelled for the candidate's
-thresholds, roll out E evaluation episodes, fitness = -sum r_g. The rollout is
-the caller's `evaluate(state, episodes=E, seed=seed) -> sum r_g` (this module
-does not know the training loop). `synthetic_bowl_fitness` is a cheap stand-in
-with a known optimum, for tests and smoke runs.
+Candidate fitness is pluggable (`learn.fitness`): a callable object
+`fitness(candidate) -> float`, lower is better, holding what the generation's
+candidates share, called with each typed `learn.fitness.Candidate`.
 
-Candidates are independent: each gets its inputs and its seed from the driver
-(derived from `config.seed`, the generation and, without common random
+Candidates are independent: each gets its thresholds and its seed from the
+search (derived from `config.seed`, the generation and, without common random
 numbers, its index), so the fitness values do not depend on the executor
 (`learn.executors.make_executor("serial" | "process" | "ray")`) that runs them.
 
@@ -33,7 +29,7 @@ import json
 import math
 import os
 import pickle
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -44,15 +40,13 @@ from skillswitch import jsonio
 from skillswitch.config import boolean, build, field, integer, positive, to_dict, validate
 from skillswitch.errors import SkillswitchError
 from skillswitch.learn.executors import EXECUTORS, Executor, SerialExecutor
+from skillswitch.learn.fitness import FITNESS_TERMS, Candidate, Fitness
 from skillswitch.npzio import load_npz, save_npz_atomic, write_text_atomic
 
 HISTORY_FILE = "cma_history.json"
 RECORD_KEYS = ("generation", "x1", "x2", "mean", "sigma", "stds", "best_x", "best_cost",
                "generation_best_cost", "seed", "candidates")
 THRESHOLD_SOURCES = ("mean", "best")
-FITNESS_TERMS = ("r_g", "r")
-
-Fitness = Callable[[float, float, Mapping[str, Any]], float]
 
 
 # ---------------------------------------------------------------------- config
@@ -155,7 +149,7 @@ class SwitchSearch:
 
     One generation: `ask()` the repaired candidates, evaluate them (`evaluate`,
     through an executor), `tell(values)`; or all three with `step(fitness,
-    context, executor)`. Save between generations (`state_dict`, or just the
+    executor)`. Save between generations (`state_dict`, or just the
     history file with `resume`), not between ask and tell.
     """
 
@@ -225,22 +219,17 @@ class SwitchSearch:
         return [repair(x, c.bounds, c.min_gap) for x in self._pending]
 
     def evaluate(self, fitness: Fitness, candidates: Sequence[tuple[float, float]],
-                 context: Mapping[str, Any] | None = None, executor: Executor | None = None) -> list[float]:
-        """fitness(x1, x2, context_i) of every candidate, through `executor` (default serial).
-
-        context_i is `context` plus `seed` (`candidate_seed`), `generation`,
-        `candidate` (its index), and `updates` / `eval_episodes` from the
-        config unless `context` sets them. `context` travels to the workers
-        once per call (not once per candidate).
-        """
+                 executor: Executor | None = None) -> list[float]:
+        """fitness(Candidate) of every candidate (x1, x2), through `executor` (default serial),
+        each with its seed (`candidate_seed`), generation, index and the config's budget.
+        `fitness` travels to the workers once per call (not once per candidate)."""
         c = self.config
-        shared = {"updates": c.candidate_updates, "eval_episodes": c.eval_episodes, **(context or {})}
         g = self.generation
-        tasks = [(fitness, float(x1), float(x2),
-                  {"seed": self.candidate_seed(i, g), "generation": g, "candidate": i})
+        tasks = [(Candidate(float(x1), float(x2), seed=self.candidate_seed(i, g), generation=g, index=i,
+                            updates=c.candidate_updates, eval_episodes=c.eval_episodes),)
                  for i, (x1, x2) in enumerate(candidates)]
         executor = executor or SerialExecutor()
-        return [float(v) for v in executor.map(_run_candidate, tasks, shared=shared)]
+        return [float(v) for v in executor.map(score_candidate, tasks, shared=fitness)]
 
     def tell(self, values: Sequence[float]) -> dict[str, Any]:
         """Finish the generation with the asked candidates' fitness; returns its record.
@@ -298,10 +287,9 @@ class SwitchSearch:
             self.write_history(self.history_path)
         return record
 
-    def step(self, fitness: Fitness, context: Mapping[str, Any] | None = None,
-             executor: Executor | None = None) -> dict[str, Any]:
+    def step(self, fitness: Fitness, executor: Executor | None = None) -> dict[str, Any]:
         """One generation: ask, evaluate, tell; returns the record."""
-        return self.tell(self.evaluate(fitness, self.ask(), context, executor))
+        return self.tell(self.evaluate(fitness, self.ask(), executor))
 
     # ------------------------------------------------------------ files
     def write_history(self, path: str | os.PathLike) -> None:
@@ -393,6 +381,6 @@ def _json_number(v: float) -> float | None:
     return v if math.isfinite(v) else None
 
 
-def _run_candidate(fitness: Fitness, x1: float, x2: float, own: Mapping[str, Any],
-                   shared: Mapping[str, Any]) -> float:
-    return float(fitness(x1, x2, {**shared, **own}))
+def score_candidate(candidate: Candidate, fitness: Fitness) -> float:
+    """fitness(candidate): what an executor runs for each candidate, with the fitness shared."""
+    return float(fitness(candidate))

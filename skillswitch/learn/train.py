@@ -201,19 +201,19 @@ class EpochStats:
     per-step sums (divided by the robot-steps) and episode returns and lengths."""
 
     def __init__(self, component_names: tuple[str, ...], num_envs: int):
-        self.component_names = component_names
         self.returns, self.lengths = [], []
-        self.components = np.zeros(len(component_names))
+        self.components = dict.fromkeys(component_names, 0.0)
         self.sums: dict[str, float] = {}
         self.steps = 0
         self.learn: dict[str, list] = {}
         self.ep_return = np.zeros(num_envs)
         self.ep_length = np.zeros(num_envs, dtype=np.int64)
 
-    def add_step(self, step, components: np.ndarray, sums: dict[str, float]) -> None:
-        """One `tasks.runner.Step`: its components and sums, and the returns of episodes it ends."""
-        self.steps += len(components)
-        self.components += components.sum(axis=0)
+    def add_step(self, step, components: dict[str, np.ndarray], sums: dict[str, float]) -> None:
+        """One `tasks.runner.Step`: its components by name and sums, and the returns of episodes it ends."""
+        self.steps += len(step.reward)
+        for name in self.components:
+            self.components[name] += float(components[name].sum())
         for k, v in sums.items():
             self.sums[k] = self.sums.get(k, 0.0) + v
         self.ep_return += step.reward
@@ -227,7 +227,7 @@ class EpochStats:
 
     def summary(self) -> dict[str, float]:
         n = max(self.steps, 1)
-        out = {f"reward_terms/{name}": float(v / n) for name, v in zip(self.component_names, self.components)}
+        out = {f"reward_terms/{name}": v / n for name, v in self.components.items()}
         out.update({k: v / n for k, v in self.sums.items()})
         if self.returns:
             out["episode/return"] = float(np.mean(self.returns))
@@ -265,8 +265,9 @@ class Trainee(Protocol):
     def behaviour(self, obs: np.ndarray, actions: np.ndarray, env_steps: int) -> np.ndarray:
         """The actions the robots take, given the learner's (SAC is off-policy: exploration may replace some)."""
 
-    def record(self, step) -> tuple[np.ndarray, dict[str, np.ndarray], dict[str, float]]:
-        """What the replay buffer and the logs keep of a `tasks.runner.Step`: components, extras, sums."""
+    def record(self, step) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray], dict[str, float]]:
+        """What the replay buffer and the logs keep of a `tasks.runner.Step`: reward components by
+        name (`component_names`), extras by name and per-step sums for the logs."""
 
     def prepare_batches(self, batches: dict) -> dict:
         """Sampled batches as the update takes them (e.g. rewards relabelled)."""

@@ -8,11 +8,11 @@ the next step (`autoreset_mode="next_step"`, what gymnasium's vector wrappers
 such as `NormalizeObservation` expect: the step after an episode ended returns
 the new episode's first observation with reward 0).
 
-Single skills carry the unweighted reward terms in `info["reward_terms"]`
-(names in `skillswitch.rewards.TERM_NAMES`) and, for gaits, the reference
+Single skills carry the unweighted reward terms by name in `info["reward_terms"]`
+(`skillswitch.rewards.TERM_NAMES`) and, for gaits, the reference
 contact pattern the feet were compared with in `info["desired_contact"]`;
 the goal task carries its reward
-components in `info["components"]` (names in `skillswitch.tasks.goal.COMPONENTS`)
+components by name in `info["components"]` (`skillswitch.tasks.goal.COMPONENTS`)
 and the distance to the goal in `info["distance"]`.
 """
 from __future__ import annotations
@@ -45,6 +45,24 @@ def has_display() -> bool:
     return not sys.platform.startswith("linux") or bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
+def _first_robot(infos: dict) -> dict:
+    """The batched info of a one-robot task as that robot's: floats, rows, nested by name."""
+    return {k: _first_robot(v) if isinstance(v, dict) else (float(v[0]) if v.ndim == 1 else v[0])
+            for k, v in infos.items()}
+
+
+def _zero_rows(infos: dict, rows: np.ndarray) -> dict:
+    """A copy of the batched info with robots `rows` zeroed, nested by name."""
+    out = {}
+    for k, v in infos.items():
+        if isinstance(v, dict):
+            out[k] = _zero_rows(v, rows)
+        else:
+            out[k] = v.copy()
+            out[k][rows] = 0
+    return out
+
+
 class TaskEnv(gymnasium.Env):
     """One A1 robot on a batched task core of one robot: a single skill or the goal task."""
 
@@ -75,7 +93,7 @@ class TaskEnv(gymnasium.Env):
 
     def step(self, action):
         obs, reward, terminated, truncated, infos = self.task.step(np.asarray(action)[None])
-        info = {k: (float(v[0]) if v.ndim == 1 else v[0]) for k, v in infos.items()}
+        info = _first_robot(infos)
         if self.render_mode == "human":
             self.render()
         return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), info
@@ -158,8 +176,6 @@ class TaskVecEnv(VectorEnv):
             reward = reward.copy()
             reward[restart] = 0.0
             terminated[restart] = truncated[restart] = False
-            infos = {k: v.copy() for k, v in infos.items()}
-            for v in infos.values():
-                v[restart] = 0.0
+            infos = _zero_rows(infos, restart)
         self._ended = terminated | truncated
         return obs, reward, terminated, truncated, infos

@@ -34,6 +34,7 @@ which is what CMA-ES scores candidates with.  With `fall_penalty`, each fall
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -159,21 +160,9 @@ class GoalConfig:
                                    f"{self.goal_distance_max}): the far band would never occur")
 
     @property
-    def reward(self) -> GoalReward:
-        return GoalReward((self.weight_goal, self.weight_contact, self.weight_rest), self.stand_at_goal_m,
-                          self.fall_penalty, self.gallop_heading_deg)
-
-
-@dataclass(frozen=True)
-class GoalReward:
-    """How `relabel` makes r from the components: GoalConfig's reward settings (`GoalConfig.reward`)."""
-    weights: tuple[float, float, float] = (0.6, 0.2, 0.2)   # w_g, w_f, w_e
-    stand_radius: float = 0.0                               # stand_at_goal_m
-    fall_penalty: float = 0.0
-    gallop_heading_deg: float = 180.0                       # beyond it the far band asks for the bound
-
-    @property
     def needs_bearing(self) -> bool:
+        """Whether `relabel` needs each transition's goal bearing (the far band asks for the
+        bound off the heading)."""
         return self.gallop_heading_deg < 180.0
 
 
@@ -218,25 +207,24 @@ def goal_bearing(obs: np.ndarray) -> np.ndarray:
     return np.arctan2(obs[..., GOAL_OBS.start + 1], obs[..., GOAL_OBS.start])
 
 
-def relabel(components: np.ndarray, distance: np.ndarray, x1, x2, reward: GoalReward = GoalReward(),
+def relabel(components: Mapping[str, np.ndarray], distance: np.ndarray, x1, x2, goal: GoalConfig,
             bearing: np.ndarray | None = None) -> np.ndarray:
-    """r = w_g r_g + w_f r_f + w_e r_e - fall_penalty * fell, with r_f the match under
-    the pattern that thresholds (x1, x2) choose at each transition's distance to the
-    goal, or the standing pattern within `reward.stand_radius` of it.  x1 and x2 are numbers
-    or arrays like `distance` (each transition's own).  With `reward.gallop_heading_deg` under
-    180, `bearing` (`goal_bearing` of the next observation, rad) is needed: a far goal
-    further off the heading asks for the bound."""
+    """r = weight_goal r_g + weight_contact r_f + weight_rest r_e - fall_penalty * fell, from the
+    named components (COMPONENTS), with r_f the match under the pattern that thresholds (x1, x2)
+    choose at each transition's distance to the goal, or the standing pattern within
+    `goal.stand_at_goal_m` of it.  x1 and x2 are numbers or arrays like `distance` (each
+    transition's own).  With `goal.gallop_heading_deg` under 180, `bearing` (`goal_bearing` of
+    the next observation, rad) is needed: a far goal further off the heading asks for the bound."""
     band = band_index(distance, x1, x2)
-    if reward.needs_bearing:
+    if goal.needs_bearing:
         if bearing is None:
             raise SkillswitchError("relabel: gallop_heading_deg < 180 needs each transition's goal bearing")
-        band = np.where((band == 2) & (np.abs(bearing) > np.deg2rad(reward.gallop_heading_deg)), 1, band)
-    r_f = np.take_along_axis(components[..., 2:5], band[..., None], axis=-1)[..., 0]
-    if reward.stand_radius > 0:
-        r_f = np.where(distance < reward.stand_radius, components[..., 5], r_f)
-    w_g, w_f, w_e = reward.weights
-    r = w_g * components[..., 0] + w_f * r_f + w_e * components[..., 1]
-    return r - reward.fall_penalty * components[..., 6] if reward.fall_penalty > 0 else r
+        band = np.where((band == 2) & (np.abs(bearing) > np.deg2rad(goal.gallop_heading_deg)), 1, band)
+    r_f = np.choose(band, [components[f"match_{name}"] for name in SWITCH_PATTERNS])
+    if goal.stand_at_goal_m > 0:
+        r_f = np.where(distance < goal.stand_at_goal_m, components["match_stand"], r_f)
+    r = goal.weight_goal * components["r_g"] + goal.weight_contact * r_f + goal.weight_rest * components["r_e"]
+    return r - goal.fall_penalty * components["fell"] if goal.fall_penalty > 0 else r
 
 
 class GoalTask:
@@ -339,26 +327,22 @@ class GoalTask:
         self.goal_xy[np.atleast_1d(idx)] = goal_xy
 
     # ---------------------------------------------------------------- stepping
-    def components(self, s: RobotState, desired: dict[str, np.ndarray], fell: np.ndarray) -> np.ndarray:
-        """(N, 7): r_g, r_e, the contact match under trot, bound, gallop and standing, and `fell`."""
+    def components(self, s: RobotState, desired: dict[str, np.ndarray], fell: np.ndarray) -> dict[str, np.ndarray]:
+        """The reward's components by name (COMPONENTS), (N,) each: r_g, r_e, the contact match
+        under each switch pattern and standing, and `fell`."""
         c = self.config
-        out = np.empty((self.num, len(COMPONENTS)))
-        out[:, 0] = rewards.goal_tracking(s, self.goal_xy, c.base_height_target, c.speed_cap,
-                                            c.normalized_goal_reward)
-        rw = self.rest_weights
-        out[:, 1] = (rw["orientation"] * rewards.orientation(s) + rw["height"] * rewards.height(s, c.base_height_target)
-                     + rw["torque"] * rewards.torque(s) + rw["joint_velocity"] * rewards.joint_velocity(s)
-                     + rw["body_contact"] * rewards.body_contact(s) + rw["foot_placement"] * rewards.foot_placement_gait(s)
-                     + rw["swing_stance"] * rewards.swing_stance(s, c.foot_swing_height))
-        for k, name in enumerate(SWITCH_PATTERNS):
-            out[:, 2 + k] = rewards.reference_contact(s.foot_contact, desired[name])
-        out[:, 5] = rewards.reference_contact(s.foot_contact, self._standing)
-        out[:, 6] = fell
+        out = {"r_g": rewards.goal_tracking(s, self.goal_xy, c.base_height_target, c.speed_cap, c.normalized_goal_reward),
+               "r_e": rewards.weighted_sum({**rewards.posture_terms(s, c.base_height_target, c.foot_swing_height),
+                                            "foot_placement": rewards.foot_placement_gait(s)}, self.rest_weights)}
+        for name in SWITCH_PATTERNS:
+            out[f"match_{name}"] = rewards.reference_contact(s.foot_contact, desired[name])
+        out["match_stand"] = rewards.reference_contact(s.foot_contact, self._standing)
+        out["fell"] = fell.astype(float)
         return out
 
     def step(self, actions: np.ndarray):
-        """Returns obs, reward, terminated (never), truncated and info: "components" (N, 7) and
-        "distance" (N,) to the goal."""
+        """Returns obs, reward, terminated (never), truncated and info: "components" (by name,
+        COMPONENTS) and "distance" (N,) to the goal."""
         if self.pushes is not None:
             self.pushes.apply(self.sim, self.steps)
         desired = {name: self.patterns[name].desired_contact(self.clocks[name].phase) for name in SWITCH_PATTERNS}
@@ -372,7 +356,7 @@ class GoalTask:
         comps = self.components(s, desired, fell)
         distance = self.distance(s)
         obs = self.observe(s)
-        reward = relabel(comps, distance, self.robot_thresholds[:, 0], self.robot_thresholds[:, 1], self.config.reward,
+        reward = relabel(comps, distance, self.robot_thresholds[:, 0], self.robot_thresholds[:, 1], self.config,
                          goal_bearing(obs))
         truncated = self.steps >= self.config.episode_steps
         return obs, reward, self._never, truncated, {"components": comps, "distance": distance}

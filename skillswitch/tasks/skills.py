@@ -65,7 +65,6 @@ class SkillTask:
         self.pattern = pattern(config.gait, config.gait_duty) if config.gait else None
         self.clock = PhaseClock(self.num, config.gait_period, DT) if self.pattern else None
         self.action_scale = np.tile(np.asarray(config.action_scale), 4)
-        self.weights = rewards.weight_vector(config.weights)
         self.target_velocity = None
         self.set_speed_target(None)
         self.nominal_feet_base = self._nominal_feet_base()
@@ -122,33 +121,24 @@ class SkillTask:
                        self.previous_action if self.config.observe_previous_action else None)
 
     # ---------------------------------------------------------------- stepping
-    def reward_terms(self, s: RobotState, actions: np.ndarray) -> np.ndarray:
-        """(N, 12) reward terms (Table 1's and the action rate) in rewards.TERM_NAMES order, unweighted."""
+    def reward_terms(self, s: RobotState, actions: np.ndarray) -> dict[str, np.ndarray]:
+        """Table 1's terms and the action rate by name (rewards.TERM_NAMES), unweighted, (N,) each."""
         c = self.config
         turning = self.yaw_rate_command is not None
+        terms = rewards.posture_terms(s, c.base_height_target, c.foot_swing_height)
         if self.target_velocity is None:
-            velocity = rewards.velocity_maximizing(s, c.speed_cap, heading_frame=turning)
+            terms["velocity"] = rewards.velocity_maximizing(s, c.speed_cap, heading_frame=turning)
         else:
-            velocity = rewards.velocity_tracking(s, self.target_velocity, c.velocity_alpha, heading_frame=turning)
+            terms["velocity"] = rewards.velocity_tracking(s, self.target_velocity, c.velocity_alpha, heading_frame=turning)
         if self.pattern is None:
-            placement = rewards.foot_placement_recovery(s, self.nominal_feet_base)
-            contact = np.zeros(s.num)
+            terms["foot_placement"] = rewards.foot_placement_recovery(s, self.nominal_feet_base)
+            terms["reference_contact"] = np.zeros(s.num)
         else:
-            placement = rewards.foot_placement_gait(s)
-            contact = rewards.reference_contact(s.foot_contact, self.desired_contact, c.per_foot_contact_reward)
-        terms = np.empty((s.num, len(rewards.TERM_NAMES)))
-        terms[:, 0] = rewards.orientation(s)
-        terms[:, 1] = rewards.height(s, c.base_height_target)
-        terms[:, 2] = velocity
-        terms[:, 3] = rewards.torque(s)
-        terms[:, 4] = rewards.joint_velocity(s)
-        terms[:, 5] = rewards.body_contact(s)
-        terms[:, 6] = rewards.foot_contact(s)
-        terms[:, 7] = placement
-        terms[:, 8] = rewards.swing_stance(s, c.foot_swing_height)
-        terms[:, 9] = rewards.yaw_rate(s, 0.0 if self.yaw_rate_command is None else self.yaw_rate_command)
-        terms[:, 10] = contact
-        terms[:, 11] = rewards.action_rate(actions, self.previous_action)
+            terms["foot_placement"] = rewards.foot_placement_gait(s)
+            terms["reference_contact"] = rewards.reference_contact(s.foot_contact, self.desired_contact,
+                                                                   c.per_foot_contact_reward)
+        terms["yaw_rate"] = rewards.yaw_rate(s, 0.0 if self.yaw_rate_command is None else self.yaw_rate_command)
+        terms["action_rate"] = rewards.action_rate(actions, self.previous_action)
         return terms
 
     def fallen(self, s: RobotState) -> np.ndarray:
@@ -156,7 +146,7 @@ class SkillTask:
 
     def step(self, actions: np.ndarray):
         """One policy step for all robots.  Returns obs (N, obs_dim), reward (N,),
-        terminated (N,), truncated (N,) and info: "reward_terms" (N, 12) and, for
+        terminated (N,), truncated (N,) and info: "reward_terms" (the terms by name) and, for
         gaits, "desired_contact" (N, 4), the pattern at the phase the action was
         taken for, which the contact reward compared the feet with; the clock then
         advances for the next observation."""
@@ -176,7 +166,7 @@ class SkillTask:
             truncated &= ~terminated
         else:
             terminated = self._never
-        return self.observe(s), terms @ self.weights, terminated, truncated, info
+        return self.observe(s), rewards.weighted_sum(terms, self.config.weights), terminated, truncated, info
 
 
 def policy_metadata(task: SkillTask, run_config: dict | None = None) -> dict:
