@@ -55,6 +55,33 @@ def _number(lo: float = -math.inf, hi: float = math.inf, lo_open: bool = False):
     return parse
 
 
+def _config_option(parser: argparse.ArgumentParser, cls: type, name: str, override: str = "", note: str = "",
+                   flag: str = "", **kwargs) -> None:
+    """--NAME (or `flag`) from config field `cls.name`: its help text, and its value parsed to the
+    field's type and checked by the field's own check (`valid` in the error).  `override` names
+    the config key the option overrides (e.g. "train.steps"); `note` adds to the help."""
+    import dataclasses
+
+    spec = {f.name: f for f in dataclasses.fields(cls)}[name]
+    meta, kind = spec.metadata, {"int": int, "float": float, "str": str}[spec.type]
+    check = meta["check"]
+
+    def parse(text: str):
+        try:
+            value = kind(text)
+            ok = check is None or bool(check(value))
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            raise argparse.ArgumentTypeError(f"must be {meta['valid'] or kind.__name__}, got {text}")
+        return value
+
+    help_text = meta["help"] + (f" (overrides {override})" if override else "") + (f"; {note}" if note else "")
+    if "default" in kwargs and kwargs["default"] is not None:
+        help_text += f" (default: {kwargs['default']})"
+    parser.add_argument(flag or "--" + name.replace("_", "-"), type=parse, help=help_text, **kwargs)
+
+
 def _paragraphs(*texts: str) -> str:
     """Help text paragraphs wrapped to the terminal-friendly width (for RawDescriptionHelpFormatter epilogs)."""
     import textwrap
@@ -199,11 +226,12 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 def _add_run_arguments(parser: argparse.ArgumentParser, default_out: str, resume_note: str = "") -> None:
     """The options every training command shares: budget, run directory, seed, resume, quiet."""
-    parser.add_argument("--steps", type=_integer(1), help="total env steps (overrides train.steps; in a staged recipe, "
-                                                         "whose train.init_from names a first stage's config, every "
-                                                         "stage's, as --seed does)")
+    from skillswitch.learn.train import TrainConfig
+
+    _config_option(parser, TrainConfig, "steps", "train.steps", "in a staged recipe, whose train.init_from names a "
+                   "first stage's config, every stage's, as --seed does")
     parser.add_argument("--out", help=f"run directory (default: {default_out})")
-    parser.add_argument("--seed", type=_integer(0), help="seed (overrides train.seed; in a staged recipe every stage's)")
+    _config_option(parser, TrainConfig, "seed", "train.seed", "in a staged recipe every stage's")
     parser.add_argument("--resume", action="store_true",
                         help="continue the run in --out from its last complete checkpoint (the previous one if the "
                              "last is unreadable), with its saved config.yaml unless --config is given" + resume_note)
@@ -222,7 +250,7 @@ def build_parser() -> argparse.ArgumentParser:
     info.set_defaults(func=_cmd_info)
 
     skills = ["recovery", "trot", "pace", "bound", "gallop"]
-    from skillswitch.config import PUSH_FORCE_MAX_N, describe
+    from skillswitch.config import describe
     from skillswitch.learn.sac_config import SACConfig
     from skillswitch.learn.train import TrainConfig
     from skillswitch.tasks.config import TaskConfig
@@ -266,10 +294,8 @@ def build_parser() -> argparse.ArgumentParser:
     multi.add_argument("--config", help="YAML run config with sections train, goal, sac, composite, switch "
                                         "(see configs/multiskill.yaml)")
     _add_run_arguments(multi, str(RUNS / "multiskill-seedS"), resume_note=" (the executor may change)")
-    multi.add_argument("--executor", choices=EXECUTORS, help="where CMA-ES candidates run (overrides switch.executor): "
-                                                             "serial, process (local worker processes) or ray")
-    multi.add_argument("--ray-address", help="with --executor ray: address of a running Ray cluster "
-                                             "(default: start a local Ray with switch.workers CPUs)")
+    _config_option(multi, SwitchSearchConfig, "executor", "switch.executor", choices=EXECUTORS)
+    _config_option(multi, SwitchSearchConfig, "ray_address", "switch.ray_address")
     multi.set_defaults(func=_cmd_train_multiskill)
 
     ev = sub.add_parser("eval", help="evaluate a trained single-skill or multi-skill policy with deterministic rollouts",
@@ -296,19 +322,17 @@ def build_parser() -> argparse.ArgumentParser:
     goal = GoalConfig()
     ev.add_argument("--bands", metavar="NEAR,MID,FAR",
                     help=f"switching: the expert for each distance band (default: {','.join(SWITCH_PATTERNS)})")
-    ev.add_argument("--x1", type=_number(0.0), help=f"near/mid switch distance, m; switching: default the goal task's, {goal.x1}; "
-                                             "multiskill: default the policy's, and only for a gating network that "
-                                             "observes its switch distances (goal.observe_thresholds)")
-    ev.add_argument("--x2", type=_number(0.0), help=f"mid/far switch distance, m, at most the goal task's "
-                                                    f"goal_distance_max ({goal.goal_distance_max:g}) (as --x1; "
-                                                    f"switching default {goal.x2})")
-    ev.add_argument("--turn-gain", type=_number(0.0, lo_open=True), metavar="G",
-                    help="switching: the experts' turn command per radian of goal bearing "
-                         f"(default: the goal task's, {goal.turn_gain:g})")
+    _config_option(ev, GoalConfig, "x1", note=f"switching: default the goal task's, {goal.x1}; multiskill: default the "
+                   "policy's, and only for a gating network that observes its switch distances (goal.observe_thresholds)")
+    _config_option(ev, GoalConfig, "x2", note=f"at most the goal task's goal_distance_max ({goal.goal_distance_max:g}); "
+                   f"as --x1, switching default {goal.x2}")
+    _config_option(ev, GoalConfig, "turn_gain", metavar="G",
+                   note=f"switching only (default: the goal task's, {goal.turn_gain:g})")
     ev.add_argument("--episodes", type=_integer(1), default=20, help="episodes of 10 s (default: 20; multiskill runs two batches of N)")
     ev.add_argument("--seed", type=_integer(0), default=1_000_000, help="evaluation seed (default: 1000000, unused by training)")
-    ev.add_argument("--push", type=_number(0.0, PUSH_FORCE_MAX_N), default=0.0, metavar="N", help="random horizontal pushes of N newtons for 0.1 s, every ~2 s (default: none)")
-    ev.add_argument("--friction", type=_number(0.0, lo_open=True), default=1.0, metavar="F", help="floor friction coefficient (default: 1.0)")
+    _config_option(ev, TaskConfig, "push_force", flag="--push", metavar="N", default=0.0,
+                   note="for 0.1 s, every ~2 s")
+    _config_option(ev, TaskConfig, "friction", metavar="F", default=1.0)
     ev.add_argument("--yaw-rate", type=_number(), metavar="R",
                     help="single skills trained with a turn command: the commanded yaw rate, rad/s (default: 0, straight)")
     ev.add_argument("--json", action="store_true", help="print one JSON object (default: a table)")

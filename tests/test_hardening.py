@@ -65,7 +65,7 @@ def edited_policy(tmp_path, name, edit) -> str:
     (["eval", "multiskill", "--policy", "policies/multiskill", "--yaw-rate", "1"], "--yaw-rate applies to single"),
     (["eval", "multiskill", "--policy", "policies/multiskill", "--x2", "100"], "beyond the farthest goal"),
     (["eval", "walk", "--policy", "policies/trot"], "unknown skill 'walk'"),
-    (["train", "trot", "--steps", "0"], "--steps: must be an integer >= 1"),
+    (["train", "trot", "--steps", "0"], "--steps: must be integer >= 1"),
 ])
 def test_bad_options_are_one_line_errors(capsys, monkeypatch, argv, says):
     monkeypatch.chdir(ROOT)
