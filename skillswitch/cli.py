@@ -224,6 +224,48 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return _print_result(result, True)
 
 
+def _cmd_sweep_thresholds(args: argparse.Namespace) -> int:
+    from skillswitch.evaluate.sweep import (cma_path, grid_pairs, landscape_figure, parse_axis, parse_pairs,
+                                            sweep_thresholds)
+    from skillswitch.learn.executors import make_executor
+
+    if args.pairs is not None:
+        if args.x1 is not None or args.x2 is not None:
+            raise SkillswitchError("--pairs replaces the grid: give either --pairs or --x1 and --x2")
+        pairs = parse_pairs(args.pairs)
+    elif args.x1 is None or args.x2 is None:
+        raise SkillswitchError("give the grid as --x1 A:B:N --x2 C:D:M, or a list as --pairs \"x1,x2;x1,x2\"")
+    else:
+        pairs = grid_pairs(parse_axis(args.x1, "x1"), parse_axis(args.x2, "x2"))
+    reference = parse_pairs(args.reference)[0] if args.reference else None
+    out = Path(args.out) if args.out else None
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+    options = {"max_workers": args.workers} if args.executor == "process" else (
+        {"num_cpus": args.workers} if args.executor == "ray" else {})
+    with make_executor(args.executor, **options) as executor:
+        result = sweep_thresholds(args.policy, pairs, args.episodes, args.seed, args.objective, reference, executor,
+                                  in_flight=args.workers if args.executor != "serial" else 1,
+                                  progress_bar=not args.quiet)
+    if out is not None:
+        from skillswitch.npzio import write_text_atomic
+
+        write_text_atomic(out / "sweep.json", jsonio.dumps(result, indent=1) + "\n")
+        landscape_figure(result, out / "landscape.png", cma_path(args.policy))
+    if args.json:
+        return _print_result(result, True)
+    rows = [f"{'x1':>6} {'x2':>6} {'mean':>9} {'paired_se':>9} {'reach':>6} {'falls':>6}  band_follow near/mid/far"]
+    for c in result["cells"]:
+        follow = "/".join("-" if v is None else f"{v:.2f}" for v in c["band_follow"].values())
+        se = "-" if c["paired_se"] is None else f"{c['paired_se']:.2f}"
+        rows.append(f"{c['x1']:>6.2f} {c['x2']:>6.2f} {c['mean']:>9.2f} {se:>9} {c['goal_reach_rate']:>6.2f} "
+                    f"{c['fall_rate']:>6.2f}  {follow}")
+    print(f"objective {result['objective']} ({'higher' if result['higher_is_better'] else 'lower'} is better), "
+          f"{result['episodes']} episodes, seed {result['seed']}, reference {result['reference']}")
+    print("\n".join(rows))
+    return 0
+
+
 def _add_run_arguments(parser: argparse.ArgumentParser, default_out: str, resume_note: str = "") -> None:
     """The options every training command shares: budget, run directory, seed, resume, quiet."""
     from skillswitch.learn.train import TrainConfig
@@ -359,6 +401,37 @@ def build_parser() -> argparse.ArgumentParser:
                                                           "composite beside it depends on")
     rep.add_argument("--episodes", type=_integer(1), default=20, help="evaluation episodes for eval.json (default: 20)")
     rep.set_defaults(func=_cmd_report)
+
+    from skillswitch.tasks.objectives import OBJECTIVES
+
+    sweep = sub.add_parser(
+        "sweep-thresholds", help="the objective landscape of a composite over switch distances (x1, x2)",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description=_paragraphs(
+            "Every cell runs the same deterministic goal episodes (one seed: the same goals and starts) with the "
+            "composite's gating network told the cell's switch distances (it must observe them: "
+            "goal.observe_thresholds). Per cell: the objective's per-episode mean, its paired standard error against "
+            "the reference cell (the standard error of the per-episode difference), goal reach and fall rates, and "
+            "band_follow (per band, the fraction of its steps whose largest gating weight is the band's expert: "
+            "trot near, bound mid, gallop far).",
+            "objectives: " + "; ".join(f"{o.name}: {o.help}" for o in OBJECTIVES.values())))
+    sweep.add_argument("--policy", required=True, help="the composite's folder (gating.npz + multiskill.json)")
+    sweep.add_argument("--x1", metavar="A:B:N", help="grid: N values of x1 from A to B m (inclusive)")
+    sweep.add_argument("--x2", metavar="C:D:M", help="grid: M values of x2 from C to D m; cells with x1 >= x2 are left out")
+    sweep.add_argument("--pairs", metavar="X1,X2;...", help="a list of cells instead of the grid")
+    sweep.add_argument("--reference", metavar="X1,X2", help="the cell paired_se is taken against (default: the first)")
+    sweep.add_argument("--episodes", type=_integer(2), default=50, help="episodes per cell, shared by every cell (default: 50)")
+    sweep.add_argument("--seed", type=_integer(0), default=1_000_000, help="episode seed (default: 1000000, unused by training)")
+    sweep.add_argument("--objective", choices=tuple(OBJECTIVES), metavar="NAME",
+                       help="what each episode scores (default: the objective the policy's multiskill.json names, else r_g): "
+                            + ", ".join(OBJECTIVES))
+    sweep.add_argument("--out", help="folder for sweep.json and landscape.png (the heatmap, with the CMA-ES path of the "
+                                     "policy's cma_history.json drawn on it)")
+    sweep.add_argument("--executor", choices=EXECUTORS, default="serial", help="where cells run (default: serial)")
+    sweep.add_argument("--workers", type=_integer(1), default=2, help="process / ray: cells at once (default: 2)")
+    sweep.add_argument("--json", action="store_true", help="print one JSON object (default: a table)")
+    sweep.add_argument("--quiet", action="store_true", help="no progress bar")
+    sweep.set_defaults(func=_cmd_sweep_thresholds)
 
     bench = sub.add_parser("bench", help="measure throughput (env: our env vs raw MuJoCo; learner: our SAC vs SB3)")
     bench.add_argument("what", choices=["env", "learner"], help="what to benchmark")

@@ -31,6 +31,7 @@ from skillswitch.evaluate.rollout import DT
 from skillswitch.policies.multiskill import MultiSkillPolicy, load_multiskill, save_multiskill, trained_goal_config
 from skillswitch.tasks.falls import ON_FEET_HOLD_STEPS, RECOVERY_DEADLINE_S, FallCounter, on_its_feet
 from skillswitch.tasks.goal import EXPERTS, SWITCH_PATTERNS, GoalConfig, GoalTask, band_index
+from skillswitch.tasks.objectives import EpisodeTotals
 from skillswitch.tasks.runner import Step, run
 
 
@@ -76,11 +77,12 @@ def evaluation_goal_config(policy: MultiSkillPolicy, **overrides) -> GoalConfig:
 
 
 def run_goal_episodes(policy: MultiSkillPolicy, task: GoalTask, steps: int, before_step: StepHook | None = None,
-                      record_qpos: bool = False) -> GoalRollout:
+                      record_qpos: bool = False, on_step: Callable[[Step], None] | None = None) -> GoalRollout:
     """Step a freshly reset `task` `steps` times with `policy`'s deterministic action.
 
     `before_step(task, t)` may push robots or move goals before step t; the
-    observation is then taken again, so the policy sees the goal it is judged on."""
+    observation is then taken again, so the policy sees the goal it is judged on.
+    `on_step(step)` sees every step too (e.g. `tasks.objectives.EpisodeTotals.add`)."""
     rec = {k: [] for k in ("distance", "weights", "foot_contact", "forward_speed", "tilt_deg", "height", "fallen",
                            "goal_xy", "qpos")}
 
@@ -100,6 +102,8 @@ def run_goal_episodes(policy: MultiSkillPolicy, task: GoalTask, steps: int, befo
         rec["goal_xy"].append(task.goal_xy.copy())
         if record_qpos:
             rec["qpos"].append(np.array([d.qpos for d in task.sim.datas]))
+        if on_step is not None:
+            on_step(step)
 
     run(task, act, steps, on_step=record, before_step=before_step)
     out = {k: np.array(v) for k, v in rec.items()}
@@ -188,10 +192,14 @@ def band_statistics(r: GoalRollout, context: np.ndarray) -> dict:
 
 
 # ---------------------------------------------------------------------- evaluation
-def _batch(policy: MultiSkillPolicy, config: GoalConfig, episodes: int, seed: int) -> GoalRollout:
+def goal_batch(policy: MultiSkillPolicy, config: GoalConfig, episodes: int, seed: int
+               ) -> tuple[GoalRollout, dict[str, np.ndarray]]:
+    """`episodes` deterministic episodes of `policy` in the goal task `config` (seed `seed`: the
+    same goals and starts whatever the thresholds), and every objective per episode."""
     task = GoalTask(config, num=episodes, seed=seed)
     task.reset()
-    return run_goal_episodes(policy, task, config.episode_steps)
+    totals = EpisodeTotals(task)
+    return run_goal_episodes(policy, task, config.episode_steps, on_step=totals.add), totals.values()
 
 
 def _reach(r: GoalRollout) -> tuple[np.ndarray, np.ndarray]:
@@ -224,8 +232,8 @@ def evaluate_multiskill(policy: MultiSkillPolicy, episodes: int = 20, seed: int 
     if episode_steps is not None:
         overrides["episode_steps"] = episode_steps
     config = evaluation_goal_config(policy, **overrides)
-    rollout = _batch(policy, config, episodes, seed)
-    front = _batch(policy, dataclasses.replace(config, goal_angle_max_deg=FRONT_ANGLE_DEG), episodes, seed + 1)
+    rollout, objectives = goal_batch(policy, config, episodes, seed)
+    front, _ = goal_batch(policy, dataclasses.replace(config, goal_angle_max_deg=FRONT_ANGLE_DEG), episodes, seed + 1)
     context, falls = step_contexts(rollout, config.x1, config.x2)
     reached, time_to_goal = _reach(rollout)
     told = [f.recovered for robot in falls for f in robot if f.recovered is not None]
@@ -244,6 +252,8 @@ def evaluate_multiskill(policy: MultiSkillPolicy, episodes: int = 20, seed: int 
         "falls": sum(len(robot) for robot in falls),
         "recovered_falls": float(np.mean(told)) if told else None,
         "bands": band_statistics(rollout, context),
+        # per-episode means of every objective (tasks.objectives), on the first batch
+        "objectives": {name: float(v.mean()) for name, v in objectives.items()},
     }
 
 

@@ -15,14 +15,13 @@ import numpy as np
 
 from skillswitch.errors import SkillswitchError
 from skillswitch.evaluate.gait_classifier import classify_gait
-from skillswitch.robot.constants import CONTROL_HZ
+from skillswitch.robot.constants import CONTROL_HZ, GRAVITY
 from skillswitch.tasks.config import TaskConfig
 from skillswitch.tasks.falls import ON_FEET_HOLD_STEPS, RECOVERY_DEADLINE_S, recovered_upright
 from skillswitch.tasks.runner import Step, run
 from skillswitch.tasks.skills import SkillTask
 
 DT = 1.0 / CONTROL_HZ
-GRAVITY = 9.81
 
 Policy = Callable[[np.ndarray], np.ndarray]
 

@@ -56,3 +56,5 @@ def _read_constants():
 NOMINAL_POSE, JOINT_LOWER, JOINT_UPPER, KP, KD, TORQUE_LIMIT = _read_constants()
 for _array in (NOMINAL_POSE, JOINT_LOWER, JOINT_UPPER, KP, KD, TORQUE_LIMIT):
     _array.setflags(write=False)
+
+GRAVITY = 9.81   # m/s^2, as the model's option/gravity

@@ -1,0 +1,89 @@
+"""Per-episode objectives of goal-task episodes: what a switch-distance search can optimise.
+
+Every objective is a number per episode, computed from running sums that
+`EpisodeTotals.add` takes from each `tasks.runner.Step` of a `GoalTask`, so one
+rollout yields all of them and every consumer (CMA-ES candidate fitness, the
+threshold sweep, `eval multiskill --json`) means the same thing by a name.
+
+  r_g                the normalised goal-tracking term summed over the episode
+                     (r_vg / speed_cap^2, the sum / 16: each step in [0, 1])
+  r_g_raw            the paper's raw r_g summed (up to 8 + 4 cap^2 + 4 a step)
+  r                  the training reward summed, with the episode's own contact
+                     pattern: a candidate is paid for agreeing with itself
+  fall_cost          falls in the episode (`tasks.falls.FallCounter`)
+  energy             mechanical joint work, sum_t sum_j |tau_j qdot_j| dt, J
+  cost_of_transport  energy / (m g path length), the path floored at 1 m
+  r_g_energy         r_g - energy / (m g * 1 m): reaching the goal at a price on
+                     energy, one unit of r_g (a step at the goal, upright) per
+                     the work of lifting the robot by 1 m
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from skillswitch import rewards
+from skillswitch.robot.constants import GRAVITY
+from skillswitch.tasks.skills import DT
+
+COT_MIN_PATH_M = 1.0   # cost of transport divides by at least this path (a robot that stays put)
+
+
+@dataclass(frozen=True)
+class Objective:
+    name: str
+    higher_is_better: bool
+    unit: str
+    help: str
+
+
+OBJECTIVES = {o.name: o for o in (
+    Objective("r_g", True, "", "the normalised goal-tracking term r_g summed over the episode"),
+    Objective("r_g_raw", True, "", "the paper's raw r_g summed over the episode"),
+    Objective("r", True, "", "the training reward r summed over the episode, with the episode's own contact pattern"),
+    Objective("fall_cost", False, "falls", "falls in the episode"),
+    Objective("energy", False, "J", "mechanical joint work over the episode, sum |tau qdot| dt"),
+    Objective("cost_of_transport", False, "", "mechanical work / (m g path length), path floored at 1 m"),
+    Objective("r_g_energy", True, "", "r_g summed minus the mechanical work in units of m g x 1 m"),
+)}
+
+
+def objective(name: str) -> Objective:
+    from skillswitch.errors import SkillswitchError
+
+    if name not in OBJECTIVES:
+        raise SkillswitchError(f"unknown objective {name!r}; valid: {', '.join(OBJECTIVES)}")
+    return OBJECTIVES[name]
+
+
+class EpisodeTotals:
+    """Running per-robot sums over the steps of one batch of goal-task episodes (`add` each
+    `tasks.runner.Step`); `values()` gives every objective per robot."""
+
+    def __init__(self, task):
+        n = task.num
+        self.task = task
+        self.mass = float(task.sim.models[0].body_mass.sum())
+        self.r_g, self.r_g_raw, self.r = np.zeros(n), np.zeros(n), np.zeros(n)
+        self.falls, self.work, self.path = np.zeros(n), np.zeros(n), np.zeros(n)
+        self._xy = task.sim.state.base_pos[:, :2].copy()
+
+    def add(self, step) -> None:
+        s, c = step.state, self.task.config
+        self.r_g += rewards.goal_tracking(s, self.task.goal_xy, c.base_height_target, c.speed_cap, normalized=True)
+        self.r_g_raw += rewards.goal_tracking(s, self.task.goal_xy, c.base_height_target, c.speed_cap)
+        self.r += step.reward
+        self.falls += step.info["components"]["fell"]
+        self.work += np.abs(s.joint_torque * s.joint_vel).sum(axis=1) * DT
+        xy = s.base_pos[:, :2]
+        self.path += np.linalg.norm(xy - self._xy, axis=1)
+        self._xy = xy.copy()
+
+    def values(self) -> dict[str, np.ndarray]:
+        """Every objective of OBJECTIVES, (N,) per episode."""
+        weight = self.mass * GRAVITY
+        return {"r_g": self.r_g.copy(), "r_g_raw": self.r_g_raw.copy(), "r": self.r.copy(),
+                "fall_cost": self.falls.copy(), "energy": self.work.copy(),
+                "cost_of_transport": self.work / (weight * np.maximum(self.path, COT_MIN_PATH_M)),
+                "r_g_energy": self.r_g - self.work / weight}
