@@ -18,7 +18,7 @@ from skillswitch.policies.saved import load_policy
 from skillswitch.tasks.goal import EXPERTS, GOAL_OBS, GoalConfig, GoalTask
 
 EVAL_KEYS = {"episodes", "seed", "push_n", "goal_reach_rate", "goal_reach_rate_front", "mean_time_to_goal_s",
-             "fall_rate", "recovered_falls", "x1", "x2", "bands"}
+             "fall_rate", "recovered_falls", "x1", "x2", "bands", "objectives"}
 
 
 def save_experts(root, scale=0.3, seed=0):
@@ -96,6 +96,11 @@ def test_evaluation_reports_every_key_in_range(policies_dir):
     result = evaluate_multiskill(policy, episodes=4, seed=3, push=30.0, episode_steps=100)
     assert EVAL_KEYS <= set(result)
     assert (result["x1"], result["x2"]) == (2.0, 4.0)
+    from skillswitch.tasks.objectives import OBJECTIVES
+
+    objectives = result["objectives"]
+    assert set(objectives) == set(OBJECTIVES) and objectives["energy"] > 0 and objectives["r_g_raw"] > objectives["r_g"]
+    assert objectives["fall_cost"] * 4 == pytest.approx(result["falls"])   # per-episode mean of the same falls
     for key in ("goal_reach_rate", "goal_reach_rate_front", "fall_rate"):
         assert 0.0 <= result[key] <= 1.0
     assert result["recovered_falls"] is None or 0.0 <= result["recovered_falls"] <= 1.0

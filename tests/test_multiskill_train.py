@@ -13,7 +13,7 @@ from skillswitch.errors import SkillswitchError
 from skillswitch.learn import sac
 from skillswitch.learn.multiskill import MultiSkillTrainee, multiskill_run_config, train_multiskill
 from skillswitch.learn.executors import make_executor
-from skillswitch.learn.fitness import BranchAndTrainFitness, Candidate, goal_return
+from skillswitch.learn.fitness import BranchAndTrainFitness, Candidate, RolloutFitness, goal_objectives
 from skillswitch.learn.switching import score_candidate
 from skillswitch.npzio import load_npz
 from skillswitch.policies.multiskill import load_multiskill
@@ -242,9 +242,43 @@ def test_a_fitness_on_the_whole_reward_counts_the_candidates_contact_pattern(tmp
     trainee = MultiSkillTrainee(multiskill_run_config(random_experts_dir, tiny_config), tmp_path / "run")
     state = trainee.init_state(jax.random.PRNGKey(0))
     goal = trainee.config.goal
-    r_g = [goal_return(state, 2, 5, goal, x) for x in ((0.5, 1.0), (10.0, 14.0))]
-    r = [goal_return(state, 2, 5, goal, x, term="r") for x in ((0.5, 1.0), (10.0, 14.0))]
-    assert r_g[0] == r_g[1] and r[0] != r[1] and r[0] != r_g[0]
+    near, far = (goal_objectives(state, 2, 5, goal, x) for x in ((0.5, 1.0), (10.0, 14.0)))
+    np.testing.assert_array_equal(near["r_g"], far["r_g"])
+    assert (near["r"] != far["r"]).any() and (near["r"] != near["r_g"]).any()
+
+
+def test_the_rollout_fitness_scores_the_policy_told_each_candidates_thresholds(tmp_path, random_experts_dir):
+    """switch.candidate_fitness rollout: no training, the candidate's thresholds reach the observing gating
+    network, the same candidate scores the same, and a blind gating network is refused."""
+    config = tmp_path / "told.yaml"
+    config.write_text(yaml.safe_dump({**TINY, "goal": {**TINY["goal"], "observe_thresholds": True},
+                                      "switch": {**TINY["switch"], "candidate_fitness": "rollout", "fitness": "energy"}}))
+    run_config = multiskill_run_config(random_experts_dir, config)
+    trainee = MultiSkillTrainee(run_config, tmp_path / "run")
+    state = trainee.init_state(jax.random.PRNGKey(0))
+    fitness = RolloutFitness(state, run_config.goal, "energy")
+    near, far = fitness(candidate(0.5, 1.0, seed=3, episodes=2)), fitness(candidate(10.0, 14.0, seed=3, episodes=2))
+    assert near != far and near == fitness(candidate(0.5, 1.0, seed=3, episodes=2))
+    told = goal_objectives(state, 2, 3, run_config.goal, (0.5, 1.0))["energy"]
+    assert near == pytest.approx(told.mean())    # energy: lower is better, the cost is its mean
+    assert RolloutFitness(state, run_config.goal, "r_g")(candidate(0.5, 1.0, seed=3, episodes=2)) == pytest.approx(
+        -goal_objectives(state, 2, 3, run_config.goal, (0.5, 1.0))["r_g"].mean())
+    with pytest.raises(SkillswitchError, match="observes its switch distances"):
+        RolloutFitness(state, goal_config(), "r_g")
+    with pytest.raises(SkillswitchError, match="unknown objective 'speed'"):
+        RolloutFitness(state, run_config.goal, "speed")
+    blind = tmp_path / "blind.yaml"
+    blind.write_text(yaml.safe_dump({**TINY, "switch": {**TINY["switch"], "candidate_fitness": "rollout"}}))
+    with pytest.raises(SkillswitchError, match="needs goal.observe_thresholds"):
+        multiskill_run_config(random_experts_dir, blind)
+    # a training run with it: CMA-ES generations record their own best and mean, the export its objective
+    train_multiskill(run_config, tmp_path / "trained", progress_bar=False)
+    history = json.loads((tmp_path / "trained" / "cma_history.json").read_text())["generations"]
+    for g in history:
+        costs = [c[2] for c in g["candidates"]]
+        assert g["generation_best_cost"] == min(costs) and g["generation_mean_cost"] == pytest.approx(np.mean(costs))
+    meta = load_multiskill(tmp_path / "trained").metadata
+    assert meta["objective"] == "energy" and meta["candidate_fitness"] == "rollout"
 
 
 def test_a_far_goal_off_the_heading_asks_for_the_bound_in_training_and_in_candidates(tmp_path, random_experts_dir):

@@ -5,9 +5,18 @@ A fitness is an object that holds what every candidate of a generation shares
 it to the workers once per generation and calls it with each typed `Candidate`
 (its thresholds, seed and budget), so a value depends on nothing but the two.
 
-`BranchAndTrainFitness` is ours for a gating network blind to its thresholds
-(docs/design.md): branch the learner, train K SAC updates on replay batches
-relabelled for the candidate's thresholds, score E evaluation episodes.
+Both RL fitnesses score E evaluation episodes of a policy at the candidate's
+thresholds by an objective of `tasks.objectives` (the cost is minus its
+per-episode mean, or the mean for an objective where lower is better):
+  `RolloutFitness`        for a gating network that observes its thresholds: the
+                          current policy, told the candidate's, on E episodes
+                          every candidate shares (common random numbers); no
+                          training, so the fitness differences are the
+                          thresholds' alone;
+  `BranchAndTrainFitness` for a gating network blind to them (the paper's
+                          setting; docs/design.md): branch the learner, train K
+                          SAC updates on replay batches relabelled for the
+                          candidate's thresholds, then score the branch.
 `SyntheticBowlFitness` has a known optimum, for tests and smoke runs.
 """
 from __future__ import annotations
@@ -21,9 +30,10 @@ import numpy as np
 
 from skillswitch.errors import SkillswitchError
 from skillswitch.tasks.goal import COMPONENTS, GoalConfig, GoalTask, goal_bearing, goal_layout, relabel, threshold_features
-from skillswitch.tasks.runner import Step, run
+from skillswitch.tasks.objectives import EpisodeTotals, objective as objective_named
+from skillswitch.tasks.runner import run
 
-FITNESS_TERMS = ("r_g", "r")   # what an evaluation sums: the goal term or the whole reward
+CANDIDATE_FITNESSES = ("branch_and_train", "rollout")
 
 
 @dataclass(frozen=True)
@@ -45,26 +55,46 @@ class Candidate:
 Fitness = Callable[[Candidate], float]
 
 
-def goal_return(state, episodes: int, seed: int, goal: GoalConfig, thresholds: tuple[float, float] | None = None,
-                term: str = "r_g") -> float:
-    """Sum of r_g (`term` "r": of the whole reward) over `episodes` deterministic episodes of
+def goal_objectives(state, episodes: int, seed: int, goal: GoalConfig,
+                    thresholds: tuple[float, float] | None = None) -> dict[str, np.ndarray]:
+    """Every objective (`tasks.objectives`) per episode of `episodes` deterministic episodes of
     `state`'s composite in the goal task, switching at `thresholds` (default goal's): a gating
     network that observes them follows them, and r's contact term asks for their patterns."""
     from skillswitch.learn import sac
 
-    if term not in FITNESS_TERMS:
-        raise SkillswitchError(f"unknown fitness term {term!r}; valid: {', '.join(FITNESS_TERMS)}")
     if thresholds is not None:
         goal = dataclasses.replace(goal, x1=float(thresholds[0]), x2=float(thresholds[1]))
     task = GoalTask(goal, num=episodes, seed=seed)
-    total = [0.0]
+    obs = task.reset()
+    totals = EpisodeTotals(task)
+    run(task, lambda o, t: np.asarray(sac.act(state, o, None, deterministic=True)), goal.episode_steps,
+        obs=obs, on_step=totals.add)
+    return totals.values()
 
-    def add(step: Step) -> None:
-        total[0] += float((step.reward if term == "r" else step.info["components"]["r_g"]).sum())
 
-    run(task, lambda obs, t: np.asarray(sac.act(state, obs, None, deterministic=True)), goal.episode_steps,
-        obs=task.reset(), on_step=add)
-    return total[0]
+def score(values: dict[str, np.ndarray], objective: str) -> float:
+    """The per-episode mean of `objective`, signed so that higher is better."""
+    mean = float(np.mean(values[objective]))
+    return mean if objective_named(objective).higher_is_better else -mean
+
+
+@dataclass(frozen=True)
+class RolloutFitness:
+    """-score of the current policy told the candidate's thresholds, on E episodes of the goal task
+    seeded by the candidate's seed (the generation's, under common random numbers)."""
+    state: Any             # the SACState whose actor is the composite; never modified
+    goal: GoalConfig       # the evaluation task (the training task: its goals, starts and pushes)
+    objective: str = "r_g"
+
+    def __post_init__(self):
+        objective_named(self.objective)
+        if not self.goal.observe_thresholds:
+            raise SkillswitchError("the rollout fitness needs a gating network that observes its switch distances "
+                                   "(goal.observe_thresholds): a blind one would score every candidate alike")
+
+    def __call__(self, candidate: Candidate) -> float:
+        values = goal_objectives(self.state, candidate.eval_episodes, candidate.seed, self.goal, candidate.thresholds)
+        return -score(values, self.objective)
 
 
 @dataclass(frozen=True)
@@ -74,14 +104,14 @@ class BranchAndTrainFitness:
     The branch is a copy of `state` with its PRNG key folded with the candidate's seed; it
     trains on `batches` (K pre-drawn `ReplayBuffer.sample` batches shared by the generation:
     common random numbers) relabelled for the candidate's thresholds, and, if the gating
-    network observes its thresholds, observing the candidate's.  Returns -(sum of `term` over
-    E episodes of the branch at the candidate's thresholds), via `evaluate`."""
+    network observes its thresholds, observing the candidate's.  Returns -`evaluate`(branch, E, seed, thresholds): by default the branch's `score` on
+    the objective over E episodes at the candidate's thresholds."""
     state: Any                           # the shared SACState (gating + critics + optimizers); never modified
     batches: Mapping[str, np.ndarray]    # (K, B, ...) with "reward_components" and "distance"
     component_names: tuple[str, ...]     # the columns of batches["reward_components"]
     goal: GoalConfig                     # reward settings, threshold observation, evaluation task
-    term: str = "r_g"                    # FITNESS_TERMS
-    # evaluate(state, episodes, seed, thresholds) -> sum; None: `goal_return` on `goal` summing `term`
+    objective: str = "r_g"               # tasks.objectives.OBJECTIVES
+    # evaluate(state, episodes, seed, thresholds) -> score, higher is better; None: `score` on `objective`
     evaluate: Callable[..., float] | None = None
 
     def __post_init__(self):
@@ -91,8 +121,7 @@ class BranchAndTrainFitness:
                                    f"have {list(self.component_names)}")
         if "distance" not in self.batches:
             raise SkillswitchError("branch-and-train fitness: the batches need each transition's 'distance'")
-        if self.term not in FITNESS_TERMS:
-            raise SkillswitchError(f"unknown fitness term {self.term!r}; valid: {', '.join(FITNESS_TERMS)}")
+        objective_named(self.objective)
 
     def __call__(self, candidate: Candidate) -> float:
         import jax
@@ -118,7 +147,8 @@ class BranchAndTrainFitness:
         state = sac.copy_state(self.state)
         state = state.replace(key=jax.random.fold_in(state.key, candidate.seed % 2**31))
         state, _ = sac.update_many(state, batches)
-        evaluate = self.evaluate or (lambda branch, **kw: goal_return(branch, goal=self.goal, term=self.term, **kw))
+        evaluate = self.evaluate or (lambda branch, **kw: score(goal_objectives(branch, goal=self.goal, **kw),
+                                                                self.objective))
         return -float(evaluate(state, episodes=candidate.eval_episodes, seed=candidate.seed, thresholds=(x1, x2)))
 
 

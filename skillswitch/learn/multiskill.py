@@ -11,10 +11,13 @@ The same training loop as the single skills (`train.run_training`) with a
     the goal, and every sampled batch is relabelled for the current thresholds
     (older transitions were collected under older ones);
   - every `switch.rl_iterations_per_generation` epochs one CMA-ES generation runs
-    (`learn.switching`): each candidate branches the learner, trains K updates on
-    one shared draw of replay batches relabelled for its thresholds, and is scored
-    by -sum r_g (or -sum r, `switch.fitness`) over E evaluation episodes; training goes on with the generation's
-    thresholds. Candidates run serially, in local processes or as Ray tasks.
+    (`learn.switching`): each candidate is scored on the objective `switch.fitness`
+    over E evaluation episodes, either of the current policy told its thresholds
+    (`switch.candidate_fitness: rollout`, for a gating network that observes them)
+    or of a branch of the learner trained K updates on one shared draw of replay
+    batches relabelled for its thresholds (`branch_and_train`); training goes on
+    with the generation's thresholds. Candidates run serially, in local processes
+    or as Ray tasks.
 A run directory holds what a single-skill run holds, with `gating.npz` +
 `multiskill.json` (the exported composite, `policies.multiskill`) instead of
 `policy.*`, and `cma_history.json`.
@@ -30,7 +33,7 @@ import numpy as np
 from skillswitch.config import build, field, interval, load_run_file, load_yaml, number_in, to_dict, validate
 from skillswitch.errors import SkillswitchError
 from skillswitch.learn.executors import EXECUTORS, make_executor
-from skillswitch.learn.fitness import BranchAndTrainFitness
+from skillswitch.learn.fitness import BranchAndTrainFitness, RolloutFitness
 from skillswitch.learn.replay import named_components
 from skillswitch.learn.switching import HISTORY_FILE, SwitchSearch, SwitchSearchConfig
 from skillswitch.learn.train import TrainConfig, is_run_config, run_training
@@ -82,6 +85,11 @@ class MultiSkillRunConfig:
     sac: object               # SACConfig
     composite: CompositeConfig
     switch: SwitchSearchConfig
+
+    def __post_init__(self):
+        if self.switch.candidate_fitness == "rollout" and not self.goal.observe_thresholds:
+            raise SkillswitchError("switch.candidate_fitness: rollout needs goal.observe_thresholds: true (a gating "
+                                   "network blind to its thresholds would score every candidate alike)")
 
     def to_dict(self) -> dict:
         return {"experts": self.experts, "expert_sha256": dict(self.expert_sha256), "train": to_dict(self.train),
@@ -250,18 +258,24 @@ class MultiSkillTrainee:
             record = self.run_generation(state, replay)
             self.task.set_thresholds(record["x1"], record["x2"])
             out.update({"switch/generation": record["generation"], "switch/best_cost": record["best_cost"],
-                        "switch/generation_best_cost": record["generation_best_cost"], "switch/sigma": record["sigma"],
+                        "switch/generation_best_cost": record["generation_best_cost"],
+                        "switch/generation_mean_cost": record["generation_mean_cost"], "switch/sigma": record["sigma"],
+                        "switch/std_x1": record["stds"][0], "switch/std_x2": record["stds"][1],
                         "switch/x1": record["x1"], "switch/x2": record["x2"]})
         return out
 
     def run_generation(self, state, replay) -> dict:
-        """One CMA-ES generation; its candidates share one draw of replay batches (common random numbers)."""
+        """One CMA-ES generation; its candidates share their evaluation episodes and, branching, one draw of
+        replay batches (common random numbers)."""
         c = self.config.switch
-        batches = replay.sample(np.random.default_rng(self.search.generation_seed()), self.sac.batch_size,
-                                c.candidate_updates)
-        fitness = BranchAndTrainFitness(state, {k: batches[k] for k in ("obs", "action", "next_obs", "terminated", "reward",
-                                                                        "reward_components", "distance")},
-                                        COMPONENTS, self.config.goal, term=c.fitness)
+        if c.candidate_fitness == "rollout":
+            fitness = RolloutFitness(state, self.config.goal, c.fitness)
+        else:
+            batches = replay.sample(np.random.default_rng(self.search.generation_seed()), self.sac.batch_size,
+                                    c.candidate_updates)
+            fitness = BranchAndTrainFitness(state, {k: batches[k] for k in ("obs", "action", "next_obs", "terminated",
+                                                                            "reward", "reward_components", "distance")},
+                                            COMPONENTS, self.config.goal, objective=c.fitness)
         if self._executor is None:  # kept for the run: workers keep their imports and compiled updates
             self._executor = make_executor(c.executor, **c.executor_options())
         return self.search.step(fitness, self._executor)
@@ -280,6 +294,7 @@ class MultiSkillTrainee:
             "weighting": self.config.composite.weighting, "x1": self.task.x1, "x2": self.task.x2,
             "gating_hidden": list(self.config.composite.gating_hidden),
             "goal_config": to_dict(self.config.goal), "cma_generations": self.search.generation,
+            "objective": self.config.switch.fitness, "candidate_fitness": self.config.switch.candidate_fitness,
             "env_steps": env_steps, "epoch": epoch, "code_version": __version__})
 
     def postfix(self, summary: dict) -> dict:

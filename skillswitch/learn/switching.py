@@ -40,12 +40,13 @@ from skillswitch import jsonio
 from skillswitch.config import boolean, build, field, integer, positive, to_dict, validate
 from skillswitch.errors import SkillswitchError
 from skillswitch.learn.executors import EXECUTORS, Executor, SerialExecutor
-from skillswitch.learn.fitness import FITNESS_TERMS, Candidate, Fitness
+from skillswitch.learn.fitness import CANDIDATE_FITNESSES, Candidate, Fitness
+from skillswitch.tasks.objectives import OBJECTIVES
 from skillswitch.npzio import load_npz, save_npz_atomic, write_text_atomic
 
 HISTORY_FILE = "cma_history.json"
 RECORD_KEYS = ("generation", "x1", "x2", "mean", "sigma", "stds", "best_x", "best_cost",
-               "generation_best_cost", "seed", "candidates")
+               "generation_best_cost", "generation_mean_cost", "seed", "candidates")
 THRESHOLD_SOURCES = ("mean", "best")
 
 
@@ -71,9 +72,16 @@ class SwitchSearchConfig:
     eval_episodes: int = field(2, "E: evaluation episodes of a candidate's branched policy", integer(1), "integer >= 1")
     # Ours: with a gating network that follows its thresholds (goal.observe_thresholds), -sum r_g
     # prefers the fastest gait everywhere and leaves the bound no band (docs/experiments.md).
-    fitness: str = field("r_g", "what a candidate's evaluation episodes sum, negated: r_g (the paper's goal tracking) "
-                         "or r (the whole reward, with the candidate's own contact pattern and the fall cost)",
-                         lambda x: x in FITNESS_TERMS, " or ".join(FITNESS_TERMS))
+    fitness: str = field("r_g", "the objective a candidate's evaluation episodes score (tasks.objectives): "
+                         + ", ".join(OBJECTIVES) + "; r_g is the paper's goal tracking", lambda x: x in OBJECTIVES,
+                         " or ".join(OBJECTIVES))
+    # Ours (docs/design.md, "CMA-ES fitness"): a gating network that observes its thresholds can be
+    # scored at a candidate's without training; a blind one hears of it only through training.
+    candidate_fitness: str = field(
+        "branch_and_train", "how a candidate is scored: branch_and_train (K SAC updates on replay relabelled for it, "
+        "then E episodes; the paper's setting) or rollout (the current policy told the candidate's thresholds on E "
+        "shared episodes, no training; needs goal.observe_thresholds)", lambda x: x in CANDIDATE_FITNESSES,
+        " or ".join(CANDIDATE_FITNESSES))
     common_random_numbers: bool = field(
         True, "all candidates of a generation share one seed (same replay batches, SAC noise and evaluation "
         "episodes), so their fitness differences come from the thresholds, not from sampling luck",
@@ -249,6 +257,7 @@ class SwitchSearch:
           stds                  the search distribution's standard deviation per coordinate
           best_x, best_cost     the best candidate (repaired) and its fitness, so far
           generation_best_cost  the best fitness of this generation
+          generation_mean_cost  the mean finite fitness of this generation (null if none is finite)
           seed                  the generation's seed (`generation_seed`)
           candidates            [[x1, x2, fitness], ...] as evaluated
         """
@@ -259,6 +268,7 @@ class SwitchSearch:
         if len(values) != len(candidates):
             raise SkillswitchError(f"SwitchSearch.tell: {len(values)} fitness values for {len(candidates)} candidates")
         told = [v if math.isfinite(v) else math.inf for v in values]
+        finite = [v for v in told if math.isfinite(v)]
         seed = self.generation_seed()
         self.es.tell(self._pending, told)
         self._pending = None
@@ -279,6 +289,7 @@ class SwitchSearch:
             "best_x": None if self.best_x is None else list(self.best_x),
             "best_cost": _json_number(self.best_cost),
             "generation_best_cost": _json_number(told[i]),
+            "generation_mean_cost": _json_number(float(np.mean(finite)) if finite else math.inf),
             "seed": seed,
             "candidates": [[x1, x2, _json_number(v)] for (x1, x2), v in zip(candidates, told)],
         }
