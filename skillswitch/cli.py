@@ -266,6 +266,30 @@ def _cmd_sweep_thresholds(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_energetics(args: argparse.Namespace) -> int:
+    from skillswitch.evaluate.energetics import energetics, energetics_figure
+    from skillswitch.npzio import write_text_atomic
+
+    result, windows = energetics(args.policy, args.episodes, args.seed, progress_bar=not args.quiet)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(out / "energetics.json", jsonio.dumps(result, indent=1) + "\n")
+    energetics_figure(result, windows, out / "energetics.png")
+    if args.json:
+        return _print_result(result, True)
+    for gait, g in result["gaits"].items():
+        lo, hi = g["speed_range"] or (float("nan"),) * 2
+        print(f"{gait:>7}: {g['windows']:4d} windows, speed {lo:.2f}-{hi:.2f} m/s (median {g['median_speed']:.2f}), "
+              f"median CoT {g['median_cot']:.2f}")
+    for name, s in result["switches"].items():
+        print(f"{name}: shared speeds {s['shared_speeds']}, curves cross at {s['crossings'] or 'none'}")
+    if "composite" in result:
+        c = result["composite"]
+        print(f"composite: x1 {c['x1']:.2f} m at {c['speed_at_x1']:.2f} m/s, x2 {c['x2']:.2f} m at {c['speed_at_x2']:.2f} m/s")
+    print(f"wrote {out / 'energetics.json'} and {out / 'energetics.png'}")
+    return 0
+
+
 def _add_run_arguments(parser: argparse.ArgumentParser, default_out: str, resume_note: str = "") -> None:
     """The options every training command shares: budget, run directory, seed, resume, quiet."""
     from skillswitch.learn.train import TrainConfig
@@ -432,6 +456,23 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--json", action="store_true", help="print one JSON object (default: a table)")
     sweep.add_argument("--quiet", action="store_true", help="no progress bar")
     sweep.set_defaults(func=_cmd_sweep_thresholds)
+
+    energy = sub.add_parser(
+        "energetics", help="each gait's cost of transport against speed, and the composite's speed at its switches",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description=_paragraphs(
+            "Deterministic episodes of each gait expert (half calm, half under 50 N pushes), cut into 1 s windows: "
+            "per window the speed and the mechanical cost of transport (joint work / (m g path)); per 0.1 m/s bin the "
+            "median. Where two gaits' curves cross is where an energy-minimising animal would switch (Hoyt and Taylor "
+            "1981). With a composite in POLICY/multiskill, also its forward speed against the distance to the goal, "
+            "so its switch distances read as speeds."))
+    energy.add_argument("--policy", required=True, help="folder holding trot/, pace/, bound/, gallop/ (and multiskill/)")
+    energy.add_argument("--episodes", type=_integer(2), default=10, help="episodes per gait and for the composite (default: 10)")
+    energy.add_argument("--seed", type=_integer(0), default=1_000_000, help="episode seed (default: 1000000)")
+    energy.add_argument("--out", default="energetics", help="folder for energetics.json and energetics.png (default: energetics)")
+    energy.add_argument("--json", action="store_true", help="print one JSON object")
+    energy.add_argument("--quiet", action="store_true", help="no progress bar")
+    energy.set_defaults(func=_cmd_energetics)
 
     bench = sub.add_parser("bench", help="measure throughput (env: our env vs raw MuJoCo; learner: our SAC vs SB3)")
     bench.add_argument("what", choices=["env", "learner"], help="what to benchmark")

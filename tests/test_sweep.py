@@ -110,3 +110,27 @@ def test_grid_and_list_parsing():
     assert grid_pairs(parse_axis("1:3:3", "x1"), parse_axis("2:4:2", "x2")) == [(1.0, 2.0), (1.0, 4.0), (2.0, 4.0),
                                                                                 (3.0, 4.0)]
     assert parse_pairs("2,5; 1.99,7.33") == [(2.0, 5.0), (1.99, 7.33)]
+
+
+def test_energetics_curves_and_their_crossings():
+    from skillswitch.evaluate.energetics import MIN_WINDOWS, crossings, curve
+
+    speeds = np.repeat([0.55, 0.65, 0.75], MIN_WINDOWS)
+    cots = np.repeat([3.0, 2.0, 1.0], MIN_WINDOWS)
+    c = curve(np.append(speeds, 1.95), np.append(cots, 9.0))      # one lone window at 1.95 m/s: no bin
+    assert [(round(p["speed"], 2), p["cot"], p["windows"]) for p in c] == [(0.55, 3.0, 5), (0.65, 2.0, 5), (0.75, 1.0, 5)]
+    flat = [{"speed": s, "cot": 1.5} for s in (0.55, 0.65, 0.75)]
+    assert crossings(c, flat) == {"shared_speeds": [0.55, 0.75], "crossings": [pytest.approx(0.7)]}
+    assert crossings(c, [{"speed": 2.05, "cot": 1.0}]) == {"shared_speeds": None, "crossings": []}
+
+
+def test_the_energetics_command_writes_its_json_and_figure(tmp_path, random_experts_dir, capsys):
+    assert main(["energetics", "--policy", str(random_experts_dir), "--episodes", "2", "--out", str(tmp_path / "e"),
+                 "--json", "--quiet"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert set(result["gaits"]) == {"trot", "pace", "bound", "gallop"} and "composite" not in result
+    assert set(result["switches"]) == {"trot->bound", "bound->gallop"}
+    assert result == json.loads((tmp_path / "e" / "energetics.json").read_text())
+    assert (tmp_path / "e" / "energetics.png").stat().st_size > 10_000
+    assert main(["energetics", "--policy", str(tmp_path), "--quiet"]) == 2
+    assert "no expert for trot, pace, bound, gallop" in capsys.readouterr().err
