@@ -66,7 +66,8 @@ def test_cells_share_their_episodes_and_pair_against_the_reference(observing_com
     assert first == again                                  # the same thresholds: the same episodes, the same numbers
     assert first["mean"] != ref["mean"]                    # other thresholds: the observing gating acts otherwise
     for cell in result["cells"]:
-        assert set(cell) == {"x1", "x2", "mean", "paired_se", "goal_reach_rate", "fall_rate", "band_follow"}
+        assert set(cell) == {"x1", "x2", "mean", "paired_se", "goal_reach_rate", "fall_rate", "band_follow", "objectives"}
+        assert cell["objectives"]["energy"] == cell["mean"] and set(cell["objectives"]) == set(OBJECTIVES)
         assert set(cell["band_follow"]) == {"near", "mid", "far"}
         assert all(v is None or 0.0 <= v <= 1.0 for v in cell["band_follow"].values())
     with pytest.raises(SkillswitchError, match="reference"):

@@ -8,6 +8,8 @@ shared, so most of their variance cancels), the goal reach and fall rates, and
 how closely the gating follows the cell's thresholds (`band_follow`: the
 fraction of each band's steps whose largest gating weight is that band's
 expert, trot near, bound mid, gallop far; upright steps away from the goal).
+Each cell also carries the per-episode mean of every objective (`objectives`),
+so one sweep shows what each would choose.
 """
 from __future__ import annotations
 
@@ -50,7 +52,7 @@ def _cell(x1: float, x2: float, shared: tuple) -> dict:
         mask = context == b
         follow[("near", "mid", "far")[b]] = (float((leader[mask] == EXPERTS.index(pattern)).mean())
                                              if mask.any() else None)
-    return {"values": values[objective].tolist(), "reached": (rollout.distance < GOAL_REACHED_M).any(axis=0).tolist(),
+    return {"values": values[objective].tolist(), "means": {k: float(v.mean()) for k, v in values.items()}, "reached": (rollout.distance < GOAL_REACHED_M).any(axis=0).tolist(),
             "fell": [len(robot) > 0 for robot in falls], "band_follow": follow}
 
 
@@ -96,7 +98,7 @@ def sweep_thresholds(policy_dir: str | Path, pairs: list[tuple[float, float]], e
         cells.append({"x1": x1, "x2": x2, "mean": float(values.mean()),
                       "paired_se": float(diff.std(ddof=1) / math.sqrt(len(diff))) if len(diff) > 1 else None,
                       "goal_reach_rate": float(np.mean(r["reached"])), "fall_rate": float(np.mean(r["fell"])),
-                      "band_follow": r["band_follow"]})
+                      "band_follow": r["band_follow"], "objectives": r["means"]})
     return {"objective": objective, "higher_is_better": spec.higher_is_better, "episodes": int(episodes),
             "seed": int(seed), "reference": list(reference), "cells": cells}
 
