@@ -266,6 +266,28 @@ def _cmd_sweep_thresholds(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_discover_thresholds(args: argparse.Namespace) -> int:
+    from skillswitch.config import load_yaml
+    from skillswitch.evaluate.sweep import discover_thresholds, policy_objective
+    from skillswitch.learn.executors import make_executor
+    from skillswitch.learn.switching import switch_search_config
+    from skillswitch.policies.multiskill import load_multiskill, trained_goal_config
+
+    settings = load_yaml(args.config) if args.config else {}
+    flags = {"population": args.population, "sigma0": args.sigma0, "eval_episodes": args.eval_episodes,
+             "seed": args.seed, "fitness": args.objective}
+    settings.update({k: v for k, v in flags.items() if v is not None})
+    policy = load_multiskill(args.policy)
+    settings.setdefault("fitness", policy_objective(policy))
+    settings.setdefault("bounds", [0.0, trained_goal_config(policy).goal_distance_max])   # goals' range
+    settings["candidate_fitness"] = "rollout"
+    config = switch_search_config(**settings)
+    with make_executor(config.executor, **config.executor_options()) as executor:
+        record = discover_thresholds(args.policy, config, args.generations, args.out, executor,
+                                     progress_bar=not args.quiet)
+    return _print_result({"out": args.out, "objective": config.fitness, **record}, True)
+
+
 def _cmd_energetics(args: argparse.Namespace) -> int:
     from skillswitch.evaluate.energetics import energetics, energetics_figure
     from skillswitch.npzio import write_text_atomic
@@ -456,6 +478,32 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--json", action="store_true", help="print one JSON object (default: a table)")
     sweep.add_argument("--quiet", action="store_true", help="no progress bar")
     sweep.set_defaults(func=_cmd_sweep_thresholds)
+
+    discover = sub.add_parser(
+        "discover-thresholds", help="CMA-ES over the switch distances of a trained composite, the policy fixed",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description=_paragraphs(
+            "For a composite whose gating network observes its switch distances: CMA-ES over (x1, x2), each "
+            "candidate scored by the composite told its thresholds on --eval-episodes episodes of the training task "
+            "that every candidate of a generation shares (switch.candidate_fitness rollout), on an objective of "
+            "sweep-thresholds. The policy does not change, so the fitness differences are the thresholds' alone. "
+            "Writes OUT/cma_history.json after every generation (rerun the same command to continue) and "
+            "OUT/cma_es.png; `sweep-thresholds --policy` on a copy of the composite with the found thresholds, "
+            "or `eval multiskill --x1 --x2`, checks the result on other episodes."),
+        epilog="config file keys (the switch section of a multi-skill run config):\n" + describe(SwitchSearchConfig))
+    discover.add_argument("--policy", required=True, help="the composite's folder (gating.npz + multiskill.json)")
+    discover.add_argument("--config", help="YAML of switch-search keys (population, sigma0, x0, bounds, seed, ...)")
+    discover.add_argument("--generations", type=_integer(1), default=15, help="CMA-ES generations (default: 15)")
+    _config_option(discover, SwitchSearchConfig, "population")
+    _config_option(discover, SwitchSearchConfig, "sigma0")
+    _config_option(discover, SwitchSearchConfig, "eval_episodes")
+    _config_option(discover, SwitchSearchConfig, "seed")
+    discover.add_argument("--objective", choices=tuple(OBJECTIVES), metavar="NAME",
+                          help="the objective (default: the one the policy's multiskill.json names, else r_g): "
+                               + ", ".join(OBJECTIVES))
+    discover.add_argument("--out", required=True, help="folder for cma_history.json and cma_es.png")
+    discover.add_argument("--quiet", action="store_true", help="no progress bar")
+    discover.set_defaults(func=_cmd_discover_thresholds)
 
     energy = sub.add_parser(
         "energetics", help="each gait's cost of transport against speed, and the composite's speed at its switches",

@@ -135,3 +135,22 @@ def test_the_energetics_command_writes_its_json_and_figure(tmp_path, random_expe
     assert (tmp_path / "e" / "energetics.png").stat().st_size > 10_000
     assert main(["energetics", "--policy", str(tmp_path), "--quiet"]) == 2
     assert "no expert for trot, pace, bound, gallop" in capsys.readouterr().err
+
+
+def test_discovery_on_a_fixed_composite_writes_and_continues_its_history(observing_composite, tmp_path, capsys):
+    out = tmp_path / "discover"
+    argv = ["discover-thresholds", "--policy", str(observing_composite), "--population", "4", "--eval-episodes", "2",
+            "--seed", "3", "--out", str(out), "--quiet"]
+    assert main([*argv, "--generations", "2"]) == 0
+    first = json.loads(capsys.readouterr().out)
+    assert first["objective"] == "energy" and first["generation"] == 2
+    history = json.loads((out / "cma_history.json").read_text())["generations"]
+    assert len(history) == 2 and all(len(g["candidates"]) == 4 for g in history)
+    # candidates of a generation share their episodes: the fitness is the composite's energy at each one's thresholds
+    assert len({c[2] for c in history[0]["candidates"]}) > 1
+    assert main([*argv, "--generations", "3"]) == 0     # the same command continues from the history
+    longer = json.loads((out / "cma_history.json").read_text())["generations"]
+    assert len(longer) == 3 and longer[:2] == history
+    from PIL import Image
+
+    assert np.asarray(Image.open(out / "cma_es.png").convert("L")).std() > 10

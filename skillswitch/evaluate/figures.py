@@ -132,7 +132,9 @@ def render_qpos(qpos, width: int = 640, height: int = 480, camera: str = "track"
 def plot_history(history_json: str | os.PathLike | Mapping[str, Any], png: str | os.PathLike) -> Path:
     """The paper's Fig. 4 from a `cma_history.json` (path or loaded dict): best cost, x1, x2 per generation.
 
-    Each generation's candidates are the grey dots behind the x1 and x2 curves.
+    The cost panel shows the best so far, each generation's own best and, where recorded, its
+    mean; each generation's candidates are the grey dots behind the x1 and x2 curves, and the
+    search distribution's standard deviation the band around them.
     """
     plt = _pyplot()
     if isinstance(history_json, Mapping):
@@ -151,6 +153,8 @@ def plot_history(history_json: str | os.PathLike | Mapping[str, Any], png: str |
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
     axes[0].plot(gen, column("best_cost"), color="tab:blue", label="best so far")
     axes[0].plot(gen, column("generation_best_cost"), ".", color="tab:blue", alpha=0.4, label="generation best")
+    if rows and all("generation_mean_cost" in r for r in rows):
+        axes[0].plot(gen, column("generation_mean_cost"), "-", color="tab:gray", lw=1, label="generation mean")
     axes[0].set_title("best cost")
     axes[0].legend(fontsize=8)
     for ax, key, k, color in ((axes[1], "x1", 0, "tab:orange"), (axes[2], "x2", 1, "tab:green")):
@@ -158,6 +162,9 @@ def plot_history(history_json: str | os.PathLike | Mapping[str, Any], png: str |
             ax.plot([r["generation"]] * len(r["candidates"]), [c[k] for c in r["candidates"]], ".",
                     color="0.75", markersize=2, zorder=1)
         ax.plot(gen, column(key), color=color, zorder=2)
+        std = np.array([r["stds"][k] for r in rows], dtype=float)
+        ax.fill_between(gen, column(key) - std, column(key) + std, color=color, alpha=0.15, lw=0, zorder=1,
+                        label="+- search std")
         ax.set_title(f"{key}, m")
         if len(gen):
             ax.annotate(f"{column(key)[-1]:.2f}", (gen[-1], column(key)[-1]), fontsize=8)

@@ -103,6 +103,39 @@ def sweep_thresholds(policy_dir: str | Path, pairs: list[tuple[float, float]], e
             "seed": int(seed), "reference": list(reference), "cells": cells}
 
 
+def discover_thresholds(policy_dir: str | Path, config, generations: int, out: str | Path, executor=None,
+                        progress_bar: bool = True) -> dict:
+    """CMA-ES over (x1, x2) for a trained composite that observes its thresholds, the policy fixed:
+    each candidate is the composite told its thresholds on `config.eval_episodes` episodes shared by
+    the generation (`learn.fitness.RolloutFitness`, objective `config.fitness`), so the search
+    sees the thresholds' effect and nothing else.  Writes `out/cma_history.json` after every
+    generation and `out/cma_es.png`; resumes from that history if present.  Returns the last
+    record."""
+    from tqdm import tqdm
+
+    from skillswitch.evaluate.figures import plot_history
+    from skillswitch.learn.fitness import RolloutFitness
+    from skillswitch.learn.switching import HISTORY_FILE, SwitchSearch
+    from skillswitch.policies.multiskill import load_multiskill, trained_goal_config
+
+    policy = load_multiskill(policy_dir)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    # the training task (its goals, fallen starts and pushes), as candidates are scored in training
+    fitness = RolloutFitness(str(policy.path), trained_goal_config(policy), config.fitness)
+    search = SwitchSearch.resume(config, out / HISTORY_FILE)
+    with tqdm(total=generations, initial=min(search.generation, generations), desc="CMA-ES", unit="gen",
+              disable=not progress_bar) as bar:
+        while search.generation < generations:
+            record = search.step(fitness, executor)
+            bar.update(1)
+            bar.set_postfix(x=f"{record['x1']:.2f}/{record['x2']:.2f}", std=f"{max(record['stds']):.2f}")
+    if not search.history:
+        raise SkillswitchError("discover-thresholds: no generation to run (--generations 0)")
+    plot_history(out / HISTORY_FILE, out / "cma_es.png")
+    return search.history[-1]
+
+
 def cma_path(policy_dir: str | Path) -> list[tuple[float, float]] | None:
     """The search's start (the run's config.yaml `switch.x0`, if the folder has it) and the (x1, x2)
     training used after each CMA-ES generation, from the folder's cma_history.json."""

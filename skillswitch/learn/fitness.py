@@ -22,6 +22,7 @@ per-episode mean, or the mean for an objective where lower is better):
 from __future__ import annotations
 
 import dataclasses
+import os
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -55,20 +56,30 @@ class Candidate:
 Fitness = Callable[[Candidate], float]
 
 
-def goal_objectives(state, episodes: int, seed: int, goal: GoalConfig,
-                    thresholds: tuple[float, float] | None = None) -> dict[str, np.ndarray]:
-    """Every objective (`tasks.objectives`) per episode of `episodes` deterministic episodes of
-    `state`'s composite in the goal task, switching at `thresholds` (default goal's): a gating
-    network that observes them follows them, and r's contact term asks for their patterns."""
+def _deterministic_act(policy) -> Callable[[np.ndarray], np.ndarray]:
+    """The mean action of a SACState's actor, or of the saved composite in folder `policy`."""
+    if isinstance(policy, (str, os.PathLike)):
+        from skillswitch.policies.multiskill import load_multiskill
+
+        return load_multiskill(policy).act
     from skillswitch.learn import sac
 
+    return lambda obs: np.asarray(sac.act(policy, obs, None, deterministic=True))
+
+
+def goal_objectives(policy, episodes: int, seed: int, goal: GoalConfig,
+                    thresholds: tuple[float, float] | None = None) -> dict[str, np.ndarray]:
+    """Every objective (`tasks.objectives`) per episode of `episodes` deterministic episodes of
+    `policy` (a SACState, or a saved composite's folder) in the goal task, switching at
+    `thresholds` (default goal's): a gating network that observes them follows them, and r's
+    contact term asks for their patterns."""
+    act = _deterministic_act(policy)
     if thresholds is not None:
         goal = dataclasses.replace(goal, x1=float(thresholds[0]), x2=float(thresholds[1]))
     task = GoalTask(goal, num=episodes, seed=seed)
     obs = task.reset()
     totals = EpisodeTotals(task)
-    run(task, lambda o, t: np.asarray(sac.act(state, o, None, deterministic=True)), goal.episode_steps,
-        obs=obs, on_step=totals.add)
+    run(task, lambda o, t: act(o), goal.episode_steps, obs=obs, on_step=totals.add)
     return totals.values()
 
 
@@ -80,10 +91,10 @@ def score(values: dict[str, np.ndarray], objective: str) -> float:
 
 @dataclass(frozen=True)
 class RolloutFitness:
-    """-score of the current policy told the candidate's thresholds, on E episodes of the goal task
-    seeded by the candidate's seed (the generation's, under common random numbers)."""
-    state: Any             # the SACState whose actor is the composite; never modified
-    goal: GoalConfig       # the evaluation task (the training task: its goals, starts and pushes)
+    """-score of the policy told the candidate's thresholds, on E episodes of the goal task seeded by
+    the candidate's seed (the generation's, under common random numbers)."""
+    policy: Any            # the SACState whose actor is the composite (never modified), or a saved composite's folder
+    goal: GoalConfig       # the evaluation task (in training, the training task: its goals, starts and pushes)
     objective: str = "r_g"
 
     def __post_init__(self):
@@ -93,7 +104,7 @@ class RolloutFitness:
                                    "(goal.observe_thresholds): a blind one would score every candidate alike")
 
     def __call__(self, candidate: Candidate) -> float:
-        values = goal_objectives(self.state, candidate.eval_episodes, candidate.seed, self.goal, candidate.thresholds)
+        values = goal_objectives(self.policy, candidate.eval_episodes, candidate.seed, self.goal, candidate.thresholds)
         return -score(values, self.objective)
 
 

@@ -69,7 +69,7 @@ class SwitchSearchConfig:
     rl_iterations_per_generation: int = field(20, "RL iterations between CMA-ES generations", integer(1), "integer >= 1")
     # Ours (docs/design.md, "CMA-ES fitness"): what a candidate's fitness costs.
     candidate_updates: int = field(200, "K: SAC updates of a candidate's branched learner", integer(1), "integer >= 1")
-    eval_episodes: int = field(2, "E: evaluation episodes of a candidate's branched policy", integer(1), "integer >= 1")
+    eval_episodes: int = field(2, "E: evaluation episodes of a candidate (of its branch, branching)", integer(1), "integer >= 1")
     # Ours: with a gating network that follows its thresholds (goal.observe_thresholds), -sum r_g
     # prefers the fastest gait everywhere and leaves the bound no band (docs/experiments.md).
     fitness: str = field("r_g", "the objective a candidate's evaluation episodes score (tasks.objectives): "
