@@ -16,10 +16,11 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 # Debian's xvfb gives the viewer test a display (skipped where it cannot be installed).
+# Two pytest-xdist workers: the suite is mostly single-threaded simulation, and this machine has two cores.
 test: setup
 	command -v Xvfb > /dev/null || apt-get install -y -q xvfb > /dev/null 2>&1 \
 	  || { apt-get update -q > /dev/null 2>&1 && apt-get install -y -q xvfb > /dev/null 2>&1; } || true
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n 2
 
 # The robot's facts, the env benchmark,
 # every shipped expert, the composite and the rule-switched baseline evaluated on unseen seeds.

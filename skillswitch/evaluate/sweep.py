@@ -182,8 +182,8 @@ def landscape_figure(result: dict, png: str | Path, path: list[tuple[float, floa
     ax.scatter([rx], [ry], s=260, facecolors="none", edgecolors="red", linewidths=1.5, label="reference")
     if path:
         px, py = zip(*path)
-        ax.plot(px, py, "-", color="white", lw=1.0, alpha=0.8)
-        ax.scatter(px, py, s=10, color="white")
+        ax.plot(px, py, "-", color="crimson", lw=1.0, alpha=0.8)
+        ax.scatter(px, py, s=10, color="crimson")
         ax.scatter([px[0]], [py[0]], marker="s", s=60, color="tab:red", label="CMA-ES start")
         ax.scatter([px[-1]], [py[-1]], marker="*", s=180, color="gold", edgecolors="black", label="CMA-ES, last")
     ax.set_xlabel("x1: trot -> bound, m")
