@@ -388,17 +388,8 @@ def run_training(trainee: Trainee, out: str | os.PathLike, resume: bool = False,
         trainee.close()
 
 
-def _run_training(trainee: Trainee, out: str | os.PathLike, resume: bool, progress_bar: bool) -> dict:
-    import jax
-    from tensorboardX import SummaryWriter
-    from tqdm import tqdm
-
-    from skillswitch.learn import sac
-    from skillswitch.learn.replay import ReplayBuffer
-    from skillswitch.tasks.runner import run
-
-    out = Path(out)
-    tc, sc, task = trainee.train, trainee.sac, trainee.task
+def _check_run_directory(trainee: Trainee, out: Path, resume: bool) -> None:
+    """A fresh run needs an empty --out; a resumed one its own config.yaml, unchanged but for steps."""
     config_path = out / "config.yaml"
     if resume:
         if not config_path.is_file():
@@ -411,90 +402,155 @@ def _run_training(trainee: Trainee, out: str | os.PathLike, resume: bool, progre
             raise SkillswitchError(f"--resume with settings that differ from {config_path} (only --steps may change)")
     elif (out / "checkpoint" / "latest").exists():
         raise SkillswitchError(f"{out} already holds a run; pass --resume to continue it or choose another --out")
-    warm_source = None
-    if tc.init_from is not None and not resume:
-        warm_source = learner_path(out / INIT_RUN if is_run_config(tc.init_from) else tc.init_from)
 
-    rng = np.random.default_rng([tc.seed, 1])
-    replay = ReplayBuffer(tc.replay_size, task.obs_dim, task.act_dim, component_names=trainee.component_names,
-                          extra_names=trainee.extra_names)
-    state = trainee.init_state(jax.random.PRNGKey(tc.seed))
-    act_key = jax.random.PRNGKey(tc.seed + 1_000_003)
-    env_steps = updates = epoch = 0
-    pending_updates = wall_before = 0.0
+
+class RunLog:
+    """The run's curves: TensorBoard scalars (tb/) and metrics.jsonl, one row per epoch.  On a
+    resume both are cut back to the checkpoint's env steps, so a resumed run's curves are an
+    uninterrupted run's."""
+
+    def __init__(self, out: Path, env_steps: int, resume: bool):
+        from tensorboardX import SummaryWriter
+
+        self.writer = SummaryWriter(str(out / "tb"), purge_step=env_steps if resume else None)
+        self.path = out / "metrics.jsonl"
+        rows = [json.loads(line) for line in self.path.read_text().splitlines()] if resume and self.path.exists() else []
+        write_text_atomic(self.path, "".join(jsonio.dumps(r) + "\n" for r in rows if r["env_steps"] <= env_steps))
+
+    def write(self, env_steps: int, epoch: int, wall_s: float, summary: dict) -> None:
+        for k, v in summary.items():
+            self.writer.add_scalar(k, v, env_steps)
+        self.writer.flush()
+        with open(self.path, "a") as f:
+            f.write(jsonio.dumps({"env_steps": env_steps, "epoch": epoch, "wall_s": wall_s, **summary}) + "\n")
+
+    def close(self) -> None:
+        self.writer.close()
+
+
+class Learner:
+    """The learner's side of a run: the SAC state, the replay buffer, the sampling generator and
+    the counters a checkpoint keeps.  `act` is the behaviour policy; `learn_from` stores a step
+    and runs the updates it is owed (`train.updates_per_step` per robot-step, in calls of
+    `updates_per_call`)."""
+
+    def __init__(self, trainee: Trainee, state):
+        import jax
+
+        from skillswitch.learn.replay import ReplayBuffer
+
+        tc, task = trainee.train, trainee.task
+        self.trainee, self.state = trainee, state
+        self.rng = np.random.default_rng([tc.seed, 1])
+        self.replay = ReplayBuffer(tc.replay_size, task.obs_dim, task.act_dim, component_names=trainee.component_names,
+                                   extra_names=trainee.extra_names)
+        self.act_key = jax.random.PRNGKey(tc.seed + 1_000_003)
+        self.env_steps = self.updates = self.epoch = 0
+        self.pending_updates = 0.0
+        self.stats: EpochStats | None = None
+
+    def act(self, obs: np.ndarray, t: int) -> np.ndarray:
+        import jax
+
+        from skillswitch.learn import sac
+
+        tc = self.trainee.train
+        if self.env_steps < tc.warmup_steps:
+            return self.rng.uniform(-1.0, 1.0, size=(tc.num_envs, self.trainee.task.act_dim)).astype(np.float32)
+        key = jax.random.fold_in(self.act_key, self.env_steps)
+        actions = np.asarray(sac.act(self.state, obs, key, deterministic=False))
+        return self.trainee.behaviour(obs, actions, self.env_steps)
+
+    def learn_from(self, step) -> None:
+        from skillswitch.learn import sac
+
+        tc, batch_size = self.trainee.train, self.trainee.sac.batch_size
+        components, extras, sums = self.trainee.record(step)
+        self.replay.add_batch(step.obs, step.action, step.reward, step.next_obs, step.terminated,
+                              reward_components=components, **extras)
+        self.stats.add_step(step, components, sums)
+        self.env_steps += tc.num_envs
+        if self.env_steps >= tc.warmup_steps and len(self.replay) >= batch_size:
+            self.pending_updates += tc.num_envs * tc.updates_per_step
+            while self.pending_updates >= tc.updates_per_call:
+                batches = self.replay.sample(self.rng, batch_size, tc.updates_per_call)
+                self.state, metrics = sac.update_many(self.state, self.trainee.prepare_batches(batches))
+                for k, v in metrics.items():
+                    self.stats.learn.setdefault(k, []).append(float(v))
+                self.updates += tc.updates_per_call
+                self.pending_updates -= tc.updates_per_call
+
+    def progress(self, wall_s: float, summary: dict) -> dict:
+        """What a checkpoint keeps besides the state and the buffer."""
+        tc = self.trainee.train
+        return {"env_steps": self.env_steps, "updates": self.updates, "epoch": self.epoch,
+                "pending_updates": self.pending_updates, "task_rng": self.trainee.task.rng.bit_generator.state,
+                "sample_rng": self.rng.bit_generator.state, "replay_saved": tc.save_replay, "summary": summary,
+                "wall_s": wall_s}
+
+    def restore(self, out: Path) -> float:
+        """Continue from the run's last readable checkpoint; returns the wall time already spent."""
+        self.state, prog, trainee_state = _read_checkpoint(out, self.state, self.replay)
+        self.env_steps, self.updates, self.epoch = prog["env_steps"], prog["updates"], prog["epoch"]
+        # without its buffer a run refills it from the restored actor before updates resume
+        self.pending_updates = prog["pending_updates"] if prog["replay_saved"] else 0.0
+        self.trainee.task.rng.bit_generator.state = prog["task_rng"]
+        self.rng.bit_generator.state = prog["sample_rng"]
+        self.trainee.load_state_dict(trainee_state)
+        return prog["wall_s"]
+
+
+def _run_training(trainee: Trainee, out: str | os.PathLike, resume: bool, progress_bar: bool) -> dict:
+    import jax
+    from tqdm import tqdm
+
+    from skillswitch.learn import sac
+    from skillswitch.tasks.runner import run
+
+    out = Path(out)
+    tc, task = trainee.train, trainee.task
+    _check_run_directory(trainee, out, resume)
+    learner = Learner(trainee, trainee.init_state(jax.random.PRNGKey(tc.seed)))
+    wall_before = 0.0
     if resume:
-        state, prog, trainee_state = _read_checkpoint(out, state, replay)
-        env_steps, updates, epoch, pending_updates = prog["env_steps"], prog["updates"], prog["epoch"], prog["pending_updates"]
-        wall_before = prog["wall_s"]
-        task.rng.bit_generator.state = prog["task_rng"]
-        rng.bit_generator.state = prog["sample_rng"]
-        trainee.load_state_dict(trainee_state)
-        if not prog["replay_saved"]:
-            pending_updates = 0.0  # the buffer refills from the restored actor before updates resume
-    elif warm_source is not None:
-        state = sac.warm_start(state, sac.load_learner(warm_source, like=state))
+        wall_before = learner.restore(out)
+    elif tc.init_from is not None:
+        source = learner_path(out / INIT_RUN if is_run_config(tc.init_from) else tc.init_from)
+        learner.state = sac.warm_start(learner.state, sac.load_learner(source, like=learner.state))
     # written once the run is known to start or resume: a failed --resume leaves the run as it was
     out.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(config_path, yaml.safe_dump(trainee.config_dict(), sort_keys=False))
-    writer = SummaryWriter(str(out / "tb"), purge_step=env_steps if resume else None)
-    metrics_path = out / "metrics.jsonl"
-    rows = [json.loads(line) for line in metrics_path.read_text().splitlines()] if resume and metrics_path.exists() else []
-    write_text_atomic(metrics_path, "".join(jsonio.dumps(r) + "\n" for r in rows if r["env_steps"] <= env_steps))
-    bar = tqdm(total=tc.steps, initial=env_steps, unit="step", disable=not progress_bar, dynamic_ncols=True,
+    write_text_atomic(out / "config.yaml", yaml.safe_dump(trainee.config_dict(), sort_keys=False))
+    log = RunLog(out, learner.env_steps, resume)
+    bar = tqdm(total=tc.steps, initial=learner.env_steps, unit="step", disable=not progress_bar, dynamic_ncols=True,
                desc=f"train {trainee.name}")
     summary: dict = {}
     t_start = time.perf_counter()
-    def act(obs: np.ndarray, t: int) -> np.ndarray:
-        if env_steps < tc.warmup_steps:
-            return rng.uniform(-1.0, 1.0, size=(tc.num_envs, task.act_dim)).astype(np.float32)
-        key = jax.random.fold_in(act_key, env_steps)
-        return trainee.behaviour(obs, np.asarray(sac.act(state, obs, key, deterministic=False)), env_steps)
 
-    def learn_from(step) -> None:
-        """Keep the step in the replay buffer and the logs, then run the updates it is owed."""
-        nonlocal env_steps, state, updates, pending_updates
-        components, extras, sums = trainee.record(step)
-        replay.add_batch(step.obs, step.action, step.reward, step.next_obs, step.terminated,
-                         reward_components=components, **extras)
-        stats.add_step(step, components, sums)
-        env_steps += tc.num_envs
+    def on_step(step) -> None:
+        learner.learn_from(step)
         bar.update(tc.num_envs)
-        if env_steps >= tc.warmup_steps and len(replay) >= sc.batch_size:
-            pending_updates += tc.num_envs * tc.updates_per_step
-            while pending_updates >= tc.updates_per_call:
-                batches = replay.sample(rng, sc.batch_size, tc.updates_per_call)
-                state, metrics = sac.update_many(state, trainee.prepare_batches(batches))
-                for k, v in metrics.items():
-                    stats.learn.setdefault(k, []).append(float(v))
-                updates += tc.updates_per_call
-                pending_updates -= tc.updates_per_call
 
-    while env_steps < tc.steps:
-        trainee.epoch_start(env_steps)
-        stats = EpochStats(trainee.component_names, tc.num_envs)
-        epoch_end = min((epoch + 1) * tc.epoch_steps, tc.steps)
-        t0, updates0 = time.perf_counter(), updates
-        run(task, act, -(-(epoch_end - env_steps) // tc.num_envs), obs=task.reset(), on_step=learn_from, autoreset=True)
-        epoch += 1
+    while learner.env_steps < tc.steps:
+        trainee.epoch_start(learner.env_steps)
+        learner.stats = EpochStats(trainee.component_names, tc.num_envs)
+        epoch_end = min((learner.epoch + 1) * tc.epoch_steps, tc.steps)
+        t0, updates0 = time.perf_counter(), learner.updates
+        run(task, learner.act, -(-(epoch_end - learner.env_steps) // tc.num_envs), obs=task.reset(), on_step=on_step,
+            autoreset=True)
+        learner.epoch += 1
         elapsed = time.perf_counter() - t0
-        summary = stats.summary()
-        summary["perf/env_steps_per_s_incl_learning"] = stats.steps / elapsed
-        summary["perf/updates_per_s"] = (updates - updates0) / elapsed
-        summary["train/updates"] = updates
-        summary.update(trainee.epoch_end(epoch, state, replay, summary))
-        for k, v in summary.items():
-            writer.add_scalar(k, v, env_steps)
-        writer.flush()
-        with open(metrics_path, "a") as f:
-            f.write(jsonio.dumps({"env_steps": env_steps, "epoch": epoch, "wall_s": wall_before + time.perf_counter() - t_start, **summary}) + "\n")
+        summary = learner.stats.summary()
+        summary["perf/env_steps_per_s_incl_learning"] = learner.stats.steps / elapsed
+        summary["perf/updates_per_s"] = (learner.updates - updates0) / elapsed
+        summary["train/updates"] = learner.updates
+        summary.update(trainee.epoch_end(learner.epoch, learner.state, learner.replay, summary))
+        wall_s = wall_before + time.perf_counter() - t_start
+        log.write(learner.env_steps, learner.epoch, wall_s, summary)
         if "episode/return" in summary:
             bar.set_postfix(trainee.postfix(summary))
-        trainee.export(out, state, env_steps, epoch)
-        _write_checkpoint(out, epoch, state, replay, {
-            "env_steps": env_steps, "updates": updates, "epoch": epoch, "pending_updates": pending_updates,
-            "task_rng": task.rng.bit_generator.state, "sample_rng": rng.bit_generator.state,
-            "replay_saved": tc.save_replay, "summary": summary, "wall_s": wall_before + time.perf_counter() - t_start,
-        }, tc.save_replay, trainee.state_dict())
+        trainee.export(out, learner.state, learner.env_steps, learner.epoch)
+        _write_checkpoint(out, learner.epoch, learner.state, learner.replay, learner.progress(wall_s, summary),
+                          tc.save_replay, trainee.state_dict())
     bar.close()
-    writer.close()
+    log.close()
     return summary
