@@ -160,6 +160,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
 def _eval_multiskill(args: argparse.Namespace) -> int:
     from skillswitch.evaluate.multiskill import evaluate_multiskill, format_bands
+    from skillswitch.evaluate.transitions import format_transitions
     from skillswitch.policies.multiskill import load_multiskill, switching_policy
     from skillswitch.tasks.goal import SWITCH_PATTERNS
 
@@ -176,8 +177,9 @@ def _eval_multiskill(args: argparse.Namespace) -> int:
         result["band_experts"] = dict(zip(("near", "mid", "far"), policy.bands))
     if args.json:
         return _print_result(result, True)
-    _print_result({k: v for k, v in result.items() if k != "bands"}, False)
+    _print_result({k: v for k, v in result.items() if k not in ("bands", "transitions")}, False)
     print(format_bands(result["bands"]))
+    print(format_transitions(result["transitions"]))
     return 0
 
 
@@ -287,7 +289,11 @@ def build_parser() -> argparse.ArgumentParser:
                                "each expert has the largest gating weight, the mean weights and the gait the footfalls show.",
                                "switching: the paper's baseline on the same goal episodes and metrics: one expert at a time, "
                                "recovery while the trunk tilts past 60 deg, else --bands' expert for the distance band "
-                               "(--x1, --x2), over the experts in --policy (e.g. policies)."))
+                               "(--x1, --x2), over the experts in --policy (e.g. policies).",
+                               "both: transitions, the first batch's gait changes (the leading expert changing from "
+                               "one gait to another, after 0.2 s of debounce) and around each (+-0.48 s) the peak "
+                               "trunk acceleration and jerk, the drop in forward speed, the roll and pitch excursion, "
+                               "and falls within 2 s after it (see docs/design.md)."))
     ev.add_argument("skill", help="what the policy was trained for: " + ", ".join(skills)
                     + ", multiskill, or switching (the rule-switched baseline)")
     ev.add_argument("--policy", required=True, help="policy directory (or its policy.npz / policy.json); for multiskill "

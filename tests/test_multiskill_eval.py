@@ -228,3 +228,14 @@ def test_report_multiskill_needs_a_multiskill_run(monkeypatch, tmp_path, capsys)
     assert not (tmp_path / "out").exists()
     assert main(["eval", "switching", "--policy", str(policies_dir), "--x1", "6"]) == 2   # x1 past the default x2
     assert "x1 < x2" in capsys.readouterr().err
+
+
+def test_both_evaluations_report_transitions_by_one_definition(policies_dir, capsys):
+    for kind, policy in (("multiskill", policies_dir / "multiskill"), ("switching", policies_dir)):
+        assert main(["eval", kind, "--policy", str(policy), "--episodes", "2", "--json"]) == 0
+        transitions = json.loads(capsys.readouterr().out)["transitions"]
+        assert {"count", "falls_within_2s", "peak_jerk_mean", "speed_drop_mean", "pitch_excursion_mean",
+                "roll_excursion_mean", "pairs"} <= set(transitions)
+        assert transitions["count"] == sum(transitions["pairs"].values())
+    assert main(["eval", "switching", "--policy", str(policies_dir), "--episodes", "2"]) == 0
+    assert "gait changes (debounced 0.20 s" in capsys.readouterr().out

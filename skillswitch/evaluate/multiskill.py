@@ -28,6 +28,7 @@ from skillswitch.errors import SkillswitchError
 from skillswitch.npzio import write_text_atomic
 from skillswitch.evaluate.gait_classifier import classify_gait
 from skillswitch.evaluate.rollout import DT
+from skillswitch.evaluate.transitions import transition_statistics
 from skillswitch.policies.multiskill import MultiSkillPolicy, load_multiskill, save_multiskill, trained_goal_config
 from skillswitch.tasks.falls import ON_FEET_HOLD_STEPS, RECOVERY_DEADLINE_S, FallCounter, on_its_feet
 from skillswitch.tasks.goal import EXPERTS, SWITCH_PATTERNS, GoalConfig, GoalTask, band_index
@@ -58,6 +59,9 @@ class GoalRollout:
     weights: np.ndarray         # (T, N, 5) gating weights, EXPERTS order
     foot_contact: np.ndarray    # (T, N, 4) FR, FL, RR, RL
     forward_speed: np.ndarray   # heading-frame forward velocity, m/s
+    velocity: np.ndarray        # (T, N, 3) trunk linear velocity, world frame, m/s
+    roll_deg: np.ndarray
+    pitch_deg: np.ndarray
     tilt_deg: np.ndarray
     height: np.ndarray
     fallen: np.ndarray          # GoalTask.fallen: the trunk, a hip or a thigh on the floor, or tilted past 60 deg
@@ -81,8 +85,8 @@ def run_goal_episodes(policy: MultiSkillPolicy, task: GoalTask, steps: int, befo
 
     `before_step(task, t)` may push robots or move goals before step t; the
     observation is then taken again, so the policy sees the goal it is judged on."""
-    rec = {k: [] for k in ("distance", "weights", "foot_contact", "forward_speed", "tilt_deg", "height", "fallen",
-                           "goal_xy", "qpos")}
+    rec = {k: [] for k in ("distance", "weights", "foot_contact", "forward_speed", "velocity", "roll_deg", "pitch_deg",
+                           "tilt_deg", "height", "fallen", "goal_xy", "qpos")}
 
     def act(obs: np.ndarray, t: int) -> np.ndarray:
         mean, _, weights = policy.gaussian(obs)
@@ -94,6 +98,10 @@ def run_goal_episodes(policy: MultiSkillPolicy, task: GoalTask, steps: int, befo
         rec["distance"].append(step.info["distance"])
         rec["foot_contact"].append(s.foot_contact)
         rec["forward_speed"].append(s.lin_vel_heading[:, 0])
+        rec["velocity"].append(s.lin_vel_world.copy())
+        roll_pitch = np.rad2deg(s.rpy[:, :2])
+        rec["roll_deg"].append(roll_pitch[:, 0])
+        rec["pitch_deg"].append(roll_pitch[:, 1])
         rec["tilt_deg"].append(np.rad2deg(s.tilt))
         rec["height"].append(s.base_pos[:, 2])
         rec["fallen"].append(task.fallen(s))
@@ -187,6 +195,12 @@ def band_statistics(r: GoalRollout, context: np.ndarray) -> dict:
     return out
 
 
+def rollout_transitions(r: GoalRollout, falls: list[list[Fall]]) -> dict:
+    """`evaluate.transitions.transition_statistics` of a rollout and its robots' falls."""
+    return transition_statistics(r.weights, r.velocity, r.forward_speed, r.roll_deg, r.pitch_deg,
+                                 [[f.onset for f in robot] for robot in falls])
+
+
 # ---------------------------------------------------------------------- evaluation
 def _batch(policy: MultiSkillPolicy, config: GoalConfig, episodes: int, seed: int) -> GoalRollout:
     task = GoalTask(config, num=episodes, seed=seed)
@@ -210,7 +224,8 @@ def evaluate_multiskill(policy: MultiSkillPolicy, episodes: int = 20, seed: int 
     theta ~ U(-180, 180) deg); every metric comes from it except
     `goal_reach_rate_front`, from a second batch (seed + 1) whose goals lie
     within FRONT_ANGLE_DEG of the initial heading, which separates "cannot
-    turn" from "cannot run".  `recovered_falls` counts only falls whose outcome
+    turn" from "cannot run".  `transitions`: how smooth the first batch's gait
+    changes are (`evaluate.transitions`).  `recovered_falls` counts only falls whose outcome
     the episode shows (the robot got up, or had its 3 s to).  `thresholds` (x1, x2), either
     None for the policy's own, move the switches of a gating network that observes them."""
     if episodes < 1:
@@ -244,6 +259,7 @@ def evaluate_multiskill(policy: MultiSkillPolicy, episodes: int = 20, seed: int 
         "falls": sum(len(robot) for robot in falls),
         "recovered_falls": float(np.mean(told)) if told else None,
         "bands": band_statistics(rollout, context),
+        "transitions": rollout_transitions(rollout, falls),
     }
 
 
