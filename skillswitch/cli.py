@@ -183,19 +183,47 @@ def _eval_multiskill(args: argparse.Namespace) -> int:
     return 0
 
 
+# options of `report all` only, and of `report SKILL` only
+_REPORT_ALL_ONLY = ("policies", "quick", "seed", "expert_episodes", "quiet")
+_REPORT_SKILL_ONLY = ("run", "force")
+
+
 def _cmd_report(args: argparse.Namespace) -> int:
+    foreign = _REPORT_SKILL_ONLY if args.skill == "all" else _REPORT_ALL_ONLY
+    given = [o for o in foreign if getattr(args, o) not in (None, False)]
+    if given:
+        flag = "--" + given[0].replace("_", "-")
+        raise SkillswitchError(f"{flag} applies to report {'SKILL' if args.skill == 'all' else 'all'} only, "
+                               f"not to report {args.skill}")
+    if args.skill == "all":
+        return _report_all(args)
+    if args.run is None:
+        raise SkillswitchError(f"report {args.skill} needs --run DIR (the run to ship)")
     out = args.out or f"policies/{args.skill}"
     if args.skill == "multiskill":
         from skillswitch.evaluate.multiskill import multiskill_report
 
-        result = multiskill_report(args.run, out, episodes=args.episodes, force=args.force)
+        result = multiskill_report(args.run, out, episodes=args.episodes or 20, force=args.force)
     else:
         from skillswitch.evaluate.report import skill_report
         from skillswitch.tasks.config import TASK_NAMES
 
         if args.skill not in TASK_NAMES:
-            raise SkillswitchError(f"unknown skill {args.skill!r}; valid: {', '.join(TASK_NAMES)}, multiskill")
-        result = skill_report(args.skill, args.run, out, episodes=args.episodes, force=args.force)
+            raise SkillswitchError(f"unknown skill {args.skill!r}; valid: {', '.join(TASK_NAMES)}, multiskill, all")
+        result = skill_report(args.skill, args.run, out, episodes=args.episodes or 20, force=args.force)
+    return _print_result(result, True)
+
+
+def _report_all(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from skillswitch.evaluate.report_page import QUICK, ReportSettings, build_report
+
+    settings = QUICK if args.quick else ReportSettings()
+    overrides = {k: v for k, v in (("episodes", args.episodes), ("seed", args.seed),
+                                   ("expert_episodes", args.expert_episodes)) if v is not None}
+    result = build_report(args.policies or "policies", args.out or "report", dataclasses.replace(settings, **overrides),
+                          progress_bar=not args.quiet)
     return _print_result(result, True)
 
 
@@ -332,14 +360,27 @@ def build_parser() -> argparse.ArgumentParser:
                                 "history), learning_curve.png (if it has metrics.jsonl), eval.json, and from a 20 s "
                                 "showcase run (a goal jumping away, one forced fall) showcase.png (speed, expert weights, "
                                 "distance bands), weight_bars.png, footfalls.png and video.mp4."))
-    rep.add_argument("skill", help="what the run trained: " + ", ".join(skills) + ", or multiskill")
-    rep.add_argument("--run", required=True, help="run directory of `skillswitch train` (for multiskill: the folder with "
-                                                 "gating.npz, multiskill.json and config.yaml)")
-    rep.add_argument("--out", help="destination folder (default: policies/SKILL); a folder that already holds another "
-                                   "policy is only replaced with --force")
-    rep.add_argument("--force", action="store_true", help="replace a different policy in --out, even one that a "
-                                                          "composite beside it depends on")
-    rep.add_argument("--episodes", type=_integer(1), default=20, help="evaluation episodes for eval.json (default: 20)")
+    rep.add_argument("skill", help="what the run trained: " + ", ".join(skills) + ", or multiskill; or all: the "
+                                    "whole evaluation of --policies as one HTML page")
+    rep.add_argument("--run", help="report SKILL (required): run directory of `skillswitch train` (for multiskill: the "
+                                   "folder with gating.npz, multiskill.json and config.yaml)")
+    rep.add_argument("--out", help="destination folder (default: policies/SKILL; report all: report); a folder that "
+                                   "already holds another policy is only replaced with --force")
+    rep.add_argument("--force", action="store_true", help="report SKILL: replace a different policy in --out, even one "
+                                                          "that a composite beside it depends on")
+    rep.add_argument("--episodes", type=_integer(1), help="evaluation episodes for eval.json (default: 20); report all: "
+                                                          "episodes per batch for the composite and the baseline "
+                                                          "(default: 20)")
+    rep.add_argument("--policies", help="report all: the folder of shipped policies, five experts and multiskill/ "
+                                        "(default: policies)")
+    rep.add_argument("--seed", type=_integer(0), help="report all: the evaluation seed (default: 3000000, which no "
+                                                      "training run and no shipped eval.json used)")
+    rep.add_argument("--expert-episodes", type=_integer(0), metavar="N",
+                     help="report all: episodes of each expert's re-evaluation beside its shipped numbers "
+                          "(default: 10; 0: shipped numbers only)")
+    rep.add_argument("--quick", action="store_true", help="report all: 2 episodes of 2 s, a 2 s showcase, 160x120 "
+                                                          "videos; checks the page is whole in seconds (the page says so)")
+    rep.add_argument("--quiet", action="store_true", help="report all: no progress bar")
     rep.set_defaults(func=_cmd_report)
 
     bench = sub.add_parser("bench", help="measure throughput (env: our env vs raw MuJoCo; learner: our SAC vs SB3)")

@@ -87,7 +87,7 @@ def write_video(frames, mp4: str | os.PathLike, fps: int = CONTROL_HZ) -> Path:
 
 
 def render_qpos(qpos, width: int = 640, height: int = 480, camera: str = "track",
-                marker_xyz: np.ndarray | None = None, marker_radius: float = 0.08):
+                marker_xyz: np.ndarray | None = None, marker_radius: float = 0.08, draft: bool = False):
     """Yield RGB frames of the A1 posed at each recorded `qpos` (T, nq), seen from `camera`.
 
     Rendering replays a recorded run instead of rendering inside it, so the run's
@@ -97,7 +97,8 @@ def render_qpos(qpos, width: int = 640, height: int = 480, camera: str = "track"
     so its direction shows while it is out of the camera's view.  A generator:
     `write_video` encodes frame by frame, so a long run never holds all its
     frames in memory.  Needs an offscreen GL backend (MUJOCO_GL=egl) chosen
-    before mujoco is first imported.
+    before mujoco is first imported.  `draft`: no multisampling, no floor reflection and a
+    1024 px shadow map, about 4x faster frames on a software GL (0.1 against 0.4 s here).
     """
     import mujoco
 
@@ -105,6 +106,9 @@ def render_qpos(qpos, width: int = 640, height: int = 480, camera: str = "track"
 
     red = np.array([0.9, 0.1, 0.1, 0.8], dtype=np.float32)
     model = load_model()
+    if draft:
+        model.vis.quality.offsamples = 0
+        model.vis.quality.shadowsize = 1024
     data = mujoco.MjData(model)
     renderer = mujoco.Renderer(model, height, width)
     try:
@@ -113,6 +117,8 @@ def render_qpos(qpos, width: int = 640, height: int = 480, camera: str = "track"
             mujoco.mj_forward(model, data)
             renderer.update_scene(data, camera=camera)
             scene = renderer.scene
+            if draft:
+                scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
             if marker_xyz is not None and scene.ngeom + 2 <= scene.maxgeom:
                 target = np.asarray(marker_xyz[t], dtype=float)
                 ball, arrow = scene.geoms[scene.ngeom], scene.geoms[scene.ngeom + 1]

@@ -28,7 +28,7 @@ from skillswitch.errors import SkillswitchError
 from skillswitch.npzio import write_text_atomic
 from skillswitch.evaluate.gait_classifier import classify_gait
 from skillswitch.evaluate.rollout import DT
-from skillswitch.evaluate.transitions import transition_statistics
+from skillswitch.evaluate.transitions import robot_transitions, transition_statistics
 from skillswitch.policies.multiskill import MultiSkillPolicy, load_multiskill, save_multiskill, trained_goal_config
 from skillswitch.tasks.falls import ON_FEET_HOLD_STEPS, RECOVERY_DEADLINE_S, FallCounter, on_its_feet
 from skillswitch.tasks.goal import EXPERTS, SWITCH_PATTERNS, GoalConfig, GoalTask, band_index
@@ -291,8 +291,10 @@ def showcase_run(policy: MultiSkillPolicy, seed: int = 0, seconds: float = 20.0,
     for `fall_push_s` s knocks it over, so recovery is on show too.
 
     Returns per-step arrays (the step's record is at `time`, the end of the step): time,
-    forward_speed, distance, weights (T, 5), foot_contact (T, 4), qpos (T, nq), goal_xy (T, 2),
-    fallen, context (CONTEXTS names); and x1, x2, push_time_s, fall_push_n, experts."""
+    forward_speed, roll_deg, pitch_deg, distance, weights (T, 5), foot_contact (T, 4), qpos (T, nq),
+    goal_xy (T, 2), fallen, context (CONTEXTS names); and fall_onsets (the steps its falls began),
+    transitions (its gait changes, `evaluate.transitions.Transition`), x1, x2, push_time_s,
+    fall_push_n, experts."""
     config = evaluation_goal_config(policy)
     task = GoalTask(config, num=1, seed=seed)
     task.reset()
@@ -310,10 +312,16 @@ def showcase_run(policy: MultiSkillPolicy, seed: int = 0, seconds: float = 20.0,
             task.sim.push(0, fall_push_n * np.array([-h[1], h[0], 0.0]), fall_push_s)
 
     r = run_goal_episodes(policy, task, steps, before_step=schedule, record_qpos=True)
-    context, _ = step_contexts(r, config.x1, config.x2)
+    context, falls = step_contexts(r, config.x1, config.x2)
+    onsets = [f.onset for f in falls[0]]
     return {
         "time": (np.arange(steps) + 1) * DT,
         "forward_speed": r.forward_speed[:, 0],
+        "roll_deg": r.roll_deg[:, 0],
+        "pitch_deg": r.pitch_deg[:, 0],
+        "fall_onsets": onsets,
+        "transitions": robot_transitions(r.weights[:, 0].argmax(axis=1), r.velocity[:, 0], r.forward_speed[:, 0],
+                                         r.roll_deg[:, 0], r.pitch_deg[:, 0], onsets),
         "distance": r.distance[:, 0],
         "weights": r.weights[:, 0],
         "foot_contact": r.foot_contact[:, 0],
@@ -355,14 +363,15 @@ def _shade_down(ax, run: dict) -> None:
     ax.axvline(run["push_time_s"], color="k", ls="--", lw=1, label=f"push {run['fall_push_n']:.0f} N")
 
 
-def showcase_figure(run: dict, png) -> Path:
-    """Forward speed, expert weights and distance to the goal over the showcase run, with the
-    distance bands shaded and the forced fall marked: the paper's speed / weights figure."""
+def showcase_figure(run: dict, png, title: str = "multi-skill showcase") -> Path:
+    """Forward speed, expert weights, distance to the goal, and roll and pitch over the showcase
+    run, with the distance bands shaded, the forced fall (down until upright) shaded and each gait
+    change marked: the paper's speed / weights figure.  Also draws the baseline's run."""
     from skillswitch.evaluate.figures import _pyplot
 
     plt = _pyplot()
     t = run["time"]
-    fig, axes = plt.subplots(3, 1, figsize=(10, 8), sharex=True)
+    fig, axes = plt.subplots(4, 1, figsize=(10, 10), sharex=True)
     axes[0].plot(t, run["forward_speed"], color="k", lw=1)
     axes[0].set_ylabel("forward speed, m/s")
     for k, name in enumerate(EXPERTS):
@@ -376,15 +385,23 @@ def showcase_figure(run: dict, png) -> Path:
     axes[2].plot(t, run["distance"], color="k", lw=1.2)
     axes[2].set_ylim(0, top)
     axes[2].set_ylabel("distance to goal, m")
-    axes[2].set_xlabel("time, s")
+    axes[3].plot(t, run["roll_deg"], color="tab:cyan", lw=1, label="roll")
+    axes[3].plot(t, run["pitch_deg"], color="tab:brown", lw=1, label="pitch")
+    axes[3].set_ylabel("trunk angle, deg")
+    axes[3].set_ylim(-60, 60)
+    axes[3].set_xlabel("time, s")
     for ax in axes:
         _shade_down(ax, run)
+        for k, change in enumerate(run["transitions"]):
+            ax.axvline(t[change.step] - DT, color="tab:pink", lw=1, ls=":",
+                       label="gait change" if k == 0 and ax is axes[3] else None)
         ax.grid(alpha=0.3)
-    axes[2].set_xlim(0, t[-1])
+    axes[3].set_xlim(0, t[-1])
     axes[1].legend(fontsize=8, ncol=7, loc="upper center", bbox_to_anchor=(0.5, 1.18))
     axes[2].legend(fontsize=8, loc="upper left")
     axes[0].legend(fontsize=8, loc="upper left")
-    axes[0].set_title(f"multi-skill showcase: goal jumps away, forced fall  (x1 = {run['x1']:.2f} m, x2 = {run['x2']:.2f} m)",
+    axes[3].legend(fontsize=8, loc="lower left", ncol=4)
+    axes[0].set_title(f"{title}: goal jumps away, forced fall  (x1 = {run['x1']:.2f} m, x2 = {run['x2']:.2f} m)",
                       pad=28)
     fig.tight_layout()
     fig.savefig(png, dpi=110)
@@ -418,13 +435,15 @@ def weight_bars_figure(run: dict, png) -> Path:
     return Path(png)
 
 
-def showcase_video(run: dict, mp4, width: int = 640, height: int = 480) -> Path:
-    """MP4 of the showcase run from the tracking camera, the goal as a red ball."""
+def showcase_video(run: dict, mp4, width: int = 640, height: int = 480, draft: bool = False) -> Path:
+    """MP4 of the showcase run from the tracking camera, the goal as a red ball (`draft`: see
+    `figures.render_qpos`)."""
     from skillswitch.evaluate.figures import render_qpos, write_video
 
     radius = 0.08
     goal = np.concatenate((run["goal_xy"], np.full((len(run["goal_xy"]), 1), radius)), axis=1)
-    return write_video(render_qpos(run["qpos"], width, height, marker_xyz=goal, marker_radius=radius), mp4)
+    return write_video(render_qpos(run["qpos"], width, height, marker_xyz=goal, marker_radius=radius, draft=draft),
+                       mp4)
 
 
 # ---------------------------------------------------------------------- report
