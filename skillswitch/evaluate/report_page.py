@@ -127,9 +127,13 @@ def build_report(policies: str | Path, out: str | Path, settings: ReportSettings
     out.mkdir(parents=True, exist_ok=True)
     bar = tqdm(total=len(EXPERTS) + 7, unit="stage", disable=not progress_bar, dynamic_ncols=True)
 
+    begun = []
+
     def stage(name: str) -> None:
-        if bar.n or bar.desc:
+        """The previous stage is done; `name` begins."""
+        if begun:
             bar.update()
+        begun.append(name)
         bar.set_description(name)
 
     experts = _experts_section(policies, out, settings, stage)
@@ -298,7 +302,9 @@ def render_page(report: dict, out: Path) -> str:
               "fall until back on its feet); dotted: gait changes.</p><div class='pair'>"]
     for key, folder in (("composite", "multiskill"), ("baseline", "baseline")):
         s = show[key]
-        parts += [f"<div><h3>{key}: {len(s['transitions'])} gait changes, {s['falls']} falls</h3>",
+        changes, falls = len(s["transitions"]), s["falls"]
+        parts += [f"<div><h3>{key}: {changes} gait change{'' if changes == 1 else 's'}, "
+                  f"{falls} fall{'' if falls == 1 else 's'}</h3>",
                   _media(f"{folder}/showcase.png", f"{key} showcase"), _media(f"{folder}/video.mp4", f"{key} video"),
                   _table(["change", "at, s", "peak accel.", "peak jerk", "speed drop", "roll exc.", "pitch exc.",
                           "fall within 2 s"], _showcase_rows(s["transitions"])), "</div>"]
