@@ -15,14 +15,17 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
-# Debian's xvfb gives the viewer test a display (skipped where it cannot be installed).
+# Debian's xvfb gives the viewer test a display, and Debian's chromium opens the report page in a
+# real browser (each test is skipped where its package cannot be installed).
 test: setup
 	command -v Xvfb > /dev/null || apt-get install -y -q xvfb > /dev/null 2>&1 \
 	  || { apt-get update -q > /dev/null 2>&1 && apt-get install -y -q xvfb > /dev/null 2>&1; } || true
+	command -v chromium > /dev/null || apt-get install -y -q chromium > /dev/null 2>&1 \
+	  || { apt-get update -q > /dev/null 2>&1 && apt-get install -y -q chromium > /dev/null 2>&1; } || true
 	$(BIN)/python -m pytest
 
-# The robot's facts, the env benchmark,
-# every shipped expert, the composite and the rule-switched baseline evaluated on unseen seeds.
+# The robot's facts, the env benchmark, every shipped expert, the composite and the rule-switched
+# baseline evaluated on unseen seeds, then the paper's evaluation as one page, report/index.html.
 demo: setup
 	$(BIN)/skillswitch info
 	$(BIN)/skillswitch bench env --seconds 2
@@ -31,7 +34,9 @@ demo: setup
 	done
 	if [ -f policies/multiskill/multiskill.json ]; then \
 	  $(BIN)/skillswitch eval multiskill --policy policies/multiskill --episodes 10 && \
-	  $(BIN)/skillswitch eval switching --policy policies --episodes 10; \
+	  $(BIN)/skillswitch eval switching --policy policies --episodes 10 && \
+	  $(BIN)/skillswitch report all --policies policies --out report && \
+	  echo "the report: report/index.html"; \
 	fi
 
 bench: setup
