@@ -370,7 +370,7 @@ def build_parser() -> argparse.ArgumentParser:
                                                           "that a composite beside it depends on")
     rep.add_argument("--episodes", type=_integer(1), help="evaluation episodes for eval.json (default: 20); report all: "
                                                           "episodes per batch for the composite and the baseline "
-                                                          "(default: 50)")
+                                                          "(default: 30)")
     rep.add_argument("--policies", help="report all: the folder of shipped policies, five experts and multiskill/ "
                                         "(default: policies)")
     rep.add_argument("--seed", type=_integer(0), help="report all: the evaluation seed (default: 3000000, which no "

@@ -40,7 +40,7 @@ EXPERT_MEDIA = ("footfalls.png", "learning_curve.png", "video.mp4")
 
 @dataclasses.dataclass(frozen=True)
 class ReportSettings:
-    episodes: int = 50              # composite and baseline: episodes per batch (two batches each)
+    episodes: int = 30              # composite and baseline: episodes per batch (two batches each)
     expert_episodes: int = 10       # each expert's re-evaluation now; 0: shipped numbers only
     seed: int = UNSEEN_SEED
     episode_s: float = 10.0         # the tasks' own episode length
