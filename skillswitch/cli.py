@@ -183,6 +183,40 @@ def _eval_multiskill(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_play(args: argparse.Namespace) -> int:
+    from skillswitch.evaluate.play import play, read_script
+    from skillswitch.policies.multiskill import load_multiskill
+    from skillswitch.tasks.envs import has_display
+
+    viewer = args.record is None
+    if viewer and not has_display():
+        raise SkillswitchError("play opens the MuJoCo viewer and needs a display (DISPLAY is not set); headless, "
+                               "use --record FILE.mp4 --script FILE")
+    if not viewer and args.script is None and args.seconds is None:
+        raise SkillswitchError("--record needs --script FILE (the key presses to film) or --seconds S")
+    policy = load_multiskill(args.policy)
+    script = read_script(args.script) if args.script else []
+    if viewer:
+        print("arrow keys: up / down move the goal 1 m further / nearer (the gait follows the distance band), "
+              "left / right turn it 30 deg; close the window to stop")
+    log = play(policy, script, seconds=args.seconds, record=args.record, size=args.size, viewer=viewer,
+               progress_bar=not args.quiet)
+    leaders = {name: log.leader.count(name) / max(len(log.leader), 1) for name in dict.fromkeys(log.leader)}
+    return _print_result({"seconds": len(log.leader) * 0.04, "record": args.record, "leading_fraction": leaders,
+                          "mean_forward_speed": float(sum(log.forward_speed) / max(len(log.forward_speed), 1))}, True)
+
+
+def _size(text: str) -> tuple[int, int]:
+    """argparse type: WIDTHxHEIGHT in pixels, each 16 to 1920."""
+    try:
+        width, height = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be WIDTHxHEIGHT, e.g. 640x480, got {text!r}") from None
+    if not (16 <= width <= 1920 and 16 <= height <= 1920):
+        raise argparse.ArgumentTypeError(f"width and height must lie in [16, 1920], got {text}")
+    return width, height
+
+
 # options of `report all` only, and of `report SKILL` only
 _REPORT_ALL_ONLY = ("policies", "quick", "seed", "expert_episodes", "quiet")
 _REPORT_SKILL_ONLY = ("run", "force")
@@ -382,6 +416,30 @@ def build_parser() -> argparse.ArgumentParser:
                                                           "videos; checks the page is whole in seconds (the page says so)")
     rep.add_argument("--quiet", action="store_true", help="report all: no progress bar")
     rep.set_defaults(func=_cmd_report)
+
+    play = sub.add_parser("play", help="steer the composite: move its goal with the arrow keys in the MuJoCo viewer, "
+                                       "or film a scripted session headless",
+                          formatter_class=argparse.RawDescriptionHelpFormatter,
+                          description=_paragraphs(
+                              "One robot runs the composite towards a goal held a set distance away in a set compass "
+                              "direction (a red ball). Up / down: the goal 1 m further / nearer (0 to 15 m; the gait "
+                              "follows the distance band: trot near, bound in the middle, gallop far; at 0 m it "
+                              "stands); left / right: the direction 30 deg to the left / right.",
+                              "Without --record it opens the MuJoCo viewer (needs a display) and runs in real time "
+                              "until the window closes or --seconds pass. With --record FILE.mp4 it runs headless, "
+                              "pressing --script's keys."),
+                          epilog=_paragraphs("script file: one press a line, 'TIME_S KEY' (KEY: up, down, left, right), "
+                                             "'#' starts a comment; e.g. '2.0 up' presses up at 2 s."))
+    play.add_argument("--policy", required=True, help="the composite's folder (gating.npz, multiskill.json), e.g. "
+                                                      "policies/multiskill")
+    play.add_argument("--script", help="key presses at given times (see below); in the viewer too, beside your own")
+    play.add_argument("--record", metavar="FILE.mp4", help="run headless and film the run to this MP4")
+    play.add_argument("--seconds", type=_number(0.0, lo_open=True), metavar="S",
+                      help="how long to run (default: viewer, until closed; headless, 3 s after the last press)")
+    play.add_argument("--size", type=_size, default=(640, 480), metavar="WxH",
+                      help="--record's frame size in pixels (default: 640x480)")
+    play.add_argument("--quiet", action="store_true", help="no progress bars")
+    play.set_defaults(func=_cmd_play)
 
     bench = sub.add_parser("bench", help="measure throughput (env: our env vs raw MuJoCo; learner: our SAC vs SB3)")
     bench.add_argument("what", choices=["env", "learner"], help="what to benchmark")
