@@ -84,7 +84,8 @@ def test_play_opens_the_viewer_where_a_display_exists(tmp_path):
     script = tmp_path / "keys.txt"
     script.write_text("0.2 left\n")
     try:
-        environment = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+        # the viewer's GLFW, not the EGL this process's mujoco chose (and told PyOpenGL of)
+        environment = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
         environment["DISPLAY"] = display
         for _ in range(20):   # Xvfb takes a moment to accept clients
             out = subprocess.run([sys.executable, "-m", "skillswitch.cli", "play", "--policy",

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import queue
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -119,7 +120,9 @@ def play(policy, script: list[tuple[float, str]] = (), seconds: float | None = N
             if code in GLFW_KEYS:
                 pressed.put(GLFW_KEYS[code])
 
+        before = set(threading.enumerate())
         handle = mujoco.viewer.launch_passive(task.sim.models[0], task.sim.datas[0], key_callback=on_key)
+        viewer_threads = [thread for thread in threading.enumerate() if thread not in before]
     steps = int(round(seconds / DT)) if seconds is not None else None
     bar = tqdm(total=steps, unit="step", disable=not progress_bar or viewer, dynamic_ncols=True, desc="play")
 
@@ -145,7 +148,8 @@ def play(policy, script: list[tuple[float, str]] = (), seconds: float | None = N
             log.qpos.append(task.sim.datas[0].qpos.copy())
         bar.update()
         if handle is not None:
-            _show_goal(handle, task.goal_xy[0])
+            with handle.lock():   # the viewer's thread reads its scene
+                _show_goal(handle, task.goal_xy[0])
             handle.sync()
             time.sleep(max(0.0, started + (step.t + 1) * DT - time.monotonic()))   # real time
 
@@ -160,6 +164,8 @@ def play(policy, script: list[tuple[float, str]] = (), seconds: float | None = N
         bar.close()
         if handle is not None:
             handle.close()
+            for thread in viewer_threads:   # its render thread tears GL down after close(); exiting first crashes
+                thread.join(timeout=5.0)
     if record is not None:
         _record(log, record, size, progress_bar)
     return log
