@@ -185,6 +185,7 @@ def _eval_multiskill(args: argparse.Namespace) -> int:
 
 def _cmd_play(args: argparse.Namespace) -> int:
     from skillswitch.evaluate.play import play, read_script
+    from skillswitch.evaluate.rollout import DT
     from skillswitch.policies.multiskill import load_multiskill
     from skillswitch.tasks.envs import has_display
 
@@ -202,7 +203,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
     log = play(policy, script, seconds=args.seconds, record=args.record, size=args.size, viewer=viewer,
                progress_bar=not args.quiet)
     leaders = {name: log.leader.count(name) / max(len(log.leader), 1) for name in dict.fromkeys(log.leader)}
-    return _print_result({"seconds": len(log.leader) * 0.04, "record": args.record, "leading_fraction": leaders,
+    return _print_result({"seconds": len(log.leader) * DT, "record": args.record, "leading_fraction": leaders,
                           "mean_forward_speed": float(sum(log.forward_speed) / max(len(log.forward_speed), 1))}, True)
 
 

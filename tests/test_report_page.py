@@ -130,3 +130,16 @@ def test_the_probe_sees_a_missing_image_and_a_missing_video(report, tmp_path):
     image = next(i for i in seen["images"] if i["src"] == "multiskill/showcase.png")
     video = next(v for v in seen["videos"] if v["src"] == "baseline/video.mp4")
     assert image["width"] == 0 and (video["error"] is not None or video["readyState"] == 0)
+
+
+def test_report_options_of_the_other_form_and_a_folder_without_policies_are_one_line_errors(tmp_path, capsys):
+    from skillswitch.cli import main
+
+    for argv, message in ((["report", "all", "--run", "runs/x"], "--run applies to report SKILL only"),
+                          (["report", "trot", "--run", "runs/x", "--seed", "3"], "--seed applies to report all only"),
+                          (["report", "trot"], "report trot needs --run DIR"),
+                          (["report", "all", "--policies", str(tmp_path), "--quiet"], "must hold the five experts")):
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip()
+        assert message in err and "\n" not in err, err
+    assert list(tmp_path.iterdir()) == []   # a refused folder gets nothing written into it
