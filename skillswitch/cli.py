@@ -383,7 +383,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--json", action="store_true", help="print one JSON object (default: a table)")
     ev.set_defaults(func=_cmd_eval)
 
-    rep = sub.add_parser("report", help="ship a trained skill or multi-skill policy: policy, config, eval.json, figures, video",
+    rep = sub.add_parser("report", help="ship a trained skill or multi-skill policy: policy, config, eval.json, figures, "
+                                            "video; or (report all) the whole evaluation as one HTML page",
                          formatter_class=argparse.RawDescriptionHelpFormatter,
                          description=_paragraphs("Copy a run's policy and config into a folder and add eval.json "
                                                  "(`skillswitch eval SKILL --json`), figures and video.mp4."),
@@ -394,7 +395,13 @@ def build_parser() -> argparse.ArgumentParser:
                                 "hashes kept), config.yaml, cma_history.json and cma_es.png (if the run has a CMA-ES "
                                 "history), learning_curve.png (if it has metrics.jsonl), eval.json, and from a 20 s "
                                 "showcase run (a goal jumping away, one forced fall) showcase.png (speed, expert weights, "
-                                "distance bands), weight_bars.png, footfalls.png and video.mp4."))
+                                "distance bands, roll and pitch), weight_bars.png, footfalls.png and video.mp4.",
+                                "all: the whole evaluation of --policies as one page, OUT/index.html (default "
+                                "report/index.html), with its figures and videos beside it and OUT/report.json: each "
+                                "expert's shipped eval.json and robustness.json beside a re-evaluation now; the "
+                                "composite against the rule-switched baseline on unseen episodes, transitions included; "
+                                "both showcases with videos; weight bars, CMA-ES curves. It takes minutes; --quick "
+                                "in seconds."))
     rep.add_argument("skill", help="what the run trained: " + ", ".join(skills) + ", or multiskill; or all: the "
                                     "whole evaluation of --policies as one HTML page")
     rep.add_argument("--run", help="report SKILL (required): run directory of `skillswitch train` (for multiskill: the "
