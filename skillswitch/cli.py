@@ -187,6 +187,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
 def _eval_multiskill(args: argparse.Namespace) -> int:
     from skillswitch.evaluate.multiskill import evaluate_multiskill, format_bands
+    from skillswitch.evaluate.transitions import format_transitions
     from skillswitch.policies.multiskill import load_multiskill, switching_policy
     from skillswitch.tasks.goal import SWITCH_PATTERNS
 
@@ -203,24 +204,88 @@ def _eval_multiskill(args: argparse.Namespace) -> int:
         result["band_experts"] = dict(zip(("near", "mid", "far"), policy.bands))
     if args.json:
         return _print_result(result, True)
-    _print_result({k: v for k, v in result.items() if k != "bands"}, False)
+    _print_result({k: v for k, v in result.items() if k not in ("bands", "transitions")}, False)
     print(format_bands(result["bands"]))
+    print(format_transitions(result["transitions"]))
     return 0
 
 
+def _cmd_play(args: argparse.Namespace) -> int:
+    from skillswitch.evaluate.play import play, read_script
+    from skillswitch.evaluate.rollout import DT
+    from skillswitch.policies.multiskill import load_multiskill
+    from skillswitch.tasks.envs import has_display
+
+    viewer = args.record is None
+    if viewer and not has_display():
+        raise SkillswitchError("play opens the MuJoCo viewer and needs a display (DISPLAY is not set); headless, "
+                               "use --record FILE.mp4 --script FILE")
+    if not viewer and args.script is None and args.seconds is None:
+        raise SkillswitchError("--record needs --script FILE (the key presses to film) or --seconds S")
+    policy = load_multiskill(args.policy)
+    script = read_script(args.script) if args.script else []
+    if viewer:
+        print("arrow keys: up / down move the goal 1 m further / nearer (the gait follows the distance band), "
+              "left / right turn it 30 deg; close the window to stop")
+    log = play(policy, script, seconds=args.seconds, record=args.record, size=args.size, viewer=viewer,
+               progress_bar=not args.quiet)
+    leaders = {name: log.leader.count(name) / max(len(log.leader), 1) for name in dict.fromkeys(log.leader)}
+    return _print_result({"seconds": len(log.leader) * DT, "record": args.record, "leading_fraction": leaders,
+                          "mean_forward_speed": float(sum(log.forward_speed) / max(len(log.forward_speed), 1))}, True)
+
+
+def _size(text: str) -> tuple[int, int]:
+    """argparse type: WIDTHxHEIGHT in pixels, each 16 to 1920."""
+    try:
+        width, height = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be WIDTHxHEIGHT, e.g. 640x480, got {text!r}") from None
+    if not (16 <= width <= 1920 and 16 <= height <= 1920):
+        raise argparse.ArgumentTypeError(f"width and height must lie in [16, 1920], got {text}")
+    return width, height
+
+
+# options of `report all` only, and of `report SKILL` only
+_REPORT_ALL_ONLY = ("policies", "quick", "seed", "expert_episodes", "quiet")
+_REPORT_SKILL_ONLY = ("run", "force")
+
+
 def _cmd_report(args: argparse.Namespace) -> int:
+    foreign = _REPORT_SKILL_ONLY if args.skill == "all" else _REPORT_ALL_ONLY
+    given = [o for o in foreign if getattr(args, o) not in (None, False)]
+    if given:
+        flag = "--" + given[0].replace("_", "-")
+        raise SkillswitchError(f"{flag} applies to report {'SKILL' if args.skill == 'all' else 'all'} only, "
+                               f"not to report {args.skill}")
+    if args.skill == "all":
+        return _report_all(args)
+    if args.run is None:
+        raise SkillswitchError(f"report {args.skill} needs --run DIR (the run to ship)")
     out = args.out or f"policies/{args.skill}"
     if args.skill == "multiskill":
         from skillswitch.evaluate.multiskill import multiskill_report
 
-        result = multiskill_report(args.run, out, episodes=args.episodes, force=args.force)
+        result = multiskill_report(args.run, out, episodes=args.episodes or 20, force=args.force)
     else:
         from skillswitch.evaluate.report import skill_report
         from skillswitch.tasks.config import TASK_NAMES
 
         if args.skill not in TASK_NAMES:
-            raise SkillswitchError(f"unknown skill {args.skill!r}; valid: {', '.join(TASK_NAMES)}, multiskill")
-        result = skill_report(args.skill, args.run, out, episodes=args.episodes, force=args.force)
+            raise SkillswitchError(f"unknown skill {args.skill!r}; valid: {', '.join(TASK_NAMES)}, multiskill, all")
+        result = skill_report(args.skill, args.run, out, episodes=args.episodes or 20, force=args.force)
+    return _print_result(result, True)
+
+
+def _report_all(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from skillswitch.evaluate.report_page import QUICK, ReportSettings, build_report
+
+    settings = QUICK if args.quick else ReportSettings()
+    overrides = {k: v for k, v in (("episodes", args.episodes), ("seed", args.seed),
+                                   ("expert_episodes", args.expert_episodes)) if v is not None}
+    result = build_report(args.policies or "policies", args.out or "report", dataclasses.replace(settings, **overrides),
+                          progress_bar=not args.quiet)
     return _print_result(result, True)
 
 
@@ -401,7 +466,11 @@ def build_parser() -> argparse.ArgumentParser:
                                "each expert has the largest gating weight, the mean weights and the gait the footfalls show.",
                                "switching: the paper's baseline on the same goal episodes and metrics: one expert at a time, "
                                "recovery while the trunk tilts past 60 deg, else --bands' expert for the distance band "
-                               "(--x1, --x2), over the experts in --policy (e.g. policies)."))
+                               "(--x1, --x2), over the experts in --policy (e.g. policies).",
+                               "both: transitions, the first batch's gait changes (the leading expert changing from "
+                               "one gait to another, after 0.2 s of debounce) and around each (+-0.48 s) the peak "
+                               "trunk acceleration and jerk, the drop in forward speed, the roll and pitch excursion, "
+                               "and falls within 2 s after it (see docs/design.md)."))
     ev.add_argument("skill", help="what the policy was trained for: " + ", ".join(skills)
                     + ", multiskill, or switching (the rule-switched baseline)")
     ev.add_argument("--policy", required=True, help="policy directory (or its policy.npz / policy.json); for multiskill "
@@ -426,7 +495,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--json", action="store_true", help="print one JSON object (default: a table)")
     ev.set_defaults(func=_cmd_eval)
 
-    rep = sub.add_parser("report", help="ship a trained skill or multi-skill policy: policy, config, eval.json, figures, video",
+    rep = sub.add_parser("report", help="ship a trained skill or multi-skill policy: policy, config, eval.json, figures, "
+                                            "video; or (report all) the whole evaluation as one HTML page",
                          formatter_class=argparse.RawDescriptionHelpFormatter,
                          description=_paragraphs("Copy a run's policy and config into a folder and add eval.json "
                                                  "(`skillswitch eval SKILL --json`), figures and video.mp4."),
@@ -437,15 +507,34 @@ def build_parser() -> argparse.ArgumentParser:
                                 "hashes kept), config.yaml, cma_history.json and cma_es.png (if the run has a CMA-ES "
                                 "history), learning_curve.png (if it has metrics.jsonl), eval.json, and from a 20 s "
                                 "showcase run (a goal jumping away, one forced fall) showcase.png (speed, expert weights, "
-                                "distance bands), weight_bars.png, footfalls.png and video.mp4."))
-    rep.add_argument("skill", help="what the run trained: " + ", ".join(skills) + ", or multiskill")
-    rep.add_argument("--run", required=True, help="run directory of `skillswitch train` (for multiskill: the folder with "
-                                                 "gating.npz, multiskill.json and config.yaml)")
-    rep.add_argument("--out", help="destination folder (default: policies/SKILL); a folder that already holds another "
-                                   "policy is only replaced with --force")
-    rep.add_argument("--force", action="store_true", help="replace a different policy in --out, even one that a "
-                                                          "composite beside it depends on")
-    rep.add_argument("--episodes", type=_integer(1), default=20, help="evaluation episodes for eval.json (default: 20)")
+                                "distance bands, roll and pitch), weight_bars.png, footfalls.png and video.mp4.",
+                                "all: the whole evaluation of --policies as one page, OUT/index.html (default "
+                                "report/index.html), with its figures and videos beside it and OUT/report.json: each "
+                                "expert's shipped eval.json and robustness.json beside a re-evaluation now; the "
+                                "composite against the rule-switched baseline on unseen episodes, transitions included; "
+                                "both showcases with videos; weight bars, CMA-ES curves. It takes minutes; --quick "
+                                "in seconds."))
+    rep.add_argument("skill", help="what the run trained: " + ", ".join(skills) + ", or multiskill; or all: the "
+                                    "whole evaluation of --policies as one HTML page")
+    rep.add_argument("--run", help="report SKILL (required): run directory of `skillswitch train` (for multiskill: the "
+                                   "folder with gating.npz, multiskill.json and config.yaml)")
+    rep.add_argument("--out", help="destination folder (default: policies/SKILL; report all: report); a folder that "
+                                   "already holds another policy is only replaced with --force")
+    rep.add_argument("--force", action="store_true", help="report SKILL: replace a different policy in --out, even one "
+                                                          "that a composite beside it depends on")
+    rep.add_argument("--episodes", type=_integer(1), help="evaluation episodes for eval.json (default: 20); report all: "
+                                                          "episodes per batch for the composite and the baseline "
+                                                          "(default: 30)")
+    rep.add_argument("--policies", help="report all: the folder of shipped policies, five experts and multiskill/ "
+                                        "(default: policies)")
+    rep.add_argument("--seed", type=_integer(0), help="report all: the evaluation seed (default: 3000000, which no "
+                                                      "training run and no shipped eval.json used)")
+    rep.add_argument("--expert-episodes", type=_integer(0), metavar="N",
+                     help="report all: episodes of each expert's re-evaluation beside its shipped numbers "
+                          "(default: 10; 0: shipped numbers only)")
+    rep.add_argument("--quick", action="store_true", help="report all: 2 episodes of 2 s, a 2 s showcase, 160x120 "
+                                                          "videos; checks the page is whole in seconds (the page says so)")
+    rep.add_argument("--quiet", action="store_true", help="report all: no progress bar")
     rep.set_defaults(func=_cmd_report)
 
     from skillswitch.tasks.objectives import OBJECTIVES
@@ -521,6 +610,30 @@ def build_parser() -> argparse.ArgumentParser:
     energy.add_argument("--json", action="store_true", help="print one JSON object")
     energy.add_argument("--quiet", action="store_true", help="no progress bar")
     energy.set_defaults(func=_cmd_energetics)
+
+    play = sub.add_parser("play", help="steer the composite: move its goal with the arrow keys in the MuJoCo viewer, "
+                                       "or film a scripted session headless",
+                          formatter_class=argparse.RawDescriptionHelpFormatter,
+                          description=_paragraphs(
+                              "One robot runs the composite towards a goal held a set distance away in a set compass "
+                              "direction (a red ball). Up / down: the goal 1 m further / nearer (0 to 15 m; the gait "
+                              "follows the distance band: trot near, bound in the middle, gallop far; at 0 m it "
+                              "stands); left / right: the direction 30 deg to the left / right.",
+                              "Without --record it opens the MuJoCo viewer (needs a display) and runs in real time "
+                              "until the window closes or --seconds pass. With --record FILE.mp4 it runs headless, "
+                              "pressing --script's keys."),
+                          epilog=_paragraphs("script file: one press a line, 'TIME_S KEY' (KEY: up, down, left, right), "
+                                             "'#' starts a comment; e.g. '2.0 up' presses up at 2 s."))
+    play.add_argument("--policy", required=True, help="the composite's folder (gating.npz, multiskill.json), e.g. "
+                                                      "policies/multiskill")
+    play.add_argument("--script", help="key presses at given times (see below); in the viewer too, beside your own")
+    play.add_argument("--record", metavar="FILE.mp4", help="run headless and film the run to this MP4")
+    play.add_argument("--seconds", type=_number(0.0, lo_open=True), metavar="S",
+                      help="how long to run (default: viewer, until closed; headless, 3 s after the last press)")
+    play.add_argument("--size", type=_size, default=(640, 480), metavar="WxH",
+                      help="--record's frame size in pixels (default: 640x480)")
+    play.add_argument("--quiet", action="store_true", help="no progress bars")
+    play.set_defaults(func=_cmd_play)
 
     bench = sub.add_parser("bench", help="measure throughput (env: our env vs raw MuJoCo; learner: our SAC vs SB3)")
     bench.add_argument("what", choices=["env", "learner"], help="what to benchmark")
