@@ -168,9 +168,10 @@ def plot_history(history_json: str | os.PathLike | Mapping[str, Any], png: str |
             ax.plot([r["generation"]] * len(r["candidates"]), [c[k] for c in r["candidates"]], ".",
                     color="0.75", markersize=2, zorder=1)
         ax.plot(gen, column(key), color=color, zorder=2)
-        std = np.array([r["stds"][k] for r in rows], dtype=float)
-        ax.fill_between(gen, column(key) - std, column(key) + std, color=color, alpha=0.15, lw=0, zorder=1,
-                        label="+- search std")
+        if rows and all("stds" in r for r in rows):
+            std = np.array([r["stds"][k] for r in rows], dtype=float)
+            ax.fill_between(gen, column(key) - std, column(key) + std, color=color, alpha=0.15, lw=0, zorder=1,
+                            label="+- search std")
         ax.set_title(f"{key}, m")
         if len(gen):
             ax.annotate(f"{column(key)[-1]:.2f}", (gen[-1], column(key)[-1]), fontsize=8)
