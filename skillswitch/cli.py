@@ -159,6 +159,26 @@ def _cmd_train_multiskill(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_train_estimator(args: argparse.Namespace) -> int:
+    from skillswitch.learn.estimator import estimator_run_config, train_estimator
+
+    out = args.out or str(RUNS / "estimator")
+    config_file = _run_config_file(args, out)
+    policies = args.policies
+    if policies is None:
+        from skillswitch.config import load_yaml
+
+        saved = load_yaml(config_file).get("policies") if args.resume and config_file else None
+        if not isinstance(saved, str):
+            raise SkillswitchError("--policies is required (it may be left out only on --resume, where the run's "
+                                   "config.yaml names them)")
+        policies = saved
+    config = estimator_run_config(policies, config_file, pairs=args.pairs, seed=args.seed)
+    summary = train_estimator(config, out, resume=args.resume, progress_bar=not args.quiet)
+    print(jsonio.dumps({"out": str(out), **summary}))
+    return 0
+
+
 # which eval options mean something for which kind of policy
 _EVAL_ONLY = {"x1": ("multiskill", "switching"), "x2": ("multiskill", "switching"), "bands": ("switching",),
               "turn_gain": ("switching",), "yaw_rate": ("single",)}
@@ -363,6 +383,33 @@ def build_parser() -> argparse.ArgumentParser:
     _config_option(multi, SwitchSearchConfig, "executor", "switch.executor", choices=EXECUTORS)
     _config_option(multi, SwitchSearchConfig, "ray_address", "switch.ray_address")
     multi.set_defaults(func=_cmd_train_multiskill)
+
+    from skillswitch.learn.estimator import EstimatorConfig
+    from skillswitch.tasks.sensors import SensorConfig
+
+    est = sub.add_parser(
+        "train-estimator", help="collect (measured history, true velocity) pairs with the shipped policies and train "
+                                "the velocity estimator",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description=_paragraphs(
+            "Runs every expert in POLICIES/<skill> in its own task and the composite in POLICIES/multiskill in goal "
+            "episodes (fallen starts, pushes, friction drawn per episode), observed through the sensor model, and "
+            "fits an MLP from the measured history (gravity, angular velocity and joint positions now and two steps "
+            "before, joint velocities: 66 values) to the trunk's linear velocity in the heading frame.",
+            "The run directory gets config.yaml, pairs/ (each source's pairs), tb/, metrics.jsonl, checkpoint/ (every "
+            "epoch) and the estimator (estimator.npz + estimator.json); copy those into policies/estimator to ship it."),
+        epilog="config file sections and keys:\n train:\n" + describe(EstimatorConfig)
+               + "\n sensors (default: the 'default' noise of eval --sensor-noise):\n" + describe(SensorConfig))
+    est.add_argument("--policies", help="folder holding the five experts and multiskill/ (e.g. policies); required "
+                                        "except on --resume")
+    est.add_argument("--config", help="YAML run config with sections train, sensors")
+    _config_option(est, EstimatorConfig, "pairs", "train.pairs")
+    est.add_argument("--out", help=f"run directory (default: {RUNS / 'estimator'})")
+    _config_option(est, EstimatorConfig, "seed", "train.seed")
+    est.add_argument("--resume", action="store_true", help="continue the run in --out: sources already collected are "
+                                                            "kept, training goes on from the last epoch")
+    est.add_argument("--quiet", action="store_true", help="no progress bar")
+    est.set_defaults(func=_cmd_train_estimator)
 
     ev = sub.add_parser("eval", help="evaluate a trained single-skill or multi-skill policy with deterministic rollouts",
                         formatter_class=argparse.RawDescriptionHelpFormatter,

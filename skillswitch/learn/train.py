@@ -95,11 +95,13 @@ KEPT_CHECKPOINTS = 2
 
 
 def _write_checkpoint(out: Path, epoch: int, state, replay, progress: dict, save_replay: bool,
-                      trainee_state: dict[str, np.ndarray] | None = None) -> None:
+                      trainee_state: dict[str, np.ndarray] | None = None, save_state=None) -> None:
     """Write checkpoint folder `epoch-N`, then point `latest` at it: a crash
     mid-write leaves `latest` on the previous complete checkpoint.  The newest
-    KEPT_CHECKPOINTS complete folders stay."""
-    from skillswitch.learn.sac import save_state
+    KEPT_CHECKPOINTS complete folders stay.  `save_state(path, state)` writes the learner
+    (default: SAC's; the velocity estimator's trainer passes its own)."""
+    if save_state is None:
+        from skillswitch.learn.sac import save_state
 
     root = out / "checkpoint"
     folder = root / f"epoch-{epoch:05d}"
@@ -161,8 +163,9 @@ def learner_path(source: str | os.PathLike) -> Path:
     raise SkillswitchError(f"init_from {str(source)!r} is not a run directory, checkpoint folder or learner.npz")
 
 
-def _read_checkpoint_folder(folder: Path, template, replay):
-    from skillswitch.learn.sac import load_state
+def _read_checkpoint_folder(folder: Path, template, replay, load_state=None):
+    if load_state is None:
+        from skillswitch.learn.sac import load_state
 
     try:
         progress = json.loads((folder / "progress.json").read_text())
@@ -177,15 +180,16 @@ def _read_checkpoint_folder(folder: Path, template, replay):
     return state, progress, trainee_state
 
 
-def _read_checkpoint(out: Path, template, replay):
+def _read_checkpoint(out: Path, template, replay, load_state=None):
     """The newest checkpoint of `out` that reads back whole; says so on stderr when it
-    had to fall back to an older one, and raises when none does."""
+    had to fall back to an older one, and raises when none does.  `load_state(path, template)`
+    reads the learner (default: SAC's)."""
     import sys
 
     errors = []
     for folder in _resumable_checkpoints(out):
         try:
-            loaded = _read_checkpoint_folder(folder, template, replay)
+            loaded = _read_checkpoint_folder(folder, template, replay, load_state)
         except SkillswitchError as err:
             errors.append(str(err))
             continue

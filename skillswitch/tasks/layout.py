@@ -56,14 +56,53 @@ class ObservationLayout:
         return [[name, size] for name, size in self.blocks]
 
 
-def write_state(obs, layout: ObservationLayout, s) -> None:
-    """Fill `layout`'s STATE_BLOCKS of `obs` (N, dim) from the RobotState `s`."""
+def _joint_pos_minus_nominal(s):
     from skillswitch.robot.constants import NOMINAL_POSE
 
-    obs[:, layout.slice("gravity_base")] = s.gravity_base
-    obs[:, layout.slice("ang_vel_base")] = s.ang_vel_base
-    obs[:, layout.slice("lin_vel_heading")] = s.lin_vel_heading
-    obs[:, layout.slice("joint_pos_minus_nominal")] = s.joint_pos - NOMINAL_POSE
+    return s.joint_pos - NOMINAL_POSE
+
+
+# How each measured block is read from a RobotState (or anything with its fields, such as
+# `tasks.sensors`' sensed readings): the policies' STATE_BLOCKS and the estimator's blocks.
+READINGS = {
+    "gravity_base": lambda s: s.gravity_base,
+    "ang_vel_base": lambda s: s.ang_vel_base,
+    "lin_vel_heading": lambda s: s.lin_vel_heading,
+    "joint_pos_minus_nominal": _joint_pos_minus_nominal,
+    "joint_vel": lambda s: s.joint_vel,
+}
+
+
+def write_state(obs, layout: ObservationLayout, s) -> None:
+    """Fill `layout`'s STATE_BLOCKS of `obs` (N, dim) from the RobotState `s`."""
+    for name, _ in STATE_BLOCKS:
+        obs[:, layout.slice(name)] = READINGS[name](s)
+
+
+# The velocity estimator (`policies.estimator`): what it estimates, and what it reads: every
+# other state block now and at the ESTIMATOR_HISTORY - 1 steps before, then the joint velocities.
+ESTIMATED_BLOCK = "lin_vel_heading"
+ESTIMATOR_HISTORY = 3
+
+
+def lagged(name: str, lag: int) -> str:
+    """The estimator block of state block `name` `lag` policy steps ago."""
+    return name if lag == 0 else f"{name}_prev{lag}"
+
+
+# estimator block -> (the reading it holds, how many steps ago), in the estimator's input order
+_ESTIMATOR_SOURCES = {**{lagged(name, lag): (name, lag) for name, _ in STATE_BLOCKS if name != ESTIMATED_BLOCK
+                         for lag in range(ESTIMATOR_HISTORY)}, "joint_vel": ("joint_vel", 0)}
+_SIZES = {**dict(STATE_BLOCKS), "joint_vel": NUM_JOINTS}
+ESTIMATOR_BLOCKS = tuple((block, _SIZES[name]) for block, (name, _) in _ESTIMATOR_SOURCES.items())
+ESTIMATOR_LAYOUT = ObservationLayout(ESTIMATOR_BLOCKS)
+
+
+def write_estimator_input(x, history) -> None:
+    """Fill the estimator's input `x` (N, ESTIMATOR_LAYOUT.dim) from `history`, the readings of
+    now, one step ago, ... (ESTIMATOR_HISTORY of them, each with a RobotState's fields)."""
+    for block, (name, lag) in _ESTIMATOR_SOURCES.items():
+        x[:, ESTIMATOR_LAYOUT.slice(block)] = READINGS[name](history[lag])
 
 
 def skill_layout(periodic: bool, turning: bool = False, previous_action: bool = False) -> ObservationLayout:
