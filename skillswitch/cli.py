@@ -181,16 +181,40 @@ def _cmd_train_estimator(args: argparse.Namespace) -> int:
 
 # which eval options mean something for which kind of policy
 _EVAL_ONLY = {"x1": ("multiskill", "switching"), "x2": ("multiskill", "switching"), "bands": ("switching",),
-              "turn_gain": ("switching",), "yaw_rate": ("single",)}
+              "turn_gain": ("switching",), "yaw_rate": ("single",), "velocity": ("single", "multiskill", "switching"),
+              "estimator": ("single", "multiskill", "switching"), "experts": ("estimator",), "figure": ("estimator",)}
+
+
+def _sensing(args: argparse.Namespace):
+    """The evaluation's `wrap` from --sensor-noise, --velocity and --estimator (None: today's exact observations)."""
+    from skillswitch.tasks.sensors import sensing, sensor_config
+
+    if args.estimator is not None and args.velocity != "estimated":
+        raise SkillswitchError("--estimator applies with --velocity estimated only")
+    estimator = None
+    if args.velocity == "estimated":
+        from skillswitch.policies.estimator import load_estimator
+
+        policy = Path(args.policy)
+        folder = policy if args.skill == "switching" else (policy if policy.is_dir() else policy.parent).parent
+        estimator = load_estimator(args.estimator or folder / "estimator")
+    return sensing(sensor_config(args.sensor_noise or "none"), estimator, args.seed)
+
+
+def _sensing_result(args: argparse.Namespace) -> dict:
+    """What the result says of how the policy observed."""
+    return {"sensor_noise": args.sensor_noise or "none", "velocity": args.velocity or "true"}
 
 
 def _cmd_eval(args: argparse.Namespace) -> int:
-    kind = args.skill if args.skill in ("multiskill", "switching") else "single"
+    kind = args.skill if args.skill in ("multiskill", "switching", "estimator") else "single"
     for option, kinds in _EVAL_ONLY.items():
         if getattr(args, option) is not None and kind not in kinds:
             flag = "--" + option.replace("_", "-")
             where = " and ".join("single skills" if k == "single" else f"eval {k}" for k in kinds)
             raise SkillswitchError(f"{flag} applies to {where} only, not to eval {args.skill}")
+    if kind == "estimator":
+        return _eval_estimator(args)
     if kind != "single":
         return _eval_multiskill(args)
     from skillswitch.evaluate.rollout import evaluate, evaluation_config
@@ -198,11 +222,34 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     from skillswitch.tasks.config import TASK_NAMES
 
     if args.skill not in TASK_NAMES:
-        raise SkillswitchError(f"unknown skill {args.skill!r}; valid: {', '.join(TASK_NAMES)}, multiskill, switching")
+        raise SkillswitchError(f"unknown skill {args.skill!r}; valid: {', '.join(TASK_NAMES)}, multiskill, switching, estimator")
     policy = load_policy(args.policy)
     config = evaluation_config(policy, args.skill, friction=args.friction, push=args.push, yaw_rate=args.yaw_rate or 0.0)
-    result = evaluate(config, policy.act, episodes=args.episodes, seed=args.seed)
-    return _print_result({**result, "policy": str(args.policy)}, args.json)
+    result = evaluate(config, policy.act, episodes=args.episodes, seed=args.seed, wrap=_sensing(args))
+    return _print_result({**result, **_sensing_result(args), "policy": str(args.policy)}, args.json)
+
+
+def _eval_estimator(args: argparse.Namespace) -> int:
+    from skillswitch.evaluate.estimator import estimator_figure, evaluate_estimator
+    from skillswitch.policies.estimator import load_estimator
+    from skillswitch.tasks.sensors import sensor_config
+
+    if args.push or args.friction != 1.0:
+        raise SkillswitchError("--push and --friction do not apply to eval estimator")
+    estimator = load_estimator(args.policy)
+    sensors = sensor_config(args.sensor_noise or estimator.metadata["data"]["sensors"])
+    experts = args.experts or str(Path(args.policy).parent)
+    result = evaluate_estimator(estimator, experts, episodes=args.episodes, seed=args.seed, sensors=sensors)
+    result["sensor_noise"] = args.sensor_noise or "the estimator's training sensors"
+    if args.figure:
+        result["figure"] = str(estimator_figure(estimator, experts, args.figure, sensors))
+    if args.json:
+        return _print_result(result, True)
+    print(f"{'gait':>10}  {'rmse vx vy vz':>20}  {'odometry rmse':>20}  {'max |error|':>20}")
+    for gait, g in result["gaits"].items():
+        print(f"{gait:>10}  " + "  ".join(" ".join(f"{v:6.3f}" for v in g[k]) for k in ("rmse", "odometry_rmse",
+                                                                                       "max_abs_error")))
+    return 0
 
 
 def _eval_multiskill(args: argparse.Namespace) -> int:
@@ -217,8 +264,8 @@ def _eval_multiskill(args: argparse.Namespace) -> int:
         policy = load_multiskill(args.policy)
     moved = (None, None) if args.skill == "switching" else (args.x1, args.x2)   # the baseline's are in its metadata
     result = evaluate_multiskill(policy, episodes=args.episodes, seed=args.seed, push=args.push, friction=args.friction,
-                                 thresholds=moved)
-    result = {**result, "policy": str(args.policy)}
+                                 thresholds=moved, wrap=_sensing(args))
+    result = {**result, **_sensing_result(args), "policy": str(args.policy)}
     if args.skill == "switching":
         result["band_experts"] = dict(zip(("near", "mid", "far"), policy.bands))
     if args.json:
@@ -428,7 +475,8 @@ def build_parser() -> argparse.ArgumentParser:
                                "recovery while the trunk tilts past 60 deg, else --bands' expert for the distance band "
                                "(--x1, --x2), over the experts in --policy (e.g. policies)."))
     ev.add_argument("skill", help="what the policy was trained for: " + ", ".join(skills)
-                    + ", multiskill, or switching (the rule-switched baseline)")
+                    + ", multiskill, switching (the rule-switched baseline), or estimator (the velocity estimator "
+                      "against leg odometry, every gait)")
     ev.add_argument("--policy", required=True, help="policy directory (or its policy.npz / policy.json); for multiskill "
                                                     "the folder with gating.npz and multiskill.json; for switching the "
                                                     "folder holding the five experts")
@@ -448,6 +496,18 @@ def build_parser() -> argparse.ArgumentParser:
     _config_option(ev, TaskConfig, "friction", metavar="F", default=1.0)
     ev.add_argument("--yaw-rate", type=_number(), metavar="R",
                     help="single skills trained with a turn command: the commanded yaw rate, rad/s (default: 0, straight)")
+    ev.add_argument("--sensor-noise", metavar="default|none|FILE",
+                    help="observe through the sensor model: none (exact, the default), default (an A1-like IMU and "
+                         "encoders, docs/design.md) or a YAML file of its fields; eval estimator: default the noise "
+                         "the estimator was trained with")
+    ev.add_argument("--velocity", choices=("true", "estimated"),
+                    help="the policy observes the true trunk velocity (default) or the velocity estimator's")
+    ev.add_argument("--estimator", metavar="DIR", help="with --velocity estimated: the estimator (default: estimator/ "
+                                                      "beside the policy, e.g. policies/estimator)")
+    ev.add_argument("--experts", metavar="DIR", help="eval estimator: the folder of the five experts and multiskill/ "
+                                                   "that run the episodes (default: the estimator folder's parent)")
+    ev.add_argument("--figure", metavar="PNG", help="eval estimator: also plot estimate, odometry and truth over the "
+                                                  "composite's showcase run (it gallops and is knocked over)")
     ev.add_argument("--json", action="store_true", help="print one JSON object (default: a table)")
     ev.set_defaults(func=_cmd_eval)
 

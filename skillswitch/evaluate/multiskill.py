@@ -67,6 +67,7 @@ class GoalRollout:
 
 
 StepHook = Callable[[GoalTask, int], None]
+Wrap = Callable[[GoalTask], GoalTask]   # e.g. tasks.sensors.SensedTask around the task
 
 
 def evaluation_goal_config(policy: MultiSkillPolicy, **overrides) -> GoalConfig:
@@ -192,11 +193,13 @@ def band_statistics(r: GoalRollout, context: np.ndarray) -> dict:
 
 
 # ---------------------------------------------------------------------- evaluation
-def goal_batch(policy: MultiSkillPolicy, config: GoalConfig, episodes: int, seed: int
+def goal_batch(policy: MultiSkillPolicy, config: GoalConfig, episodes: int, seed: int, wrap: Wrap | None = None
                ) -> tuple[GoalRollout, dict[str, np.ndarray]]:
     """`episodes` deterministic episodes of `policy` in the goal task `config` (seed `seed`: the
-    same goals and starts whatever the thresholds), and every objective per episode."""
+    same goals and starts whatever the thresholds), and every objective per episode; `wrap(task)`
+    may observe the task through sensors (`tasks.sensors.sensing`)."""
     task = GoalTask(config, num=episodes, seed=seed)
+    task = wrap(task) if wrap is not None else task
     task.reset()
     totals = EpisodeTotals(task)
     return run_goal_episodes(policy, task, config.episode_steps, on_step=totals.add), totals.values()
@@ -211,7 +214,7 @@ def _reach(r: GoalRollout) -> tuple[np.ndarray, np.ndarray]:
 
 def evaluate_multiskill(policy: MultiSkillPolicy, episodes: int = 20, seed: int = 1_000_000, push: float = 0.0,
                         friction: float = 1.0, episode_steps: int | None = None,
-                        thresholds: tuple[float | None, float | None] = (None, None)) -> dict:
+                        thresholds: tuple[float | None, float | None] = (None, None), wrap: Wrap | None = None) -> dict:
     """Deterministic goal-reaching episodes of `policy`, standing starts, as one batch of robots.
 
     The first batch draws goals from the training distribution (d ~ U(0, 15) m,
@@ -220,7 +223,8 @@ def evaluate_multiskill(policy: MultiSkillPolicy, episodes: int = 20, seed: int 
     within FRONT_ANGLE_DEG of the initial heading, which separates "cannot
     turn" from "cannot run".  `recovered_falls` counts only falls whose outcome
     the episode shows (the robot got up, or had its 3 s to).  `thresholds` (x1, x2), either
-    None for the policy's own, move the switches of a gating network that observes them."""
+    None for the policy's own, move the switches of a gating network that observes them; `wrap`
+    observes the tasks through sensors (`tasks.sensors.sensing`)."""
     if episodes < 1:
         raise SkillswitchError(f"episodes must be >= 1, got {episodes}")
     overrides = {"friction": friction, "push_force": push}
@@ -232,8 +236,8 @@ def evaluate_multiskill(policy: MultiSkillPolicy, episodes: int = 20, seed: int 
     if episode_steps is not None:
         overrides["episode_steps"] = episode_steps
     config = evaluation_goal_config(policy, **overrides)
-    rollout, objectives = goal_batch(policy, config, episodes, seed)
-    front, _ = goal_batch(policy, dataclasses.replace(config, goal_angle_max_deg=FRONT_ANGLE_DEG), episodes, seed + 1)
+    rollout, objectives = goal_batch(policy, config, episodes, seed, wrap)
+    front, _ = goal_batch(policy, dataclasses.replace(config, goal_angle_max_deg=FRONT_ANGLE_DEG), episodes, seed + 1, wrap)
     context, falls = step_contexts(rollout, config.x1, config.x2)
     reached, time_to_goal = _reach(rollout)
     told = [f.recovered for robot in falls for f in robot if f.recovered is not None]
@@ -278,7 +282,8 @@ def _heading(s) -> np.ndarray:
 
 def showcase_run(policy: MultiSkillPolicy, seed: int = 0, seconds: float = 20.0,
                  goals_ahead_m: tuple[float, ...] = (1.0, 3.0, 6.0, 10.0, 15.0),
-                 fall_push_n: float = 350.0, fall_push_s: float = 0.2) -> dict:
+                 fall_push_n: float = 350.0, fall_push_s: float = 0.2, wrap: Wrap | None = None,
+                 on_step: Callable[[Step], None] | None = None) -> dict:
     """One robot, one goal that jumps away: every `seconds / len(goals_ahead_m)` s the goal is
     put `goals_ahead_m[k]` m ahead of the robot along its initial heading, so the run passes
     through the near, mid and far bands; halfway through, a sideways push of `fall_push_n` N
@@ -286,9 +291,11 @@ def showcase_run(policy: MultiSkillPolicy, seed: int = 0, seconds: float = 20.0,
 
     Returns per-step arrays (the step's record is at `time`, the end of the step): time,
     forward_speed, distance, weights (T, 5), foot_contact (T, 4), qpos (T, nq), goal_xy (T, 2),
-    fallen, context (CONTEXTS names); and x1, x2, push_time_s, fall_push_n, experts."""
+    fallen, context (CONTEXTS names); and x1, x2, push_time_s, fall_push_n, experts.  `wrap` and
+    `on_step`: see `goal_batch` and `run_goal_episodes`."""
     config = evaluation_goal_config(policy)
     task = GoalTask(config, num=1, seed=seed)
+    task = wrap(task) if wrap is not None else task
     task.reset()
     steps = max(1, int(round(seconds / DT)))
     forward = _heading(task.sim.state)[0]
@@ -303,7 +310,7 @@ def showcase_run(policy: MultiSkillPolicy, seed: int = 0, seconds: float = 20.0,
             h = _heading(s)[0]
             task.sim.push(0, fall_push_n * np.array([-h[1], h[0], 0.0]), fall_push_s)
 
-    r = run_goal_episodes(policy, task, steps, before_step=schedule, record_qpos=True)
+    r = run_goal_episodes(policy, task, steps, before_step=schedule, record_qpos=True, on_step=on_step)
     context, _ = step_contexts(r, config.x1, config.x2)
     return {
         "time": (np.arange(steps) + 1) * DT,

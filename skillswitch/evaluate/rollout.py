@@ -24,6 +24,7 @@ from skillswitch.tasks.skills import SkillTask
 DT = 1.0 / CONTROL_HZ
 
 Policy = Callable[[np.ndarray], np.ndarray]
+Wrap = Callable[[SkillTask], SkillTask]   # e.g. tasks.sensors.SensedTask around the task
 
 
 @dataclass
@@ -44,8 +45,12 @@ class Rollout:
     mass: float
 
 
-def run_episodes(config: TaskConfig, policy: Policy, episodes: int, seed: int) -> Rollout:
+def run_episodes(config: TaskConfig, policy: Policy, episodes: int, seed: int, wrap: Wrap | None = None,
+                 on_step: Callable[[Step], None] | None = None) -> Rollout:
+    """`episodes` deterministic episodes as one batch; `wrap(task)` may observe the task through
+    sensors (`tasks.sensors.sensing`), `on_step` sees every step too."""
     task = SkillTask(config, num=episodes, seed=seed)
+    task = wrap(task) if wrap is not None else task
     obs = task.reset()
     alive = np.ones(episodes, dtype=bool)
     rec = {k: [] for k in ("alive", "reward", "forward_speed", "yaw_rate", "foot_contact", "desired", "power", "xy", "tilt",
@@ -67,6 +72,8 @@ def run_episodes(config: TaskConfig, policy: Policy, episodes: int, seed: int) -
         rec["height"].append(s.base_pos[:, 2].copy())
         fell[:] |= step.terminated & alive
         alive[:] &= ~step.terminated
+        if on_step is not None:
+            on_step(step)
 
     run(task, lambda o, t: policy(o), config.episode_steps, obs=obs, on_step=record)
     if not config.terminate_on_fall:
@@ -157,8 +164,9 @@ def evaluation_config(policy, skill: str, friction: float = 1.0, push: float = 0
     return trained_task_config(policy, **overrides)
 
 
-def evaluate(config: TaskConfig, policy: Policy, episodes: int = 20, seed: int = 1_000_000) -> dict:
-    """Roll out `episodes` deterministic episodes of `policy` and return the metrics."""
-    rollout = run_episodes(config, policy, episodes, seed)
+def evaluate(config: TaskConfig, policy: Policy, episodes: int = 20, seed: int = 1_000_000,
+             wrap: Wrap | None = None) -> dict:
+    """Roll out `episodes` deterministic episodes of `policy` and return the metrics (`wrap`: see `run_episodes`)."""
+    rollout = run_episodes(config, policy, episodes, seed, wrap)
     return {"skill": config.name, "episodes": episodes, "seed": seed,
             "push_n": config.push_force, "friction": config.friction, **metrics(config, rollout)}

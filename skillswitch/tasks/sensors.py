@@ -175,3 +175,12 @@ class SensedTask:
         self.history = [seen, *self.history[:-1]]
         self._estimate()
         return self.observe(self.task.sim.state), reward, terminated, truncated, info
+
+
+def sensing(sensors: SensorConfig, estimator: Estimator | None = None, seed: int = 0):
+    """`wrap(task)` for the evaluations (`evaluate.rollout.run_episodes`, `evaluate.multiskill.goal_batch`):
+    the task observed through `sensors`, with `estimator`'s velocity if given; None where that
+    would change nothing (exact sensors, true velocity), so such evaluations are today's exactly."""
+    if sensors.exact and estimator is None:
+        return None
+    return lambda task: SensedTask(task, sensors, estimator, seed)
