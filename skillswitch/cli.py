@@ -179,6 +179,13 @@ def _cmd_train_estimator(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_export(args: argparse.Namespace) -> int:
+    from skillswitch.policies.onnx_export import export
+
+    print(export(args.policy, args.format, args.out))
+    return 0
+
+
 # which eval options mean something for which kind of policy
 _EVAL_ONLY = {"x1": ("multiskill", "switching"), "x2": ("multiskill", "switching"), "bands": ("switching",),
               "turn_gain": ("switching",), "yaw_rate": ("single",), "velocity": ("single", "multiskill", "switching"),
@@ -580,6 +587,21 @@ def build_parser() -> argparse.ArgumentParser:
     energy.add_argument("--json", action="store_true", help="print one JSON object")
     energy.add_argument("--quiet", action="store_true", help="no progress bar")
     energy.set_defaults(func=_cmd_energetics)
+
+    from skillswitch.policies.onnx_export import FORMATS
+
+    exp = sub.add_parser("export", help="write a saved expert, composite or velocity estimator as one ONNX graph",
+                         description=_paragraphs(
+                             "An expert (policy.json): obs -> action, mean, log_std. A composite (multiskill.json): one "
+                             "graph of the gating network, the five experts and their MCP product: obs -> action, mean, "
+                             "log_std, weights. An estimator (estimator.json): x -> velocity. The model's metadata_props "
+                             "hold the observation layout, action scale, nominal pose, control rate and expert hashes "
+                             "(JSON values). Needs the onnx package (pip install 'skillswitch[export]')."))
+    exp.add_argument("--policy", required=True, help="the folder of the expert, composite or estimator")
+    exp.add_argument("--format", choices=FORMATS, default="onnx", help="output format (default: onnx)")
+    exp.add_argument("--out", metavar="FILE", help="output file (default: POLICY/policy.onnx, multiskill.onnx or "
+                                                   "estimator.onnx)")
+    exp.set_defaults(func=_cmd_export)
 
     bench = sub.add_parser("bench", help="measure throughput (env: our env vs raw MuJoCo; learner: our SAC vs SB3)")
     bench.add_argument("what", choices=["env", "learner"], help="what to benchmark")

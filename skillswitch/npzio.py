@@ -60,6 +60,11 @@ def write_text_atomic(path: str | os.PathLike, text: str) -> None:
     _write_atomic(path, lambda f: f.write(text.encode()), ".tmp")
 
 
+def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
+    """Write `data` to `path`, atomically."""
+    _write_atomic(path, lambda f: f.write(data), ".tmp")
+
+
 def load_npz(path: str | os.PathLike) -> dict[str, np.ndarray]:
     """Read every array of the `.npz` at `path` into memory.
 
