@@ -42,3 +42,17 @@ def test_jax_actor_matches_numpy_runtime_and_trains_only_the_gating():
 def test_actors_with_equal_settings_are_equal_modules():
     assert make_composite_actor((32, 32)) == make_composite_actor((32, 32))
     assert make_composite_actor((32, 32)) != make_composite_actor((32, 32), weighting="paper")
+
+
+def test_new_metadata_names_the_activation_output_layout_and_gating_blocks():
+    from skillswitch.policies.composite import composition_formula, gating_blocks, gating_inputs
+    from skillswitch.tasks import task_config
+    from skillswitch.tasks.goal import goal_layout
+    from skillswitch.tasks.skills import SkillTask, policy_metadata
+
+    meta = policy_metadata(SkillTask(task_config("trot")))
+    assert meta["activation"] == "relu" and meta["output_layout"] == [["mean", 12], ["log_std", 12]]
+    for observe in (False, True):
+        layout = goal_layout(observe_thresholds=observe)
+        assert layout.indices(gating_blocks(observe)) == gating_inputs(observe_thresholds=observe)
+    assert "sigma_i^2" in composition_formula("product") and "tanh" in composition_formula("paper")

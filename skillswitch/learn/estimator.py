@@ -228,7 +228,7 @@ def train_estimator(config: EstimatorRunConfig, out: str | os.PathLike, resume: 
         else:
             data[name] = collect_source(policy, make_task, per_source, tc, config.sensors, seed, progress=bar)
             save_npz_atomic(path, data[name])
-        provenance[name] = {"path": os.path.relpath(policies.resolve() / name, out.resolve()), "sha256": sha,
+        provenance[name] = {"path": str(policies / name), "sha256": sha,   # as given to --policies
                             "seed": seed, "pairs": int(len(data[name]["x"]))}
     bar.close()
     collect_s = time.perf_counter() - t0

@@ -287,12 +287,16 @@ class MultiSkillTrainee:
 
     def export(self, out: Path, state, env_steps: int, epoch: int) -> None:
         from skillswitch import __version__
-        from skillswitch.policies.composite import export_gating
+        from skillswitch.policies.composite import composition_formula, export_gating, gating_blocks
         from skillswitch.policies.multiskill import save_multiskill
 
+        layout = self.task.layout
         save_multiskill(out, export_gating(state.actor_params), self.experts, {
             "weighting": self.config.composite.weighting, "x1": self.task.x1, "x2": self.task.x2,
             "gating_hidden": list(self.config.composite.gating_hidden),
+            "gating_observation_layout": [[name, layout.slice(name).stop - layout.slice(name).start]
+                                          for name in gating_blocks(self.config.goal.observe_thresholds)],
+            "composition": composition_formula(self.config.composite.weighting),
             "goal_config": to_dict(self.config.goal), "cma_generations": self.search.generation,
             "objective": self.config.switch.fitness, "candidate_fitness": self.config.switch.candidate_fitness,
             "env_steps": env_steps, "epoch": epoch, "code_version": __version__})

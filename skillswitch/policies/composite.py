@@ -22,13 +22,25 @@ from skillswitch.tasks.goal import EXPERTS, PERIODIC_EXPERTS, expert_blocks, goa
 from skillswitch.tasks.layout import STATE_BLOCKS, skill_layout
 
 
+def gating_blocks(observe_thresholds: bool = False) -> tuple[str, ...]:
+    """The goal-task observation blocks the gating network reads, in order: the shared state and
+    the goal, then the switch distances if it observes them."""
+    return tuple(name for name, _ in STATE_BLOCKS) + ("goal_xy",) + ("switch_distances",) * observe_thresholds
+
+
 def gating_inputs(turning_experts: tuple[str, ...] = (), previous_action_experts: tuple[str, ...] = (),
                   observe_thresholds: bool = False) -> tuple[int, ...]:
-    """Goal-task observation indices the gating network reads: the shared state and the goal,
-    then the switch distances if it observes them."""
+    """Goal-task observation indices the gating network reads (`gating_blocks`)."""
     layout = goal_layout(turning_experts, previous_action_experts, observe_thresholds)
-    blocks = tuple(name for name, _ in STATE_BLOCKS) + ("goal_xy",) + ("switch_distances",) * observe_thresholds
-    return layout.indices(blocks)
+    return layout.indices(gating_blocks(observe_thresholds))
+
+
+def composition_formula(weighting: str = "product") -> str:
+    """The composite's action as multiskill.json and the ONNX export state it."""
+    from skillswitch.policies.mcp import FORMULAS
+
+    return ("w = softmax(gating(obs[gating blocks])); (mu_i, log sigma_i) = expert_i(obs[its blocks]) "
+            f"[mean | log_std]; {FORMULAS[weighting]}; action = tanh(mu)")
 
 
 def expert_inputs(turning_experts: tuple[str, ...] = (),

@@ -17,6 +17,9 @@ from __future__ import annotations
 import numpy as np
 
 WEIGHTINGS = ("product", "paper")
+# each weighting as metadata states it (multiskill.json, the ONNX export)
+FORMULAS = {"product": "1/sigma^2 = sum_i w_i / sigma_i^2, mu = sigma^2 sum_i w_i mu_i / sigma_i^2",
+            "paper": "1/sigma = sum_i w_i / sigma_i, mu = sigma sum_i w_i mu_i / sigma_i"}
 
 
 def compose(means, log_stds, weights, weighting: str = "product", xp=np):

@@ -119,6 +119,7 @@ def expert_model(policy):
 
 def composite_model(policy):
     """A `policies.multiskill.MultiSkillPolicy` as one ONNX graph: obs -> action, mean, log_std, weights."""
+    from skillswitch.policies.composite import composition_formula
     from skillswitch.policies.multiskill import expert_features
     from skillswitch.tasks.goal import EXPERTS, goal_layout
 
@@ -141,10 +142,6 @@ def composite_model(policy):
     log_std = g.op("Mul", g.op("Log", total), g.const(0.5 if policy.weighting == "product" else 1.0))
     log_std = g.op("Neg", log_std)
     goal = policy.metadata.get("goal_config", {})
-    formula = ("w = softmax(gating(obs[gating_input])); (mu_k, log_sigma_k) = expert_k(obs[expert_inputs[k]]); "
-               + ("1/sigma^2 = sum_k w_k / sigma_k^2, mu = sigma^2 sum_k w_k mu_k / sigma_k^2"
-                  if policy.weighting == "product" else "1/sigma = sum_k w_k / sigma_k, mu = sigma sum_k w_k mu_k / sigma_k")
-               + "; action = tanh(mu)")
     return g.model({"obs": layout.dim},
                    {"action": (g.op("Tanh", mean), act_dim), "mean": (mean, act_dim), "log_std": (log_std, act_dim),
                     "weights": (weights, len(EXPERTS))},
@@ -153,7 +150,7 @@ def composite_model(policy):
                                     expert_sha256={n: r["sha256"] for n, r in policy.metadata["experts"].items()},
                                     gating_input=list(policy.gating_input),
                                     expert_inputs={n: list(i) for n, i in zip(EXPERTS, policy.expert_inputs)},
-                                    weighting=policy.weighting, composition=formula,
+                                    weighting=policy.weighting, composition=composition_formula(policy.weighting),
                                     action_scale=list(goal.get("action_scale", (0.6, 1.2, 0.9))) * 4,
                                     x1=policy.metadata.get("x1"), x2=policy.metadata.get("x2"),
                                     clocks=goal.get("clocks"), goal_distance_max=goal.get("goal_distance_max")))

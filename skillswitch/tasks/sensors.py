@@ -118,6 +118,8 @@ class SensedTask:
         self._estimate()
 
     def __getattr__(self, name):
+        if name == "task":   # not yet set (copying, unpickling): no recursion
+            raise AttributeError(name)
         return getattr(self.task, name)
 
     # ------------------------------------------------------------ measuring

@@ -182,6 +182,10 @@ def policy_metadata(task: SkillTask, run_config: dict | None = None) -> dict:
         "obs_dim": task.obs_dim,
         "act_dim": task.act_dim,
         "observation_layout": task.layout.to_list(),
+        # the actor (policy.npz): an MLP with this activation between layers, its last layer the
+        # pre-tanh Gaussian as [mean | log_std] (policies.gaussian)
+        "activation": "relu",
+        "output_layout": [["mean", task.act_dim], ["log_std", task.act_dim]],
         "action": {
             "mapping": "q_desired = clip(nominal + scale * clip(action, -1, 1), joint_lower, joint_upper)",
             "joint_names": list(JOINT_NAMES),
