@@ -55,6 +55,8 @@ def test_training_exports_the_composite_logs_expert_weights_and_runs_cma_es(tmp_
     policy = load_multiskill(run)
     assert (policy.metadata["x1"], policy.metadata["x2"]) == (history[-1]["x1"], history[-1]["x2"])
     assert policy.metadata["cma_generations"] == 2
+    assert sum(size for _, size in policy.metadata["gating_observation_layout"]) == len(policy.gating_input)
+    assert "softmax" in policy.metadata["composition"]
     mean, log_std, w = policy.gaussian(np.zeros((3, 31), np.float32))
     assert mean.shape == (3, 12) and w.shape == (3, 5)
     rows = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
