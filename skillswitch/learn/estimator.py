@@ -30,7 +30,8 @@ import numpy as np
 import yaml
 
 from skillswitch import jsonio
-from skillswitch.config import build, field, integer, load_run_file, number_in, positive, to_dict, validate, PUSH_FORCE_MAX_N
+from skillswitch.config import (PUSH_FORCE_MAX_N, build, field, integer, load_run_file, load_yaml, number_in, positive,
+                                to_dict, validate)
 from skillswitch.errors import SkillswitchError
 from skillswitch.npzio import load_npz, save_npz_atomic, write_text_atomic
 from skillswitch.tasks.goal import EXPERTS
@@ -62,7 +63,7 @@ class EstimatorConfig:
     epochs: int = field(60, "passes over the training pairs", integer(1), "integer >= 1")
     batch_size: int = field(1024, "pairs per gradient step", integer(1), "integer >= 1")
     lr: float = field(1e-3, "AdamW learning rate", positive, "> 0")
-    weight_decay: float = field(5e-4, "AdamW weight decay", lambda x: number_in(0.0, 1.0)(x), "in [0, 1]")
+    weight_decay: float = field(5e-4, "AdamW weight decay", number_in(0.0, 1.0), "in [0, 1]")
     seed: int = field(0, "seed of the episodes, the initial weights and the batches", integer(0), "integer >= 0")
 
     def __post_init__(self):
@@ -206,7 +207,7 @@ def train_estimator(config: EstimatorRunConfig, out: str | os.PathLike, resume: 
     if resume:
         if not config_path.is_file():
             raise SkillswitchError(f"nothing to resume: {config_path} does not exist")
-        saved = estimator_run_config(yaml.safe_load(config_path.read_text())["policies"], config_path).to_dict()
+        saved = estimator_run_config(str(load_yaml(config_path).get("policies")), config_path).to_dict()
         if saved != config.to_dict():
             raise SkillswitchError(f"--resume with settings that differ from {config_path}")
     elif config_path.exists():
