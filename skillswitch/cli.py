@@ -209,7 +209,9 @@ def _sensing(args: argparse.Namespace):
 
 
 def _sensing_result(args: argparse.Namespace) -> dict:
-    """What the result says of how the policy observed."""
+    """What the result says of how the policy observed (nothing for the exact state: the output is today's)."""
+    if args.sensor_noise in (None, "none") and args.velocity in (None, "true"):
+        return {}
     return {"sensor_noise": args.sensor_noise or "none", "velocity": args.velocity or "true"}
 
 
