@@ -2,7 +2,7 @@
 
 Training collection (`learn.train`), single-skill evaluation
 (`evaluate.rollout`), goal evaluation and the showcase (`evaluate.multiskill`),
-CMA-ES candidate episodes (`learn.fitness.goal_return`) and the report's
+CMA-ES candidate episodes (`learn.fitness.goal_objectives`) and the report's
 video (`evaluate.report`) differ only in how they choose actions and what
 they keep of each step: `act(obs, t)` and `on_step(step)`.
 
