@@ -82,6 +82,15 @@ def _config_option(parser: argparse.ArgumentParser, cls: type, name: str, overri
     parser.add_argument(flag or "--" + name.replace("_", "-"), type=parse, help=help_text, **kwargs)
 
 
+def _objective_option(parser: argparse.ArgumentParser) -> None:
+    """--objective NAME: one of `tasks.objectives`, by default the one the composite was searched for."""
+    from skillswitch.tasks.objectives import OBJECTIVES
+
+    parser.add_argument("--objective", choices=tuple(OBJECTIVES), metavar="NAME",
+                        help="what each episode scores (default: the objective the policy's multiskill.json names, "
+                             "else r_g): " + ", ".join(OBJECTIVES))
+
+
 def _paragraphs(*texts: str) -> str:
     """Help text paragraphs wrapped to the terminal-friendly width (for RawDescriptionHelpFormatter epilogs)."""
     import textwrap
@@ -368,7 +377,7 @@ def _report_all(args: argparse.Namespace) -> int:
 def _cmd_sweep_thresholds(args: argparse.Namespace) -> int:
     from skillswitch.evaluate.sweep import (cma_path, grid_pairs, landscape_figure, parse_axis, parse_pairs,
                                             sweep_thresholds)
-    from skillswitch.learn.executors import make_executor
+    from skillswitch.learn.executors import executor_options, make_executor
 
     if args.pairs is not None:
         if args.x1 is not None or args.x2 is not None:
@@ -382,9 +391,7 @@ def _cmd_sweep_thresholds(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else None
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-    options = {"max_workers": args.workers} if args.executor == "process" else (
-        {"num_cpus": args.workers} if args.executor == "ray" else {})
-    with make_executor(args.executor, **options) as executor:
+    with make_executor(args.executor, **executor_options(args.executor, args.workers)) as executor:
         result = sweep_thresholds(args.policy, pairs, args.episodes, args.seed, args.objective, reference, executor,
                                   in_flight=args.workers if args.executor != "serial" else 1,
                                   progress_bar=not args.quiet)
@@ -673,9 +680,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--reference", metavar="X1,X2", help="the cell paired_se is taken against (default: the first)")
     sweep.add_argument("--episodes", type=_integer(2), default=50, help="episodes per cell, shared by every cell (default: 50)")
     sweep.add_argument("--seed", type=_integer(0), default=1_000_000, help="episode seed (default: 1000000, unused by training)")
-    sweep.add_argument("--objective", choices=tuple(OBJECTIVES), metavar="NAME",
-                       help="what each episode scores (default: the objective the policy's multiskill.json names, else r_g): "
-                            + ", ".join(OBJECTIVES))
+    _objective_option(sweep)
     sweep.add_argument("--out", help="folder for sweep.json and landscape.png (the heatmap, with the CMA-ES path of the "
                                      "policy's cma_history.json drawn on it)")
     sweep.add_argument("--executor", choices=EXECUTORS, default="serial", help="where cells run (default: serial)")
@@ -703,9 +708,7 @@ def build_parser() -> argparse.ArgumentParser:
     _config_option(discover, SwitchSearchConfig, "sigma0")
     _config_option(discover, SwitchSearchConfig, "eval_episodes")
     _config_option(discover, SwitchSearchConfig, "seed")
-    discover.add_argument("--objective", choices=tuple(OBJECTIVES), metavar="NAME",
-                          help="the objective (default: the one the policy's multiskill.json names, else r_g): "
-                               + ", ".join(OBJECTIVES))
+    _objective_option(discover)
     discover.add_argument("--out", required=True, help="folder for cma_history.json and cma_es.png")
     discover.add_argument("--quiet", action="store_true", help="no progress bar")
     discover.set_defaults(func=_cmd_discover_thresholds)

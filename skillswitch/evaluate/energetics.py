@@ -81,12 +81,10 @@ def crossings(a: list[dict], b: list[dict]) -> dict:
     return {"shared_speeds": [common[0], common[-1]], "crossings": found}
 
 
-def composite_speed_by_distance(policy_dir: Path, episodes: int, seed: int) -> list[dict]:
-    """The composite's median forward speed per DISTANCE_BIN of distance to the goal (upright steps)."""
+def composite_speed_by_distance(policy, episodes: int, seed: int) -> list[dict]:
+    """The composite `policy`'s median forward speed per DISTANCE_BIN of distance to the goal (upright steps)."""
     from skillswitch.evaluate.multiskill import evaluation_goal_config, goal_batch
-    from skillswitch.policies.multiskill import load_multiskill
 
-    policy = load_multiskill(policy_dir)
     rollout, _ = goal_batch(policy, evaluation_goal_config(policy), episodes, seed)
     upright = ~rollout.fallen
     d, v = rollout.distance[upright], rollout.forward_speed[upright]
@@ -119,8 +117,9 @@ def energetics(policies: str | Path, episodes: int = 10, seed: int = 1_000_000, 
     if (composite / "multiskill.json").is_file():
         from skillswitch.policies.multiskill import load_multiskill
 
-        meta = load_multiskill(composite).metadata
-        by_distance = composite_speed_by_distance(composite, episodes, seed)
+        policy = load_multiskill(composite)
+        meta = policy.metadata
+        by_distance = composite_speed_by_distance(policy, episodes, seed)
         at = lambda x: min(by_distance, key=lambda p: abs(p["distance"] - x))["speed"] if by_distance else None
         out["composite"] = {"x1": meta["x1"], "x2": meta["x2"], "speed_at_x1": at(meta["x1"]),
                             "speed_at_x2": at(meta["x2"]), "speed_by_distance": by_distance}
@@ -130,7 +129,7 @@ def energetics(policies: str | Path, episodes: int = 10, seed: int = 1_000_000, 
 def energetics_figure(result: dict, windows: dict[str, tuple[np.ndarray, np.ndarray]], png: str | Path) -> Path:
     """Left: every window's (speed, CoT) per gait and the binned medians; right: the composite's
     speed against distance to the goal with its switch distances."""
-    from skillswitch.evaluate.figures import _pyplot
+    from skillswitch.evaluate.figures import _pyplot, save_figure
     from skillswitch.evaluate.multiskill import EXPERT_COLORS
 
     plt = _pyplot()
@@ -161,9 +160,4 @@ def energetics_figure(result: dict, windows: dict[str, tuple[np.ndarray, np.ndar
         ax.set_xlabel("distance to the goal, m")
         ax.set_ylabel("composite forward speed, m/s (median)")
         ax.set_title("where the composite switches")
-    fig.tight_layout()
-    png = Path(png)
-    png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(png, dpi=110)
-    plt.close(fig)
-    return png
+    return save_figure(fig, png)

@@ -86,7 +86,7 @@ def estimator_figure(estimator: VelocityEstimator, policies: str | Path, png, se
                      seed: int = 0) -> Path:
     """Estimate, odometry and truth of each velocity axis over the composite's showcase run (a goal
     jumping away, so it trots, bounds and gallops, and a push that knocks it over)."""
-    from skillswitch.evaluate.figures import _pyplot
+    from skillswitch.evaluate.figures import _pyplot, save_figure
     from skillswitch.evaluate.multiskill import _shade_down, showcase_run
     from skillswitch.policies.multiskill import load_multiskill
 
@@ -118,7 +118,4 @@ def estimator_figure(estimator: VelocityEstimator, policies: str | Path, png, se
     axes[3].legend(fontsize=8, ncol=5, loc="upper left")
     axes[0].set_title("velocity estimate, leg odometry and truth: the composite's showcase run (near: trot, mid: bound, "
                       "far: gallop; knocked over halfway)", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(png, dpi=110)
-    plt.close(fig)
-    return Path(png)
+    return save_figure(fig, png)

@@ -22,6 +22,17 @@ def _pyplot():
     return plt
 
 
+def save_figure(fig, png: str | os.PathLike) -> Path:
+    """Lay out `fig`, write it to `png` (folders created as needed) at the figures' one resolution,
+    and close it."""
+    png = Path(png)
+    fig.tight_layout()
+    png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(png, dpi=110)
+    _pyplot().close(fig)
+    return png
+
+
 # (metrics.jsonl key, panel title) of each learning-curve panel
 SKILL_CURVES = (("episode/return", "episode return"), ("gait/contact_match", "contact match (all four feet)"),
                 ("gait/forward_speed", "forward speed, m/s"))
@@ -43,10 +54,7 @@ def learning_curve(metrics_jsonl: str | os.PathLike, png: str | os.PathLike, tit
         ax.grid(alpha=0.3)
     if rows:
         fig.suptitle(f"{title}  ({rows[-1]['env_steps']:,} steps, {rows[-1].get('wall_s', 0) / 60:.0f} min)")
-    fig.tight_layout()
-    fig.savefig(png, dpi=110)
-    plt.close(fig)
-    return Path(png)
+    return save_figure(fig, png)
 
 
 def footfall_diagram(contact: np.ndarray, png: str | os.PathLike, title: str = "",
@@ -70,10 +78,7 @@ def footfall_diagram(contact: np.ndarray, png: str | os.PathLike, title: str = "
     ax.set_xlim(0, T * dt)
     ax.set_xlabel("time, s")
     ax.set_title(title or "footfalls (dark: stance; pale: reference)")
-    fig.tight_layout()
-    fig.savefig(png, dpi=110)
-    plt.close(fig)
-    return Path(png)
+    return save_figure(fig, png)
 
 
 def write_video(frames, mp4: str | os.PathLike, fps: int = CONTROL_HZ) -> Path:
@@ -178,7 +183,4 @@ def plot_history(history_json: str | os.PathLike | Mapping[str, Any], png: str |
     for ax in axes:
         ax.set_xlabel("generation")
         ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(png, dpi=110)
-    plt.close(fig)
-    return Path(png)
+    return save_figure(fig, png)

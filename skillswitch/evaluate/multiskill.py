@@ -169,6 +169,13 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(edges[::2].tolist(), edges[1::2].tolist()))
 
 
+def leading_fractions(weights: np.ndarray, mask: np.ndarray) -> np.ndarray | None:
+    """(5,) the fraction of the steps in `mask` (T, N) on which each expert (EXPERTS order) has the
+    largest of `weights` (T, N, 5); None if `mask` selects no step."""
+    steps = int(mask.sum())
+    return np.bincount(weights[mask].argmax(axis=1), minlength=len(EXPERTS)) / steps if steps else None
+
+
 def band_statistics(r: GoalRollout, context: np.ndarray) -> dict:
     """Per band: how often each expert has the largest weight, the mean weights, and the gait.
 
@@ -188,7 +195,7 @@ def band_statistics(r: GoalRollout, context: np.ndarray) -> dict:
             for start, stop in _runs(mask[:, n]):
                 if stop - start >= min_len:
                     gait_steps[classify_gait(r.foot_contact[start:stop, n], DT).gait] += stop - start
-        dominant = np.bincount(weights.argmax(axis=1), minlength=len(EXPERTS)) / steps if steps else None
+        dominant = leading_fractions(r.weights, mask)
         out[band] = {
             "steps": steps,
             "dominant_fraction": None if dominant is None else dict(zip(EXPERTS, dominant.tolist())),
@@ -219,7 +226,7 @@ def goal_batch(policy: MultiSkillPolicy, config: GoalConfig, episodes: int, seed
     return run_goal_episodes(policy, task, config.episode_steps, on_step=totals.add), totals.values()
 
 
-def _reach(r: GoalRollout) -> tuple[np.ndarray, np.ndarray]:
+def goal_reach(r: GoalRollout) -> tuple[np.ndarray, np.ndarray]:
     """(N,) whether each robot reached its goal, and when (s; NaN if not)."""
     hit = r.distance < GOAL_REACHED_M
     reached = hit.any(axis=0)
@@ -254,7 +261,7 @@ def evaluate_multiskill(policy: MultiSkillPolicy, episodes: int = 20, seed: int 
     rollout, objectives = goal_batch(policy, config, episodes, seed, wrap)
     front, _ = goal_batch(policy, dataclasses.replace(config, goal_angle_max_deg=FRONT_ANGLE_DEG), episodes, seed + 1, wrap)
     context, falls = step_contexts(rollout, config.x1, config.x2)
-    reached, time_to_goal = _reach(rollout)
+    reached, time_to_goal = goal_reach(rollout)
     told = [f.recovered for robot in falls for f in robot if f.recovered is not None]
     return {
         "episodes": episodes,
@@ -265,7 +272,7 @@ def evaluate_multiskill(policy: MultiSkillPolicy, episodes: int = 20, seed: int 
         "x1": config.x1,
         "x2": config.x2,
         "goal_reach_rate": float(reached.mean()),
-        "goal_reach_rate_front": float(_reach(front)[0].mean()),
+        "goal_reach_rate_front": float(goal_reach(front)[0].mean()),
         "mean_time_to_goal_s": float(np.nanmean(time_to_goal)) if reached.any() else None,
         "fall_rate": float(np.mean([len(robot) > 0 for robot in falls])),
         "falls": sum(len(robot) for robot in falls),
@@ -383,7 +390,7 @@ def showcase_figure(run: dict, png, title: str = "multi-skill showcase") -> Path
     """Forward speed, expert weights, distance to the goal, and roll and pitch over the showcase
     run, with the distance bands shaded, the forced fall (down until upright) shaded and each gait
     change marked: the paper's speed / weights figure.  Also draws the baseline's run."""
-    from skillswitch.evaluate.figures import _pyplot
+    from skillswitch.evaluate.figures import _pyplot, save_figure
 
     plt = _pyplot()
     t = run["time"]
@@ -419,16 +426,13 @@ def showcase_figure(run: dict, png, title: str = "multi-skill showcase") -> Path
     axes[3].legend(fontsize=8, loc="lower left", ncol=4)
     axes[0].set_title(f"{title}: goal jumps away, forced fall  (x1 = {run['x1']:.2f} m, x2 = {run['x2']:.2f} m)",
                       pad=28)
-    fig.tight_layout()
-    fig.savefig(png, dpi=110)
-    plt.close(fig)
-    return Path(png)
+    return save_figure(fig, png)
 
 
 def weight_bars_figure(run: dict, png) -> Path:
     """The five expert weights at a recovery, a trot, a bound and a gallop moment of the
     showcase run (see `showcase_moments`): the paper's weight bar charts."""
-    from skillswitch.evaluate.figures import _pyplot
+    from skillswitch.evaluate.figures import _pyplot, save_figure
 
     plt = _pyplot()
     moments = showcase_moments(run)
@@ -445,10 +449,7 @@ def weight_bars_figure(run: dict, png) -> Path:
         ax.set_title(f"{expert} moment: {context}\nt = {run['time'][step]:.1f} s, d = {run['distance'][step]:.1f} m",
                      fontsize=9)
     axes[0].set_ylabel("expert weight")
-    fig.tight_layout()
-    fig.savefig(png, dpi=110)
-    plt.close(fig)
-    return Path(png)
+    return save_figure(fig, png)
 
 
 def showcase_video(run: dict, mp4, width: int = 640, height: int = 480, draft: bool = False) -> Path:

@@ -38,7 +38,8 @@ def grid_pairs(x1: tuple[float, float, int], x2: tuple[float, float, int]) -> li
 
 def _cell(x1: float, x2: float, shared: tuple) -> dict:
     """One cell's per-episode values: the objective, reached, fell, and band-follow counts."""
-    from skillswitch.evaluate.multiskill import GOAL_REACHED_M, evaluation_goal_config, goal_batch, step_contexts
+    from skillswitch.evaluate.multiskill import (BANDS, evaluation_goal_config, goal_batch, goal_reach,
+                                                 leading_fractions, step_contexts)
     from skillswitch.policies.multiskill import load_multiskill
 
     path, objective, episodes, seed = shared
@@ -46,14 +47,13 @@ def _cell(x1: float, x2: float, shared: tuple) -> dict:
     config = evaluation_goal_config(policy, x1=x1, x2=x2)
     rollout, values = goal_batch(policy, config, episodes, seed)
     context, falls = step_contexts(rollout, x1, x2)
-    leader = rollout.weights.argmax(axis=2)
     follow = {}
-    for b, pattern in enumerate(SWITCH_PATTERNS):
-        mask = context == b
-        follow[("near", "mid", "far")[b]] = (float((leader[mask] == EXPERTS.index(pattern)).mean())
-                                             if mask.any() else None)
-    return {"values": values[objective].tolist(), "means": {k: float(v.mean()) for k, v in values.items()}, "reached": (rollout.distance < GOAL_REACHED_M).any(axis=0).tolist(),
-            "fell": [len(robot) > 0 for robot in falls], "band_follow": follow}
+    for b, (band, pattern) in enumerate(zip(BANDS, SWITCH_PATTERNS)):
+        led = leading_fractions(rollout.weights, context == b)
+        follow[band] = None if led is None else float(led[EXPERTS.index(pattern)])
+    return {"values": values[objective].tolist(), "means": {k: float(v.mean()) for k, v in values.items()},
+            "reached": goal_reach(rollout)[0].tolist(), "fell": [len(robot) > 0 for robot in falls],
+            "band_follow": follow}
 
 
 def sweep_thresholds(policy_dir: str | Path, pairs: list[tuple[float, float]], episodes: int, seed: int,
@@ -156,7 +156,7 @@ def cma_path(policy_dir: str | Path) -> list[tuple[float, float]] | None:
 def landscape_figure(result: dict, png: str | Path, path: list[tuple[float, float]] | None = None) -> Path:
     """A heatmap of the cells' means over (x1, x2) (each cell a square, marked with its mean),
     the reference ringed, and the CMA-ES path (`cma_path`) drawn over it."""
-    from skillswitch.evaluate.figures import _pyplot
+    from skillswitch.evaluate.figures import _pyplot, save_figure
 
     plt = _pyplot()
     cells = result["cells"]
@@ -190,12 +190,7 @@ def landscape_figure(result: dict, png: str | Path, path: list[tuple[float, floa
     ax.set_ylabel("x2: bound -> gallop, m")
     ax.set_title(f"{len(cells)} cells x {result['episodes']} episodes, seed {result['seed']}")
     ax.legend(loc="upper left", fontsize=8)
-    fig.tight_layout()
-    png = Path(png)
-    png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(png, dpi=110)
-    plt.close(fig)
-    return png
+    return save_figure(fig, png)
 
 
 def parse_pairs(text: str) -> list[tuple[float, float]]:

@@ -136,6 +136,16 @@ _EXECUTOR_CLASSES = {"serial": SerialExecutor, "process": ProcessExecutor, "ray"
 _EXECUTOR_OPTIONS = {"serial": (), "process": ("max_workers",), "ray": ("ray_address", "num_cpus", "num_cpus_per_task")}
 
 
+def executor_options(kind: str, workers: int, ray_address: str = "") -> dict:
+    """`make_executor(kind, **...)`'s options for `workers` CPUs: worker processes, or the CPUs of a
+    locally started Ray (none for a cluster at `ray_address`, whose resources are its own)."""
+    if kind == "process":
+        return {"max_workers": workers}
+    if kind == "ray":
+        return {"ray_address": ray_address or None, "num_cpus": workers}
+    return {}
+
+
 def make_executor(kind: str, **options) -> Executor:
     """An executor: "serial"; "process" (max_workers); "ray" (ray_address, num_cpus, num_cpus_per_task)."""
     if kind not in _EXECUTOR_CLASSES:

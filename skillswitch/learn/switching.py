@@ -39,7 +39,7 @@ import numpy as np
 from skillswitch import jsonio
 from skillswitch.config import boolean, build, field, integer, positive, to_dict, validate
 from skillswitch.errors import SkillswitchError
-from skillswitch.learn.executors import EXECUTORS, Executor, SerialExecutor
+from skillswitch.learn.executors import EXECUTORS, Executor, SerialExecutor, executor_options
 from skillswitch.learn.fitness import CANDIDATE_FITNESSES, Candidate, Fitness
 from skillswitch.tasks.objectives import OBJECTIVES
 from skillswitch.npzio import load_npz, save_npz_atomic, write_text_atomic
@@ -109,11 +109,7 @@ class SwitchSearchConfig:
 
     def executor_options(self) -> dict[str, Any]:
         """`make_executor(config.executor, **config.executor_options())`."""
-        if self.executor == "process":
-            return {"max_workers": self.workers}
-        if self.executor == "ray":
-            return {"ray_address": self.ray_address or None, "num_cpus": self.workers}
-        return {}
+        return executor_options(self.executor, self.workers, self.ray_address)
 
 
 def switch_search_config(**overrides) -> SwitchSearchConfig:

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from skillswitch import rewards
+from skillswitch.errors import SkillswitchError
 from skillswitch.robot.constants import GRAVITY
 from skillswitch.tasks.skills import DT
 
@@ -50,8 +51,7 @@ OBJECTIVES = {o.name: o for o in (
 
 
 def objective(name: str) -> Objective:
-    from skillswitch.errors import SkillswitchError
-
+    """The objective called `name`; an unknown name is a one-line error naming the valid ones."""
     if name not in OBJECTIVES:
         raise SkillswitchError(f"unknown objective {name!r}; valid: {', '.join(OBJECTIVES)}")
     return OBJECTIVES[name]
