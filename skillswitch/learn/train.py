@@ -441,8 +441,11 @@ class Learner:
     def __init__(self, trainee: Trainee, state):
         import jax
 
+        from skillswitch.learn import sac
         from skillswitch.learn.replay import ReplayBuffer
 
+        # bound once: act and learn_from run on every env step
+        self._sample_action, self._update_many, self._fold_in = sac.act, sac.update_many, jax.random.fold_in
         tc, task = trainee.train, trainee.task
         self.trainee, self.state = trainee, state
         self.rng = np.random.default_rng([tc.seed, 1])
@@ -454,20 +457,14 @@ class Learner:
         self.stats: EpochStats | None = None
 
     def act(self, obs: np.ndarray, t: int) -> np.ndarray:
-        import jax
-
-        from skillswitch.learn import sac
-
         tc = self.trainee.train
         if self.env_steps < tc.warmup_steps:
             return self.rng.uniform(-1.0, 1.0, size=(tc.num_envs, self.trainee.task.act_dim)).astype(np.float32)
-        key = jax.random.fold_in(self.act_key, self.env_steps)
-        actions = np.asarray(sac.act(self.state, obs, key, deterministic=False))
+        key = self._fold_in(self.act_key, self.env_steps)
+        actions = np.asarray(self._sample_action(self.state, obs, key, deterministic=False))
         return self.trainee.behaviour(obs, actions, self.env_steps)
 
     def learn_from(self, step) -> None:
-        from skillswitch.learn import sac
-
         tc, batch_size = self.trainee.train, self.trainee.sac.batch_size
         components, extras, sums = self.trainee.record(step)
         self.replay.add_batch(step.obs, step.action, step.reward, step.next_obs, step.terminated,
@@ -478,7 +475,7 @@ class Learner:
             self.pending_updates += tc.num_envs * tc.updates_per_step
             while self.pending_updates >= tc.updates_per_call:
                 batches = self.replay.sample(self.rng, batch_size, tc.updates_per_call)
-                self.state, metrics = sac.update_many(self.state, self.trainee.prepare_batches(batches))
+                self.state, metrics = self._update_many(self.state, self.trainee.prepare_batches(batches))
                 for k, v in metrics.items():
                     self.stats.learn.setdefault(k, []).append(float(v))
                 self.updates += tc.updates_per_call
