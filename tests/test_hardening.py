@@ -312,7 +312,9 @@ def test_human_render_mode_opens_the_mujoco_viewer_where_a_display_exists(tmp_pa
     server = subprocess.Popen(["Xvfb", display, "-screen", "0", "800x600x24", "-nolisten", "tcp"],
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
-        environment = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+        # the viewer's GLFW, not the EGL this process's mujoco chose (and told PyOpenGL of): a child that
+        # inherits PYOPENGL_PLATFORM=egl hangs in the viewer, so the test passed or hung by test order
+        environment = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "PYOPENGL_PLATFORM")}
         environment["DISPLAY"] = display
         code = ("import numpy as np, skillswitch; env = skillswitch.make('trot', render_mode='human'); "
                 "env.reset(seed=0); [env.step(np.zeros(12)) for _ in range(5)]; "
