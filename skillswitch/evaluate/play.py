@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import math
 import queue
-import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,6 +24,7 @@ import numpy as np
 
 from skillswitch.errors import SkillswitchError
 from skillswitch.evaluate.rollout import DT
+from skillswitch.sim.viewer import PassiveViewer
 from skillswitch.tasks.goal import EXPERTS
 
 DISTANCE_STEP_M = 1.0
@@ -114,15 +114,11 @@ def play(policy, script: list[tuple[float, str]] = (), seconds: float | None = N
     log = PlayLog()
     handle = None
     if viewer:
-        import mujoco.viewer
-
         def on_key(code: int) -> None:
             if code in GLFW_KEYS:
                 pressed.put(GLFW_KEYS[code])
 
-        before = set(threading.enumerate())
-        handle = mujoco.viewer.launch_passive(task.sim.models[0], task.sim.datas[0], key_callback=on_key)
-        viewer_threads = [thread for thread in threading.enumerate() if thread not in before]
+        handle = PassiveViewer(task.sim.models[0], task.sim.datas[0], key_callback=on_key)
     steps = int(round(seconds / DT)) if seconds is not None else None
     bar = tqdm(total=steps, unit="step", disable=not progress_bar or viewer, dynamic_ncols=True, desc="play")
 
@@ -164,8 +160,6 @@ def play(policy, script: list[tuple[float, str]] = (), seconds: float | None = N
         bar.close()
         if handle is not None:
             handle.close()
-            for thread in viewer_threads:   # its render thread tears GL down after close(); exiting first crashes
-                thread.join(timeout=5.0)
     if record is not None:
         _record(log, record, size, progress_bar)
     return log

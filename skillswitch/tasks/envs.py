@@ -27,6 +27,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 
 from skillswitch.errors import SkillswitchError
 from skillswitch.robot.constants import CONTROL_HZ
+from skillswitch.sim.viewer import PassiveViewer
 from skillswitch.tasks.goal import GoalTask
 from skillswitch.tasks.skills import SkillTask
 
@@ -117,10 +118,8 @@ class TaskEnv(gymnasium.Env):
         return self._renderer.render()
 
     def _render_human(self) -> None:
-        import mujoco.viewer
-
         if self._viewer is None:
-            self._viewer = mujoco.viewer.launch_passive(self.task.sim.models[0], self.task.sim.datas[0])
+            self._viewer = PassiveViewer(self.task.sim.models[0], self.task.sim.datas[0])
         if self._viewer.is_running():
             self._viewer.sync()
 
