@@ -28,7 +28,27 @@ def _choose_headless_gl() -> None:
             return
 
 
+def _enable_compilation_cache() -> None:
+    """JAX's persistent compilation cache in ~/.cache/skillswitch/jax (XDG_CACHE_HOME respected), set
+    before JAX is first imported: every command compiles the same SAC update and actor, ~20 s of a
+    short command's start on this project's 2-core reference machine, ~5 s once cached.  A
+    JAX_COMPILATION_CACHE_DIR the user set is kept; SKILLSWITCH_JAX_CACHE=off turns it off."""
+    if os.environ.get("SKILLSWITCH_JAX_CACHE", "").lower() == "off" or "JAX_COMPILATION_CACHE_DIR" in os.environ:
+        return
+    root = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = os.path.join(root, "skillswitch", "jax")
+    # the default (1 s) leaves out the many sub-second compiles that together dominate a start
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
+    if "jax" in sys.modules:   # imported before skillswitch: it has read its environment already
+        import jax
+
+        jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
+        jax.config.update("jax_persistent_cache_min_compile_time_secs",
+                          float(os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"]))
+
+
 _choose_headless_gl()
+_enable_compilation_cache()
 
 from skillswitch.registry import ENV_IDS, make, make_vec, register_envs  # noqa: E402  (after the GL choice)
 

@@ -133,11 +133,30 @@ def _run_config_file(args: argparse.Namespace, out: str) -> str | None:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
-    from skillswitch.learn.train import run_config, train
+    from skillswitch.learn.train import run_config, train, train_many
 
-    out = args.out or str(RUNS / f"{args.skill}-seed{args.seed or 0}")
-    config = run_config(args.skill, _run_config_file(args, out), steps=args.steps, seed=args.seed)
-    out = args.out or str(RUNS / f"{args.skill}-seed{config.train.seed}")
+    if len(args.skill) > 1:
+        if args.config is not None:
+            raise SkillswitchError("--config names one skill's run config; several skills take theirs from "
+                                   "--config-dir (DIR/SKILL.yaml)")
+        out = Path(args.out or RUNS / f"experts-seed{args.seed or 0}")
+        configs = []
+        for skill in args.skill:
+            saved = out / skill / "config.yaml"
+            path = saved if args.resume and args.config_dir is None and saved.is_file() else \
+                Path(args.config_dir or "configs") / f"{skill}.yaml"
+            configs.append(run_config(skill, path, steps=args.steps, seed=args.seed))
+        summaries = train_many(configs, out, resume=args.resume, progress_bar=not args.quiet, stage_steps=args.steps)
+        print(jsonio.dumps({"out": str(out), "runs": {
+            skill: {k: v for k, v in summary.items() if not k.startswith("reward_terms/")}
+            for skill, summary in summaries.items()}}))
+        return 0
+    if args.config_dir is not None:
+        raise SkillswitchError("--config-dir is for several skills; one skill takes --config FILE")
+    skill = args.skill[0]
+    out = args.out or str(RUNS / f"{skill}-seed{args.seed or 0}")
+    config = run_config(skill, _run_config_file(args, out), steps=args.steps, seed=args.seed)
+    out = args.out or str(RUNS / f"{skill}-seed{config.train.seed}")
     summary = train(config, out, resume=args.resume, progress_bar=not args.quiet, stage_steps=args.steps)
     print(jsonio.dumps({"out": str(out), **{k: v for k, v in summary.items() if not k.startswith("reward_terms/")}}))
     return 0
@@ -332,7 +351,7 @@ def _size(text: str) -> tuple[int, int]:
 
 # options of `report all` only, and of `report SKILL` only
 _REPORT_ALL_ONLY = ("policies", "quick", "seed", "expert_episodes", "quiet")
-_REPORT_SKILL_ONLY = ("run", "force")
+_REPORT_SKILL_ONLY = ("run", "force", "video_seconds")
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
@@ -350,14 +369,16 @@ def _cmd_report(args: argparse.Namespace) -> int:
     if args.skill == "multiskill":
         from skillswitch.evaluate.multiskill import multiskill_report
 
-        result = multiskill_report(args.run, out, episodes=args.episodes or 20, force=args.force)
+        result = multiskill_report(args.run, out, episodes=args.episodes or 20, force=args.force,
+                                   **({} if args.video_seconds is None else {"showcase_s": args.video_seconds}))
     else:
         from skillswitch.evaluate.report import skill_report
         from skillswitch.tasks.config import TASK_NAMES
 
         if args.skill not in TASK_NAMES:
             raise SkillswitchError(f"unknown skill {args.skill!r}; valid: {', '.join(TASK_NAMES)}, multiskill, all")
-        result = skill_report(args.skill, args.run, out, episodes=args.episodes or 20, force=args.force)
+        result = skill_report(args.skill, args.run, out, episodes=args.episodes or 20, force=args.force,
+                              **({} if args.video_seconds is None else {"video_s": args.video_seconds}))
     return _print_result(result, True)
 
 
@@ -491,17 +512,25 @@ def build_parser() -> argparse.ArgumentParser:
     from skillswitch.learn.train import TrainConfig
     from skillswitch.tasks.config import TaskConfig
 
-    train = sub.add_parser("train", help="train one single skill with SAC",
+    train = sub.add_parser("train", help="train one single skill with SAC, or several at once in one process",
                            formatter_class=argparse.RawDescriptionHelpFormatter,
-                           description="Train SKILL with SAC. The run directory gets config.yaml, TensorBoard logs (tb/), "
-                                       "metrics.jsonl, atomic checkpoints every epoch (checkpoint/) and the exported policy "
-                                       "(policy.npz + policy.json).",
+                           description=_paragraphs(
+                               "Train SKILL with SAC. The run directory gets config.yaml, TensorBoard logs (tb/), "
+                               "metrics.jsonl, atomic checkpoints every epoch (checkpoint/) and the exported policy "
+                               "(policy.npz + policy.json).",
+                               "Several skills (e.g. `train recovery trot pace bound gallop --out DIR`) train in one "
+                               "process, an epoch of each in turn, each into DIR/SKILL with its own config, curves and "
+                               "checkpoints, from --config-dir/SKILL.yaml (default: the shipped recipes in configs/); "
+                               "--resume continues every run that has a checkpoint and starts the others."),
                            epilog="config file sections and keys:\n train:\n" + describe(TrainConfig)
                                   + "\n task:\n" + describe(TaskConfig)
                                   + "\n sac:\n" + describe(SACConfig))
-    train.add_argument("skill", help="recovery, trot, pace, bound or gallop")
-    train.add_argument("--config", help="YAML run config with sections train, task, sac (see configs/)")
-    _add_run_arguments(train, str(RUNS / "SKILL-seedS"))
+    train.add_argument("skill", nargs="+", help="recovery, trot, pace, bound or gallop; several: one run of each")
+    train.add_argument("--config", help="YAML run config with sections train, task, sac (see configs/); one skill only")
+    train.add_argument("--config-dir", metavar="DIR", help="several skills: the folder of their run configs, "
+                                                           "DIR/SKILL.yaml (default: configs; on --resume each run's "
+                                                           "own config.yaml)")
+    _add_run_arguments(train, str(RUNS / "SKILL-seedS") + "; several skills: " + str(RUNS / "experts-seedS"))
     train.set_defaults(func=_cmd_train)
 
     from skillswitch.learn.multiskill import CompositeConfig
@@ -645,6 +674,9 @@ def build_parser() -> argparse.ArgumentParser:
                                    "already holds another policy is only replaced with --force")
     rep.add_argument("--force", action="store_true", help="report SKILL: replace a different policy in --out, even one "
                                                           "that a composite beside it depends on")
+    rep.add_argument("--video-seconds", type=_number(0.0, 60.0, lo_open=True), metavar="S",
+                     help="report SKILL: length of video.mp4 (default: 8 s; multiskill: of the showcase run its "
+                          "figures and video show, default 20 s)")
     rep.add_argument("--episodes", type=_integer(1), help="evaluation episodes for eval.json (default: 20); report all: "
                                                           "episodes per batch for the composite and the baseline "
                                                           "(default: 30)")

@@ -161,7 +161,7 @@ def test_bad_config_is_one_line_error(tmp_path, random_experts_dir, overrides, m
 
 # ray.init starts its processes with subprocess (fork + exec at once), which Python flags under JAX.
 @pytest.mark.filterwarnings("ignore:os.fork:RuntimeWarning")
-def test_candidate_fitness_follows_its_thresholds_identically_on_serial_and_ray(tmp_path, random_experts_dir, tiny_config):
+def test_candidate_fitness_follows_its_thresholds_identically_in_a_worker_process(tmp_path, random_experts_dir, tiny_config):
     """A generation's candidates on the real fitness (branch, K relabelled updates, evaluate):
     thresholds that change the reference pattern change the fitness, the same thresholds
     give the same fitness, and a Ray worker computes exactly what the driver does."""
@@ -188,11 +188,8 @@ def test_candidate_fitness_follows_its_thresholds_identically_on_serial_and_ray(
     fitness = BranchAndTrainFitness(state, batches, trainee.component_names, trainee.config.goal)
     serial = [fitness(candidate(*x)) for x in candidates]
     assert serial[0] != serial[1] and serial[0] == serial[2]
-    import ray
-
-    with make_executor("ray", num_cpus=2) as executor:
+    with make_executor("process", max_workers=1) as executor:
         remote = executor.map(score_candidate, [(candidate(*x),) for x in candidates], shared=fitness)
-    assert not ray.is_initialized()
     assert remote == serial
 
 

@@ -59,6 +59,40 @@ def test_resume_continues_exactly_and_survives_a_torn_checkpoint(tmp_path, tiny_
     assert rows[-1]["wall_s"] > rows[1]["wall_s"]
 
 
+def test_several_skills_train_at_once_each_into_its_own_run_and_resume_exactly(tmp_path, capsys):
+    configs = tmp_path / "configs"
+    configs.mkdir()
+    for skill in ("trot", "recovery"):
+        (configs / f"{skill}.yaml").write_text(yaml.safe_dump(
+            {**TINY, "train": {**TINY["train"], "epoch_steps": 200, "warmup_steps": 100}}))
+    together, resumed = tmp_path / "together", tmp_path / "resumed"
+    assert main(["train", "trot", "recovery", "--config-dir", str(configs), "--out", str(together), "--steps", "400",
+                 "--quiet"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["out"] == str(together) and printed["runs"]["trot"]["train/updates"] == 270  # from the 128th step (one batch) on
+    # interrupted with only the trot's first epoch done: --resume continues it and starts the recovery
+    assert main(["train", "trot", "--config", str(configs / "trot.yaml"), "--out", str(resumed / "trot"),
+                 "--steps", "200", "--quiet"]) == 0
+    assert main(["train", "trot", "recovery", "--out", str(resumed), "--steps", "200", "--config-dir", str(configs),
+                 "--quiet"]) == 2
+    assert "already holds a run" in capsys.readouterr().err
+    assert main(["train", "trot", "recovery", "--config-dir", str(configs), "--out", str(resumed), "--steps", "400",
+                 "--resume", "--quiet"]) == 0
+    for skill in ("trot", "recovery"):
+        a, b = load_npz(together / skill / "policy.npz"), load_npz(resumed / skill / "policy.npz")
+        for k in a:
+            np.testing.assert_allclose(a[k], b[k], atol=1e-6)
+        rows = [json.loads(line) for line in (resumed / skill / "metrics.jsonl").read_text().splitlines()]
+        assert [r["env_steps"] for r in rows] == [200, 400]
+        assert yaml.safe_load((together / skill / "config.yaml").read_text())["skill"] == skill
+    # and each run is the one `train SKILL` makes alone
+    train(run_config("recovery", configs / "recovery.yaml", steps=400), tmp_path / "alone", progress_bar=False)
+    np.testing.assert_array_equal(load_npz(tmp_path / "alone" / "policy.npz")["w0"],
+                                  load_npz(together / "recovery" / "policy.npz")["w0"])
+    assert main(["train", "trot", "pace", "--config", str(configs / "trot.yaml")]) == 2
+    assert "--config-dir" in capsys.readouterr().err
+
+
 def test_recovery_uses_its_own_discount():
     assert run_config("recovery").sac.gamma == 0.995 and run_config("gallop").sac.gamma == 0.955
 
@@ -119,7 +153,7 @@ def test_report_ships_a_self_describing_folder(tmp_path, tiny_config):
     out = tmp_path / "shipped"
     env = {**os.environ, "MUJOCO_GL": "egl"}
     done = subprocess.run([sys.executable, "-m", "skillswitch.cli", "report", "pace", "--run", str(run),
-                           "--out", str(out), "--episodes", "2"], capture_output=True, text=True, env=env)
+                           "--out", str(out), "--episodes", "2", "--video-seconds", "1"], capture_output=True, text=True, env=env)
     assert done.returncode == 0, done.stderr
     for name in ("policy.npz", "policy.json", "config.yaml", "eval.json", "robustness.json", "learning_curve.png",
                  "footfalls.png", "video.mp4"):

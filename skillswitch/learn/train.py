@@ -19,6 +19,7 @@ import json
 import os
 import shutil
 import time
+from collections.abc import Generator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
@@ -371,6 +372,47 @@ def train(config: RunConfig, out: str | os.PathLike, resume: bool = False, progr
     before this one starts from it (recursively, so a stage may have its own first
     stage), with this run's seed and, if `stage_steps` is given (the CLI's --steps),
     that many env steps; --resume continues whichever stage was interrupted."""
+    return _finish(skill_epochs(config, out, resume, progress_bar, stage_steps))
+
+
+def train_many(configs: list[RunConfig], out: str | os.PathLike, resume: bool = False, progress_bar: bool = True,
+               stage_steps: int | None = None) -> dict[str, dict]:
+    """Train several skills in one process, each into `out/<skill>` as `train` would, an epoch of
+    each in turn; returns each skill's last summary.  Every run's directory is checked before
+    any trains.  With `resume`, the runs that have a checkpoint continue and the others start."""
+    out = Path(out)
+    skills = [c.skill for c in configs]
+    if len(set(skills)) != len(skills):
+        raise SkillswitchError(f"each skill may be trained once per command, got {' '.join(skills)}")
+    runs = {c.skill: skill_epochs(c, out / c.skill, resume and _started(out / c.skill, c), progress_bar, stage_steps,
+                                  position=i) for i, c in enumerate(configs)}
+    summaries: dict[str, dict] = {}
+    try:
+        for epochs in runs.values():
+            next(epochs)   # set up: its directory checked, its learner built or restored
+        while len(summaries) < len(runs):
+            for skill, epochs in runs.items():
+                if skill not in summaries:
+                    try:
+                        next(epochs)
+                    except StopIteration as finished:
+                        summaries[skill] = finished.value
+    finally:
+        for epochs in runs.values():
+            epochs.close()
+    return summaries
+
+
+def _started(out: Path, config: RunConfig) -> bool:
+    """Whether a run (or the first stage of its staged recipe) has a checkpoint to resume."""
+    return (out / "checkpoint" / "latest").is_file() or (
+        is_run_config(config.train.init_from) and (out / INIT_RUN / "checkpoint" / "latest").is_file())
+
+
+def skill_epochs(config: RunConfig, out: str | os.PathLike, resume: bool = False, progress_bar: bool = True,
+                 stage_steps: int | None = None, position: int = 0) -> Generator[dict | None, None, dict]:
+    """`train` one epoch at a time: yields None once set up, then each epoch's summary (a staged
+    recipe's first stage's epochs first); returns the last summary."""
     out = Path(out)
     if is_run_config(config.train.init_from):
         first = run_config(config.skill, config.train.init_from, steps=stage_steps, seed=config.train.seed)
@@ -379,15 +421,32 @@ def train(config: RunConfig, out: str | os.PathLike, resume: bool = False, progr
         if not _finished(first_out, first.train.steps):
             if started and not resume:
                 raise SkillswitchError(f"{first_out} already holds a first stage; pass --resume to continue it")
-            train(first, first_out, resume=started, progress_bar=progress_bar, stage_steps=stage_steps)
+            yield from skill_epochs(first, first_out, resume=started, progress_bar=progress_bar,
+                                    stage_steps=stage_steps, position=position)
         resume = resume and (out / "checkpoint" / "latest").is_file()  # interrupted between the stages
-    return run_training(SkillTrainee(config), out, resume, progress_bar)
+    return (yield from training_epochs(SkillTrainee(config), out, resume, progress_bar, position))
 
 
 def run_training(trainee: Trainee, out: str | os.PathLike, resume: bool = False, progress_bar: bool = True) -> dict:
     """SAC on `trainee` into run directory `out`; returns the last epoch's summary."""
+    return _finish(training_epochs(trainee, out, resume, progress_bar))
+
+
+def _finish(epochs: Generator[dict | None, None, dict]) -> dict:
+    """Run a training generator to its end; its return value."""
+    while True:
+        try:
+            next(epochs)
+        except StopIteration as finished:
+            return finished.value
+
+
+def training_epochs(trainee: Trainee, out: str | os.PathLike, resume: bool = False, progress_bar: bool = True,
+                    position: int = 0) -> Generator[dict | None, None, dict]:
+    """SAC on `trainee` into run directory `out`, one epoch per step of the generator (None first,
+    once set up); returns the last epoch's summary.  The trainee is closed however it ends."""
     try:
-        return _run_training(trainee, out, resume, progress_bar)
+        return (yield from _training_epochs(trainee, out, resume, progress_bar, position))
     finally:
         trainee.close()
 
@@ -455,6 +514,7 @@ class Learner:
         self.env_steps = self.updates = self.epoch = 0
         self.pending_updates = 0.0
         self.stats: EpochStats | None = None
+        self.summary: dict = {}   # the last epoch's (a restored checkpoint's)
 
     def act(self, obs: np.ndarray, t: int) -> np.ndarray:
         tc = self.trainee.train
@@ -498,10 +558,12 @@ class Learner:
         self.trainee.task.rng.bit_generator.state = prog["task_rng"]
         self.rng.bit_generator.state = prog["sample_rng"]
         self.trainee.load_state_dict(trainee_state)
+        self.summary = prog.get("summary", {})
         return prog["wall_s"]
 
 
-def _run_training(trainee: Trainee, out: str | os.PathLike, resume: bool, progress_bar: bool) -> dict:
+def _training_epochs(trainee: Trainee, out: str | os.PathLike, resume: bool, progress_bar: bool,
+                     position: int) -> Generator[dict | None, None, dict]:
     import jax
     from tqdm import tqdm
 
@@ -523,8 +585,9 @@ def _run_training(trainee: Trainee, out: str | os.PathLike, resume: bool, progre
     write_text_atomic(out / "config.yaml", yaml.safe_dump(trainee.config_dict(), sort_keys=False))
     log = RunLog(out, learner.env_steps, resume)
     bar = tqdm(total=tc.steps, initial=learner.env_steps, unit="step", disable=not progress_bar, dynamic_ncols=True,
-               desc=f"train {trainee.name}")
-    summary: dict = {}
+               desc=f"train {trainee.name}", position=position)
+    summary: dict = learner.summary
+    yield None
     t_start = time.perf_counter()
 
     def on_step(step) -> None:
@@ -552,6 +615,7 @@ def _run_training(trainee: Trainee, out: str | os.PathLike, resume: bool, progre
         trainee.export(out, learner.state, learner.env_steps, learner.epoch)
         _write_checkpoint(out, learner.epoch, learner.state, learner.replay, learner.progress(wall_s, summary),
                           tc.save_replay, trainee.state_dict())
+        yield summary
     bar.close()
     log.close()
     return summary
