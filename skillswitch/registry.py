@@ -49,7 +49,8 @@ def env_task_config(task: str, policy: str | os.PathLike | None = None, **overri
 
 
 
-def _task(task: str, num: int, policy, overrides: dict):
+def task_core(task: str, num: int, policy, overrides: dict):
+    """The batched task core of `num` robots that `make` and `make_vec` wrap (and training steps)."""
     from skillswitch.tasks import GoalTask, SkillTask
 
     config = env_task_config(task, policy, **overrides)
@@ -63,7 +64,7 @@ def make(task: str, render_mode: str | None = None, policy: str | os.PathLike | 
     render_mode: None, "rgb_array" (frames from `render()`) or "human" (the MuJoCo viewer)."""
     from skillswitch.tasks.envs import TaskEnv
 
-    return TaskEnv(_task(task, 1, policy, overrides), render_mode=render_mode)
+    return TaskEnv(task_core(task, 1, policy, overrides), render_mode=render_mode)
 
 
 def make_vec(task: str, num_envs: int, autoreset_mode: str = "same_step", policy: str | os.PathLike | None = None,
@@ -74,7 +75,7 @@ def make_vec(task: str, num_envs: int, autoreset_mode: str = "same_step", policy
 
     if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
         raise SkillswitchError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-    return TaskVecEnv(_task(task, num_envs, policy, overrides), autoreset_mode=autoreset_mode)
+    return TaskVecEnv(task_core(task, num_envs, policy, overrides), autoreset_mode=autoreset_mode)
 
 
 def register_envs() -> None:

@@ -3,8 +3,11 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 from skillswitch.bench.env import bench_env
 from skillswitch.cli import main
+from skillswitch.errors import SkillswitchError
 
 
 def run(*args):
@@ -16,15 +19,38 @@ def test_help_lists_commands():
     assert out.returncode == 0 and "info" in out.stdout and "bench" in out.stdout
 
 
-def test_bench_env_reports_both_rates_from_one_run():
+def test_bench_env_reports_both_rates_at_batch_1_and_8_from_one_run():
     result = bench_env("trot", seconds=0.2, repeats=1)
-    assert result["env_steps_per_s"] > 0 and result["raw_steps_per_s"] > 0
-    assert abs(result["ratio"] - result["env_steps_per_s"] / result["raw_steps_per_s"]) < 0.01
+    for batch in ("batch_1", "batch_8"):
+        rates = result[batch]
+        assert rates["env_steps_per_s"] > 0 and rates["raw_steps_per_s"] > 0
+        assert abs(rates["ratio"] - rates["env_steps_per_s"] / rates["raw_steps_per_s"]) < 0.01
+    assert result["sim_threads"] >= 1
 
 
 def test_bench_env_cli_json(capsys):
-    assert main(["bench", "env", "--seconds", "0.1", "--repeats", "1", "--json"]) == 0
-    assert set(json.loads(capsys.readouterr().out)) >= {"env_steps_per_s", "raw_steps_per_s", "ratio"}
+    assert main(["bench", "env", "--task", "goal", "--seconds", "0.1", "--repeats", "1", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["task"] == "goal" and set(result["batch_8"]) == {"env_steps_per_s", "raw_steps_per_s", "ratio"}
+
+
+def test_bench_learner_ratio_is_the_shipped_recipes_dtype_against_sb3(tmp_path, capsys):
+    from skillswitch.bench.learner import EXPERTS, shipped_matmul_dtype
+
+    assert main(["bench", "learner", "--seconds", "0.05", "--repeats", "1", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    shipped = result["shipped_matmul_dtype"]
+    assert shipped == shipped_matmul_dtype("configs")
+    assert result["ratio"] == result[shipped]["updates_per_s"] / result["sb3"]["updates_per_s"]
+    for dtype in ("float32", "bfloat16"):
+        assert result[dtype]["updates_per_s"] > 0
+    assert result["sb3"]["updates_per_s"] == max(v for k, v in result["sb3"].items() if k.endswith("_threads"))
+    # recipes that disagree are named, not averaged
+    for skill in EXPERTS:
+        dtype = "bfloat16" if skill == "bound" else "float32"
+        (tmp_path / f"{skill}.yaml").write_text(f"sac:\n  matmul_dtype: {dtype}\n")
+    with pytest.raises(SkillswitchError, match="several matmul dtypes"):
+        shipped_matmul_dtype(str(tmp_path))
 
 
 def test_unknown_task_is_one_error_line():

@@ -5,9 +5,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from skillswitch.bench.learner import shipped_matmul_dtype
 from skillswitch.errors import SkillswitchError
 from skillswitch.learn import sac
-from skillswitch.learn.sac_config import MATMUL_DTYPES
 from skillswitch.learn.replay import ReplayBuffer, named_components
 from skillswitch.policies.gaussian import numpy_actor_forward
 
@@ -307,9 +307,10 @@ def train_pendulum(config, seed=0):
     return best
 
 
-@pytest.mark.parametrize("matmul_dtype", MATMUL_DTYPES)
-def test_sac_solves_pendulum_within_10k_steps(matmul_dtype):
-    config = sac.SACConfig(gamma=0.99, tau=0.005, lr=1e-3, matmul_dtype=matmul_dtype)
+def test_sac_solves_pendulum_within_10k_steps():
+    # in the dtype the shipped recipes train with; bfloat16's products and gradients are
+    # checked against float32's in test_bf16_matmul_is_close_to_float32_in_value_and_gradient
+    config = sac.SACConfig(gamma=0.99, tau=0.005, lr=1e-3, matmul_dtype=shipped_matmul_dtype("configs"))
     score, step = train_pendulum(config)
     assert score > -250, f"best mean return {score:.0f} (at step {step}) after {PENDULUM_STEPS} steps"
 

@@ -114,31 +114,58 @@ def _sb3(gradient_steps: int, seed: int, thread_counts: list[int]) -> dict[int, 
     return runners
 
 
-def bench_learner(seconds: float = 3.0, repeats: int = 3, updates_per_call: int = 50) -> dict:
-    """Median SAC updates/s of ours (float32 and bfloat16 products) and of SB3.
+EXPERTS = ("recovery", "trot", "pace", "bound", "gallop")
+
+
+def shipped_matmul_dtype(config_dir: str = "configs") -> str:
+    """The matmul precision the shipped expert recipes (`configs/SKILL.yaml`) train with."""
+    from pathlib import Path
+
+    from skillswitch.errors import SkillswitchError
+    from skillswitch.learn.train import run_config
+
+    paths = [Path(config_dir) / f"{skill}.yaml" for skill in EXPERTS]
+    if not all(p.is_file() for p in paths):   # run outside a checkout: the default
+        from skillswitch.learn.sac_config import SACConfig
+
+        return SACConfig().matmul_dtype
+    dtypes = {run_config(skill, path).sac.matmul_dtype for skill, path in zip(EXPERTS, paths)}
+    if len(dtypes) != 1:
+        raise SkillswitchError(f"the recipes in {config_dir} train with several matmul dtypes: {sorted(dtypes)}")
+    return dtypes.pop()
+
+
+def bench_learner(seconds: float = 3.0, repeats: int = 3, updates_per_call: int = 50, config_dir: str = "configs") -> dict:
+    """Median SAC updates/s of ours (float32 and bfloat16 products) and of SB3, and their ratios.
 
     Each repeat times every learner for `seconds`, one after the other. SB3 is
     timed with torch on all cores and on one: when another process holds a
     core, torch's OpenMP threads wait on each other and the all-core rate
-    collapses (~2 updates/s seen here), so `sb3_updates_per_s` is the better
-    of the two and the ratios are against it.
+    collapses (~2 updates/s seen here), so SB3's rate is the better of the two
+    and the ratios are against it.  The top-level `ratio` is the dtype the shipped
+    recipes train with (`shipped_matmul_dtype`) against SB3.
     """
+    from skillswitch.learn.sac_config import MATMUL_DTYPES
+
     cores = os.cpu_count() or 1
     thread_counts = sorted({1, cores})
-    learners = {"updates_per_s": _ours("float32", updates_per_call, seed=0),
-                "updates_per_s_bf16": _ours("bfloat16", updates_per_call, seed=0)}
+    learners = {dtype: _ours(dtype, updates_per_call, seed=0) for dtype in MATMUL_DTYPES}
     # SB3 runs 10 steps per call: a window overshoots `seconds` by at most one call.
     for threads, run_chunk in _sb3(10, seed=0, thread_counts=thread_counts).items():
-        learners[f"sb3_updates_per_s_{threads}_threads"] = run_chunk
+        learners[f"sb3_{threads}_threads"] = run_chunk
     rates: dict[str, list[float]] = {name: [] for name in learners}
     for _ in range(repeats):
         for name, run_chunk in learners.items():
             rates[name].append(_rate(run_chunk, seconds))
-    result = {name: statistics.median(values) for name, values in rates.items()}
-    result["sb3_updates_per_s"] = max(result[f"sb3_updates_per_s_{t}_threads"] for t in thread_counts)
-    result["ratio"] = result["updates_per_s"] / result["sb3_updates_per_s"]
-    result["ratio_bf16"] = result["updates_per_s_bf16"] / result["sb3_updates_per_s"]
+    median = {name: statistics.median(values) for name, values in rates.items()}
+    sb3 = max(median[f"sb3_{t}_threads"] for t in thread_counts)
+    shipped = shipped_matmul_dtype(config_dir)
+    result = {"ratio": median[shipped] / sb3, "shipped_matmul_dtype": shipped}
+    result.update({dtype: {"updates_per_s": median[dtype], "ratio": median[dtype] / sb3} for dtype in MATMUL_DTYPES})
+    result["sb3"] = {"updates_per_s": sb3, **{f"updates_per_s_{t}_threads": median[f"sb3_{t}_threads"]
+                                               for t in thread_counts}}
     # Other processes skew every number here: say how busy the machine was.
-    result.update(updates_per_call=updates_per_call, batch_size=BATCH, obs_dim=OBS_DIM,
-                  act_dim=ACT_DIM, cpu_count=cores, load_avg_1min=os.getloadavg()[0])
+    result.update(updates_per_call=updates_per_call, batch_size=BATCH, hidden=[256, 256], obs_dim=OBS_DIM,
+                  act_dim=ACT_DIM, repeats=repeats, seconds_per_measurement=seconds, cpu_count=cores,
+                  load_avg_1min=os.getloadavg()[0])
     return result

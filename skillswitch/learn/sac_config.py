@@ -32,9 +32,10 @@ class SACConfig:
     Recovery uses `gamma=0.995`. `target_entropy=None` means `-act_dim`.
     `matmul_dtype="bfloat16"` runs the learner's hidden-layer products in
     bfloat16 with float32 sums (parameters, optimizer state, first layers and
-    acting stay float32): ~1.5x the updates/s on CPUs with AVX512-BF16/AMX,
-    same learning on Pendulum; float32 is the default because other CPUs may
-    lack fast (or any) XLA kernels for it.
+    acting stay float32); it learns Pendulum as float32 does, but at 256x256 and
+    batch 128 the products are too small for AMX to pay (`skillswitch bench
+    learner`: 0.95x float32 on the 2-core reference machine), and other CPUs may
+    lack fast (or any) XLA kernels for it, so float32 is the default.
     """
 
     hidden: tuple[int, ...] = field((256, 256), "hidden widths of the actor and the critics", _is_hidden,

@@ -11,9 +11,15 @@ velocities, torques, contacts) describes the state 1 ms before the final
 integration: one consistent instant, 1/40 of a policy step old.  That is far
 below anything the rewards resolve, and reading it costs one array copy
 instead of an extra `mj_forward`.
+
+Robots are independent, and `mj_step` releases the GIL: a batch of several is
+stepped on up to `sim_threads()` threads (one slice of the robots each), which
+gives the same result bit for bit as stepping them one after the other.
 """
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import mujoco
@@ -38,6 +44,16 @@ FOOT_CONTACT_FORCE_N = 1.0
 _SENSORS_OFF = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
 # MuJoCo resets a robot whose accelerations become non-finite or huge, and only counts a warning
 _UNSTABLE = int(mujoco.mjtWarning.mjWARN_BADQACC)
+
+
+def sim_threads() -> int:
+    """Threads a batch of robots steps on: SKILLSWITCH_SIM_THREADS, else the cores this process may use."""
+    value = os.environ.get("SKILLSWITCH_SIM_THREADS")
+    if value is not None:
+        if not value.isdigit() or int(value) < 1:
+            raise SkillswitchError(f"SKILLSWITCH_SIM_THREADS must be an integer >= 1, got {value!r}")
+        return int(value)
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
 @dataclass(frozen=True)
@@ -125,6 +141,9 @@ class A1Batch:
         self._base_floor = [self._slices[n].start for n in self._slices
                             if n.endswith("_floor") and not n.endswith("calf_floor") and n != "body_floor"]
         self._sensors = np.zeros((self.num, model.nsensordata))
+        threads = min(self.num, sim_threads())
+        self._slices_of_robots = [range(k, self.num, threads) for k in range(threads)]
+        self._pool = ThreadPoolExecutor(threads, thread_name_prefix="a1-sim") if threads > 1 else None
         self._push_force = np.zeros((self.num, 3))
         self._push_left = np.zeros(self.num, dtype=np.int64)  # physics steps of push remaining
         self.stand_height = self._standing_trunk_height(model)
@@ -132,6 +151,14 @@ class A1Batch:
         for i in range(self.num):
             self._place_standing(i, None, 0.0)
         self.state = self._refresh(np.arange(self.num))
+
+    def __getstate__(self) -> dict:   # a thread pool does not pickle; the copy starts its own
+        return {k: v for k, v in self.__dict__.items() if k != "_pool"}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        threads = len(self._slices_of_robots)
+        self._pool = ThreadPoolExecutor(threads, thread_name_prefix="a1-sim") if threads > 1 else None
 
     # ------------------------------------------------------------------ setup
     @staticmethod
@@ -238,19 +265,28 @@ class A1Batch:
         desired joint positions `joint_targets` (N, 12); MuJoCo clamps them to
         the joint ranges (actuator ctrlrange).  Sensors are read once per
         policy step, so they are switched off for the first 39 physics steps."""
-        for i, (model, data) in enumerate(zip(self.models, self.datas)):
+        if self._pool is None:
+            self._step_robots(range(self.num), joint_targets)
+        else:
+            for done in [self._pool.submit(self._step_robots, robots, joint_targets) for robots in self._slices_of_robots]:
+                done.result()
+        unstable = [i for i, data in enumerate(self.datas) if data.warning[_UNSTABLE].number]
+        if unstable:
+            raise SkillswitchError(f"the simulation of robot {unstable[0]} went unstable (non-finite or huge "
+                                   "accelerations, which MuJoCo answers by resetting the robot): a force or setting is "
+                                   "beyond what the model can take")
+        self.state = self._snapshot()
+        return self.state
+
+    def _step_robots(self, robots: range, joint_targets: np.ndarray) -> None:
+        for i in robots:
+            model, data = self.models[i], self.datas[i]
             data.ctrl[:] = joint_targets[i]
             model.opt.disableflags |= _SENSORS_OFF
             self._advance(i, SUBSTEPS - 1)
             model.opt.disableflags &= ~_SENSORS_OFF
             self._advance(i, 1)
-            if data.warning[_UNSTABLE].number:
-                raise SkillswitchError(f"the simulation of robot {i} went unstable (non-finite or huge accelerations, "
-                                       "which MuJoCo answers by resetting the robot): a force or setting is beyond "
-                                       "what the model can take")
             self._sensors[i] = data.sensordata
-        self.state = self._snapshot()
-        return self.state
 
     def _advance(self, i: int, nstep: int) -> None:
         """`nstep` physics steps of robot i, ending its push when it runs out."""
