@@ -495,18 +495,15 @@ def _add_run_arguments(parser: argparse.ArgumentParser, default_out: str, resume
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(
-        prog="skillswitch",
-        description="Multi-skill quadruped locomotion for a simulated Unitree A1.",
-    )
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-
+def _add_info(sub) -> None:
+    """`skillswitch info` and its options."""
     info = sub.add_parser("info", help="print the robot model's facts (mass, joints, standing height, rates)")
     info.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     info.set_defaults(func=_cmd_info)
 
-    skills = ["recovery", "trot", "pace", "bound", "gallop"]
+
+def _add_train(sub) -> None:
+    """`skillswitch train` and its options."""
     from skillswitch.config import describe
     from skillswitch.learn.sac_config import SACConfig
     from skillswitch.learn.train import TrainConfig
@@ -533,10 +530,16 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run_arguments(train, str(RUNS / "SKILL-seedS") + "; several skills: " + str(RUNS / "experts-seedS"))
     train.set_defaults(func=_cmd_train)
 
-    from skillswitch.learn.multiskill import CompositeConfig
+
+def _add_train_multiskill(sub) -> None:
+    """`skillswitch train-multiskill` and its options."""
+    from skillswitch.config import describe
     from skillswitch.learn.executors import EXECUTORS
+    from skillswitch.learn.multiskill import CompositeConfig
+    from skillswitch.learn.sac_config import SACConfig
     from skillswitch.learn.switching import SwitchSearchConfig
-    from skillswitch.tasks.goal import SWITCH_PATTERNS, GoalConfig
+    from skillswitch.learn.train import TrainConfig
+    from skillswitch.tasks.goal import GoalConfig
 
     multi = sub.add_parser(
         "train-multiskill", help="train the gating network over five frozen experts, with CMA-ES on the switch distances",
@@ -563,6 +566,10 @@ def build_parser() -> argparse.ArgumentParser:
     _config_option(multi, SwitchSearchConfig, "ray_address", "switch.ray_address")
     multi.set_defaults(func=_cmd_train_multiskill)
 
+
+def _add_train_estimator(sub) -> None:
+    """`skillswitch train-estimator` and its options."""
+    from skillswitch.config import describe
     from skillswitch.learn.estimator import EstimatorConfig
     from skillswitch.tasks.sensors import SensorConfig
 
@@ -590,6 +597,12 @@ def build_parser() -> argparse.ArgumentParser:
     est.add_argument("--quiet", action="store_true", help="no progress bar")
     est.set_defaults(func=_cmd_train_estimator)
 
+
+def _add_eval(sub) -> None:
+    """`skillswitch eval` and its options."""
+    from skillswitch.tasks.config import TASK_NAMES, TaskConfig
+    from skillswitch.tasks.goal import SWITCH_PATTERNS, GoalConfig
+
     ev = sub.add_parser("eval", help="evaluate a trained single-skill or multi-skill policy with deterministic rollouts",
                         formatter_class=argparse.RawDescriptionHelpFormatter,
                         description=_paragraphs("Deterministic (mean-action) rollouts of a saved policy on seeds "
@@ -610,7 +623,7 @@ def build_parser() -> argparse.ArgumentParser:
                                "one gait to another, after 0.2 s of debounce) and around each (+-0.48 s) the peak "
                                "trunk acceleration and jerk, the drop in forward speed, the roll and pitch excursion, "
                                "and falls within 2 s after it (see docs/design.md)."))
-    ev.add_argument("skill", help="what the policy was trained for: " + ", ".join(skills)
+    ev.add_argument("skill", help="what the policy was trained for: " + ", ".join(TASK_NAMES)
                     + ", multiskill, switching (the rule-switched baseline), or estimator (the velocity estimator "
                       "against leg odometry, every gait)")
     ev.add_argument("--policy", required=True, help="policy directory (or its policy.npz / policy.json); for multiskill "
@@ -647,6 +660,11 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--json", action="store_true", help="print one JSON object (default: a table)")
     ev.set_defaults(func=_cmd_eval)
 
+
+def _add_report(sub) -> None:
+    """`skillswitch report` and its options."""
+    from skillswitch.tasks.config import TASK_NAMES
+
     rep = sub.add_parser("report", help="ship a trained skill or multi-skill policy: policy, config, eval.json, figures, "
                                             "video; or (report all) the whole evaluation as one HTML page",
                          formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -666,7 +684,7 @@ def build_parser() -> argparse.ArgumentParser:
                                 "composite against the rule-switched baseline on unseen episodes, transitions included; "
                                 "both showcases with videos; weight bars, CMA-ES curves. It takes minutes; --quick "
                                 "in seconds."))
-    rep.add_argument("skill", help="what the run trained: " + ", ".join(skills) + ", or multiskill; or all: the "
+    rep.add_argument("skill", help="what the run trained: " + ", ".join(TASK_NAMES) + ", or multiskill; or all: the "
                                     "whole evaluation of --policies as one HTML page")
     rep.add_argument("--run", help="report SKILL (required): run directory of `skillswitch train` (for multiskill: the "
                                    "folder with gating.npz, multiskill.json and config.yaml)")
@@ -692,6 +710,10 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--quiet", action="store_true", help="report all: no progress bar")
     rep.set_defaults(func=_cmd_report)
 
+
+def _add_sweep_thresholds(sub) -> None:
+    """`skillswitch sweep-thresholds` and its options."""
+    from skillswitch.learn.executors import EXECUTORS
     from skillswitch.tasks.objectives import OBJECTIVES
 
     sweep = sub.add_parser(
@@ -721,6 +743,12 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--quiet", action="store_true", help="no progress bar")
     sweep.set_defaults(func=_cmd_sweep_thresholds)
 
+
+def _add_discover_thresholds(sub) -> None:
+    """`skillswitch discover-thresholds` and its options."""
+    from skillswitch.config import describe
+    from skillswitch.learn.switching import SwitchSearchConfig
+
     discover = sub.add_parser(
         "discover-thresholds", help="CMA-ES over the switch distances of a trained composite, the policy fixed",
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -745,6 +773,9 @@ def build_parser() -> argparse.ArgumentParser:
     discover.add_argument("--quiet", action="store_true", help="no progress bar")
     discover.set_defaults(func=_cmd_discover_thresholds)
 
+
+def _add_energetics(sub) -> None:
+    """`skillswitch energetics` and its options."""
     energy = sub.add_parser(
         "energetics", help="each gait's cost of transport against speed, and the composite's speed at its switches",
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -762,6 +793,9 @@ def build_parser() -> argparse.ArgumentParser:
     energy.add_argument("--quiet", action="store_true", help="no progress bar")
     energy.set_defaults(func=_cmd_energetics)
 
+
+def _add_play(sub) -> None:
+    """`skillswitch play` and its options."""
     play = sub.add_parser("play", help="steer the composite: move its goal with the arrow keys in the MuJoCo viewer, "
                                        "or film a scripted session headless",
                           formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -786,6 +820,9 @@ def build_parser() -> argparse.ArgumentParser:
     play.add_argument("--quiet", action="store_true", help="no progress bars")
     play.set_defaults(func=_cmd_play)
 
+
+def _add_export(sub) -> None:
+    """`skillswitch export` and its options."""
     from skillswitch.policies.onnx_export import FORMATS
 
     exp = sub.add_parser("export", help="write a saved expert, composite or velocity estimator as one ONNX graph",
@@ -801,6 +838,9 @@ def build_parser() -> argparse.ArgumentParser:
                                                    "estimator.onnx)")
     exp.set_defaults(func=_cmd_export)
 
+
+def _add_bench(sub) -> None:
+    """`skillswitch bench` and its options."""
     bench = sub.add_parser("bench", help="measure throughput (env: our env vs raw MuJoCo; learner: our SAC vs SB3)")
     bench.add_argument("what", choices=["env", "learner"], help="what to benchmark")
     bench.add_argument("--task", default="trot", help="env bench: the task whose env is timed (default: trot)")
@@ -808,6 +848,18 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--repeats", type=_integer(1), default=3, help="interleaved repeats; the median is reported (default: 3)")
     bench.add_argument("--json", action="store_true", help="print one JSON object")
     bench.set_defaults(func=_cmd_bench)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The whole command line: one `_add_COMMAND(sub)` per command, beside its `_cmd_COMMAND`."""
+    parser = _Parser(
+        prog="skillswitch",
+        description="Multi-skill quadruped locomotion for a simulated Unitree A1.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for add in (_add_info, _add_train, _add_train_multiskill, _add_train_estimator, _add_eval, _add_report,
+                _add_sweep_thresholds, _add_discover_thresholds, _add_energetics, _add_play, _add_export, _add_bench):
+        add(sub)
     return parser
 
 
