@@ -42,6 +42,7 @@ demo: setup
 
 bench: setup
 	$(BIN)/skillswitch bench env --json
+	$(BIN)/skillswitch bench learner --json
 
 clean:
 	rm -rf $(VENV) build *.egg-info

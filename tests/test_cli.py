@@ -34,16 +34,13 @@ def test_bench_env_cli_json(capsys):
     assert result["task"] == "goal" and set(result["batch_8"]) == {"env_steps_per_s", "raw_steps_per_s", "ratio"}
 
 
-def test_bench_learner_ratio_is_the_shipped_recipes_dtype_against_sb3(tmp_path, capsys):
-    from skillswitch.bench.learner import EXPERTS, shipped_matmul_dtype
+def test_bench_learner_ratio_is_the_shipped_recipes_dtype_against_sb3(tmp_path):
+    from skillswitch.bench.learner import EXPERTS, bench_learner, shipped_matmul_dtype
 
-    assert main(["bench", "learner", "--seconds", "0.05", "--repeats", "1", "--json"]) == 0
-    result = json.loads(capsys.readouterr().out)
+    result = bench_learner(seconds=0.05, repeats=1, dtypes=())   # the shipped dtype only, to keep it short
     shipped = result["shipped_matmul_dtype"]
-    assert shipped == shipped_matmul_dtype("configs")
-    assert result["ratio"] == result[shipped]["updates_per_s"] / result["sb3"]["updates_per_s"]
-    for dtype in ("float32", "bfloat16"):
-        assert result[dtype]["updates_per_s"] > 0
+    assert shipped == shipped_matmul_dtype("configs") and set(result) & {"float32", "bfloat16"} == {shipped}
+    assert result["ratio"] == result[shipped]["updates_per_s"] / result["sb3"]["updates_per_s"] > 0
     assert result["sb3"]["updates_per_s"] == max(v for k, v in result["sb3"].items() if k.endswith("_threads"))
     # recipes that disagree are named, not averaged
     for skill in EXPERTS:

@@ -135,7 +135,8 @@ def shipped_matmul_dtype(config_dir: str = "configs") -> str:
     return dtypes.pop()
 
 
-def bench_learner(seconds: float = 3.0, repeats: int = 3, updates_per_call: int = 50, config_dir: str = "configs") -> dict:
+def bench_learner(seconds: float = 3.0, repeats: int = 3, updates_per_call: int = 50, config_dir: str = "configs",
+                  dtypes: tuple[str, ...] | None = None) -> dict:
     """Median SAC updates/s of ours (float32 and bfloat16 products) and of SB3, and their ratios.
 
     Each repeat times every learner for `seconds`, one after the other. SB3 is
@@ -143,13 +144,16 @@ def bench_learner(seconds: float = 3.0, repeats: int = 3, updates_per_call: int 
     core, torch's OpenMP threads wait on each other and the all-core rate
     collapses (~2 updates/s seen here), so SB3's rate is the better of the two
     and the ratios are against it.  The top-level `ratio` is the dtype the shipped
-    recipes train with (`shipped_matmul_dtype`) against SB3.
+    recipes train with (`shipped_matmul_dtype`) against SB3.  `dtypes`: the matmul dtypes
+    timed (default: all; the shipped one always).
     """
     from skillswitch.learn.sac_config import MATMUL_DTYPES
 
     cores = os.cpu_count() or 1
     thread_counts = sorted({1, cores})
-    learners = {dtype: _ours(dtype, updates_per_call, seed=0) for dtype in MATMUL_DTYPES}
+    shipped = shipped_matmul_dtype(config_dir)
+    timed = [d for d in MATMUL_DTYPES if d in (MATMUL_DTYPES if dtypes is None else dtypes) or d == shipped]
+    learners = {dtype: _ours(dtype, updates_per_call, seed=0) for dtype in timed}
     # SB3 runs 10 steps per call: a window overshoots `seconds` by at most one call.
     for threads, run_chunk in _sb3(10, seed=0, thread_counts=thread_counts).items():
         learners[f"sb3_{threads}_threads"] = run_chunk
@@ -159,9 +163,8 @@ def bench_learner(seconds: float = 3.0, repeats: int = 3, updates_per_call: int 
             rates[name].append(_rate(run_chunk, seconds))
     median = {name: statistics.median(values) for name, values in rates.items()}
     sb3 = max(median[f"sb3_{t}_threads"] for t in thread_counts)
-    shipped = shipped_matmul_dtype(config_dir)
     result = {"ratio": median[shipped] / sb3, "shipped_matmul_dtype": shipped}
-    result.update({dtype: {"updates_per_s": median[dtype], "ratio": median[dtype] / sb3} for dtype in MATMUL_DTYPES})
+    result.update({dtype: {"updates_per_s": median[dtype], "ratio": median[dtype] / sb3} for dtype in timed})
     result["sb3"] = {"updates_per_s": sb3, **{f"updates_per_s_{t}_threads": median[f"sb3_{t}_threads"]
                                                for t in thread_counts}}
     # Other processes skew every number here: say how busy the machine was.
