@@ -547,8 +547,11 @@ def _add_train_multiskill(sub) -> None:
         description=_paragraphs(
             "SAC on the goal task trains the gating network of the composite policy (MCP over the five frozen experts "
             "in --experts); every switch.rl_iterations_per_generation epochs one CMA-ES generation scores candidate "
-            "switch distances (x1, x2) by branching the learner, training it on replay batches relabelled for the "
-            "candidate and evaluating -sum r_g, and training goes on with the generation's thresholds.",
+            "switch distances (x1, x2) on switch.fitness (an objective of sweep-thresholds), either by branching the "
+            "learner, training it on replay batches relabelled for the candidate and evaluating the branch "
+            "(switch.candidate_fitness branch_and_train, the paper's) or, for a gating network that observes its "
+            "thresholds, by rolling out the current policy told the candidate's (rollout); training goes on with the "
+            "generation's thresholds.",
             "The run directory gets config.yaml (with the experts' hashes), tb/, metrics.jsonl (including the expert "
             "weights and the CMA-ES progress), checkpoint/, cma_history.json and the exported composite "
             "(gating.npz + multiskill.json)."),
