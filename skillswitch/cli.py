@@ -125,11 +125,12 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return _print_result(result, args.json)
 
 
-def _run_config_file(args: argparse.Namespace, out: str) -> str | None:
-    """--config, or on --resume without it the run's own saved config.yaml."""
-    if args.config is None and args.resume and (Path(out) / "config.yaml").is_file():
+def _run_config_file(args: argparse.Namespace, out: str | Path, given: str | None = None) -> str | None:
+    """The config file given (default: --config), or on --resume without one the run's own saved config.yaml."""
+    given = args.config if given is None else given
+    if given is None and args.resume and (Path(out) / "config.yaml").is_file():
         return str(Path(out) / "config.yaml")
-    return args.config
+    return given
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
@@ -142,9 +143,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
         out = Path(args.out or RUNS / f"experts-seed{args.seed or 0}")
         configs = []
         for skill in args.skill:
-            saved = out / skill / "config.yaml"
-            path = saved if args.resume and args.config_dir is None and saved.is_file() else \
-                Path(args.config_dir or "configs") / f"{skill}.yaml"
+            given = None if args.config_dir is None else str(Path(args.config_dir) / f"{skill}.yaml")
+            path = _run_config_file(args, out / skill, given) or str(Path("configs") / f"{skill}.yaml")
             configs.append(run_config(skill, path, steps=args.steps, seed=args.seed))
         summaries = train_many(configs, out, resume=args.resume, progress_bar=not args.quiet, stage_steps=args.steps)
         print(jsonio.dumps({"out": str(out), "runs": {

@@ -35,7 +35,8 @@ def test_bench_env_cli_json(capsys):
 
 
 def test_bench_learner_ratio_is_the_shipped_recipes_dtype_against_sb3(tmp_path):
-    from skillswitch.bench.learner import EXPERTS, bench_learner, shipped_matmul_dtype
+    from skillswitch.bench.learner import bench_learner, shipped_matmul_dtype
+    from skillswitch.tasks.config import TASK_NAMES
 
     result = bench_learner(seconds=0.05, repeats=1, dtypes=())   # the shipped dtype only, to keep it short
     shipped = result["shipped_matmul_dtype"]
@@ -43,7 +44,7 @@ def test_bench_learner_ratio_is_the_shipped_recipes_dtype_against_sb3(tmp_path):
     assert result["ratio"] == result[shipped]["updates_per_s"] / result["sb3"]["updates_per_s"] > 0
     assert result["sb3"]["updates_per_s"] == max(v for k, v in result["sb3"].items() if k.endswith("_threads"))
     # recipes that disagree are named, not averaged
-    for skill in EXPERTS:
+    for skill in TASK_NAMES:
         dtype = "bfloat16" if skill == "bound" else "float32"
         (tmp_path / f"{skill}.yaml").write_text(f"sac:\n  matmul_dtype: {dtype}\n")
     with pytest.raises(SkillswitchError, match="several matmul dtypes"):

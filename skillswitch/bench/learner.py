@@ -114,22 +114,20 @@ def _sb3(gradient_steps: int, seed: int, thread_counts: list[int]) -> dict[int, 
     return runners
 
 
-EXPERTS = ("recovery", "trot", "pace", "bound", "gallop")
-
-
 def shipped_matmul_dtype(config_dir: str = "configs") -> str:
     """The matmul precision the shipped expert recipes (`configs/SKILL.yaml`) train with."""
     from pathlib import Path
 
     from skillswitch.errors import SkillswitchError
     from skillswitch.learn.train import run_config
+    from skillswitch.tasks.config import TASK_NAMES
 
-    paths = [Path(config_dir) / f"{skill}.yaml" for skill in EXPERTS]
+    paths = [Path(config_dir) / f"{skill}.yaml" for skill in TASK_NAMES]
     if not all(p.is_file() for p in paths):   # run outside a checkout: the default
         from skillswitch.learn.sac_config import SACConfig
 
         return SACConfig().matmul_dtype
-    dtypes = {run_config(skill, path).sac.matmul_dtype for skill, path in zip(EXPERTS, paths)}
+    dtypes = {run_config(skill, path).sac.matmul_dtype for skill, path in zip(TASK_NAMES, paths)}
     if len(dtypes) != 1:
         raise SkillswitchError(f"the recipes in {config_dir} train with several matmul dtypes: {sorted(dtypes)}")
     return dtypes.pop()
@@ -152,7 +150,8 @@ def bench_learner(seconds: float = 3.0, repeats: int = 3, updates_per_call: int 
     cores = os.cpu_count() or 1
     thread_counts = sorted({1, cores})
     shipped = shipped_matmul_dtype(config_dir)
-    timed = [d for d in MATMUL_DTYPES if d in (MATMUL_DTYPES if dtypes is None else dtypes) or d == shipped]
+    wanted = {shipped, *(MATMUL_DTYPES if dtypes is None else dtypes)}
+    timed = [d for d in MATMUL_DTYPES if d in wanted]
     learners = {dtype: _ours(dtype, updates_per_call, seed=0) for dtype in timed}
     # SB3 runs 10 steps per call: a window overshoots `seconds` by at most one call.
     for threads, run_chunk in _sb3(10, seed=0, thread_counts=thread_counts).items():

@@ -198,7 +198,7 @@ def train_estimator(config: EstimatorRunConfig, out: str | os.PathLike, resume: 
     from tqdm import tqdm
 
     from skillswitch import __version__
-    from skillswitch.learn.train import _read_checkpoint, _write_checkpoint
+    from skillswitch.learn.train import _read_checkpoint, _write_checkpoint, has_checkpoint
     from skillswitch.policies.estimator import OUTPUT_LAYOUT, VelocityEstimator, save_estimator
     from skillswitch.policies.gaussian import mlp_forward
 
@@ -261,7 +261,7 @@ def train_estimator(config: EstimatorRunConfig, out: str | os.PathLike, resume: 
 
     rng = np.random.default_rng([tc.seed, 3])
     epoch, wall_before = 0, 0.0
-    if resume and (out / "checkpoint" / "latest").is_file():
+    if resume and has_checkpoint(out):
         state, progress, _ = _read_checkpoint(out, state, None, load_state=_load_tree)
         epoch, wall_before = progress["epoch"], progress["wall_s"]
         rng.bit_generator.state = progress["rng"]

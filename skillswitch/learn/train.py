@@ -121,11 +121,15 @@ def _write_checkpoint(out: Path, epoch: int, state, replay, progress: dict, save
         shutil.rmtree(old, ignore_errors=True)
 
 
+def has_checkpoint(out: Path) -> bool:
+    """Whether run directory `out` holds a complete checkpoint (`checkpoint/latest` names one)."""
+    return (out / "checkpoint" / "latest").is_file()
+
+
 def _latest_checkpoint(out: Path) -> Path:
-    latest = out / "checkpoint" / "latest"
-    if not latest.is_file():
+    if not has_checkpoint(out):
         raise SkillswitchError(f"nothing to resume: no checkpoint in {out}")
-    return out / "checkpoint" / latest.read_text().strip()
+    return out / "checkpoint" / (out / "checkpoint" / "latest").read_text().strip()
 
 
 def _resumable_checkpoints(out: Path) -> list[Path]:
@@ -144,7 +148,7 @@ def is_run_config(source: str | os.PathLike | None) -> bool:
 
 
 def _finished(out: Path, steps: int) -> bool:
-    if not (out / "checkpoint" / "latest").is_file():
+    if not has_checkpoint(out):
         return False
     try:
         return json.loads((_latest_checkpoint(out) / "progress.json").read_text())["env_steps"] >= steps
@@ -159,7 +163,7 @@ def learner_path(source: str | os.PathLike) -> Path:
         return source
     if (source / "learner.npz").is_file():
         return source / "learner.npz"
-    if (source / "checkpoint" / "latest").is_file():
+    if has_checkpoint(source):
         return _latest_checkpoint(source) / "learner.npz"
     raise SkillswitchError(f"init_from {str(source)!r} is not a run directory, checkpoint folder or learner.npz")
 
@@ -405,8 +409,7 @@ def train_many(configs: list[RunConfig], out: str | os.PathLike, resume: bool = 
 
 def _started(out: Path, config: RunConfig) -> bool:
     """Whether a run (or the first stage of its staged recipe) has a checkpoint to resume."""
-    return (out / "checkpoint" / "latest").is_file() or (
-        is_run_config(config.train.init_from) and (out / INIT_RUN / "checkpoint" / "latest").is_file())
+    return has_checkpoint(out) or (is_run_config(config.train.init_from) and has_checkpoint(out / INIT_RUN))
 
 
 def skill_epochs(config: RunConfig, out: str | os.PathLike, resume: bool = False, progress_bar: bool = True,
@@ -417,13 +420,13 @@ def skill_epochs(config: RunConfig, out: str | os.PathLike, resume: bool = False
     if is_run_config(config.train.init_from):
         first = run_config(config.skill, config.train.init_from, steps=stage_steps, seed=config.train.seed)
         first_out = out / INIT_RUN
-        started = (first_out / "checkpoint" / "latest").is_file()
+        started = has_checkpoint(first_out)
         if not _finished(first_out, first.train.steps):
             if started and not resume:
                 raise SkillswitchError(f"{first_out} already holds a first stage; pass --resume to continue it")
             yield from skill_epochs(first, first_out, resume=started, progress_bar=progress_bar,
                                     stage_steps=stage_steps, position=position)
-        resume = resume and (out / "checkpoint" / "latest").is_file()  # interrupted between the stages
+        resume = resume and has_checkpoint(out)  # interrupted between the stages
     return (yield from training_epochs(SkillTrainee(config), out, resume, progress_bar, position))
 
 
@@ -463,7 +466,7 @@ def _check_run_directory(trainee: Trainee, out: Path, resume: bool) -> None:
         wanted["train"].pop("steps")
         if saved != wanted:
             raise SkillswitchError(f"--resume with settings that differ from {config_path} (only --steps may change)")
-    elif (out / "checkpoint" / "latest").exists():
+    elif has_checkpoint(out):
         raise SkillswitchError(f"{out} already holds a run; pass --resume to continue it or choose another --out")
 
 

@@ -143,7 +143,7 @@ class A1Batch:
         self._sensors = np.zeros((self.num, model.nsensordata))
         threads = min(self.num, sim_threads())
         self._slices_of_robots = [range(k, self.num, threads) for k in range(threads)]
-        self._pool = ThreadPoolExecutor(threads, thread_name_prefix="a1-sim") if threads > 1 else None
+        self._start_pool()
         self._push_force = np.zeros((self.num, 3))
         self._push_left = np.zeros(self.num, dtype=np.int64)  # physics steps of push remaining
         self.stand_height = self._standing_trunk_height(model)
@@ -157,6 +157,10 @@ class A1Batch:
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
+        self._start_pool()
+
+    def _start_pool(self) -> None:
+        """One thread per slice of the robots; none for a single slice (it steps on the caller's)."""
         threads = len(self._slices_of_robots)
         self._pool = ThreadPoolExecutor(threads, thread_name_prefix="a1-sim") if threads > 1 else None
 
