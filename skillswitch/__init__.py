@@ -47,8 +47,19 @@ def _enable_compilation_cache() -> None:
                           float(os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"]))
 
 
+def _add_acting_device() -> None:
+    """Two XLA CPU devices instead of one, set before JAX is first imported: XLA runs one device's
+    computations in order, so a behaviour policy on the second device acts while the first is
+    still computing the learner's updates (`learn.train.Learner`).  An XLA_FLAGS device count the
+    user set is kept; with JAX imported first there is one device and acting waits its turn."""
+    flags = os.environ.get("XLA_FLAGS", "")
+    if "jax" not in sys.modules and "xla_force_host_platform_device_count" not in flags:
+        os.environ["XLA_FLAGS"] = (flags + " --xla_force_host_platform_device_count=2").strip()
+
+
 _choose_headless_gl()
 _enable_compilation_cache()
+_add_acting_device()
 
 from skillswitch.registry import ENV_IDS, make, make_vec, register_envs  # noqa: E402  (after the GL choice)
 

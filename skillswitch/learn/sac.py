@@ -300,6 +300,14 @@ def _apply_init(actor: nn.Module, key: jax.Array, obs: jax.Array, frozen: Any) -
     return {"params": variables["params"]}
 
 
+def acting_copy(state: SACState, device: Any) -> SACState:
+    """What `act` reads of `state` (actor, frozen arrays, config), on `device`: a behaviour policy
+    that acts there while `state`'s next updates compute on another device."""
+    light = state.replace(critic_params=None, target_critic_params=None, actor_opt_state=None,
+                          critic_opt_state=None, alpha_opt_state=None)
+    return jax.device_put(light, device, may_alias=False)   # its own buffers: `update_many` donates the state's
+
+
 def copy_state(state: SACState) -> SACState:
     """A deep copy with fresh buffers, independent of `state` under donation."""
     return jax.tree.map(lambda x: jnp.array(x, copy=True), state)

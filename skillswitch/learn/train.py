@@ -498,7 +498,14 @@ class Learner:
     """The learner's side of a run: the SAC state, the replay buffer, the sampling generator and
     the counters a checkpoint keeps.  `act` is the behaviour policy; `learn_from` stores a step
     and runs the updates it is owed (`train.updates_per_step` per robot-step, in calls of
-    `updates_per_call`)."""
+    `updates_per_call`).
+
+    Updates and acting overlap: each call of updates is dispatched asynchronously on JAX's
+    first device, and the robots go on acting on the last device (`skillswitch` makes two CPU
+    devices) with the actor as it was before that call, so the behaviour policy lags the
+    learner by at most `updates_per_call` updates.  Every epoch starts acting with the
+    learner's current actor, which is what a checkpoint holds, so a resumed run equals an
+    uninterrupted one."""
 
     def __init__(self, trainee: Trainee, state):
         import jax
@@ -513,7 +520,10 @@ class Learner:
         self.rng = np.random.default_rng([tc.seed, 1])
         self.replay = ReplayBuffer(tc.replay_size, task.obs_dim, task.act_dim, component_names=trainee.component_names,
                                    extra_names=trainee.extra_names)
-        self.act_key = jax.random.PRNGKey(tc.seed + 1_000_003)
+        self.acting_device = jax.devices()[-1]
+        self.act_key = jax.device_put(jax.random.PRNGKey(tc.seed + 1_000_003), self.acting_device)
+        self._acting_copy = sac.acting_copy
+        self.policy = None   # the acting copy of the actor; None: copy the current one at the next step
         self.env_steps = self.updates = self.epoch = 0
         self.pending_updates = 0.0
         self.stats: EpochStats | None = None
@@ -523,8 +533,10 @@ class Learner:
         tc = self.trainee.train
         if self.env_steps < tc.warmup_steps:
             return self.rng.uniform(-1.0, 1.0, size=(tc.num_envs, self.trainee.task.act_dim)).astype(np.float32)
+        if self.policy is None:
+            self.policy = self._acting_copy(self.state, self.acting_device)
         key = self._fold_in(self.act_key, self.env_steps)
-        actions = np.asarray(self._sample_action(self.state, obs, key, deterministic=False))
+        actions = np.asarray(self._sample_action(self.policy, obs, key, deterministic=False))
         return self.trainee.behaviour(obs, actions, self.env_steps)
 
     def learn_from(self, step) -> None:
@@ -538,9 +550,10 @@ class Learner:
             self.pending_updates += tc.num_envs * tc.updates_per_step
             while self.pending_updates >= tc.updates_per_call:
                 batches = self.replay.sample(self.rng, batch_size, tc.updates_per_call)
+                self.policy = self._acting_copy(self.state, self.acting_device)
                 self.state, metrics = self._update_many(self.state, self.trainee.prepare_batches(batches))
-                for k, v in metrics.items():
-                    self.stats.learn.setdefault(k, []).append(float(v))
+                for k, v in metrics.items():   # kept as arrays: reading one now would wait for the updates
+                    self.stats.learn.setdefault(k, []).append(v)
                 self.updates += tc.updates_per_call
                 self.pending_updates -= tc.updates_per_call
 
@@ -600,6 +613,7 @@ def _training_epochs(trainee: Trainee, out: str | os.PathLike, resume: bool, pro
     while learner.env_steps < tc.steps:
         trainee.epoch_start(learner.env_steps)
         learner.stats = EpochStats(trainee.component_names, tc.num_envs)
+        learner.policy = None
         epoch_end = min((learner.epoch + 1) * tc.epoch_steps, tc.steps)
         t0, updates0 = time.perf_counter(), learner.updates
         run(task, learner.act, -(-(epoch_end - learner.env_steps) // tc.num_envs), obs=task.reset(), on_step=on_step,
