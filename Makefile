@@ -17,13 +17,14 @@ $(STAMP): pyproject.toml
 
 # Debian's xvfb gives the viewer test a display, and Debian's chromium opens the report page in a
 # real browser (each test is skipped where its package cannot be installed).  Two pytest-xdist
-# workers: the suite is mostly single-threaded simulation, and this machine has two cores.
+# workers: the suite is mostly single-threaded simulation, and this machine has two cores; work
+# stealing keeps both busy to the end, where the long training tests would leave one idle.
 test: setup
 	command -v Xvfb > /dev/null || apt-get install -y -q xvfb > /dev/null 2>&1 \
 	  || { apt-get update -q > /dev/null 2>&1 && apt-get install -y -q xvfb > /dev/null 2>&1; } || true
 	command -v chromium > /dev/null || apt-get install -y -q chromium > /dev/null 2>&1 \
 	  || { apt-get update -q > /dev/null 2>&1 && apt-get install -y -q chromium > /dev/null 2>&1; } || true
-	$(BIN)/python -m pytest -n 2
+	$(BIN)/python -m pytest -n 2 --dist worksteal
 
 # The robot's facts, the env benchmark, every shipped expert, the composite and the rule-switched
 # baseline evaluated on unseen seeds, then the paper's evaluation as one page, report/index.html.

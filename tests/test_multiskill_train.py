@@ -42,8 +42,9 @@ def one_step(trainee, actions):
     return steps[0]
 
 
-def test_training_exports_the_composite_logs_expert_weights_and_runs_cma_es(tmp_path, random_experts_dir, tiny_config):
-    run = tmp_path / "run"
+def test_training_exports_the_composite_logs_expert_weights_runs_cma_es_and_resumes_exactly(
+        tmp_path, random_experts_dir, tiny_config):
+    run, resumed = tmp_path / "run", tmp_path / "resumed"
     summary = train_multiskill(multiskill_run_config(random_experts_dir, tiny_config), run, progress_bar=False)
     assert summary["train/updates"] == 130  # updates start once the buffer holds one batch of 32
     weights = [summary[f"experts/mean_weight/{name}"] for name in EXPERTS]
@@ -64,17 +65,14 @@ def test_training_exports_the_composite_logs_expert_weights_and_runs_cma_es(tmp_
     saved = yaml.safe_load((run / "config.yaml").read_text())
     assert set(saved["expert_sha256"]) == set(EXPERTS) and saved["goal"]["clocks"]["gallop"]["period"] == 0.36
 
-
-def test_resume_continues_exactly(tmp_path, random_experts_dir, tiny_config):
-    straight, resumed = tmp_path / "straight", tmp_path / "resumed"
-    train_multiskill(multiskill_run_config(random_experts_dir, tiny_config), straight, progress_bar=False)
+    # stopped after the first epoch and resumed on another executor, it ends where the run above did
     train_multiskill(multiskill_run_config(random_experts_dir, tiny_config, steps=80), resumed, progress_bar=False)
     train_multiskill(multiskill_run_config(random_experts_dir, tiny_config, executor="process"), resumed, resume=True,
                      progress_bar=False)
-    a, b = load_npz(straight / "gating.npz"), load_npz(resumed / "gating.npz")
+    a, b = load_npz(run / "gating.npz"), load_npz(resumed / "gating.npz")
     for k in a:
         np.testing.assert_allclose(a[k], b[k], atol=1e-6)
-    assert (json.loads((straight / "cma_history.json").read_text())
+    assert (json.loads((run / "cma_history.json").read_text())
             == json.loads((resumed / "cma_history.json").read_text()))
 
 
