@@ -23,6 +23,33 @@ def tiny_config(tmp_path):
     return path
 
 
+def test_robots_act_on_their_own_device_with_the_actor_from_before_each_update_call(tiny_config):
+    import jax
+
+    from skillswitch.learn.train import EpochStats, Learner, SkillTrainee
+    from skillswitch.tasks.runner import run
+
+    trainee = SkillTrainee(run_config("trot", tiny_config, steps=800))
+    learner = Learner(trainee, trainee.init_state(jax.random.PRNGKey(0)))
+    learner.stats = EpochStats(trainee.component_names, trainee.train.num_envs)
+    assert len(jax.devices()) == 2 and learner.acting_device == jax.devices()[1]
+    calls = []
+
+    def on_step(step):
+        updates, actor = learner.updates, jax.tree.map(np.asarray, learner.state.actor_params)
+        learner.learn_from(step)
+        if learner.updates > updates:
+            calls.append((actor, learner.policy.actor_params, learner.state.actor_params))
+
+    run(trainee.task, learner.act, 130, obs=trainee.task.reset(), on_step=on_step, autoreset=True)
+    assert len(calls) == 6   # 200 warm-up steps, then 2 updates a step in calls of 10
+    for before, acting, after in calls:
+        for b, a, new in zip(jax.tree.leaves(before), jax.tree.leaves(acting), jax.tree.leaves(after)):
+            assert a.devices() == {jax.devices()[1]} and new.devices() == {jax.devices()[0]}
+            np.testing.assert_array_equal(np.asarray(a), b)
+        assert not np.array_equal(np.asarray(jax.tree.leaves(after)[0]), jax.tree.leaves(before)[0])
+
+
 def test_train_exports_a_loadable_policy_and_eval_reads_it(tmp_path, tiny_config, capsys):
     run = tmp_path / "run"
     summary = train(run_config("trot", tiny_config, steps=800), run, progress_bar=False)
