@@ -295,10 +295,9 @@ def test_a_config_extends_its_base_and_states_only_what_it_changes(tmp_path):
         run_config("trot", tmp_path / "child.yaml")
     # the shipped second stage is its first stage with what the header says changed
     configs = Path(__file__).resolve().parents[1] / "configs"
-    for skill in ("gallop",):
-        stage1, stage2 = run_config(skill, configs / f"{skill}-stage1.yaml"), run_config(skill, configs / f"{skill}.yaml")
-        assert stage2.sac == stage1.sac and stage2.train.num_envs == stage1.train.num_envs
-        assert stage2.task.yaw_rate_command_range == (-1.0, 1.0) and stage2.task.weights["yaw_rate"] == 0.15
+    stage1, stage2 = run_config("gallop", configs / "gallop-stage1.yaml"), run_config("gallop", configs / "gallop.yaml")
+    assert stage2.sac == stage1.sac and stage2.train.num_envs == stage1.train.num_envs
+    assert stage2.task.yaw_rate_command_range == (-1.0, 1.0) and stage2.task.weights["yaw_rate"] == 0.15
 
 
 def test_both_trainees_are_what_the_training_loop_takes(random_experts_dir, tmp_path):

@@ -129,7 +129,8 @@ def has_checkpoint(out: Path) -> bool:
 def _latest_checkpoint(out: Path) -> Path:
     if not has_checkpoint(out):
         raise SkillswitchError(f"nothing to resume: no checkpoint in {out}")
-    return out / "checkpoint" / (out / "checkpoint" / "latest").read_text().strip()
+    folder = out / "checkpoint"
+    return folder / (folder / "latest").read_text().strip()
 
 
 def _resumable_checkpoints(out: Path) -> list[Path]:
