@@ -102,7 +102,7 @@ def body_contact(s: RobotState) -> np.ndarray:
 
 def foot_contact(s: RobotState) -> np.ndarray:
     """1 while at least one foot touches the floor."""
-    return s.foot_contact.any(axis=1).astype(float)
+    return np.logical_or.reduce(s.foot_contact, axis=1).astype(float)
 
 
 def foot_placement_recovery(s: RobotState, nominal_feet_base: np.ndarray) -> np.ndarray:
@@ -137,7 +137,7 @@ def reference_contact(contact: np.ndarray, desired: np.ndarray, per_foot: bool =
     """1 when all four feet match the desired contact pattern (Table 1); with
     `per_foot`, the fraction of feet that match (a denser variant)."""
     match = contact == desired
-    return match.mean(axis=1) if per_foot else match.all(axis=1).astype(float)
+    return match.mean(axis=1) if per_foot else np.logical_and.reduce(match, axis=1).astype(float)
 
 
 def action_rate(action: np.ndarray, previous_action: np.ndarray) -> np.ndarray:
@@ -162,11 +162,11 @@ def posture_terms(s: RobotState, base_height_target: float, foot_swing_height: f
 
 def weighted_sum(terms: dict[str, np.ndarray], weights: dict[str, float]) -> np.ndarray:
     """sum_name weights[name] * terms[name] over the weights' names (each term must be there)."""
-    total = 0.0
-    for name, w in weights.items():
-        if w:
-            total = total + w * terms[name]
-    return np.broadcast_to(np.asarray(total, float), np.shape(next(iter(terms.values()))))
+    used = [name for name, w in weights.items() if w]
+    if not used:
+        return np.zeros(np.shape(next(iter(terms.values()))))
+    # one product of the stacked terms: a step of one robot costs per numpy call, not per float
+    return np.array([weights[name] for name in used]) @ np.array([terms[name] for name in used], dtype=float)
 
 
 # ---------------------------------------------------------------- goal tracking

@@ -268,6 +268,10 @@ def test_the_rollout_fitness_scores_the_policy_told_each_candidates_thresholds(t
     blind.write_text(yaml.safe_dump({**TINY, "switch": {**TINY["switch"], "candidate_fitness": "rollout"}}))
     with pytest.raises(SkillswitchError, match="needs goal.observe_thresholds"):
         multiskill_run_config(random_experts_dir, blind)
+    n_step = tmp_path / "n_step.yaml"
+    n_step.write_text(yaml.safe_dump({**TINY, "sac": {**TINY.get("sac", {}), "n_step": 3}}))
+    with pytest.raises(SkillswitchError, match="needs n_step: 1"):
+        multiskill_run_config(random_experts_dir, n_step)
     # a training run with it: CMA-ES generations record their own best and mean, the export its objective
     train_multiskill(run_config, tmp_path / "trained", progress_bar=False)
     history = json.loads((tmp_path / "trained" / "cma_history.json").read_text())["generations"]

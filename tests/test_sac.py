@@ -1,4 +1,6 @@
 """SAC learner, replay buffer and numpy actor: unit checks, then Pendulum-v1 must be solved."""
+import dataclasses
+
 import gymnasium as gym
 import jax
 import jax.numpy as jnp
@@ -39,6 +41,37 @@ def test_soft_update_moves_targets_tau_of_the_way():
                                 leaves(state.critic_params)):
         np.testing.assert_allclose(new, 0.3 * critic + 0.7 * old, rtol=1e-5, atol=1e-6)
     assert not np.allclose(old_target[0], leaves(state.critic_params)[0])
+
+
+def test_policy_delay_updates_actor_and_temperature_on_every_nth_step_and_the_critics_on_each():
+    state = sac.init(jax.random.PRNGKey(0), OBS, ACT, sac.SACConfig(hidden=(32, 32), batch_size=B, policy_delay=2))
+    changed = []
+    for seed in range(3):   # update steps 0, 1, 2
+        before = sac.copy_state(state)
+        state, metrics = sac.update_many(state, random_batches(seed, k=1))
+        actor_moved = not np.allclose(leaves(before.actor_params)[0], leaves(state.actor_params)[0])
+        changed.append((actor_moved, float(before.log_alpha) != float(state.log_alpha),
+                        np.isfinite(float(metrics["actor_loss"]))))
+        assert not np.allclose(leaves(before.critic_params)[0], leaves(state.critic_params)[0])
+    assert changed == [(True, True, True), (False, False, False), (True, True, True)]
+    _, metrics = sac.update_many(state, random_batches(4, k=4))   # averages the two actor steps of four
+    assert np.isfinite(float(metrics["actor_loss"])) and np.isfinite(float(metrics["entropy"]))
+
+
+def test_n_step_targets_discount_the_bootstrap_by_gamma_to_the_k():
+    """One critic step on the same batch: bootstrap_steps k = 1 (given or absent) alike; k = 3 is
+    the 1-step target with gamma^3 in place of gamma, i.e. the same loss as a config of gamma^3."""
+    config = sac.SACConfig(hidden=(32, 32), batch_size=B, gamma=0.9)
+    state = sac.init(jax.random.PRNGKey(1), OBS, ACT, config)
+    batch = random_batches(5, k=1)
+    loss = {}
+    for label, extra, gamma in (("absent", {}, 0.9), ("k1", {"bootstrap_steps": np.ones((1, B), np.float32)}, 0.9),
+                                ("k3", {"bootstrap_steps": np.full((1, B), 3.0, np.float32)}, 0.9),
+                                ("gamma3", {}, 0.9 ** 3)):
+        start = sac.copy_state(state).replace(config=dataclasses.replace(config, gamma=gamma))
+        loss[label] = float(sac.update_many(start, {**batch, **extra})[1]["critic_loss"])
+    assert loss["absent"] == loss["k1"] and loss["k3"] == pytest.approx(loss["gamma3"], rel=1e-5)
+    assert loss["k3"] != pytest.approx(loss["k1"], rel=1e-3)
 
 
 def test_squashed_log_prob_matches_change_of_variables_numerically():
@@ -228,11 +261,55 @@ def test_replay_wraps_around_and_samples_stacked_batches(tmp_path):
         ReplayBuffer(4, 2, 1).sample(np.random.default_rng(0), 2)
 
 
+def test_replay_n_step_transitions_sum_one_robots_rewards_until_its_episode_ends():
+    """Two robots written as training writes them (one row each per step): robot 0's episode is
+    cut by a time limit after step 3, robot 1's ends (terminated) at step 1; the ring keeps
+    steps 1-6.  Every sampled 3-step transition must equal the one walked out by hand."""
+    gamma, steps, robots = 0.5, 7, 2
+    ends = {(0, 3): False, (1, 1): True}   # (robot, step) -> terminated (False: truncated)
+    buffer = ReplayBuffer(2 * (steps - 1), 2, 1)
+    rows, obs = {}, {r: np.array([r, 100.0 * r], np.float32) for r in range(robots)}
+    for t in range(steps):
+        o, a, rew, nxt, term = [], [], [], [], []
+        for r in range(robots):
+            following = obs[r] + [0.0, 1.0]
+            rows[r, t] = dict(obs=obs[r], reward=10.0 * r + t + 1, next_obs=following, terminated=float(ends.get((r, t), 0)))
+            o.append(obs[r]), a.append([t]), rew.append(10.0 * r + t + 1), nxt.append(following)
+            term.append(float(ends.get((r, t), 0)))
+            obs[r] = np.array([r, 1000.0 + t], np.float32) if (r, t) in ends else following   # a reset
+        buffer.add_batch(np.array(o), np.array(a, np.float32), np.array(rew), np.array(nxt), np.array(term))
+
+    def by_hand(r, t):
+        total, k, last = 0.0, 0, (r, t)
+        while k < 3 and (r, t + k) in rows:
+            if k and (rows[last]["terminated"] or (r, t + k - 1) in ends):
+                break
+            total += gamma ** k * rows[r, t + k]["reward"]
+            last, k = (r, t + k), k + 1
+        return total, k, rows[last]["next_obs"], rows[last]["terminated"]
+
+    batch = buffer.sample(np.random.default_rng(0), 256, n_step=3, gamma=gamma, stride=robots)
+    one_step = buffer.sample(np.random.default_rng(0), 256)
+    seen = set()
+    for i in range(256):
+        r, t = int(batch["obs"][0, i, 0]), int(batch["action"][0, i, 0])
+        seen.add((r, t))
+        total, k, next_obs, terminated = by_hand(r, t)
+        assert batch["reward"][0, i] == pytest.approx(total) and batch["bootstrap_steps"][0, i] == k
+        np.testing.assert_array_equal(batch["next_obs"][0, i], next_obs)
+        assert batch["terminated"][0, i] == terminated
+    assert seen == {(r, t) for r in range(robots) for t in range(1, steps)}
+    assert set(np.unique(batch["bootstrap_steps"])) == {1, 2, 3}
+    assert (one_step["bootstrap_steps"] == 1).all()
+    np.testing.assert_array_equal(one_step["obs"], batch["obs"])   # the same draws: n-step changes no sampling
+
+
 @pytest.mark.parametrize("values, match", [
     ({"tau": 1.5}, r"SACConfig\.tau = 1\.5 is out of range; valid: a number in \(0, 1\]"),
     ({"gamma": 1.0}, r"SACConfig\.gamma = 1\.0 is out of range; valid: a number in \[0, 1\)"),
     ({"lr": 0}, r"SACConfig\.lr"),
     ({"batch_size": 0}, r"SACConfig\.batch_size = 0 is out of range; valid: an integer >= 1"),
+    ({"n_step": 0}, r"SACConfig\.n_step = 0 is out of range; valid: an integer in \[1, 20\]"),
     ({"hidden": []}, r"SACConfig\.hidden = \(\) is out of range; valid: a non-empty list"),
     ({"hidden": [256, "x"]}, r"SACConfig\.hidden"),
     ({"critic_layernorm": "yes"}, r"SACConfig\.critic_layernorm"),

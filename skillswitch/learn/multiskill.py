@@ -90,6 +90,9 @@ class MultiSkillRunConfig:
         if self.switch.candidate_fitness == "rollout" and not self.goal.observe_thresholds:
             raise SkillswitchError("switch.candidate_fitness: rollout needs goal.observe_thresholds: true (a gating "
                                    "network blind to its thresholds would score every candidate alike)")
+        if self.sac.n_step != 1:
+            raise SkillswitchError(f"sac.n_step = {self.sac.n_step}: the multi-skill learner relabels each "
+                                   "transition's own reward for the switch search, so it needs n_step: 1")
 
     def to_dict(self) -> dict:
         return {"experts": self.experts, "expert_sha256": dict(self.expert_sha256), "train": to_dict(self.train),

@@ -172,6 +172,8 @@ class Batch(NamedTuple):
 
     `terminated` is 1.0 only where the episode truly ended (fall, goal);
     time-limit truncations are 0.0 so the target bootstraps through them.
+    `bootstrap_steps` is k of an n-step transition (`reward` the discounted sum of k rewards,
+    `next_obs` the state k steps on): the target discounts the bootstrap by gamma^k.
     """
 
     obs: jax.Array
@@ -179,6 +181,7 @@ class Batch(NamedTuple):
     reward: jax.Array
     next_obs: jax.Array
     terminated: jax.Array
+    bootstrap_steps: jax.Array
 
 
 def _default_actor(config: SACConfig, act_dim: int) -> Actor:
@@ -356,7 +359,8 @@ def _update(state: SACState, batch: Batch) -> tuple[SACState, dict[str, jax.Arra
     next_action, next_logp = _sample_action(actor, state.actor_params, state.frozen,
                                             batch.next_obs, k_next)
     next_q = jnp.min(critic.apply(state.target_critic_params, batch.next_obs, next_action), axis=0)
-    target = batch.reward + config.gamma * (1.0 - batch.terminated) * (next_q - alpha * next_logp)
+    discount = jnp.power(config.gamma, batch.bootstrap_steps) * (1.0 - batch.terminated)
+    target = batch.reward + discount * (next_q - alpha * next_logp)
     target = jax.lax.stop_gradient(target)
 
     def critic_loss_fn(params):
@@ -372,15 +376,26 @@ def _update(state: SACState, batch: Batch) -> tuple[SACState, dict[str, jax.Arra
         q_pi = jnp.min(critic.apply(critic_params, batch.obs, action), axis=0)
         return jnp.mean(alpha * logp - q_pi), logp
 
-    (actor_loss, logp), grads = jax.value_and_grad(actor_loss_fn, has_aux=True)(state.actor_params)
-    updates, actor_opt_state = actor_tx.update(grads, state.actor_opt_state, state.actor_params)
-    actor_params = optax.apply_updates(state.actor_params, updates)
+    def actor_and_temperature_update(_):
+        (actor_loss, logp), grads = jax.value_and_grad(actor_loss_fn, has_aux=True)(state.actor_params)
+        updates, actor_opt_state = actor_tx.update(grads, state.actor_opt_state, state.actor_params)
+        actor_params = optax.apply_updates(state.actor_params, updates)
+        # d/d(log alpha) of -log_alpha * mean(logp + target_entropy).
+        entropy = -jnp.mean(logp)
+        updates, alpha_opt_state = alpha_tx.update(entropy - target_entropy(state), state.alpha_opt_state,
+                                                   state.log_alpha)
+        log_alpha = optax.apply_updates(state.log_alpha, updates)
+        return actor_params, actor_opt_state, log_alpha, alpha_opt_state, actor_loss, entropy
 
-    # d/d(log alpha) of -log_alpha * mean(logp + target_entropy).
-    entropy = -jnp.mean(logp)
-    alpha_grad = entropy - target_entropy(state)
-    updates, alpha_opt_state = alpha_tx.update(alpha_grad, state.alpha_opt_state, state.log_alpha)
-    log_alpha = optax.apply_updates(state.log_alpha, updates)
+    def unchanged(_):   # NaN metrics: update_many averages the steps that did update
+        nan = jnp.full((), jnp.nan, jnp.float32)
+        return state.actor_params, state.actor_opt_state, state.log_alpha, state.alpha_opt_state, nan, nan
+
+    if config.policy_delay == 1:
+        outcome = actor_and_temperature_update(None)
+    else:   # the actor's half of the update's arithmetic, on every policy_delay-th step only
+        outcome = jax.lax.cond(state.step % config.policy_delay == 0, actor_and_temperature_update, unchanged, None)
+    actor_params, actor_opt_state, log_alpha, alpha_opt_state, actor_loss, entropy = outcome
 
     target_critic_params = optax.incremental_update(
         critic_params, state.target_critic_params, config.tau)
@@ -398,18 +413,20 @@ def _update(state: SACState, batch: Batch) -> tuple[SACState, dict[str, jax.Arra
 @partial(jax.jit, donate_argnums=0)
 def _update_many(state: SACState, batches: Batch) -> tuple[SACState, dict[str, jax.Array]]:
     state, metrics = jax.lax.scan(_update, state, batches)
-    return state, jax.tree.map(jnp.mean, metrics)
+    return state, jax.tree.map(jnp.nanmean, metrics)
 
 
 def update_many(state: SACState, batches: Mapping[str, Any]) -> tuple[SACState, dict[str, jax.Array]]:
     """Run K SAC updates in one jitted call, one per leading-axis slice of `batches`.
 
     `batches` maps obs (K, B, obs_dim), action (K, B, act_dim), reward (K, B),
-    next_obs (K, B, obs_dim) and terminated (K, B) to float32 arrays; other
-    keys (e.g. reward components from the replay buffer) are ignored. Returns
-    the new state and the metrics averaged over the K updates. `state` is
-    donated and must not be used afterwards.
+    next_obs (K, B, obs_dim), terminated (K, B) and, for n-step transitions,
+    bootstrap_steps (K, B) (absent: 1) to float32 arrays; other keys (e.g. reward
+    components from the replay buffer) are ignored. Returns the new state and the
+    metrics averaged over the K updates. `state` is donated and must not be used
+    afterwards.
     """
+    batches = {"bootstrap_steps": np.ones_like(batches["reward"]), **batches}
     return _update_many(state, Batch(*(batches[name] for name in Batch._fields)))
 
 

@@ -49,6 +49,10 @@ class SACConfig:
     target_entropy: float | None = field(None, "entropy target of the temperature tuning (None: -act_dim)",
                                          lambda x: x is None or number_in(-math.inf, math.inf, True, True)(x),
                                          "None or a finite number")
+    n_step: int = field(1, "rewards summed into each Bellman target (n-step returns; 1: the paper's SAC)",
+                        lambda x: integer(1)(x) and x <= 20, "an integer in [1, 20]")
+    policy_delay: int = field(1, "critic updates per actor and temperature update (TD3's delay; 1: every update)",
+                              lambda x: integer(1)(x) and x <= 10, "an integer in [1, 10]")
     critic_layernorm: bool = field(False, "LayerNorm in the critics (fast, stable SAC at small budgets)", boolean, "true or false")
     log_std_min: float = field(-5.0, "lower clip of the actor's log-std", *_number(-20.0, 5.0))
     log_std_max: float = field(2.0, "upper clip of the actor's log-std (> log_std_min)", *_number(-20.0, 5.0))

@@ -242,7 +242,8 @@ class EpochStats:
         if self.returns:
             out["episode/return"] = float(np.mean(self.returns))
             out["episode/length"] = float(np.mean(self.lengths))
-        out.update({f"train/{k}": float(np.mean(v)) for k, v in self.learn.items()})
+        # nanmean: with sac.policy_delay a call of fewer updates may hold no actor update
+        out.update({f"train/{k}": float(np.nanmean(v)) for k, v in self.learn.items()})
         return out
 
 
@@ -550,7 +551,8 @@ class Learner:
         if self.env_steps >= tc.warmup_steps and len(self.replay) >= batch_size:
             self.pending_updates += tc.num_envs * tc.updates_per_step
             while self.pending_updates >= tc.updates_per_call:
-                batches = self.replay.sample(self.rng, batch_size, tc.updates_per_call)
+                batches = self.replay.sample(self.rng, batch_size, tc.updates_per_call, n_step=self.trainee.sac.n_step,
+                                             gamma=self.trainee.sac.gamma, stride=tc.num_envs)
                 self.policy = self._acting_copy(self.state, self.acting_device)
                 self.state, metrics = self._update_many(self.state, self.trainee.prepare_batches(batches))
                 for k, v in metrics.items():   # kept as arrays: reading one now would wait for the updates

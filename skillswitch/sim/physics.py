@@ -138,8 +138,8 @@ class A1Batch:
             ("body_floor", "trunk_floor", f"{last}_calf_floor"),
         ):
             self._slices[key] = slice(self._slices[start].start, self._slices[stop].stop)
-        self._base_floor = [self._slices[n].start for n in self._slices
-                            if n.endswith("_floor") and not n.endswith("calf_floor") and n != "body_floor"]
+        self._base_floor = np.array([self._slices[n].start for n in self._slices
+                                     if n.endswith("_floor") and not n.endswith("calf_floor") and n != "body_floor"])
         self._sensors = np.zeros((self.num, model.nsensordata))
         threads = min(self.num, sim_threads())
         self._slices_of_robots = [range(k, self.num, threads) for k in range(threads)]
@@ -323,7 +323,7 @@ class A1Batch:
         v, w = s[:, sl["base_linvel"]], s[:, sl["base_angvel"]]
         # heading frame: rotate the floor-plane velocity by minus the yaw
         hx, hy = rot[:, 0, 0], rot[:, 1, 0]
-        inv_norm = 1.0 / np.maximum(np.sqrt(hx * hx + hy * hy), 1e-9)
+        inv_norm = 1.0 / np.maximum(np.hypot(hx, hy), 1e-9)
         v_heading = np.empty_like(v)
         v_heading[:, 0] = (hx * v[:, 0] + hy * v[:, 1]) * inv_norm
         v_heading[:, 1] = (hx * v[:, 1] - hy * v[:, 0]) * inv_norm
@@ -341,8 +341,9 @@ class A1Batch:
             foot_vel=s[:, sl["foot_vel"]].reshape(n, 4, 3),
             foot_force=foot_force,
             foot_contact=foot_force > FOOT_CONTACT_FORCE_N,
-            body_contact=s[:, sl["body_floor"]].any(axis=1),
-            base_contact=s[:, self._base_floor].any(axis=1),
+            # ufunc reductions: ndarray.any's Python wrapper costs as much as the work at N = 1
+            body_contact=np.logical_or.reduce(s[:, sl["body_floor"]], axis=1),
+            base_contact=np.logical_or.reduce(s.take(self._base_floor, axis=1), axis=1),
             gravity_base=-rot[:, 2, :],
             lin_vel_heading=v_heading,
             yaw_rate=np.vecdot(rot[:, 2, :], w),

@@ -9,9 +9,9 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cache, cached_property
 
-from skillswitch.robot.constants import NUM_JOINTS
+from skillswitch.robot.constants import NOMINAL_POSE, NUM_JOINTS
 
 # What every task observes first: the paper's proprioceptive state.
 STATE_BLOCKS = (("gravity_base", 3), ("ang_vel_base", 3), ("lin_vel_heading", 3),
@@ -22,7 +22,7 @@ STATE_BLOCKS = (("gravity_base", 3), ("ang_vel_base", 3), ("lin_vel_heading", 3)
 class ObservationLayout:
     blocks: tuple[tuple[str, int], ...]
 
-    @property
+    @cached_property
     def dim(self) -> int:
         return sum(size for _, size in self.blocks)
 
@@ -57,8 +57,6 @@ class ObservationLayout:
 
 
 def _joint_pos_minus_nominal(s):
-    from skillswitch.robot.constants import NOMINAL_POSE
-
     return s.joint_pos - NOMINAL_POSE
 
 
@@ -105,6 +103,7 @@ def write_estimator_input(x, history) -> None:
         x[:, ESTIMATOR_LAYOUT.slice(block)] = READINGS[name](history[lag])
 
 
+@cache   # every observation asks for its layout: build each once
 def skill_layout(periodic: bool, turning: bool = False, previous_action: bool = False) -> ObservationLayout:
     """A single skill's observation: the state, for periodic skills the clock (sin 2 pi phi,
     cos 2 pi phi), for turning experts the commanded yaw rate, and if asked the previous action."""

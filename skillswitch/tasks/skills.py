@@ -43,12 +43,11 @@ def joint_targets(actions: np.ndarray, action_scale: np.ndarray, num: int) -> np
     (MuJoCo then clamps them to the joint ranges).  Where actions enter the simulation: a
     wrong shape or a NaN / infinite action raises here, not as NaN rewards later."""
     actions = np.asarray(actions)
-    if actions.shape != (num, NUM_JOINTS) or not (np.issubdtype(actions.dtype, np.number)
-                                                  or actions.dtype == np.bool_):
+    if actions.shape != (num, NUM_JOINTS) or actions.dtype.kind not in "biuf":
         raise SkillswitchError(f"actions must be numbers of shape ({num}, {NUM_JOINTS}), got {actions.dtype} "
                                f"of shape {actions.shape}")
-    finite = np.isfinite(actions).all(axis=1)
-    if not finite.all():
+    finite = np.logical_and.reduce(np.isfinite(actions), axis=1)
+    if not np.logical_and.reduce(finite):
         raise SkillswitchError(f"actions must be finite; robot(s) {np.flatnonzero(~finite).tolist()} got NaN or "
                                "infinite values")
     return NOMINAL_POSE + action_scale * np.minimum(np.maximum(actions, -1.0), 1.0)
