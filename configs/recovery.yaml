@@ -1,16 +1,20 @@
-# Run config for `skillswitch train recovery --config configs/recovery.yaml`.
-# Sections: train (the loop), task (skillswitch.tasks.TaskConfig), sac (skillswitch.learn.sac.SACConfig).
-# Paper defaults: batch 128, lr 3e-4, weight decay 1e-6, tau 0.001, gamma 0.995,
-# 5000 env steps per epoch. LayerNorm critics (docs/design.md, "SAC budgets").
-# init_alpha 0.05: rewards are at most ~1 per step, so alpha = 1 would let the entropy
-# bonus swamp them for the ~10k updates auto-tuning needs to bring it down.
+# Run config for `skillswitch train recovery --config configs/recovery.yaml`: from scratch, 2e5 env
+# steps (docs/experiments.md, "Training speed": 20/20 unseen falls recovered in 0.95 s mean, in
+# 10.6 min).  Sections: train (the loop), task (skillswitch.tasks.TaskConfig), sac
+# (skillswitch.learn.sac.SACConfig).
+# Paper defaults but lr 1e-3 and tau 5e-3 (the paper's 3e-4 and 1e-3 need ~3x the updates) and the
+# actor and temperature updated on every second update (policy_delay 2: 1.29x the updates/s):
+# batch 128, weight decay 1e-6, gamma 0.995, 5000 env steps per epoch, 0.3 updates per env step.
+# LayerNorm critics (docs/design.md, "SAC budgets").  init_alpha 0.05: rewards are at most ~1 per
+# step, so alpha = 1 would let the entropy bonus swamp them for the ~10k updates auto-tuning needs
+# to bring it down.
 skill: recovery
 train:
-  steps: 400000
+  steps: 200000
   num_envs: 8
   epoch_steps: 5000
   warmup_steps: 5000
-  updates_per_step: 0.5
+  updates_per_step: 0.3
   updates_per_call: 50
   replay_size: 1000000
   save_replay: true
@@ -62,12 +66,13 @@ sac:
   - 256
   - 256
   batch_size: 128
-  lr: 0.0003
+  lr: 0.001
   weight_decay: 1.0e-06
-  tau: 0.001
+  tau: 0.005
   gamma: 0.995
   init_alpha: 0.05
   target_entropy: null
+  policy_delay: 2
   critic_layernorm: true
   log_std_min: -5.0
   log_std_max: 2.0
