@@ -13,7 +13,7 @@ import pytest
 
 from skillswitch.cli import main
 from skillswitch.errors import SkillswitchError
-from skillswitch.evaluate.play import Carrot, play, read_script
+from skillswitch.evaluate.play import JS_EVENT, Carrot, play, read_gamepad, read_script, status_text
 from skillswitch.policies.multiskill import load_multiskill
 
 SHIPPED = Path(__file__).resolve().parents[1] / "policies"
@@ -99,3 +99,23 @@ def test_play_opens_the_viewer_where_a_display_exists(tmp_path):
     finally:
         server.terminate()
         server.wait()
+
+
+def test_a_gamepad_stick_or_d_pad_past_half_way_presses_its_arrow_once_per_push():
+    import io
+
+    axis, button, init = 0x02, 0x01, 0x80
+    events = [(0, 32767, axis | init, 1), (0, 0, axis, 1),   # the pad's initial state is no press
+              (1, 20000, axis, 0), (2, 30000, axis, 0),   # right, held: one press
+              (3, 0, axis, 0), (4, 20000, axis, 0),       # back and again: a second
+              (5, -32767, axis, 1), (6, -1000, axis, 1),  # stick up
+              (7, 32767, axis, 7), (8, 0, axis, 7),       # d-pad down
+              (9, 1, button, 0), (10, -32767, axis, 3)]   # a button and an unmapped axis: nothing
+    stream = io.BytesIO(b"".join(JS_EVENT.pack(*e) for e in events) + b"\x00\x01")   # a torn last event
+    pressed = []
+    read_gamepad(stream, pressed.append)
+    assert pressed == ["right", "right", "up", "down"]
+    labels, values = status_text(1.234, 6.0, "mid", np.array([0.0, 0.1, 0.0, 0.8, 0.1]))
+    assert labels.splitlines() == ["speed", "goal", "recovery", "trot", "pace", "bound", "gallop"]
+    assert values.splitlines()[:2] == ["1.23 m/s", "6 m, mid"] and values.splitlines()[5] == "0.80"
+

@@ -6,7 +6,10 @@ move it 1 m further / nearer (0 to the goal task's farthest goal, 15 m), so
 the distance band, and with it the gait, follows; Left / Right turn it 30 deg.
 At 0 m the robot stands on its goal.
 
-In the MuJoCo viewer the keys act live (the goal is a red ball); headless,
+In the MuJoCo viewer the keys act live (the goal is a red ball, and the speed,
+the distance band and the experts' weights are shown in the corner), and so
+does a gamepad where Linux has one (`/dev/input/js*`: the left stick or the
+d-pad pushed past half way is one press of that arrow); headless,
 `--script FILE` presses them at given times and `--record FILE.mp4` films the
 run.  A script is one press a line, `TIME_S KEY` (KEY: up, down, left, right),
 `#` starting a comment: the same keys as the viewer, so a script replays a
@@ -14,8 +17,11 @@ session.
 """
 from __future__ import annotations
 
+import glob
 import math
 import queue
+import struct
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,7 +31,7 @@ import numpy as np
 from skillswitch.errors import SkillswitchError
 from skillswitch.evaluate.rollout import DT
 from skillswitch.sim.viewer import PassiveViewer
-from skillswitch.tasks.goal import EXPERTS
+from skillswitch.tasks.goal import EXPERTS, band_index
 
 DISTANCE_STEP_M = 1.0
 DIRECTION_STEP_DEG = 30.0
@@ -33,6 +39,14 @@ START_DISTANCE_M = 1.0
 KEYS = ("up", "down", "left", "right")
 GLFW_KEYS = {265: "up", 264: "down", 263: "left", 262: "right"}   # the viewer's key codes for the arrows
 AFTER_SCRIPT_S = 3.0   # headless runs go on this long after the last scripted press
+BANDS = ("near", "mid", "far")
+
+# Linux's joystick API (linux/joystick.h): 8-byte events u32 time, s16 value, u8 type, u8 number.
+JS_EVENT = struct.Struct("<IhBB")
+JS_AXIS, JS_INIT = 0x02, 0x80
+# axis number -> (key below -half, key above +half): left stick x, y and the d-pad's hat axes
+GAMEPAD_AXES = {0: ("left", "right"), 1: ("up", "down"), 6: ("left", "right"), 7: ("up", "down")}
+GAMEPAD_HALF = 16384
 
 
 @dataclass
@@ -78,6 +92,51 @@ def read_script(path: str | Path) -> list[tuple[float, str]]:
     return sorted(presses, key=lambda p: p[0])
 
 
+class GamepadKeys:
+    """Arrow presses from joystick events: an axis pushed past half way presses its arrow once,
+    and presses again only after it came back inside half way."""
+
+    def __init__(self):
+        self.side: dict[int, int] = {}   # axis -> -1, 0 or +1: where it was last
+
+    def keys(self, event_type: int, number: int, value: int) -> list[str]:
+        if not event_type & JS_AXIS or number not in GAMEPAD_AXES:
+            return []
+        side = -1 if value < -GAMEPAD_HALF else (1 if value > GAMEPAD_HALF else 0)
+        before, self.side[number] = self.side.get(number, 0), side
+        if event_type & JS_INIT or side == 0 or side == before:   # the pad's initial state is no press
+            return []
+        return [GAMEPAD_AXES[number][0 if side < 0 else 1]]
+
+
+def read_gamepad(stream, put) -> None:
+    """Call `put(key)` for each arrow press in a joystick event stream, until it ends."""
+    keys = GamepadKeys()
+    while len(chunk := stream.read(JS_EVENT.size)) == JS_EVENT.size:
+        _, value, event_type, number = JS_EVENT.unpack(chunk)
+        for key in keys.keys(event_type, number, value):
+            put(key)
+
+
+def start_gamepad(put) -> str | None:
+    """Read the first Linux joystick device, if any, on a daemon thread; its path or None."""
+    for path in sorted(glob.glob("/dev/input/js*")):
+        try:
+            stream = open(path, "rb", buffering=0)
+        except OSError:
+            continue
+        threading.Thread(target=read_gamepad, args=(stream, put), daemon=True, name="gamepad").start()
+        return path
+    return None
+
+
+def status_text(speed: float, distance: float, band: str, weights: np.ndarray) -> tuple[str, str]:
+    """The viewer's corner text: labels and values, one per line."""
+    labels = ["speed", "goal", *EXPERTS]
+    values = [f"{speed:.2f} m/s", f"{distance:.0f} m, {band}", *(f"{w:.2f}" for w in weights)]
+    return "\n".join(labels), "\n".join(values)
+
+
 @dataclass
 class PlayLog:
     """Per-step records of a play session (after each step)."""
@@ -119,6 +178,8 @@ def play(policy, script: list[tuple[float, str]] = (), seconds: float | None = N
                 pressed.put(GLFW_KEYS[code])
 
         handle = PassiveViewer(task.sim.models[0], task.sim.datas[0], key_callback=on_key)
+        start_gamepad(pressed.put)
+    weights_now = np.zeros(len(EXPERTS))
     steps = int(round(seconds / DT)) if seconds is not None else None
     bar = tqdm(total=steps, unit="step", disable=not progress_bar or viewer, dynamic_ncols=True, desc="play")
 
@@ -131,6 +192,7 @@ def play(policy, script: list[tuple[float, str]] = (), seconds: float | None = N
 
     def act(obs: np.ndarray, t: int) -> np.ndarray:
         mean, _, weights = policy.gaussian(obs)
+        weights_now[:] = weights[0]
         log.leader.append(EXPERTS[int(weights[0].argmax())])
         return np.tanh(mean)
 
@@ -144,8 +206,10 @@ def play(policy, script: list[tuple[float, str]] = (), seconds: float | None = N
             log.qpos.append(task.sim.datas[0].qpos.copy())
         bar.update()
         if handle is not None:
+            band = BANDS[int(band_index(np.asarray(carrot.distance), task.x1, task.x2))]
             with handle.lock():   # the viewer's thread reads its scene
                 _show_goal(handle, task.goal_xy[0])
+                handle.set_text(*status_text(log.forward_speed[-1], carrot.distance, band, weights_now))
             handle.sync()
             time.sleep(max(0.0, started + (step.t + 1) * DT - time.monotonic()))   # real time
 

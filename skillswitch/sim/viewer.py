@@ -28,6 +28,10 @@ class PassiveViewer:
     def sync(self) -> None:
         self.handle.sync()
 
+    def set_text(self, left: str, right: str) -> None:
+        """Text in the window's top-left corner: a column of labels and one of values."""
+        self.handle.set_texts((None, None, left, right))
+
     @property
     def user_scn(self):
         return self.handle.user_scn
