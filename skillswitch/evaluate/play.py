@@ -209,7 +209,7 @@ def play(policy, script: list[tuple[float, str]] = (), seconds: float | None = N
             band = BANDS[int(band_index(np.asarray(carrot.distance), task.x1, task.x2))]
             with handle.lock():   # the viewer's thread reads its scene
                 _show_goal(handle, task.goal_xy[0])
-                handle.set_text(*status_text(log.forward_speed[-1], carrot.distance, band, weights_now))
+            handle.set_text(*status_text(log.forward_speed[-1], carrot.distance, band, weights_now))   # locks itself
             handle.sync()
             time.sleep(max(0.0, started + (step.t + 1) * DT - time.monotonic()))   # real time
 
