@@ -305,7 +305,9 @@ def _eval_multiskill(args: argparse.Namespace) -> int:
                                  thresholds=moved, wrap=_sensing(args))
     result = {**result, **_sensing_result(args), "policy": str(args.policy)}
     if args.skill == "switching":
-        result["band_experts"] = dict(zip(("near", "mid", "far"), policy.bands))
+        from skillswitch.tasks.goal import BANDS
+
+        result["band_experts"] = dict(zip(BANDS, policy.bands))
     if args.json:
         return _print_result(result, True)
     _print_result({k: v for k, v in result.items() if k not in ("bands", "transitions")}, False)

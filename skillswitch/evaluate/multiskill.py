@@ -31,7 +31,7 @@ from skillswitch.evaluate.rollout import DT
 from skillswitch.evaluate.transitions import robot_transitions, transition_statistics
 from skillswitch.policies.multiskill import MultiSkillPolicy, load_multiskill, save_multiskill, trained_goal_config
 from skillswitch.tasks.falls import ON_FEET_HOLD_STEPS, RECOVERY_DEADLINE_S, FallCounter, on_its_feet
-from skillswitch.tasks.goal import EXPERTS, SWITCH_PATTERNS, GoalConfig, GoalTask, band_index
+from skillswitch.tasks.goal import BANDS, EXPERTS, SWITCH_PATTERNS, GoalConfig, GoalTask, band_index
 from skillswitch.tasks.objectives import EpisodeTotals
 from skillswitch.tasks.runner import Step, run
 
@@ -41,7 +41,6 @@ FRONT_ANGLE_DEG = 45.0            # the second batch's goals lie within this of 
 # classify_gait needs three touchdowns per foot: three 0.4 s strides
 MIN_GAIT_SEGMENT_S = 1.2
 
-BANDS = ("near", "mid", "far")    # d < x1, x1 <= d < x2, d >= x2; reference pattern SWITCH_PATTERNS[band]
 AT_GOAL, DOWN = 3, 4              # further step contexts, after the band indices 0, 1, 2
 CONTEXTS = BANDS + ("at_goal", "down")
 

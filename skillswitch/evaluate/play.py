@@ -31,7 +31,7 @@ import numpy as np
 from skillswitch.errors import SkillswitchError
 from skillswitch.evaluate.rollout import DT
 from skillswitch.sim.viewer import PassiveViewer
-from skillswitch.tasks.goal import EXPERTS, band_index
+from skillswitch.tasks.goal import BANDS, EXPERTS, band_index
 
 DISTANCE_STEP_M = 1.0
 DIRECTION_STEP_DEG = 30.0
@@ -39,7 +39,6 @@ START_DISTANCE_M = 1.0
 KEYS = ("up", "down", "left", "right")
 GLFW_KEYS = {265: "up", 264: "down", 263: "left", 262: "right"}   # the viewer's key codes for the arrows
 AFTER_SCRIPT_S = 3.0   # headless runs go on this long after the last scripted press
-BANDS = ("near", "mid", "far")
 
 # Linux's joystick API (linux/joystick.h): 8-byte events u32 time, s16 value, u8 type, u8 number.
 JS_EVENT = struct.Struct("<IhBB")

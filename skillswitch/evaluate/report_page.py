@@ -32,7 +32,7 @@ from skillswitch import jsonio
 from skillswitch.errors import SkillswitchError
 from skillswitch.evaluate.rollout import DT
 from skillswitch.npzio import write_text_atomic
-from skillswitch.tasks.goal import EXPERTS, SWITCH_PATTERNS
+from skillswitch.tasks.goal import BANDS, EXPERTS, SWITCH_PATTERNS
 
 UNSEEN_SEED = 3_000_000
 EXPERT_MEDIA = ("footfalls.png", "learning_curve.png", "video.mp4")
@@ -153,7 +153,7 @@ def build_report(policies: str | Path, out: str | Path, settings: ReportSettings
         shutil.copyfile(shipped / "learning_curve.png", out / "multiskill" / "learning_curve.png")
     report = {"settings": dataclasses.asdict(settings), "quick": settings == QUICK, "policies": str(policies),
               "experts": experts, "composite": results["composite"], "baseline": results["baseline"],
-              "baseline_bands": dict(zip(("near", "mid", "far"), baseline.bands)),
+              "baseline_bands": dict(zip(BANDS, baseline.bands)),
               "composite_shipped": _read_json(shipped / "eval.json"), "showcase": showcases,
               "wall_s": time.monotonic() - start}
     write_text_atomic(out / "report.json", jsonio.dumps(report, indent=2) + "\n")
@@ -229,7 +229,7 @@ def _comparison_rows(report: dict) -> list[list]:
             ["mean time to goal, s", "mean_time_to_goal_s"], ["episodes with a fall", "fall_rate"],
             ["falls", "falls"], ["falls recovered within 3 s", "recovered_falls"]]
     out = [[label, c[key], b[key], s.get(key)] for label, key in rows]
-    for band, pattern in zip(("near", "mid", "far"), SWITCH_PATTERNS):
+    for band, pattern in zip(BANDS, SWITCH_PATTERNS):
         def lead(r):
             d = (r.get("bands") or {}).get(band, {}).get("dominant_fraction")
             return None if d is None else d[pattern]

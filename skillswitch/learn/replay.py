@@ -115,8 +115,7 @@ class ReplayBuffer:
 
     def _sum_n_steps(self, batch: dict, index: np.ndarray, n_step: int, gamma: float, stride: int) -> None:
         data = self._data
-        start = self._ptr if self._size == self.capacity else 0
-        age = (index - start) % self.capacity        # position in time order, oldest 0
+        age = (index - self._oldest_row()) % self.capacity        # position in time order, oldest 0
         last = index
         going = np.ones(index.shape, bool)
         for k in range(1, n_step):
@@ -130,10 +129,12 @@ class ReplayBuffer:
             batch["bootstrap_steps"] += going
         batch["next_obs"], batch["terminated"] = data["next_obs"][last], data["terminated"][last]
 
+    def _oldest_row(self) -> int:
+        return self._ptr if self._size == self.capacity else 0
+
     def _chronological(self) -> np.ndarray:
         """Row indices of the stored transitions, oldest first."""
-        start = self._ptr if self._size == self.capacity else 0
-        return (start + np.arange(self._size)) % self.capacity
+        return (self._oldest_row() + np.arange(self._size)) % self.capacity
 
     def state_dict(self) -> dict[str, np.ndarray]:
         """The filled part, oldest first, plus the layout and the write position;

@@ -197,6 +197,9 @@ def goal_config(**overrides) -> GoalConfig:
     return build(GoalConfig, overrides)
 
 
+BANDS = ("near", "mid", "far")    # d < x1, x1 <= d < x2, d >= x2: band_index's 0, 1, 2
+
+
 def band_index(distance: np.ndarray, x1: float, x2: float) -> np.ndarray:
     """0 (near, d < x1), 1 (mid) or 2 (far, d >= x2): the index of the band's pattern in SWITCH_PATTERNS."""
     return np.where(distance < x1, 0, np.where(distance < x2, 1, 2))
