@@ -1,11 +1,12 @@
 # Run config for `skillswitch train-multiskill --experts policies --config configs/multiskill.yaml`.
 # Sections: train (the loop), goal (skillswitch.tasks.goal.GoalConfig), sac (SACConfig),
 # composite (gating network), switch (CMA-ES, skillswitch.learn.switching.SwitchSearchConfig).
-# One RL iteration = one epoch. 1000 steps on 8 robots is half a 10 s episode per robot, so a
-# CMA-ES generation (every 20 iterations) comes every 20k env steps and 20 generations fit
-# in 400k steps; the paper's 5000-step epochs would need 2e6.
+# One RL iteration = one epoch: 1000 steps on 8 robots is half a 10 s episode per robot.  From
+# scratch: 100 iterations (100k env steps) for the gating network to walk to goals and read the
+# thresholds it is told, then a CMA-ES generation every 10 iterations, 30 in all; the paper's
+# 5000-step epochs with a generation every 20 would need 2e6 steps.
 train:
-  steps: 1000000
+  steps: 400000
   num_envs: 8
   epoch_steps: 1000
   # the experts already walk: no random-action warmup, learning starts with the first batch
@@ -43,19 +44,28 @@ composite:
   expert_exploration: 0.3
   exploration_segment_s: [1.0, 3.0]
 switch:
-  # paper: population 50, sigma 1 m, start (2, 5), bounds [0, 15], a generation per 20 RL iterations
-  population: 50
+  # paper: population 50, sigma 1 m, start (2, 5), bounds [0, 15], a generation per 20 RL
+  # iterations, fitness -sum r_g, each candidate trained before it is scored
+  population: 8
   sigma0: 1.0
   x0: [2.0, 5.0]
   bounds: [0.0, 15.0]
-  rl_iterations_per_generation: 20
-  # ours (docs/design.md, "CMA-ES fitness"): K updates and E evaluation episodes per candidate
-  candidate_updates: 200
-  eval_episodes: 4
-  # -sum r, not the paper's -sum r_g: goal tracking alone prefers the fastest gait everywhere, and
-  # with a gating network that follows its thresholds -sum r_g left the bound no band
-  fitness: r
+  warmup_iterations: 100
+  rl_iterations_per_generation: 10
+  # ours (docs/design.md, "CMA-ES fitness"): the gating network observes its thresholds, so a
+  # candidate is the current policy told them, on E episodes all candidates share
+  candidate_fitness: rollout
+  eval_episodes: 16
+  # the training reward without its contact-pattern term: goal tracking, r_e's price on torque,
+  # joint speed and posture, and the fall cost (docs/design.md, "Switch discovery"); -sum r pays
+  # a candidate for agreeing with its own contact pattern
+  fitness: r_task
+  # the bound's band at least 2 m wide: on the shipped composite the bound led 0.19-0.49 of the
+  # steps of mid bands 0.6-1.5 m wide (the gating hands over more slowly than the robot crosses them)
+  min_gap: 2.0
   common_random_numbers: true
+  # the training episodes' thresholds stay spread by at least 0.5 m once CMA-ES narrows
+  train_std_min: 0.5
   executor: process
   workers: 2
 sac:

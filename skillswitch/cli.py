@@ -483,6 +483,45 @@ def _cmd_energetics(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_pipeline(args: argparse.Namespace) -> int:
+    from skillswitch.pipeline import run_pipeline
+
+    record = run_pipeline(args.out, args.config, resume=args.resume, executor=args.executor,
+                          ray_address=args.ray_address or "", progress_bar=not args.quiet, stop_after=args.stop_after)
+    return _print_result(record, True)
+
+
+def _add_pipeline(sub) -> None:
+    from skillswitch.config import describe
+    from skillswitch.learn.executors import EXECUTORS
+    from skillswitch.pipeline import PipelineConfig
+
+    p = sub.add_parser(
+        "pipeline", help="retrain every policy from scratch: experts, composite with CMA-ES, estimator, reports",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description=_paragraphs(
+            "Stages: expert/recovery, expert/trot, expert/pace, expert/bound, expert/gallop (train + report SKILL "
+            "into DIR/policies), multiskill (train-multiskill on DIR/policies + report multiskill), estimator "
+            "(train-estimator on DIR/policies, shipped with its evaluation), report (report all into DIR/report).",
+            "DIR/pipeline.json records the run: its commit, config hash, start, and per stage its status, config "
+            "hash, init_from, env steps, updates and wall-clock.  kill -9 at any moment and --resume continues: a "
+            "finished stage is never retrained; one whose recipe changed is retrained with everything downstream "
+            "(announced on one line; its old outputs are moved to DIR/superseded/)."),
+        epilog="config file keys (paths relative to the config file):\n" + describe(PipelineConfig))
+    p.add_argument("--out", required=True, help="the run's directory, e.g. runs/pipeline")
+    p.add_argument("--config", help="pipeline YAML (default: configs/pipeline.yaml's defaults, recipes in configs/)")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out")
+    p.add_argument("--executor", choices=EXECUTORS,
+                   help="where independent work runs: the five experts (serial: one after another in this process; "
+                        "process: `workers` local processes; ray: Ray tasks) and the composite's CMA-ES candidates "
+                        "(default: experts serial, candidates as the composite's recipe says)")
+    p.add_argument("--ray-address", help="with --executor ray: a running cluster's address ('' starts a local Ray)")
+    p.add_argument("--stop-after", metavar="STAGE",
+                   help="stop once this stage is done (a stage's name, or experts); --resume goes on from there")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=_cmd_pipeline)
+
+
 def _add_run_arguments(parser: argparse.ArgumentParser, default_out: str, resume_note: str = "") -> None:
     """The options every training command shares: budget, run directory, seed, resume, quiet."""
     from skillswitch.learn.train import TrainConfig
@@ -863,7 +902,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for add in (_add_info, _add_train, _add_train_multiskill, _add_train_estimator, _add_eval, _add_report,
-                _add_sweep_thresholds, _add_discover_thresholds, _add_energetics, _add_play, _add_export, _add_bench):
+                _add_sweep_thresholds, _add_discover_thresholds, _add_energetics, _add_play, _add_export, _add_bench,
+                _add_pipeline):
         add(sub)
     return parser
 

@@ -19,13 +19,14 @@ from skillswitch.tasks.runner import run
 def test_episode_totals_are_the_sums_of_the_steps():
     task = GoalTask(goal_config(fallen_start_prob=0.0, normalized_goal_reward=True, episode_steps=30), num=3, seed=0)
     totals = EpisodeTotals(task)
-    seen = {"r": np.zeros(3), "r_g": np.zeros(3), "work": np.zeros(3), "falls": np.zeros(3)}
+    seen = {"r": np.zeros(3), "r_g": np.zeros(3), "r_e": np.zeros(3), "work": np.zeros(3), "falls": np.zeros(3)}
 
     def add(step):
         totals.add(step)
         seen["r"] += step.reward
         seen["r_g"] += step.info["components"]["r_g"]   # normalised: the task's own r_g
         seen["falls"] += step.info["components"]["fell"]
+        seen["r_e"] += step.info["components"]["r_e"]
         s = step.state
         seen["work"] += np.abs(s.joint_torque * s.joint_vel).sum(axis=1) / 25.0
 
@@ -40,6 +41,11 @@ def test_episode_totals_are_the_sums_of_the_steps():
     np.testing.assert_allclose(v["r_g_energy"], v["r_g"] - v["energy"] / (totals.mass * GRAVITY))
     np.testing.assert_allclose(v["cost_of_transport"], v["energy"] / (totals.mass * GRAVITY))   # moved under 1 m
     np.testing.assert_array_equal(v["fall_cost"], seen["falls"])
+    c = task.config
+    np.testing.assert_allclose(v["r_task"], c.weight_goal * seen["r_g"] + c.weight_rest * seen["r_e"]
+                               - c.fall_penalty * seen["falls"])
+    contact_term = v["r"] - v["r_task"]     # weight_contact r_f summed, r_f in [0, 1] a step
+    assert ((contact_term >= 0) & (contact_term <= c.weight_contact * 30 + 1e-9)).all() and contact_term.max() > 0
     assert v["fall_cost"].sum() >= 1        # random actions of 0.5 knock these robots over
 
 

@@ -52,7 +52,7 @@ def test_converges_to_the_bowl_minimum_and_writes_the_history(tmp_path):
     assert data["generations"] == search.history
 
 
-def test_an_optimum_beyond_x1_equal_x2_is_approached_along_the_diagonal():
+def test_an_optimum_beyond_x1_equal_x2_is_approached_on_the_narrowest_band():
     # The bowl's minimum (6, 3) has x1 > x2: the best feasible thresholds are the narrowest
     # bound band at the point of the diagonal nearest to it, (4.5 -+ min_gap / 2).
     config = switch_search_config(seed=1, population=20)
@@ -64,18 +64,28 @@ def test_an_optimum_beyond_x1_equal_x2_is_approached_along_the_diagonal():
     assert costs[-1] == pytest.approx(2 * 1.525**2, abs=0.05)
 
 
+def test_a_wide_minimum_band_is_a_bound_the_search_converges_onto():
+    # optimum (1, 1.5) inside a 2 m minimum band: the best feasible thresholds are the 2 m band
+    # nearest to it, (0.25, 2.25); the search's standard deviations shrink there (no flat strip)
+    config = switch_search_config(seed=4, population=8, min_gap=2.0)
+    records = run(SwitchSearch(config), 40, SyntheticBowlFitness(optimum=(1.0, 1.5)))
+    assert_feasible(records, 2.0)
+    assert abs(records[-1]["x1"] - 0.25) < 0.05 and abs(records[-1]["x2"] - 2.25) < 0.05
+    assert max(records[-1]["stds"]) < 0.05
+
+
 def test_thresholds_from_best_follow_the_best_candidate():
     search = SwitchSearch(switch_search_config(seed=2, population=10, thresholds_from="best"))
     for r in run(search, 4, SyntheticBowlFitness(noise=0.3)):
         assert [r["x1"], r["x2"]] == r["best_x"]
 
 
-def test_repair_sorts_and_keeps_a_minimum_gap_inside_the_bounds():
+def test_repair_maps_the_band_width_into_the_bounds():
     b = (0.0, 15.0)
-    assert repair((6.0, 3.0), b, 0.05) == (3.0, 6.0)
-    assert repair((5.0, 5.0), b, 0.1) == pytest.approx((4.95, 5.05))
-    assert repair((15.0, 15.0), b, 0.1) == pytest.approx((14.9, 15.0))
-    assert repair((0.01, 0.0), b, 0.1) == pytest.approx((0.0, 0.1))
+    assert repair((3.0, 3.0), b, 0.05) == (3.0, 6.0)                        # (x1, w) -> (x1, x1 + w)
+    assert repair((5.0, 0.0), b, 0.1) == pytest.approx((5.0, 5.1))          # w raised to min_gap
+    assert repair((15.0, 1.0), b, 0.1) == pytest.approx((14.9, 15.0))       # x2 clipped, x1 keeps the gap
+    assert repair((10.0, 8.0), b, 0.1) == pytest.approx((10.0, 15.0))
     assert repair((-1.0, 20.0), b, 0.1) == (0.0, 15.0)
 
 
@@ -278,6 +288,25 @@ def test_config_defaults_are_the_papers():
     search = SwitchSearch(c)
     assert [i for i in range(1, 61) if search.due(i)] == [20, 40, 60]
     assert switch_search_config(executor="process", workers=3).executor_options() == {"max_workers": 3}
+
+
+def test_warmup_delays_the_first_generation():
+    search = SwitchSearch(switch_search_config(warmup_iterations=30, rl_iterations_per_generation=10))
+    assert [i for i in range(1, 61) if search.due(i)] == [40, 50, 60]
+
+
+def test_training_thresholds_keep_their_floor_spread_as_the_search_narrows():
+    # a narrow search (sigma 0.05 m): without a floor the episodes' thresholds all but coincide
+    narrow = dict(population=6, sigma0=0.05, x0=(2.0, 6.0))
+    rng = np.random.default_rng(0)
+    plain = SwitchSearch(switch_search_config(**narrow)).sample_thresholds(rng, 4000)
+    floored = SwitchSearch(switch_search_config(**narrow, train_std_min=0.5)).sample_thresholds(rng, 4000)
+    assert np.all(plain.std(axis=0) < 0.07)
+    assert np.allclose(floored.std(axis=0), 0.5, atol=0.04)
+    assert np.allclose(floored.mean(axis=0), (2.0, 6.0), atol=0.04)
+    # a search wider than the floor is left as it is
+    wide = SwitchSearch(switch_search_config(population=6, sigma0=1.0, train_std_min=0.5)).sample_thresholds(rng, 4000)
+    assert np.all(wide.std(axis=0) > 0.8)
 
 
 def test_plot_history_draws_the_three_panels(tmp_path):

@@ -2,7 +2,9 @@
 
 The reference contact pattern of the goal task is trot if d < x1, bound if
 x1 <= d < x2 and gallop otherwise (d: distance to the goal). `SwitchSearch`
-runs CMA-ES (the `cma` package, ask/tell, box bounds [0, 15] m) on (x1, x2):
+runs CMA-ES (the `cma` package, ask/tell) on (x1, w), the near band's edge and
+the mid band's width w = x2 - x1, whose box bounds ([0, 15] m and
+[min_gap, 15] m) pycma handles itself; x1 < x2 by construction:
 one generation every `rl_iterations_per_generation` RL iterations of the
 multi-skill training loop, which then trains with the generation's thresholds
 (`search.thresholds`).
@@ -37,7 +39,7 @@ from typing import Any
 import numpy as np
 
 from skillswitch import jsonio
-from skillswitch.config import boolean, build, field, integer, positive, to_dict, validate
+from skillswitch.config import boolean, build, field, integer, non_negative, positive, to_dict, validate
 from skillswitch.errors import SkillswitchError
 from skillswitch.learn.executors import EXECUTORS, Executor, SerialExecutor, executor_options
 from skillswitch.learn.fitness import CANDIDATE_FITNESSES, Candidate, Fitness
@@ -67,6 +69,17 @@ class SwitchSearchConfig:
     bounds: tuple[float, float] = field((0.0, 15.0), "box bounds of x1 and x2, m (the goal distance range)", _is_pair,
                                         "two finite numbers")
     rl_iterations_per_generation: int = field(20, "RL iterations between CMA-ES generations", integer(1), "integer >= 1")
+    # Ours: a gating network that observes its thresholds first learns to walk to the goal and only
+    # later to read the thresholds; generations before then score every candidate alike.
+    warmup_iterations: int = field(0, "RL iterations before the first generation's count starts (the first "
+                                   "generation runs after warmup_iterations + rl_iterations_per_generation)",
+                                   integer(0), "integer >= 0")
+    # Ours: training episodes draw their thresholds from the search distribution; once CMA-ES
+    # narrows it, a floor keeps the draws spread, so the gating network still has to read the
+    # thresholds it is told and neighbouring candidates stay distinguishable.
+    train_std_min: float = field(0.0, "smallest standard deviation, m, of each threshold training episodes draw "
+                                 "(goal.observe_thresholds); 0: the search distribution as it is",
+                                 non_negative, ">= 0")
     # Ours (docs/design.md, "CMA-ES fitness"): what a candidate's fitness costs.
     candidate_updates: int = field(200, "K: SAC updates of a candidate's branched learner", integer(1), "integer >= 1")
     eval_episodes: int = field(2, "E: evaluation episodes of a candidate (of its branch, branching)", integer(1), "integer >= 1")
@@ -86,7 +99,10 @@ class SwitchSearchConfig:
         True, "all candidates of a generation share one seed (same replay batches, SAC noise and evaluation "
         "episodes), so their fitness differences come from the thresholds, not from sampling luck",
         boolean, "true/false")
-    min_gap: float = field(0.05, "smallest x2 - x1 a candidate is repaired to, m (keeps x1 < x2 strict)", positive, "> 0")
+    # Ours: a band the gating network crosses faster than it hands over is led by no gait
+    # (docs/experiments.md, "Switch discovery").
+    min_gap: float = field(0.05, "smallest mid band x2 - x1, m: the lower bound of the searched band width", positive,
+                           "> 0")
     thresholds_from: str = field("mean", "what training uses next: the repaired CMA-ES mean or the best candidate so far",
                                  lambda x: x in THRESHOLD_SOURCES, " or ".join(THRESHOLD_SOURCES))
     executor: str = field("serial", "where candidates run: " + ", ".join(EXECUTORS), lambda x: x in EXECUTORS,
@@ -104,8 +120,9 @@ class SwitchSearchConfig:
         if not self.min_gap < hi - lo:
             raise SkillswitchError(f"SwitchSearchConfig.min_gap = {self.min_gap!r} must be below the bounds' width {hi - lo:g}")
         x1, x2 = self.x0
-        if not (lo <= x1 < x2 <= hi):
-            raise SkillswitchError(f"SwitchSearchConfig.x0 = {self.x0!r} needs {lo:g} <= x1 < x2 <= {hi:g}")
+        if not (lo <= x1 < x2 <= hi and x2 - x1 >= self.min_gap):
+            raise SkillswitchError(f"SwitchSearchConfig.x0 = {self.x0!r} needs {lo:g} <= x1 < x2 <= {hi:g} "
+                                   f"and x2 - x1 >= min_gap {self.min_gap:g}")
 
     def executor_options(self) -> dict[str, Any]:
         """`make_executor(config.executor, **config.executor_options())`."""
@@ -118,28 +135,33 @@ def switch_search_config(**overrides) -> SwitchSearchConfig:
 
 
 # ---------------------------------------------------------------------- repair
-def repair(x: Sequence[float], bounds: tuple[float, float], min_gap: float) -> tuple[float, float]:
-    """The (x1, x2) with x1 < x2 that a raw CMA-ES sample (a, b) stands for.
+def to_search(thresholds: Sequence[float]) -> np.ndarray:
+    """CMA-ES' coordinates (x1, w = x2 - x1) of thresholds (x1, x2)."""
+    x1, x2 = (float(v) for v in thresholds)
+    return np.array([x1, x2 - x1])
 
-    Repair by sorting, then widening to `min_gap` around the midpoint (kept
-    inside the bounds). Why sorting, not resampling or projection: the fitness
-    CMA-ES then sees, f(sort(x)), is f itself on the feasible side, mirrored on
-    the other and continuous across the diagonal, with no penalty weight to
-    tune against a fitness of unknown scale (RL returns). An optimum inside the
-    feasible set stays the optimum (its mirror image is the same thresholds); an
-    optimum beyond x1 = x2 turns into a V-shaped valley along the diagonal that
-    CMA-ES follows. Resampling until x1 < x2 instead truncates the search
-    distribution and is known to stall the step size near a constraint boundary;
-    projection alone leaves the infeasible side flat, so the mean drifts into it.
-    With `bounds=` set, pycma adapts from its own unrepaired samples whatever is
-    told (a "Darwinian" repair), so we tell it the samples it asked for.
+
+# (x1, x2) = THRESHOLDS_OF_SEARCH @ (x1, w): a linear map, so a Gaussian over (x1, w) is one over (x1, x2)
+THRESHOLDS_OF_SEARCH = np.array([[1.0, 0.0], [1.0, 1.0]])
+
+
+def repair(z: Sequence[float], bounds: tuple[float, float], min_gap: float) -> tuple[float, float]:
+    """The thresholds (x1, x2) a CMA-ES sample (x1, w) stands for, inside the bounds.
+
+    Why (x1, w), not (x1, x2): the constraint x2 - x1 >= min_gap is then a box
+    bound, which pycma handles itself (it adapts from its own unrepaired samples
+    and converges onto a bound), and since the map is linear CMA-ES on (x1, w)
+    is CMA-ES on (x1, x2) with another initial covariance.  Searched on (x1, x2)
+    with sorting and widening instead, every sample closer to the diagonal than
+    min_gap scores as the same thresholds: a flat strip along the diagonal, in
+    which the search never narrows when the optimum lies on it (a wide min_gap
+    and a landscape that prefers a narrow mid band).  Only x2 <= upper bound is
+    left to repair here: x2 is clipped to it and x1 moved down to keep min_gap.
     """
     lo, hi = bounds
-    a, b = sorted(min(max(float(v), lo), hi) for v in x)
-    if b - a < min_gap:
-        mid = min(max(0.5 * (a + b), lo + 0.5 * min_gap), hi - 0.5 * min_gap)
-        a, b = mid - 0.5 * min_gap, mid + 0.5 * min_gap
-    return a, b
+    x1 = min(max(float(z[0]), lo), hi - min_gap)
+    x2 = min(x1 + max(float(z[1]), min_gap), hi)
+    return min(x1, x2 - min_gap), x2
 
 
 def _seed(*words: int) -> int:
@@ -165,19 +187,19 @@ class SwitchSearch:
         self.history_path = None if history_path is None else Path(history_path)
         lo, hi = config.bounds
         options = {
-            "bounds": [lo, hi],
+            "bounds": [[lo, config.min_gap], [hi, hi - lo]],   # x1 in [lo, hi], w in [min_gap, hi - lo]
             "popsize": config.population,
             # cma takes seed 0 (and None) as "seed from the clock": never pass 0.
             "seed": _seed(config.seed, 0x43_4D_41) % (2**32 - 2) + 1,
             "verbose": -9, "verb_log": 0, "verb_disp": 0,  # no console output, no outcmaes/ files
             "maxiter": math.inf,  # training decides when to stop, not CMA-ES' default budget
         }
-        self.es = cma.CMAEvolutionStrategy(list(config.x0), config.sigma0, options)
+        self.es = cma.CMAEvolutionStrategy(list(to_search(config.x0)), config.sigma0, options)
         self.history: list[dict[str, Any]] = []
         self.best_x: tuple[float, float] | None = None
         self.best_cost = math.inf
         self._pending: list[np.ndarray] | None = None
-        self._thresholds = repair(config.x0, config.bounds, config.min_gap)
+        self._thresholds = repair(to_search(config.x0), config.bounds, config.min_gap)
 
     # ------------------------------------------------------------ state
     @property
@@ -190,17 +212,26 @@ class SwitchSearch:
         """(x1, x2) training uses now: x0 before the first generation, then the last record's."""
         return self._thresholds
 
+    def threshold_distribution(self) -> tuple[np.ndarray, np.ndarray]:
+        """The search distribution in thresholds' coordinates: mean (x1, x2) and covariance, m."""
+        mean = THRESHOLDS_OF_SEARCH @ np.asarray(self.es.result.xfavorite, float)
+        cov = THRESHOLDS_OF_SEARCH @ (self.es.sigma ** 2 * np.asarray(self.es.C, float)) @ THRESHOLDS_OF_SEARCH.T
+        return mean, cov
+
     def sample_thresholds(self, rng: np.random.Generator, n: int) -> np.ndarray:
         """(n, 2) repaired draws from the search distribution the next candidates come from
-        (mean, sigma^2 C): where training episodes switch when the gating network observes
-        the thresholds (`GoalConfig.observe_thresholds`)."""
-        mean = np.asarray(self.es.result.xfavorite, float)
-        draws = rng.multivariate_normal(mean, self.es.sigma ** 2 * np.asarray(self.es.C), size=n, method="eigh")
-        return np.array([repair(x, self.config.bounds, self.config.min_gap) for x in draws])
+        (mean, sigma^2 C), each coordinate's variance raised to at least `train_std_min`^2:
+        where training episodes switch when the gating network observes the thresholds
+        (`GoalConfig.observe_thresholds`)."""
+        mean, cov = self.threshold_distribution()
+        cov = cov + np.diag(np.maximum(0.0, self.config.train_std_min ** 2 - np.diag(cov)))
+        draws = rng.multivariate_normal(mean, cov, size=n, method="eigh")
+        return np.array([repair(to_search(x), self.config.bounds, self.config.min_gap) for x in draws])
 
     def due(self, rl_iteration: int) -> bool:
         """Whether a generation runs after RL iteration `rl_iteration` (counted from 1)."""
-        return rl_iteration > 0 and rl_iteration % self.config.rl_iterations_per_generation == 0
+        since = rl_iteration - self.config.warmup_iterations
+        return since > 0 and since % self.config.rl_iterations_per_generation == 0
 
     def generation_seed(self, generation: int | None = None) -> int:
         """The seed candidates of `generation` (default: the next, 0-based) share under common random numbers."""
@@ -216,7 +247,7 @@ class SwitchSearch:
 
     # ------------------------------------------------------------ one generation
     def ask(self) -> list[tuple[float, float]]:
-        """The generation's `population` candidates, each repaired to x1 < x2."""
+        """The generation's `population` candidates (x1, x2), repaired into the bounds."""
         if self._pending is None:
             self._pending = [np.array(x, dtype=float) for x in self.es.ask()]
         c = self.config
@@ -247,10 +278,9 @@ class SwitchSearch:
                                 recombination of the best half) or the best
                                 candidate so far ("best": with a noisy RL fitness
                                 this is the luckiest draw, and it sticks)
-          mean                  the CMA-ES mean before repair (may have x1 >= x2:
-                                the search may sit on the mirrored side)
+          mean                  the CMA-ES mean as (x1, x2), before repair
           sigma                 the CMA-ES step size
-          stds                  the search distribution's standard deviation per coordinate
+          stds                  the search distribution's standard deviation of x1 and of x2, m
           best_x, best_cost     the best candidate (repaired) and its fitness, so far
           generation_best_cost  the best fitness of this generation
           generation_mean_cost  the mean finite fitness of this generation (null if none is finite)
@@ -271,17 +301,17 @@ class SwitchSearch:
         i = int(np.argmin(told))
         if told[i] < self.best_cost:
             self.best_cost, self.best_x = told[i], candidates[i]
-        mean = [float(v) for v in self.es.result.xfavorite]
+        mean, cov = self.threshold_distribution()
         c = self.config
         if c.thresholds_from == "best" and self.best_x is not None:
             self._thresholds = self.best_x
         else:
-            self._thresholds = repair(mean, c.bounds, c.min_gap)
+            self._thresholds = repair(to_search(mean), c.bounds, c.min_gap)
         record = {
             "generation": self.generation + 1,
             "x1": self._thresholds[0], "x2": self._thresholds[1],
-            "mean": mean, "sigma": float(self.es.sigma),
-            "stds": [float(v) for v in self.es.stds],
+            "mean": [float(v) for v in mean], "sigma": float(self.es.sigma),
+            "stds": [float(v) for v in np.sqrt(np.diag(cov))],
             "best_x": None if self.best_x is None else list(self.best_x),
             "best_cost": _json_number(self.best_cost),
             "generation_best_cost": _json_number(told[i]),
@@ -376,7 +406,7 @@ class SwitchSearch:
     def _restore(self, history: list[dict[str, Any]]) -> None:
         self.history = history
         self.best_x, self.best_cost = None, math.inf
-        self._thresholds = repair(self.config.x0, self.config.bounds, self.config.min_gap)
+        self._thresholds = repair(to_search(self.config.x0), self.config.bounds, self.config.min_gap)
         if history:
             last = history[-1]
             self._thresholds = (last["x1"], last["x2"])

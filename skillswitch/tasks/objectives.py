@@ -16,6 +16,10 @@ threshold sweep, `eval multiskill --json`) means the same thing by a name.
   r_g_energy         r_g - energy / (m g * 1 m): reaching the goal at a price on
                      energy, one unit of r_g (a step at the goal, upright) per
                      the work of lifting the robot by 1 m
+  r_task             the training reward without its contact-pattern term,
+                     sum (weight_goal r_g + weight_rest r_e - fall_penalty fell):
+                     the task's own price on torque, joint speed, posture and
+                     falls, and nothing a candidate's thresholds define
 """
 from __future__ import annotations
 
@@ -47,6 +51,7 @@ OBJECTIVES = {o.name: o for o in (
     Objective("energy", False, "J", "mechanical joint work over the episode, sum |tau qdot| dt"),
     Objective("cost_of_transport", False, "", "mechanical work / (m g path length), path floored at 1 m"),
     Objective("r_g_energy", True, "", "r_g summed minus the mechanical work in units of m g x 1 m"),
+    Objective("r_task", True, "", "the training reward summed without its contact-pattern term (goal, r_e, falls)"),
 )}
 
 
@@ -65,7 +70,7 @@ class EpisodeTotals:
         n = task.num
         self.task = task
         self.mass = float(task.sim.models[0].body_mass.sum())
-        self.r_g, self.r_g_raw, self.r = np.zeros(n), np.zeros(n), np.zeros(n)
+        self.r_g, self.r_g_raw, self.r, self.r_task = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
         self.falls, self.work, self.path = np.zeros(n), np.zeros(n), np.zeros(n)
         self._xy = task.sim.state.base_pos[:, :2].copy()
 
@@ -74,6 +79,8 @@ class EpisodeTotals:
         self.r_g += rewards.goal_tracking(s, self.task.goal_xy, c.base_height_target, c.speed_cap, normalized=True)
         self.r_g_raw += rewards.goal_tracking(s, self.task.goal_xy, c.base_height_target, c.speed_cap)
         self.r += step.reward
+        parts = step.info["components"]
+        self.r_task += c.weight_goal * parts["r_g"] + c.weight_rest * parts["r_e"] - c.fall_penalty * parts["fell"]
         self.falls += step.info["components"]["fell"]
         self.work += np.abs(s.joint_torque * s.joint_vel).sum(axis=1) * DT
         xy = s.base_pos[:, :2]
@@ -86,4 +93,4 @@ class EpisodeTotals:
         return {"r_g": self.r_g.copy(), "r_g_raw": self.r_g_raw.copy(), "r": self.r.copy(),
                 "fall_cost": self.falls.copy(), "energy": self.work.copy(),
                 "cost_of_transport": self.work / (weight * np.maximum(self.path, COT_MIN_PATH_M)),
-                "r_g_energy": self.r_g - self.work / weight}
+                "r_g_energy": self.r_g - self.work / weight, "r_task": self.r_task.copy()}

@@ -1,0 +1,17 @@
+# `skillswitch pipeline --out runs/pipeline --config configs/pipeline.yaml`: every shipped policy
+# from scratch, one recipe per stage (skillswitch.pipeline.PipelineConfig).  Paths are relative to
+# this file.
+experts:
+  recovery: recovery.yaml
+  trot: trot.yaml
+  pace: pace.yaml
+  bound: bound.yaml
+  gallop: gallop.yaml       # two stages: gallop-stage1.yaml first, inside the gallop's run
+composite: multiskill.yaml
+# train-estimator's defaults (215k pairs, 60 epochs)
+estimator: null
+estimator_pairs: null
+report_episodes: 20
+video_seconds: 8.0
+report_page: true
+workers: 2

@@ -1,0 +1,453 @@
+"""`skillswitch pipeline`: every policy from scratch, in one resumable run.
+
+Stages, in order (`PipelineConfig` names each one's recipe):
+  expert/<skill>   `train` the five experts (a staged recipe's first stage inside
+                   its run, as `train` does), each shipped to DIR/policies/<skill>
+                   with `report SKILL`;
+  multiskill       `train-multiskill` on DIR/policies (CMA-ES included), shipped
+                   to DIR/policies/multiskill with `report multiskill`;
+  estimator        `train-estimator` on DIR/policies (its sources: the five
+                   experts and the composite), shipped to DIR/policies/estimator
+                   with its evaluation and figure;
+  report           `report all` on DIR/policies into DIR/report.
+
+Each stage owns a record, DIR/stages/<name>.json (status, fingerprint, env
+steps, updates, wall-clock), which the process running it rewrites after every
+epoch, so the records survive kill -9; DIR/pipeline.json gathers them.  A
+stage's fingerprint (`config_sha256`) hashes its recipe, resolved (`extends`
+and a staged recipe's first stage read in), with the fingerprints of the stages
+it is built on: `--resume` skips a finished stage whose fingerprint is
+unchanged, continues an unfinished one from its checkpoints, and retrains a
+changed one with everything downstream of it (the old outputs are moved to
+DIR/superseded/, never deleted).  The experts are independent: with
+`--executor process` or `ray` they run as parallel workers (Ray tasks on the
+cluster given; the run directory must be on a file system the workers share).
+"""
+from __future__ import annotations
+
+import datetime
+import hashlib
+import json
+import os
+import shutil
+import subprocess
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from skillswitch import jsonio
+from skillswitch.config import boolean, build, field, integer, load_yaml, positive, to_dict
+from skillswitch.errors import SkillswitchError
+from skillswitch.learn.executors import EXECUTORS, executor_options, make_executor
+from skillswitch.npzio import write_text_atomic
+from skillswitch.tasks.goal import EXPERTS
+
+RECORD = "pipeline.json"
+STAGE_STATUSES = ("pending", "running", "done")
+
+
+def _is_expert_recipes(x) -> bool:
+    return isinstance(x, dict) and set(x) == set(EXPERTS) and all(isinstance(v, str) and v for v in x.values())
+
+
+def _is_optional_path(x) -> bool:
+    return x is None or (isinstance(x, str) and bool(x))
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    # recipes: paths relative to the pipeline config's folder
+    experts: dict = field({name: f"{name}.yaml" for name in EXPERTS},
+                          "each expert's run config (`train SKILL --config`), by skill: " + ", ".join(EXPERTS),
+                          _is_expert_recipes, "a path for each of " + ", ".join(EXPERTS))
+    composite: str = field("multiskill.yaml", "the composite's run config (`train-multiskill --config`)",
+                           lambda x: isinstance(x, str) and bool(x), "a path")
+    estimator: str | None = field(None, "the estimator's run config (`train-estimator --config`); null: its defaults",
+                                  _is_optional_path, "a path or null")
+    estimator_pairs: int | None = field(None, "pairs the estimator collects (null: its config's)",
+                                        lambda x: x is None or integer(1)(x), "an integer >= 1 or null")
+    report_episodes: int = field(20, "evaluation episodes of each shipped policy's eval.json", integer(1),
+                                 "integer >= 1")
+    video_seconds: float = field(8.0, "length of each expert's video, s (the composite's showcase is 20 s)",
+                                 positive, "> 0")
+    showcase_seconds: float = field(20.0, "length of the composite's showcase run and video, s", positive, "> 0")
+    report_page: bool = field(True, "end with `report all` (DIR/report/index.html)", boolean, "true/false")
+    report_quick: bool = field(False, "a report page that only checks it is whole (seconds, not minutes)", boolean,
+                               "true/false")
+    workers: int = field(2, "parallel expert workers with --executor process or a local Ray", integer(1),
+                         "integer >= 1")
+
+
+def pipeline_config(path: str | os.PathLike | None) -> tuple[PipelineConfig, Path]:
+    """The config at `path` (None: the defaults, recipes in configs/) and the folder its paths are relative to."""
+    if path is None:
+        return PipelineConfig(), Path("configs")
+    return build(PipelineConfig, load_yaml(path)), Path(path).parent
+
+
+# ---------------------------------------------------------------- stages
+@dataclass(frozen=True)
+class Stage:
+    name: str
+    kind: str                      # expert, multiskill, estimator, report
+    recipe: str | None             # its run config file (None: defaults)
+    after: tuple[str, ...]         # the stages it is built on
+    skill: str | None = None
+
+
+def plan(config: PipelineConfig, base: Path) -> list[Stage]:
+    """The stages in the order they run."""
+    experts = tuple(f"expert/{name}" for name in EXPERTS)
+    stages = [Stage(f"expert/{name}", "expert", str(base / config.experts[name]), (), name) for name in EXPERTS]
+    stages.append(Stage("multiskill", "multiskill", str(base / config.composite), experts))
+    stages.append(Stage("estimator", "estimator", None if config.estimator is None else str(base / config.estimator),
+                        (*experts, "multiskill")))
+    if config.report_page:
+        stages.append(Stage("report", "report", None, (*experts, "multiskill", "estimator")))
+    return stages
+
+
+def _resolved_recipe(path: str | None) -> dict:
+    """A run config file as its trainer reads it: `extends` merged, a staged recipe's first stage read in."""
+    if path is None:
+        return {}
+    data = load_yaml(path)
+    first = (data.get("train") or {}).get("init_from")
+    if isinstance(first, str) and first.endswith((".yaml", ".yml")):
+        data = {**data, "train": {**data["train"], "init_from": _resolved_recipe(first)}}
+    return data
+
+
+def _sha256(obj: Any) -> str:
+    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def fingerprints(stages: list[Stage], config: PipelineConfig) -> dict[str, str]:
+    """Each stage's config_sha256: its kind, its resolved recipe, the settings it reads from the
+    pipeline config, and the fingerprints of the stages it is built on."""
+    settings = {"expert": ("report_episodes", "video_seconds"), "multiskill": ("report_episodes", "showcase_seconds"),
+                "estimator": ("estimator_pairs", "report_episodes"), "report": ("report_quick",)}
+    out: dict[str, str] = {}
+    for s in stages:
+        out[s.name] = _sha256({"kind": s.kind, "skill": s.skill, "recipe": _resolved_recipe(s.recipe),
+                               "settings": {k: getattr(config, k) for k in settings[s.kind]},
+                               "after": [out[a] for a in s.after]})
+    return out
+
+
+class StageRecord:
+    """DIR/stages/<name>.json: what one stage has done, rewritten atomically by whoever runs it."""
+
+    def __init__(self, root: Path, stage: Stage, sha: str):
+        self.path = root / "stages" / f"{stage.name.replace('/', '-')}.json"
+        self.stage, self.sha = stage, sha
+        saved = read_stage_record(self.path)
+        self.data = saved if saved and saved.get("config_sha256") == sha else {
+            "name": stage.name, "status": "pending", "config_sha256": sha, "init_from": None,
+            "env_steps": 0, "updates": 0, "wall_clock_s": 0.0}
+        self._session_start, self._wall_before = time.monotonic(), float(self.data["wall_clock_s"])
+
+    def update(self, **values) -> None:
+        self.data.update(values, wall_clock_s=self._wall_before + time.monotonic() - self._session_start,
+                         pid=os.getpid())   # which process ran it last (a worker's, with an executor)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(self.path, jsonio.dumps(self.data, indent=1) + "\n")
+
+
+def read_stage_record(path: Path) -> dict | None:
+    if not path.is_file():
+        return None
+    try:
+        data = json.loads(path.read_text())
+    except ValueError:
+        raise SkillswitchError(f"{path} is not a stage record (corrupt JSON); move it away to rerun that stage") from None
+    if not isinstance(data, dict) or data.get("status") not in STAGE_STATUSES:
+        raise SkillswitchError(f"{path} is not a stage record; move it away to rerun that stage")
+    return data
+
+
+def _last_metrics(run: Path) -> dict:
+    """The last line of a run's metrics.jsonl ({} if none yet)."""
+    path = run / "metrics.jsonl"
+    if not path.is_file():
+        return {}
+    with open(path, "rb") as f:
+        f.seek(max(0, f.seek(0, os.SEEK_END) - 65536))
+        lines = f.read().decode(errors="replace").strip().splitlines()
+    for line in reversed(lines):
+        try:
+            return json.loads(line)
+        except ValueError:
+            continue    # a line cut by kill -9
+    return {}
+
+
+def _training_counts(run: Path) -> dict:
+    """env_steps and updates of a run, its staged first stage's included."""
+    counts = {"env_steps": 0, "updates": 0}
+    for folder in (run / "init-run", run):
+        m = _last_metrics(folder)
+        counts["env_steps"] += int(m.get("env_steps", 0))
+        counts["updates"] += int(m.get("train/updates", 0))
+    return counts
+
+
+# ---------------------------------------------------------------- running one stage
+def _drive(epochs, record: StageRecord, run: Path, on_epoch=None) -> dict:
+    """Run a training generator to its end, recording after every epoch."""
+    while True:
+        try:
+            summary = next(epochs)
+        except StopIteration as finished:
+            return finished.value
+        if summary is not None:
+            counts = _training_counts(run)
+            record.update(**counts)
+            if on_epoch is not None:
+                on_epoch(record.stage.name, counts["env_steps"])
+
+
+def run_stage(stage: Stage, sha: str, root: str, config: PipelineConfig, executor: str | None, ray_address: str,
+              position: int = 1, progress_bar: bool = True, on_epoch=None) -> dict:
+    """Run (or continue) one stage to its end; returns its record.  Module-level and plain-argument,
+    so that a worker process or a Ray task can run it."""
+    root = Path(root)
+    record = StageRecord(root, stage, sha)
+    if record.data["status"] == "done":
+        return record.data
+    record.update(status="running")
+    policies = root / "policies"
+    if stage.kind == "expert":
+        from skillswitch.evaluate.report import skill_report
+        from skillswitch.learn.train import INIT_RUN, has_checkpoint, is_run_config, run_config, skill_epochs
+
+        run = root / "experts" / stage.skill
+        recipe = run_config(stage.skill, stage.recipe)
+        staged = is_run_config(recipe.train.init_from)
+        resume = has_checkpoint(run) or (staged and has_checkpoint(run / INIT_RUN))
+        if staged:
+            record.data["init_from"] = f"{stage.name}/stage1"
+        _drive(skill_epochs(recipe, run, resume=resume, progress_bar=progress_bar, position=position),
+               record, run, on_epoch)
+        skill_report(stage.skill, run, policies / stage.skill, episodes=config.report_episodes,
+                     video_s=config.video_seconds, force=True)
+    elif stage.kind == "multiskill":
+        from skillswitch.evaluate.multiskill import multiskill_report
+        from skillswitch.learn.multiskill import MultiSkillTrainee, multiskill_run_config
+        from skillswitch.learn.train import has_checkpoint, training_epochs
+
+        run = root / "multiskill"
+        recipe = multiskill_run_config(str(policies), stage.recipe, executor=executor,
+                                       ray_address=ray_address or None)
+        _drive(training_epochs(MultiSkillTrainee(recipe, run), run, resume=has_checkpoint(run),
+                               progress_bar=progress_bar, position=position), record, run, on_epoch)
+        multiskill_report(run, policies / "multiskill", episodes=config.report_episodes,
+                          showcase_s=config.showcase_seconds, force=True)
+    elif stage.kind == "estimator":
+        from skillswitch.learn.estimator import estimator_run_config, train_estimator
+
+        run = root / "estimator"
+        recipe = estimator_run_config(str(policies), stage.recipe, pairs=config.estimator_pairs)
+        train_estimator(recipe, run, resume=(run / "config.yaml").is_file(), progress_bar=progress_bar)
+        ship_estimator(run, policies / "estimator", policies, config.report_episodes)
+    else:
+        from skillswitch.evaluate.report_page import QUICK, ReportSettings, build_report
+
+        build_report(policies, root / "report", QUICK if config.report_quick else ReportSettings(),
+                     progress_bar=progress_bar)
+    record.update(status="done")
+    return record.data
+
+
+def ship_estimator(run: Path, out: Path, policies: Path, episodes: int) -> None:
+    """The trained estimator as a policy folder: its files and config, eval.json and estimate.png."""
+    from skillswitch.evaluate.estimator import estimator_figure, evaluate_estimator
+    from skillswitch.policies.estimator import load_estimator
+
+    out.mkdir(parents=True, exist_ok=True)
+    for name in ("estimator.npz", "estimator.json", "config.yaml"):
+        shutil.copy2(run / name, out / name)
+    estimator = load_estimator(out)
+    write_text_atomic(out / "eval.json", jsonio.dumps(evaluate_estimator(estimator, policies, episodes=episodes),
+                                                      indent=1) + "\n")
+    estimator_figure(estimator, policies, out / "estimate.png")
+
+
+# ---------------------------------------------------------------- the whole run
+def _commit() -> str | None:
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True,
+                             cwd=Path(__file__).resolve().parent)
+        return out.stdout.strip() or None
+    except (OSError, subprocess.CalledProcessError):
+        return None
+
+
+def _stage_outputs(root: Path, stage: Stage) -> list[Path]:
+    if stage.kind == "expert":
+        return [root / "experts" / stage.skill, root / "policies" / stage.skill]
+    if stage.kind == "report":
+        return [root / "report"]
+    return [root / stage.kind, root / "policies" / stage.kind]
+
+
+class Pipeline:
+    """The run in DIR: its plan, fingerprints and record (`pipeline.json`)."""
+
+    def __init__(self, out: str | os.PathLike, config_path: str | os.PathLike | None = None, resume: bool = False,
+                 executor: str | None = None, ray_address: str = "", progress_bar: bool = True):
+        if executor is not None and executor not in EXECUTORS:
+            raise SkillswitchError(f"unknown executor {executor!r}; valid executors: {', '.join(EXECUTORS)}")
+        self.root = Path(out)
+        self.config, base = pipeline_config(config_path)
+        self.stages = plan(self.config, base)
+        self.shas = fingerprints(self.stages, self.config)
+        self.executor, self.ray_address, self.progress_bar = executor, ray_address, progress_bar
+        record = self.root / RECORD
+        if record.exists() and not resume:
+            raise SkillswitchError(f"{self.root} already holds a pipeline run; pass --resume to continue it "
+                                   "or choose another --out")
+        if resume and not record.is_file():
+            raise SkillswitchError(f"nothing to resume: {record} does not exist")
+        self.saved = self._read_record() if resume else None
+        self.config_sha = _sha256({"config": to_dict(self.config), "stages": self.shas})
+        self._session_start = time.monotonic()
+        self._wall_before = float(self.saved["total_wall_clock_s"]) if self.saved else 0.0
+        self.started = self.saved["started"] if self.saved else \
+            datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+
+    def _read_record(self) -> dict:
+        try:
+            data = json.loads((self.root / RECORD).read_text())
+            assert isinstance(data, dict) and isinstance(data["stages"], list)
+            float(data["total_wall_clock_s"])
+            return data
+        except (ValueError, KeyError, TypeError, AssertionError):
+            raise SkillswitchError(f"{self.root / RECORD} is not a pipeline record (corrupt or cut short)") from None
+
+    # ------------------------------------------------------------ changed recipes
+    def retire_changed(self) -> list[str]:
+        """Stages whose fingerprint changed since their record: their outputs go to DIR/superseded/.
+        Returns their names; announces each on one line."""
+        changed = []
+        for stage in self.stages:
+            path = StageRecord(self.root, stage, self.shas[stage.name]).path
+            saved = read_stage_record(path)
+            if saved is None or saved.get("config_sha256") == self.shas[stage.name]:
+                continue
+            changed.append(stage.name)
+            old = str(saved.get("config_sha256", ""))[:8]
+            moved = self.root / "superseded" / f"{stage.name.replace('/', '-')}-{old}"
+            moved.mkdir(parents=True, exist_ok=True)
+            for p in [*_stage_outputs(self.root, stage), path]:
+                if p.exists():
+                    shutil.move(str(p), str(moved / p.name))
+        if changed:
+            direct = [n for n in changed if not set(next(s for s in self.stages if s.name == n).after) & set(changed)]
+            print(f"pipeline: recipe changed for {', '.join(direct)}: retraining {', '.join(changed)} "
+                  f"(earlier outputs in {self.root / 'superseded'})", flush=True)
+        return changed
+
+    # ------------------------------------------------------------ the record
+    def write_record(self) -> dict:
+        stages = []
+        for stage in self.stages:
+            data = StageRecord(self.root, stage, self.shas[stage.name]).data
+            row = {k: data[k] for k in ("name", "status", "config_sha256", "init_from", "env_steps", "updates",
+                                         "wall_clock_s")}
+            if data["init_from"] is not None:   # a staged recipe: its first stage is a row of its own
+                stages.append(self._first_stage_row(stage, row))
+            stages.append(row)
+        record = {"run": self.root.name, "commit": _commit(), "config_sha256": self.config_sha,
+                  "started": self.started, "stages": stages,
+                  "total_wall_clock_s": self._wall_before + time.monotonic() - self._session_start}
+        self.root.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(self.root / RECORD, jsonio.dumps(record, indent=1) + "\n")
+        return record
+
+    def _first_stage_row(self, stage: Stage, row: dict) -> dict:
+        """The first stage of a staged expert recipe (trained in the expert's init-run/), taken out of `row`."""
+        first = self.root / "experts" / stage.skill / "init-run"
+        m = _last_metrics(first)
+        steps, updates, wall = int(m.get("env_steps", 0)), int(m.get("train/updates", 0)), float(m.get("wall_s", 0.0))
+        second_started = bool(_last_metrics(first.parent))
+        row.update(env_steps=row["env_steps"] - steps, updates=row["updates"] - updates,
+                   wall_clock_s=max(0.0, row["wall_clock_s"] - wall) if second_started else 0.0)
+        return {"name": row["init_from"], "status": "done" if second_started else row["status"],
+                "config_sha256": _sha256(_resolved_recipe(stage.recipe)["train"]["init_from"]), "init_from": None,
+                "env_steps": steps, "updates": updates, "wall_clock_s": wall if second_started else row["wall_clock_s"]}
+
+    def total_steps(self) -> int:
+        """Env steps of every training stage's recipe (the run's progress bar counts these)."""
+        from skillswitch.learn.train import TrainConfig
+
+        total = 0
+        for stage in self.stages:
+            if stage.kind in ("expert", "multiskill"):
+                recipe = _resolved_recipe(stage.recipe)
+                first = (recipe.get("train") or {}).get("init_from")
+                for part in (recipe, first if isinstance(first, dict) else None):
+                    if part is not None:
+                        total += int((part.get("train") or {}).get("steps", TrainConfig().steps))
+        return total
+
+    # ------------------------------------------------------------ run
+    def run(self, stop_after: str | None = None) -> dict:
+        """Every stage (or those up to and including `stop_after`: a stage's name, or "experts") to its end."""
+        from tqdm import tqdm
+
+        names = [s.name for s in self.stages]
+        if stop_after == "experts":
+            stop_after = names[len(EXPERTS) - 1]
+        if stop_after is not None and stop_after not in names:
+            raise SkillswitchError(f"unknown stage {stop_after!r}; valid: experts, {', '.join(names)}")
+        wanted = self.stages if stop_after is None else self.stages[:names.index(stop_after) + 1]
+
+        self.retire_changed()
+        self.write_record()
+        bar = tqdm(total=self.total_steps(), unit="step", desc="pipeline", position=0, dynamic_ncols=True,
+                   disable=not self.progress_bar)
+        done_steps: dict[str, int] = {}
+
+        def on_epoch(name: str, env_steps: int) -> None:
+            done_steps[name] = env_steps
+            bar.n = sum(done_steps.values())
+            bar.refresh()
+            self.write_record()
+
+        for stage in self.stages:   # finished stages count as done
+            data = StageRecord(self.root, stage, self.shas[stage.name]).data
+            done_steps[stage.name] = int(data["env_steps"])
+        on_epoch(self.stages[0].name, done_steps[self.stages[0].name])
+        args = (str(self.root), self.config, self.executor, self.ray_address)
+        experts = [s for s in wanted if s.kind == "expert"]
+        try:
+            if self.executor in (None, "serial"):
+                for stage in experts:
+                    run_stage(stage, self.shas[stage.name], *args, position=1, progress_bar=self.progress_bar,
+                              on_epoch=on_epoch)
+            else:
+                options = executor_options(self.executor, self.config.workers, self.ray_address)
+                with make_executor(self.executor, **options) as pool:
+                    pool.map(run_stage, [(s, self.shas[s.name], *args, i + 1, self.progress_bar)
+                                         for i, s in enumerate(experts)])
+                for stage in experts:
+                    on_epoch(stage.name, int(StageRecord(self.root, stage, self.shas[stage.name]).data["env_steps"]))
+            for stage in wanted[len(experts):]:
+                run_stage(stage, self.shas[stage.name], *args, position=1, progress_bar=self.progress_bar,
+                          on_epoch=on_epoch)
+        finally:
+            bar.close()
+        return self.write_record()
+
+
+def run_pipeline(out: str | os.PathLike, config_path: str | os.PathLike | None = None, resume: bool = False,
+                 executor: str | None = None, ray_address: str = "", progress_bar: bool = True,
+                 stop_after: str | None = None) -> dict:
+    """Every stage (up to `stop_after`) to its end; returns the record (`pipeline.json`)."""
+    return Pipeline(out, config_path, resume, executor, ray_address, progress_bar).run(stop_after)
+
+
+__all__ = ["Pipeline", "PipelineConfig", "Stage", "fingerprints", "pipeline_config", "plan", "run_pipeline",
+           "run_stage"]

@@ -1,0 +1,163 @@
+"""`skillswitch pipeline` end to end on tiny recipes: record, resume, a changed recipe, kill -9, errors."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import yaml
+
+from skillswitch.cli import main
+from skillswitch.errors import SkillswitchError
+from skillswitch.pipeline import Pipeline, run_pipeline
+from skillswitch.tasks.goal import EXPERTS
+
+EXPERT = {"train": {"steps": 200, "epoch_steps": 100, "warmup_steps": 100, "num_envs": 2, "updates_per_call": 10},
+          "sac": {"hidden": [32, 32], "batch_size": 32}}
+COMPOSITE = {"train": {"steps": 160, "epoch_steps": 40, "warmup_steps": 0, "num_envs": 2, "updates_per_call": 10},
+             "goal": {"episode_steps": 40, "observe_thresholds": True},
+             "sac": {"hidden": [32, 32], "batch_size": 32},
+             "composite": {"gating_hidden": [32, 32], "exploration_segment_s": [0.1, 0.3]},
+             "switch": {"population": 4, "warmup_iterations": 2, "rl_iterations_per_generation": 1,
+                        "candidate_fitness": "rollout", "eval_episodes": 1, "fitness": "r_task", "executor": "serial"}}
+ESTIMATOR = {"train": {"pairs": 1200, "robots": 2, "validation_robots": 1, "epochs": 2, "hidden": [16, 16],
+                       "batch_size": 128}}
+RUN_STAGES = [*(f"expert/{n}" for n in EXPERTS[:-1]), "expert/gallop/stage1", "expert/gallop", "multiskill",
+              "estimator", "report"]
+
+
+def write_recipes(folder):
+    """Tiny recipes for every stage; the gallop staged (its first stage a recipe of its own)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for name in EXPERTS:
+        (folder / f"{name}.yaml").write_text(yaml.safe_dump(EXPERT))
+    (folder / "gallop.yaml").write_text(yaml.safe_dump(
+        {**EXPERT, "train": {**EXPERT["train"], "steps": 100, "warmup_steps": 0,
+                             "init_from": str(folder / "gallop-stage1.yaml")}}))
+    (folder / "gallop-stage1.yaml").write_text(yaml.safe_dump(EXPERT))
+    (folder / "multiskill.yaml").write_text(yaml.safe_dump(COMPOSITE))
+    (folder / "estimator.yaml").write_text(yaml.safe_dump(ESTIMATOR))
+    config = folder / "pipeline.yaml"
+    config.write_text(yaml.safe_dump({"estimator": "estimator.yaml", "report_episodes": 1, "video_seconds": 0.2,
+                                      "showcase_seconds": 1.0, "report_quick": True}))
+    return config
+
+
+def stage_rows(record):
+    return {s["name"]: s for s in record["stages"]}
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory):
+    root = tmp_path_factory.mktemp("pipeline")
+    config = write_recipes(root / "configs")
+    out = root / "run"
+    record = run_pipeline(out, config, progress_bar=False)
+    return root, config, out, record
+
+
+def test_one_command_trains_and_ships_every_policy_and_records_each_stage(finished):
+    root, config, out, record = finished
+    rows = stage_rows(record)
+    assert list(rows) == RUN_STAGES and all(s["status"] == "done" for s in record["stages"])
+    assert record["run"] == "run" and len(record["config_sha256"]) == 64 and record["started"]
+    assert json.loads((out / "pipeline.json").read_text()) == record
+    for name in EXPERTS[:-1]:
+        assert rows[f"expert/{name}"]["env_steps"] == 200 and rows[f"expert/{name}"]["updates"] == 100
+        assert rows[f"expert/{name}"]["init_from"] is None
+    # the staged gallop: its first stage a row of its own, named by the second's init_from
+    assert rows["expert/gallop"]["init_from"] == "expert/gallop/stage1"
+    assert (rows["expert/gallop/stage1"]["env_steps"], rows["expert/gallop"]["env_steps"]) == (200, 100)
+    assert rows["multiskill"]["env_steps"] == 160 and rows["multiskill"]["updates"] > 0
+    assert all(s["wall_clock_s"] > 0 for s in record["stages"])
+    assert record["total_wall_clock_s"] >= sum(s["wall_clock_s"] for s in record["stages"]) * 0.99
+    shipped = out / "policies"
+    for name in EXPERTS:
+        ev = json.loads((shipped / name / "eval.json").read_text())
+        assert ev["episodes"] == 1 and 0.0 <= ev["fall_rate"] <= 1.0
+    composite = json.loads((shipped / "multiskill" / "multiskill.json").read_text())
+    assert composite["objective"] == "r_task" and composite["cma_generations"] == 2
+    hashes = yaml.safe_load((out / "multiskill" / "config.yaml").read_text())["expert_sha256"]
+    assert set(hashes) == set(EXPERTS)
+    est = json.loads((shipped / "estimator" / "eval.json").read_text())
+    assert set(est["gaits"]) == {*EXPERTS, "multiskill"}
+    assert "<html" in (out / "report" / "index.html").read_text().lower()
+
+
+def test_resume_retrains_a_changed_recipe_and_what_is_built_on_it_only(finished, capsys):
+    root, config, out, record = finished
+    before = stage_rows(record)
+    again = run_pipeline(out, config, resume=True, progress_bar=False)   # nothing changed: nothing runs
+    assert stage_rows(again) == before
+    pace = yaml.safe_load((root / "configs" / "pace.yaml").read_text())
+    pace["train"]["steps"] = 300
+    (root / "configs" / "pace.yaml").write_text(yaml.safe_dump(pace))
+    capsys.readouterr()
+    after = stage_rows(run_pipeline(out, config, resume=True, progress_bar=False))
+    said = capsys.readouterr().out
+    assert "recipe changed for expert/pace: retraining expert/pace, multiskill, estimator, report" in said
+    assert after["expert/pace"]["env_steps"] == 300
+    assert after["expert/pace"]["config_sha256"] != before["expert/pace"]["config_sha256"]
+    for name in ("expert/trot", "expert/gallop", "expert/gallop/stage1"):
+        assert after[name] == before[name]
+    assert after["multiskill"]["config_sha256"] != before["multiskill"]["config_sha256"]
+    superseded = sorted(p.name for p in (out / "superseded").iterdir())
+    assert [p.split("-")[0] for p in superseded] == ["estimator", "expert", "multiskill", "report"]
+
+
+def test_kill_9_in_a_stage_then_resume_finishes_it_without_redoing_steps(tmp_path):
+    config = write_recipes(tmp_path / "configs")
+    out = tmp_path / "run"
+    stage = out / "stages" / "expert-recovery.json"
+    proc = subprocess.Popen([sys.executable, "-m", "skillswitch.cli", "pipeline", "--out", str(out), "--config",
+                             str(config), "--quiet", "--stop-after", "expert/recovery"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and proc.poll() is None:   # killed after the first epoch
+        if stage.is_file() and json.loads(stage.read_text()).get("env_steps", 0) > 0:
+            break
+        time.sleep(0.2)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert json.loads(stage.read_text())["status"] == "running"
+    rows = stage_rows(run_pipeline(out, config, resume=True, progress_bar=False, stop_after="expert/recovery"))
+    assert rows["expert/recovery"]["status"] == "done" and rows["expert/recovery"]["env_steps"] == 200
+    assert rows["expert/trot"]["status"] == "pending"
+    steps = [json.loads(line)["env_steps"] for line in (out / "experts" / "recovery" / "metrics.jsonl").open()]
+    assert steps == [100, 200]
+
+
+def test_the_experts_run_as_parallel_ray_tasks(tmp_path):
+    pytest.importorskip("ray")
+    config = write_recipes(tmp_path / "configs")
+    out = tmp_path / "run"
+    rows = stage_rows(run_pipeline(out, config, executor="ray", progress_bar=False, stop_after="experts"))
+    assert all(rows[f"expert/{n}"]["status"] == "done" for n in EXPERTS) and rows["multiskill"]["status"] == "pending"
+    assert rows["expert/trot"]["env_steps"] == 200 and (out / "policies" / "trot" / "eval.json").is_file()
+    pids = {json.loads((out / "stages" / f"expert-{n}.json").read_text())["pid"] for n in EXPERTS}
+    assert os.getpid() not in pids and len(pids) == 2       # two Ray workers on the local 2-CPU Ray
+
+
+def test_bad_input_is_one_line(tmp_path, capsys):
+    config = write_recipes(tmp_path / "configs")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump({"experts_dir": "x"}))
+    missing = tmp_path / "missing.yaml"
+    missing.write_text(yaml.safe_dump({"composite": "nowhere.yaml"}))
+    for argv, match in [
+        (["--config", str(bad)], "unknown PipelineConfig key"),
+        (["--config", str(missing)], "does not exist"),
+        (["--config", str(config), "--resume"], "nothing to resume"),
+        (["--config", str(config), "--stop-after", "bogus"], "unknown stage 'bogus'"),
+    ]:
+        assert main(["pipeline", "--out", str(tmp_path / "run"), *argv, "--quiet"]) == 2
+        err = capsys.readouterr().err
+        assert match in err and err.count("\n") == 1, err
+    (tmp_path / "run").mkdir(exist_ok=True)
+    (tmp_path / "run" / "pipeline.json").write_text("{cut")
+    with pytest.raises(SkillswitchError, match="already holds a pipeline run"):
+        Pipeline(tmp_path / "run", config)
+    with pytest.raises(SkillswitchError, match="not a pipeline record"):
+        Pipeline(tmp_path / "run", config, resume=True)
