@@ -2,8 +2,8 @@
 # Sections: train (the loop), goal (skillswitch.tasks.goal.GoalConfig), sac (SACConfig),
 # composite (gating network), switch (CMA-ES, skillswitch.learn.switching.SwitchSearchConfig).
 # One RL iteration = one epoch: 1000 steps on 8 robots is half a 10 s episode per robot.  From
-# scratch: 100 iterations (100k env steps) for the gating network to walk to goals and read the
-# thresholds it is told, then a CMA-ES generation every 10 iterations, 30 in all; the paper's
+# scratch: 200 iterations (200k env steps) for the gating network to walk to goals and read the
+# thresholds it is told, then a CMA-ES generation every 10 iterations, 20 in all; the paper's
 # 5000-step epochs with a generation every 20 would need 2e6 steps.
 train:
   steps: 400000
@@ -50,7 +50,7 @@ switch:
   sigma0: 1.0
   x0: [2.0, 5.0]
   bounds: [0.0, 15.0]
-  warmup_iterations: 100
+  warmup_iterations: 200
   rl_iterations_per_generation: 10
   # ours (docs/design.md, "CMA-ES fitness"): the gating network observes its thresholds, so a
   # candidate is the current policy told them, on E episodes all candidates share
@@ -64,8 +64,11 @@ switch:
   # steps of mid bands 0.6-1.5 m wide (the gating hands over more slowly than the robot crosses them)
   min_gap: 2.0
   common_random_numbers: true
-  # the training episodes' thresholds stay spread by at least 0.5 m once CMA-ES narrows
+  # the training episodes' thresholds: half from the search distribution, spread by at least 0.5 m
+  # once CMA-ES narrows, half from every feasible pair (a first run drawing all of them from the
+  # search locked into trotting everywhere, docs/experiments.md)
   train_std_min: 0.5
+  train_uniform_fraction: 0.5
   executor: process
   workers: 2
 sac:

@@ -419,6 +419,9 @@ class Pipeline:
         for stage in self.stages:   # finished stages count as done
             data = StageRecord(self.root, stage, self.shas[stage.name]).data
             done_steps[stage.name] = int(data["env_steps"])
+            if self.progress_bar:
+                bar.write(f"{stage.name:>16}: {data['status']:<8} {data['env_steps']:>9,} env steps "
+                          f"{data['wall_clock_s'] / 60:6.1f} min")
         on_epoch(self.stages[0].name, done_steps[self.stages[0].name])
         args = (str(self.root), self.config, self.executor, self.ray_address)
         experts = [s for s in wanted if s.kind == "expert"]

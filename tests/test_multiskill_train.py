@@ -76,6 +76,34 @@ def test_training_exports_the_composite_logs_expert_weights_runs_cma_es_and_resu
             == json.loads((resumed / "cma_history.json").read_text()))
 
 
+def test_a_run_starts_from_a_shipped_composites_gating_with_fresh_critics(tmp_path, random_experts_dir):
+    import shutil
+
+    observing = {**TINY, "goal": {**TINY["goal"], "observe_thresholds": True}}
+    first = tmp_path / "first.yaml"
+    first.write_text(yaml.safe_dump(observing))
+    run = tmp_path / "run"
+    train_multiskill(multiskill_run_config(random_experts_dir, first, steps=80), run, progress_bar=False)
+    shipped = tmp_path / "shipped"     # beside the run: the experts' relative paths hold
+    shipped.mkdir()
+    for name in ("gating.npz", "multiskill.json"):
+        shutil.copy2(run / name, shipped / name)
+    # the actor never updates in one epoch (actor_start): the new run's gating is the shipped one
+    second = tmp_path / "second.yaml"
+    second.write_text(yaml.safe_dump({**observing, "train": {**observing["train"], "init_from": str(shipped)},
+                                      "sac": {**observing["sac"], "actor_start": 10_000}}))
+    summary = train_multiskill(multiskill_run_config(random_experts_dir, second, steps=80), tmp_path / "again",
+                               progress_bar=False)
+    assert summary["train/updates"] > 0 and "train/actor_loss" not in summary and "train/critic_loss" in summary
+    a, b = load_npz(shipped / "gating.npz"), load_npz(tmp_path / "again" / "gating.npz")
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k])
+    blind = tmp_path / "blind.yaml"    # a gating network that reads other inputs cannot start from it
+    blind.write_text(yaml.safe_dump({**TINY, "train": {**TINY["train"], "init_from": str(shipped)}}))
+    with pytest.raises(SkillswitchError, match="another shape"):
+        train_multiskill(multiskill_run_config(random_experts_dir, blind, steps=80), tmp_path / "x", progress_bar=False)
+
+
 def test_expert_exploration_acts_segments_with_one_experts_own_action(tmp_path, random_experts_dir):
     path = tmp_path / "explore.yaml"
     path.write_text(yaml.safe_dump({**TINY, "composite": {"gating_hidden": [32, 32], "expert_exploration": 0.5,

@@ -58,6 +58,19 @@ def test_policy_delay_updates_actor_and_temperature_on_every_nth_step_and_the_cr
     assert np.isfinite(float(metrics["actor_loss"])) and np.isfinite(float(metrics["entropy"]))
 
 
+def test_actor_start_lets_the_critics_learn_alone_first():
+    state = sac.init(jax.random.PRNGKey(0), OBS, ACT, sac.SACConfig(hidden=(32, 32), batch_size=B, actor_start=3))
+    first = sac.copy_state(state)
+    state, metrics = sac.update_many(state, random_batches(0, k=3))   # updates 0-2: the critics only
+    np.testing.assert_array_equal(leaves(first.actor_params)[0], leaves(state.actor_params)[0])
+    assert float(first.log_alpha) == float(state.log_alpha) and not np.isfinite(float(metrics["actor_loss"]))
+    assert not np.allclose(leaves(first.critic_params)[0], leaves(state.critic_params)[0])
+    before = sac.copy_state(state)
+    state, metrics = sac.update_many(state, random_batches(1, k=1))   # update 3: the actor too
+    assert not np.allclose(leaves(before.actor_params)[0], leaves(state.actor_params)[0])
+    assert np.isfinite(float(metrics["actor_loss"]))
+
+
 def test_n_step_targets_discount_the_bootstrap_by_gamma_to_the_k():
     """One critic step on the same batch: bootstrap_steps k = 1 (given or absent) alike; k = 3 is
     the 1-step target with gamma^3 in place of gamma, i.e. the same loss as a config of gamma^3."""

@@ -304,6 +304,14 @@ def test_training_thresholds_keep_their_floor_spread_as_the_search_narrows():
     assert np.all(plain.std(axis=0) < 0.07)
     assert np.allclose(floored.std(axis=0), 0.5, atol=0.04)
     assert np.allclose(floored.mean(axis=0), (2.0, 6.0), atol=0.04)
+    # a fraction drawn over every feasible pair: uniform over the triangle x2 - x1 >= 2 of [0, 15]^2
+    mixed = SwitchSearch(switch_search_config(**narrow, min_gap=2.0, train_uniform_fraction=0.5)).sample_thresholds(
+        rng, 8000)
+    near_search = np.hypot(mixed[:, 0] - 2.0, mixed[:, 1] - 6.0) < 0.3
+    assert abs(near_search.mean() - 0.5) < 0.03
+    spread = mixed[~near_search]
+    assert np.all(spread[:, 1] - spread[:, 0] >= 2.0 - 1e-9) and spread.min() >= 0.0 and spread.max() <= 15.0
+    assert abs(np.mean(spread[:, 0]) - 13 / 3) < 0.2 and abs(np.mean(spread[:, 1]) - (26 / 3 + 2)) < 0.2
     # a search wider than the floor is left as it is
     wide = SwitchSearch(switch_search_config(population=6, sigma0=1.0, train_std_min=0.5)).sample_thresholds(rng, 4000)
     assert np.all(wide.std(axis=0) > 0.8)

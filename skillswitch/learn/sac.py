@@ -391,10 +391,11 @@ def _update(state: SACState, batch: Batch) -> tuple[SACState, dict[str, jax.Arra
         nan = jnp.full((), jnp.nan, jnp.float32)
         return state.actor_params, state.actor_opt_state, state.log_alpha, state.alpha_opt_state, nan, nan
 
-    if config.policy_delay == 1:
+    if config.policy_delay == 1 and config.actor_start == 0:
         outcome = actor_and_temperature_update(None)
-    else:   # the actor's half of the update's arithmetic, on every policy_delay-th step only
-        outcome = jax.lax.cond(state.step % config.policy_delay == 0, actor_and_temperature_update, unchanged, None)
+    else:   # the actor's half of the update's arithmetic, on every policy_delay-th step from actor_start on
+        due = (state.step % config.policy_delay == 0) & (state.step >= config.actor_start)
+        outcome = jax.lax.cond(due, actor_and_temperature_update, unchanged, None)
     actor_params, actor_opt_state, log_alpha, alpha_opt_state, actor_loss, entropy = outcome
 
     target_critic_params = optax.incremental_update(

@@ -53,6 +53,10 @@ class SACConfig:
                         lambda x: integer(1)(x) and x <= 20, "an integer in [1, 20]")
     policy_delay: int = field(1, "critic updates per actor and temperature update (TD3's delay; 1: every update)",
                               lambda x: integer(1)(x) and x <= 10, "an integer in [1, 10]")
+    # Ours: an actor warm-started beside fresh critics (a shipped composite's gating network) would
+    # follow random Q gradients until the critics have learned; they learn alone first.
+    actor_start: int = field(0, "SAC updates before the first actor and temperature update (the critics learn "
+                             "alone first)", integer(0), "an integer >= 0")
     critic_layernorm: bool = field(False, "LayerNorm in the critics (fast, stable SAC at small budgets)", boolean, "true or false")
     log_std_min: float = field(-5.0, "lower clip of the actor's log-std", *_number(-20.0, 5.0))
     log_std_max: float = field(2.0, "upper clip of the actor's log-std (> log_std_min)", *_number(-20.0, 5.0))

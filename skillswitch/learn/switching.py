@@ -39,7 +39,8 @@ from typing import Any
 import numpy as np
 
 from skillswitch import jsonio
-from skillswitch.config import boolean, build, field, integer, non_negative, positive, to_dict, validate
+from skillswitch.config import (boolean, build, field, integer, interval, non_negative, number_in, positive, to_dict,
+                                validate)
 from skillswitch.errors import SkillswitchError
 from skillswitch.learn.executors import EXECUTORS, Executor, SerialExecutor, executor_options
 from skillswitch.learn.fitness import CANDIDATE_FITNESSES, Candidate, Fitness
@@ -80,6 +81,13 @@ class SwitchSearchConfig:
     train_std_min: float = field(0.0, "smallest standard deviation, m, of each threshold training episodes draw "
                                  "(goal.observe_thresholds); 0: the search distribution as it is",
                                  non_negative, ">= 0")
+    # Ours: an immature gating network may score one band everywhere best (from scratch: the trot,
+    # docs/experiments.md); episodes drawn only where the search is then train it further there,
+    # and the search locks in.  Episodes drawn over every feasible (x1, x2) keep the other bands trained.
+    train_uniform_fraction: float = field(
+        0.0, "fraction of training episodes whose thresholds are drawn uniformly over every feasible (x1, x2) "
+        "(inside the bounds, x2 - x1 >= min_gap) instead of from the search distribution", number_in(0.0, 1.0),
+        interval(0.0, 1.0))
     # Ours (docs/design.md, "CMA-ES fitness"): what a candidate's fitness costs.
     candidate_updates: int = field(200, "K: SAC updates of a candidate's branched learner", integer(1), "integer >= 1")
     eval_episodes: int = field(2, "E: evaluation episodes of a candidate (of its branch, branching)", integer(1), "integer >= 1")
@@ -223,10 +231,17 @@ class SwitchSearch:
         (mean, sigma^2 C), each coordinate's variance raised to at least `train_std_min`^2:
         where training episodes switch when the gating network observes the thresholds
         (`GoalConfig.observe_thresholds`)."""
+        c = self.config
         mean, cov = self.threshold_distribution()
-        cov = cov + np.diag(np.maximum(0.0, self.config.train_std_min ** 2 - np.diag(cov)))
+        cov = cov + np.diag(np.maximum(0.0, c.train_std_min ** 2 - np.diag(cov)))
         draws = rng.multivariate_normal(mean, cov, size=n, method="eigh")
-        return np.array([repair(to_search(x), self.config.bounds, self.config.min_gap) for x in draws])
+        out = np.array([repair(to_search(x), c.bounds, c.min_gap) for x in draws]).reshape(n, 2)
+        uniform = rng.uniform(size=n) < c.train_uniform_fraction
+        if uniform.any():   # two sorted uniforms on [lo, hi - min_gap]: uniform over the feasible triangle
+            lo, hi = c.bounds
+            a = np.sort(rng.uniform(lo, hi - c.min_gap, size=(int(uniform.sum()), 2)), axis=1)
+            out[uniform] = np.column_stack([a[:, 0], a[:, 1] + c.min_gap])
+        return out
 
     def due(self, rl_iteration: int) -> bool:
         """Whether a generation runs after RL iteration `rl_iteration` (counted from 1)."""

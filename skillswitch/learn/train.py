@@ -242,8 +242,9 @@ class EpochStats:
         if self.returns:
             out["episode/return"] = float(np.mean(self.returns))
             out["episode/length"] = float(np.mean(self.lengths))
-        # nanmean: with sac.policy_delay a call of fewer updates may hold no actor update
-        out.update({f"train/{k}": float(np.nanmean(v)) for k, v in self.learn.items()})
+        # nanmean: with sac.policy_delay a call of fewer updates may hold no actor update, and before
+        # sac.actor_start no epoch does (those metrics are left out, not logged as NaN)
+        out.update({f"train/{k}": float(np.nanmean(v)) for k, v in self.learn.items() if np.isfinite(v).any()})
         return out
 
 
@@ -597,8 +598,13 @@ def _training_epochs(trainee: Trainee, out: str | os.PathLike, resume: bool, pro
     if resume:
         wall_before = learner.restore(out)
     elif tc.init_from is not None:
-        source = learner_path(out / INIT_RUN if is_run_config(tc.init_from) else tc.init_from)
-        learner.state = sac.warm_start(learner.state, sac.load_learner(source, like=learner.state))
+        # a trainee may start from a shipped policy of its own kind (actor only), else from a learner
+        from_policy = getattr(trainee, "start_from_policy", None)
+        state = None if from_policy is None else from_policy(learner.state, tc.init_from)
+        if state is None:
+            source = learner_path(out / INIT_RUN if is_run_config(tc.init_from) else tc.init_from)
+            state = sac.warm_start(learner.state, sac.load_learner(source, like=learner.state))
+        learner.state = state
     # written once the run is known to start or resume: a failed --resume leaves the run as it was
     out.mkdir(parents=True, exist_ok=True)
     write_text_atomic(out / "config.yaml", yaml.safe_dump(trainee.config_dict(), sort_keys=False))
