@@ -1,10 +1,12 @@
 # Run config for `skillswitch train-multiskill --experts policies --config configs/multiskill.yaml`.
 # Sections: train (the loop), goal (skillswitch.tasks.goal.GoalConfig), sac (SACConfig),
 # composite (gating network), switch (CMA-ES, skillswitch.learn.switching.SwitchSearchConfig).
-# One RL iteration = one epoch: 1000 steps on 8 robots is half a 10 s episode per robot.  From
-# scratch: 200 iterations (200k env steps) for the gating network to walk to goals and read the
-# thresholds it is told, then a CMA-ES generation every 10 iterations, 20 in all; the paper's
-# 5000-step epochs with a generation every 20 would need 2e6 steps.
+# One RL iteration = one epoch: 1000 steps on 8 robots is half a 10 s episode per robot.  The
+# search waits 200 iterations (200k env steps) for the gating network to walk to goals and read the
+# thresholds it is told, then runs a generation every 10.  Not yet a working from-scratch recipe:
+# at 300k env steps its gating network still lost goal tracking whenever it galloped, so the search
+# moved to the trot everywhere (docs/experiments.md, runs multiskill-e and -f); the shipped
+# composite came from 1.5M steps of warm-started runs (policies/multiskill/config.yaml).
 train:
   steps: 400000
   num_envs: 8
