@@ -136,11 +136,15 @@ def fingerprints(stages: list[Stage], config: PipelineConfig) -> dict[str, str]:
     return out
 
 
+def stage_record_path(root: Path, stage: Stage) -> Path:
+    return root / "stages" / f"{stage.name.replace('/', '-')}.json"
+
+
 class StageRecord:
     """DIR/stages/<name>.json: what one stage has done, rewritten atomically by whoever runs it."""
 
     def __init__(self, root: Path, stage: Stage, sha: str):
-        self.path = root / "stages" / f"{stage.name.replace('/', '-')}.json"
+        self.path = stage_record_path(root, stage)
         self.stage, self.sha = stage, sha
         saved = read_stage_record(self.path)
         self.data = saved if saved and saved.get("config_sha256") == sha else {
@@ -196,16 +200,15 @@ def _training_counts(run: Path) -> dict:
 # ---------------------------------------------------------------- running one stage
 def _drive(epochs, record: StageRecord, run: Path, on_epoch=None) -> dict:
     """Run a training generator to its end, recording after every epoch."""
-    while True:
-        try:
-            summary = next(epochs)
-        except StopIteration as finished:
-            return finished.value
-        if summary is not None:
-            counts = _training_counts(run)
-            record.update(**counts)
-            if on_epoch is not None:
-                on_epoch(record.stage.name, counts["env_steps"])
+    from skillswitch.learn.train import run_epochs
+
+    def recorded(summary: dict) -> None:
+        counts = _training_counts(run)
+        record.update(**counts)
+        if on_epoch is not None:
+            on_epoch(record.stage.name, counts["env_steps"])
+
+    return run_epochs(epochs, recorded)
 
 
 def run_stage(stage: Stage, sha: str, root: str, config: PipelineConfig, executor: str | None, ray_address: str,
@@ -312,6 +315,7 @@ class Pipeline:
             raise SkillswitchError(f"nothing to resume: {record} does not exist")
         self.saved = self._read_record() if resume else None
         self.config_sha = _sha256({"config": to_dict(self.config), "stages": self.shas})
+        self.commit = _commit()
         self._session_start = time.monotonic()
         self._wall_before = float(self.saved["total_wall_clock_s"]) if self.saved else 0.0
         self.started = self.saved["started"] if self.saved else \
@@ -332,7 +336,7 @@ class Pipeline:
         Returns their names; announces each on one line."""
         changed = []
         for stage in self.stages:
-            path = StageRecord(self.root, stage, self.shas[stage.name]).path
+            path = stage_record_path(self.root, stage)
             saved = read_stage_record(path)
             if saved is None or saved.get("config_sha256") == self.shas[stage.name]:
                 continue
@@ -359,7 +363,7 @@ class Pipeline:
             if data["init_from"] is not None:   # a staged recipe: its first stage is a row of its own
                 stages.append(self._first_stage_row(stage, row))
             stages.append(row)
-        record = {"run": self.root.name, "commit": _commit(), "config_sha256": self.config_sha,
+        record = {"run": self.root.name, "commit": self.commit, "config_sha256": self.config_sha,
                   "started": self.started, "stages": stages,
                   "total_wall_clock_s": self._wall_before + time.monotonic() - self._session_start}
         self.root.mkdir(parents=True, exist_ok=True)

@@ -197,11 +197,9 @@ class MultiSkillTrainee:
         """`state` with the gating network of the shipped composite in folder `source` (multiskill.json +
         gating.npz, no learner: critics and temperature stay fresh, so `sac.actor_start` should let the
         critics learn first), or None if `source` is not one."""
-        import jax.numpy as jnp
-
-        from skillswitch.policies.multiskill import load_multiskill
-
         from skillswitch.learn.train import has_checkpoint
+        from skillswitch.policies.composite import import_gating
+        from skillswitch.policies.multiskill import load_multiskill
 
         folder = Path(source)
         if not ((folder / "multiskill.json").is_file() and (folder / "gating.npz").is_file()) \
@@ -210,16 +208,11 @@ class MultiSkillTrainee:
         shipped = load_multiskill(folder)
         if expert_hashes(shipped.experts) != expert_hashes(self.experts):
             raise SkillswitchError(f"train.init_from {source!r}: its composite was trained over other experts")
-        weights = shipped.gating
-        params = state.actor_params["params"]
-        layers = sorted(params, key=lambda name: int(name.split("_")[1]))
-        if len(weights) != 2 * len(layers) or any(
-                np.shape(weights.get(f"w{i}")) != params[n]["kernel"].shape for i, n in enumerate(layers)):
+        actor_params = import_gating(state.actor_params, shipped.gating)
+        if actor_params is None:
             raise SkillswitchError(f"train.init_from {source!r}: its gating network has another shape than this "
                                    f"run's (gating_hidden, observed thresholds)")
-        new = {n: {"kernel": jnp.asarray(weights[f"w{i}"], params[n]["kernel"].dtype),
-                   "bias": jnp.asarray(weights[f"b{i}"], params[n]["bias"].dtype)} for i, n in enumerate(layers)}
-        return state.replace(actor_params={**state.actor_params, "params": new})
+        return state.replace(actor_params=actor_params)
 
     def epoch_start(self, env_steps: int) -> None:
         # every epoch starts fresh episodes (`run_training`), so no segment outlives one:

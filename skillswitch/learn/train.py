@@ -19,7 +19,7 @@ import json
 import os
 import shutil
 import time
-from collections.abc import Generator
+from collections.abc import Callable, Generator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
@@ -379,7 +379,7 @@ def train(config: RunConfig, out: str | os.PathLike, resume: bool = False, progr
     before this one starts from it (recursively, so a stage may have its own first
     stage), with this run's seed and, if `stage_steps` is given (the CLI's --steps),
     that many env steps; --resume continues whichever stage was interrupted."""
-    return _finish(skill_epochs(config, out, resume, progress_bar, stage_steps))
+    return run_epochs(skill_epochs(config, out, resume, progress_bar, stage_steps))
 
 
 def train_many(configs: list[RunConfig], out: str | os.PathLike, resume: bool = False, progress_bar: bool = True,
@@ -435,16 +435,18 @@ def skill_epochs(config: RunConfig, out: str | os.PathLike, resume: bool = False
 
 def run_training(trainee: Trainee, out: str | os.PathLike, resume: bool = False, progress_bar: bool = True) -> dict:
     """SAC on `trainee` into run directory `out`; returns the last epoch's summary."""
-    return _finish(training_epochs(trainee, out, resume, progress_bar))
+    return run_epochs(training_epochs(trainee, out, resume, progress_bar))
 
 
-def _finish(epochs: Generator[dict | None, None, dict]) -> dict:
-    """Run a training generator to its end; its return value."""
+def run_epochs(epochs: Generator[dict | None, None, dict], on_epoch: Callable[[dict], None] | None = None) -> dict:
+    """Run a training generator to its end, calling `on_epoch` with each epoch's summary; its return value."""
     while True:
         try:
-            next(epochs)
+            summary = next(epochs)
         except StopIteration as finished:
             return finished.value
+        if summary is not None and on_epoch is not None:
+            on_epoch(summary)
 
 
 def training_epochs(trainee: Trainee, out: str | os.PathLike, resume: bool = False, progress_bar: bool = True,

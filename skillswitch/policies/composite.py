@@ -88,9 +88,28 @@ def make_composite_actor(hidden: tuple[int, ...] = (256, 256), weighting: str = 
     return CompositeActor(tuple(hidden), weighting, inputs or expert_inputs(), gating_input or gating_inputs())
 
 
+def _gating_layers(params) -> list[str]:
+    """The gating network's flax layer names, input layer first."""
+    return sorted(params["params"], key=lambda name: int(name.split("_")[1]))
+
+
+def import_gating(params, weights: dict[str, np.ndarray]):
+    """`params` (flax gating parameters) holding `weights` (`export_gating`'s form), or None if their
+    shapes differ."""
+    import jax.numpy as jnp
+
+    layers, tree = _gating_layers(params), params["params"]
+    if len(weights) != 2 * len(layers) or any(
+            np.shape(weights.get(f"w{i}")) != tree[n]["kernel"].shape for i, n in enumerate(layers)):
+        return None
+    return {**params, "params": {n: {"kernel": jnp.asarray(weights[f"w{i}"], tree[n]["kernel"].dtype),
+                                     "bias": jnp.asarray(weights[f"b{i}"], tree[n]["bias"].dtype)}
+                                 for i, n in enumerate(layers)}}
+
+
 def export_gating(params) -> dict[str, np.ndarray]:
     """Flax gating parameters as numpy `w0, b0, ...` for `composite_gaussian`."""
-    layers = sorted(params["params"], key=lambda name: int(name.split("_")[1]))
+    layers = _gating_layers(params)
     out = {}
     for i, name in enumerate(layers):
         out[f"w{i}"] = np.asarray(params["params"][name]["kernel"])

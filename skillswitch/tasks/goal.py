@@ -210,6 +210,13 @@ def goal_bearing(obs: np.ndarray) -> np.ndarray:
     return np.arctan2(obs[..., GOAL_OBS.start + 1], obs[..., GOAL_OBS.start])
 
 
+def pattern_free_reward(components: Mapping[str, np.ndarray], goal: GoalConfig) -> np.ndarray:
+    """weight_goal r_g + weight_rest r_e - fall_penalty * fell: the reward `relabel` gives, less
+    its contact-pattern term (which the thresholds define)."""
+    r = goal.weight_goal * components["r_g"] + goal.weight_rest * components["r_e"]
+    return r - goal.fall_penalty * components["fell"] if goal.fall_penalty > 0 else r
+
+
 def relabel(components: Mapping[str, np.ndarray], distance: np.ndarray, x1, x2, goal: GoalConfig,
             bearing: np.ndarray | None = None) -> np.ndarray:
     """r = weight_goal r_g + weight_contact r_f + weight_rest r_e - fall_penalty * fell, from the
@@ -226,8 +233,7 @@ def relabel(components: Mapping[str, np.ndarray], distance: np.ndarray, x1, x2, 
     r_f = np.choose(band, [components[f"match_{name}"] for name in SWITCH_PATTERNS])
     if goal.stand_at_goal_m > 0:
         r_f = np.where(distance < goal.stand_at_goal_m, components["match_stand"], r_f)
-    r = goal.weight_goal * components["r_g"] + goal.weight_contact * r_f + goal.weight_rest * components["r_e"]
-    return r - goal.fall_penalty * components["fell"] if goal.fall_penalty > 0 else r
+    return pattern_free_reward(components, goal) + goal.weight_contact * r_f
 
 
 class GoalTask:

@@ -30,6 +30,7 @@ import numpy as np
 from skillswitch import rewards
 from skillswitch.errors import SkillswitchError
 from skillswitch.robot.constants import GRAVITY
+from skillswitch.tasks.goal import pattern_free_reward
 from skillswitch.tasks.skills import DT
 
 COT_MIN_PATH_M = 1.0   # cost of transport divides by at least this path (a robot that stays put)
@@ -79,8 +80,7 @@ class EpisodeTotals:
         self.r_g += rewards.goal_tracking(s, self.task.goal_xy, c.base_height_target, c.speed_cap, normalized=True)
         self.r_g_raw += rewards.goal_tracking(s, self.task.goal_xy, c.base_height_target, c.speed_cap)
         self.r += step.reward
-        parts = step.info["components"]
-        self.r_task += c.weight_goal * parts["r_g"] + c.weight_rest * parts["r_e"] - c.fall_penalty * parts["fell"]
+        self.r_task += pattern_free_reward(step.info["components"], c)
         self.falls += step.info["components"]["fell"]
         self.work += np.abs(s.joint_torque * s.joint_vel).sum(axis=1) * DT
         xy = s.base_pos[:, :2]
