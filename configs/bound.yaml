@@ -1,21 +1,24 @@
-# Run config for `skillswitch train bound --config configs/bound.yaml`.
-# Sections: train (the loop), task (skillswitch.tasks.TaskConfig), sac (skillswitch.learn.sac.SACConfig).
-# Paper defaults: batch 128, lr 3e-4, weight decay 1e-6, tau 0.001, gamma 0.955,
-# 5000 env steps per epoch. LayerNorm critics (docs/design.md, "SAC budgets").
-# init_alpha 0.05: rewards are at most ~1 per step, so alpha = 1 would let the entropy
-# bonus swamp them for the ~10k updates auto-tuning needs to bring it down.
-# Speed weighted 0.40 instead of Table 2's 0.17: at 0.17 the bound traded speed for
-# pattern and plateaued near 0.8 m/s. Against control-rate chatter the previous action
-# is observed and the action-rate term weighted 0.4. A yaw-rate command in [-1, 1] rad/s
-# (tracking weighted 0.15) lets the multi-skill stage steer it. Contact match was 0.72 at
-# 400k steps and 0.78 at 600k.
+# Run config for `skillswitch train bound --config configs/bound.yaml`: one stage, from scratch,
+# 2e5 env steps (docs/experiments.md, "Training speed", runs/bound-W: no falls, contact match
+# 0.79-0.80 on three unseen seeds, classified bound, 1.31 m/s, in 6.3 min).  Sections: train (the
+# loop), task (skillswitch.tasks.TaskConfig), sac (skillswitch.learn.sac.SACConfig).
+# Paper defaults but lr 1e-3 and tau 5e-3 (the paper's 3e-4 and 1e-3 need ~3x the updates):
+# batch 128, weight decay 1e-6, gamma 0.955, 5000 env steps per epoch, 0.3 updates per env step.
+# LayerNorm critics (docs/design.md, "SAC budgets").  init_alpha 0.05: rewards are at most ~1 per
+# step, so alpha = 1 would let the entropy bonus swamp them for the ~10k updates auto-tuning needs.
+# The contact term weighted 0.95 instead of Table 2's 0.476: at 0.476 the bound's pattern came last
+# (contact match 0.59 at 2e5 steps; 0.78 after 600k), at 1.5 the speed did (0.56 m/s).  Speed
+# weighted 0.40 instead of 0.17: at 0.17 the bound traded speed for pattern and plateaued near
+# 0.8 m/s.  Against control-rate chatter the previous action is observed and the action-rate term
+# weighted 0.4.  A yaw-rate command in [-1, 1] rad/s (tracking weighted 0.15) lets the multi-skill
+# stage steer it.
 skill: bound
 train:
-  steps: 600000
+  steps: 200000
   num_envs: 8
   epoch_steps: 5000
   warmup_steps: 5000
-  updates_per_step: 0.5
+  updates_per_step: 0.3
   updates_per_call: 50
   replay_size: 1000000
   save_replay: true
@@ -64,7 +67,7 @@ task:
     foot_placement: 0.034
     swing_stance: 0.034
     yaw_rate: 0.15
-    reference_contact: 0.476
+    reference_contact: 0.95
     action_rate: 0.4
   yaw_rate_command_range:
   - -1.0
@@ -75,9 +78,9 @@ sac:
   - 256
   - 256
   batch_size: 128
-  lr: 0.0003
+  lr: 0.001
   weight_decay: 1.0e-06
-  tau: 0.001
+  tau: 0.005
   gamma: 0.955
   init_alpha: 0.05
   target_entropy: null

@@ -144,6 +144,64 @@ def test_critic_loss_is_against_the_soft_bellman_target(terminated):
     np.testing.assert_allclose(float(metrics["critic_loss"]), expected, rtol=1e-4)
 
 
+def test_batch_renorm_normalises_by_the_batch_then_corrects_towards_running_statistics():
+    rng = np.random.default_rng(0)
+    x = jnp.asarray(rng.normal(3.0, 2.0, (256, 4)), jnp.float32)
+    layer = sac.BatchRenorm(use_running_average=False, momentum=0.9, warmup_steps=1)
+    variables = layer.init(jax.random.PRNGKey(0), x)
+    y, stats = layer.apply(variables, x, mutable=["batch_stats"])
+    # the first call (before warm-up ends) is plain batch normalisation
+    np.testing.assert_allclose(np.mean(y, axis=0), 0.0, atol=1e-5)
+    np.testing.assert_allclose(np.std(y, axis=0), 1.0, atol=1e-3)
+    running = stats["batch_stats"]
+    np.testing.assert_allclose(running["mean"], 0.1 * np.mean(x, axis=0), rtol=1e-5)
+    np.testing.assert_allclose(running["var"], 0.9 + 0.1 * np.var(x, axis=0), rtol=1e-5)
+    assert int(running["steps"]) == 1
+    # after warm-up, with running statistics equal to the batch's, training and evaluation agree
+    settled = {"params": variables["params"],
+               "batch_stats": {"mean": jnp.mean(x, axis=0), "var": jnp.var(x, axis=0), "steps": jnp.asarray(5)}}
+    trained, _ = layer.apply(settled, x, mutable=["batch_stats"])
+    evaluated = sac.BatchRenorm(use_running_average=True).apply(settled, x)
+    np.testing.assert_allclose(trained, evaluated, atol=1e-4)
+    # far from the running statistics, the correction is clipped (r <= 3): not the batch's normalisation
+    far = {"params": variables["params"],
+           "batch_stats": {"mean": jnp.zeros(4), "var": jnp.full(4, 0.01), "steps": jnp.asarray(5)}}
+    clipped, _ = layer.apply(far, x, mutable=["batch_stats"])
+    assert float(jnp.min(jnp.std(clipped, axis=0))) > 2.5
+
+
+CROSSQ = dataclasses.replace(SMALL, crossq=True, adam_b1=0.5)
+
+
+def test_crossq_has_no_target_critics_and_normalises_both_halves_of_its_batch_together():
+    state = sac.init(jax.random.PRNGKey(3), OBS, ACT, CROSSQ)
+    assert state.target_critic_params is None and "batch_stats" in state.critic_params
+    batches = random_batches(seed=4, k=1)
+    shifted = {**batches, "next_obs": batches["next_obs"] + 5.0}
+    # one update's critic loss: the current Q values of the same (s, a) change with s',
+    # because (s, a) and (s', a') share the batch statistics
+    _, plain = sac.update_many(sac.copy_state(state), batches)
+    _, moved = sac.update_many(sac.copy_state(state), shifted)
+    assert abs(float(plain["mean_q"]) - float(moved["mean_q"])) > 1e-3
+    state, _ = sac.update_many(state, random_batches(seed=5))
+    first = state.critic_params["batch_stats"]["BatchRenorm_0"]
+    assert np.asarray(first["steps"]).tolist() == [K, K]   # one renormalisation call per update, each twin
+    assert not np.allclose(first["mean"], 0.0)
+
+
+def test_crossq_checkpoints_roundtrip_and_do_not_load_into_a_sac_learner(tmp_path):
+    state, _ = sac.update_many(sac.init(jax.random.PRNGKey(0), OBS, ACT, CROSSQ), random_batches())
+    sac.save_state(tmp_path / "crossq.npz", state)
+    loaded = sac.load_learner(tmp_path / "crossq.npz")
+    assert loaded.config.crossq
+    for a, b in zip(leaves(state), leaves(loaded)):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(SkillswitchError, match="another SAC network layout.*'crossq': True"):
+        sac.load_state(tmp_path / "crossq.npz", sac.init(jax.random.PRNGKey(0), OBS, ACT, SMALL))
+    with pytest.raises(SkillswitchError, match="crossq True"):
+        sac.warm_start(sac.init(jax.random.PRNGKey(0), OBS, ACT, SMALL), loaded)
+
+
 def test_save_load_roundtrip_restores_everything(tmp_path):
     state = sac.init(jax.random.PRNGKey(0), OBS, ACT, SMALL)
     state, _ = sac.update_many(state, random_batches())
@@ -326,6 +384,9 @@ def test_replay_n_step_transitions_sum_one_robots_rewards_until_its_episode_ends
     ({"hidden": []}, r"SACConfig\.hidden = \(\) is out of range; valid: a non-empty list"),
     ({"hidden": [256, "x"]}, r"SACConfig\.hidden"),
     ({"critic_layernorm": "yes"}, r"SACConfig\.critic_layernorm"),
+    ({"crossq": True, "critic_layernorm": True}, r"SACConfig\.crossq and critic_layernorm exclude each other"),
+    ({"critic_hidden": [0]}, r"SACConfig\.critic_hidden"),
+    ({"adam_b1": 1.0}, r"SACConfig\.adam_b1 = 1\.0 is out of range"),
     ({"log_std_min": 1.0, "log_std_max": 0.0}, r"SACConfig\.log_std_max = 0\.0 must exceed log_std_min"),
     ({"matmul_dtype": "float16"}, r"SACConfig\.matmul_dtype = 'float16' is out of range; valid: one of float32, bfloat16"),
     ({"taw": 0.01}, r"unknown SACConfig key\(s\) 'taw'; valid keys: hidden, batch_size, .*tau"),
@@ -401,6 +462,14 @@ def test_sac_solves_pendulum_within_10k_steps():
     # in the dtype the shipped recipes train with; bfloat16's products and gradients are
     # checked against float32's in test_bf16_matmul_is_close_to_float32_in_value_and_gradient
     config = sac.SACConfig(gamma=0.99, tau=0.005, lr=1e-3, matmul_dtype=shipped_matmul_dtype("configs"))
+    score, step = train_pendulum(config)
+    assert score > -250, f"best mean return {score:.0f} (at step {step}) after {PENDULUM_STEPS} steps"
+
+
+def test_crossq_solves_pendulum_within_10k_steps():
+    # the CrossQ paper's optimizer settings (Adam b1 0.5, actor every third update), no target networks
+    config = sac.SACConfig(gamma=0.99, lr=1e-3, crossq=True, adam_b1=0.5, policy_delay=3,
+                           matmul_dtype=shipped_matmul_dtype("configs"))
     score, step = train_pendulum(config)
     assert score > -250, f"best mean return {score:.0f} (at step {step}) after {PENDULUM_STEPS} steps"
 

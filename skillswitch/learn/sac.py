@@ -11,6 +11,9 @@ target critics, actor step against the freshly updated critics, temperature
 step towards the target entropy, Polyak update of the target critics.
 `update_many` runs K such updates in one jitted call with `jax.lax.scan`.
 The twin critics are one `nn.vmap`-ed module (parameters stacked on axis 0).
+With `config.crossq` (CrossQ, Bhatt et al. 2024) the critics are batch-renormalised,
+score (s, a) and (s', a') in one forward pass and bootstrap from themselves: there are
+no target critics and no Polyak step.
 
 The state passed to `update_many` is donated: its buffers are reused for the
 result, so keep only the returned state (use `copy_state` to branch one).
@@ -119,27 +122,90 @@ class Actor(nn.Module):
         return mean, jnp.clip(log_std, self.log_std_min, self.log_std_max)
 
 
+class BatchRenorm(nn.Module):
+    """Batch renormalization (Ioffe 2017) over the leading axis, as CrossQ's critics use it.
+
+    In training (`use_running_average=False`) it normalises by the batch's statistics and
+    updates running ones ("batch_stats"); after `warmup_steps` training calls the batch's
+    statistics are corrected towards the running ones by r = std_B / std and
+    d = (mean_B - mean) / std, clipped to [1/r_max, r_max] and [-d_max, d_max], so that
+    training and evaluation (running statistics) see nearly the same normalisation.
+    """
+
+    use_running_average: bool
+    momentum: float = 0.99
+    warmup_steps: int = 100_000
+    epsilon: float = 1e-3
+    r_max: float = 3.0
+    d_max: float = 5.0
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> jax.Array:
+        features = x.shape[-1]
+        running_mean = self.variable("batch_stats", "mean", lambda: jnp.zeros(features, jnp.float32))
+        running_var = self.variable("batch_stats", "var", lambda: jnp.ones(features, jnp.float32))
+        calls = self.variable("batch_stats", "steps", lambda: jnp.zeros((), jnp.int32))
+        scale = self.param("scale", nn.initializers.ones, (features,))
+        bias = self.param("bias", nn.initializers.zeros, (features,))
+        if self.use_running_average:
+            mean, var = running_mean.value, running_var.value
+        else:
+            batch_mean = jnp.mean(x, axis=0)
+            batch_var = jnp.var(x, axis=0)
+            batch_std = jnp.sqrt(batch_var + self.epsilon)
+            running_std = jnp.sqrt(running_var.value + self.epsilon)
+            r = jax.lax.stop_gradient(jnp.clip(batch_std / running_std, 1.0 / self.r_max, self.r_max))
+            d = jax.lax.stop_gradient(jnp.clip((batch_mean - running_mean.value) / running_std,
+                                               -self.d_max, self.d_max))
+            # (x - mean_B) / std_B * r + d, written as (x - mean) / sqrt(var + eps)
+            renorm_mean = batch_mean - d * batch_std / r
+            renorm_var = jnp.square(batch_std / r) - self.epsilon
+            warm = calls.value >= self.warmup_steps
+            mean = jnp.where(warm, renorm_mean, batch_mean)
+            var = jnp.where(warm, renorm_var, batch_var)
+            if not self.is_initializing():
+                m = self.momentum
+                running_mean.value = m * running_mean.value + (1 - m) * jax.lax.stop_gradient(batch_mean)
+                running_var.value = m * running_var.value + (1 - m) * jax.lax.stop_gradient(batch_var)
+                calls.value = calls.value + 1
+        return (x - mean) * jax.lax.rsqrt(var + self.epsilon) * scale + bias
+
+
 class QNetwork(nn.Module):
-    """MLP from (observation, action) to one Q value, optionally LayerNorm after each Dense."""
+    """MLP from (observation, action) to one Q value, optionally LayerNorm after each Dense.
+
+    With `batchrenorm` (CrossQ) the input and each hidden activation are batch-renormalised;
+    `train=False` normalises by the running statistics (the actor's loss, evaluation).
+    """
 
     hidden: tuple[int, ...]
     layernorm: bool
     matmul_dtype: str = "float32"
+    batchrenorm: bool = False
+    train: bool = True
+    renorm_momentum: float = 0.99
+    renorm_warmup: int = 100_000
 
     @nn.compact
     def __call__(self, obs: jax.Array, action: jax.Array) -> jax.Array:
         x = jnp.concatenate([obs, action], axis=-1)
+        renorm = partial(BatchRenorm, use_running_average=not self.train, momentum=self.renorm_momentum,
+                         warmup_steps=self.renorm_warmup)
+        if self.batchrenorm:
+            x = renorm()(x)
         for i, width in enumerate(self.hidden):
             x = _dense(width, _layer_dtype(i, self.matmul_dtype))(x)
             if self.layernorm:
                 x = nn.LayerNorm()(x)
             x = nn.relu(x)
+            if self.batchrenorm:
+                x = renorm()(x)
         return _dense(1, self.matmul_dtype)(x)[..., 0]
 
 
 # Both critics as one module with stacked parameters: one batched matmul per
 # layer instead of two small ones. Output shape (2, batch).
-TwinQ = nn.vmap(QNetwork, variable_axes={"params": 0}, split_rngs={"params": True},
+TwinQ = nn.vmap(QNetwork, variable_axes={"params": 0, "batch_stats": 0}, split_rngs={"params": True},
                 in_axes=None, out_axes=0, axis_size=2)
 
 
@@ -148,8 +214,10 @@ class SACState:
     """The whole learner as one pytree; `config`, `obs_dim`, `act_dim` are static."""
 
     actor_params: Any
+    # The critics' flax variables: {"params"} and, for CrossQ, {"batch_stats"}; the optimizer
+    # sees "params" only.
     critic_params: Any
-    target_critic_params: Any
+    target_critic_params: Any   # None for CrossQ (no target networks)
     actor_opt_state: Any
     critic_opt_state: Any
     alpha_opt_state: Any
@@ -203,8 +271,10 @@ def _apply_actor(actor: nn.Module, params: Any, frozen: Any, obs: jax.Array,
     return actor.apply(params, obs, jax.lax.stop_gradient(frozen), **kwargs)
 
 
-def _critic(config: SACConfig) -> nn.Module:
-    return TwinQ(config.hidden, config.critic_layernorm, config.matmul_dtype)
+def _critic(config: SACConfig, train: bool = True) -> nn.Module:
+    """The twin critics; `train=False` uses CrossQ's running statistics (other critics ignore it)."""
+    return TwinQ(config.critic_widths, config.critic_layernorm, config.matmul_dtype, config.crossq,
+                 train, config.batch_renorm_momentum, config.batch_renorm_warmup)
 
 
 def _optimizers(config: SACConfig) -> tuple[optax.GradientTransformation, ...]:
@@ -213,8 +283,8 @@ def _optimizers(config: SACConfig) -> tuple[optax.GradientTransformation, ...]:
     The temperature gets plain Adam: weight decay would pull log-alpha towards
     alpha = 1, which is not a regulariser of anything.
     """
-    net = optax.adamw(config.lr, weight_decay=config.weight_decay)
-    return net, net, optax.adam(config.lr)
+    net = optax.adamw(config.lr, b1=config.adam_b1, weight_decay=config.weight_decay)
+    return net, net, optax.adam(config.lr, b1=config.adam_b1)
 
 
 def target_entropy(state: SACState) -> float:
@@ -277,15 +347,15 @@ def init(key: jax.Array, obs_dim: int, act_dim: int,
         raise SkillswitchError(
             f"sac.init: the actor returns mean {mean.shape} and log_std {log_std.shape} "
             f"for obs (1, {obs_dim}), expected (1, {act_dim}) each")
-    critic_params = _critic(config).init(k_critic, obs, action)
+    critic_params = dict(_critic(config).init(k_critic, obs, action))
     log_alpha = jnp.asarray(math.log(config.init_alpha), jnp.float32)
     actor_tx, critic_tx, alpha_tx = _optimizers(config)
     state = SACState(
         actor_params=actor_params,
         critic_params=critic_params,
-        target_critic_params=critic_params,
+        target_critic_params=None if config.crossq else critic_params,
         actor_opt_state=actor_tx.init(actor_params),
-        critic_opt_state=critic_tx.init(critic_params),
+        critic_opt_state=critic_tx.init(critic_params["params"]),
         alpha_opt_state=alpha_tx.init(log_alpha),
         log_alpha=log_alpha,
         step=jnp.zeros((), jnp.int32),
@@ -355,25 +425,43 @@ def _update(state: SACState, batch: Batch) -> tuple[SACState, dict[str, jax.Arra
     key, k_next, k_pi = jax.random.split(state.key, 3)
     alpha = jnp.exp(state.log_alpha)
 
-    # Soft Bellman target from the target critics, pessimistic over the twins.
+    # Soft Bellman target, pessimistic over the twins.
     next_action, next_logp = _sample_action(actor, state.actor_params, state.frozen,
                                             batch.next_obs, k_next)
-    next_q = jnp.min(critic.apply(state.target_critic_params, batch.next_obs, next_action), axis=0)
     discount = jnp.power(config.gamma, batch.bootstrap_steps) * (1.0 - batch.terminated)
-    target = batch.reward + discount * (next_q - alpha * next_logp)
-    target = jax.lax.stop_gradient(target)
 
-    def critic_loss_fn(params):
-        q = critic.apply(params, batch.obs, batch.action)
-        return jnp.sum(jnp.mean(jnp.square(q - target), axis=-1)), q
+    def soft_target(next_q):
+        return jax.lax.stop_gradient(batch.reward + discount * (jnp.min(next_q, axis=0) - alpha * next_logp))
 
-    (critic_loss, q), grads = jax.value_and_grad(critic_loss_fn, has_aux=True)(state.critic_params)
-    updates, critic_opt_state = critic_tx.update(grads, state.critic_opt_state, state.critic_params)
-    critic_params = optax.apply_updates(state.critic_params, updates)
+    if config.crossq:
+        # (s, a) and (s', a') in one batch: the batch statistics cover both, which is what lets
+        # the critics bootstrap from themselves (no target network).
+        n = batch.obs.shape[0]
+        both_obs = jnp.concatenate([batch.obs, batch.next_obs])
+        both_actions = jnp.concatenate([batch.action, jax.lax.stop_gradient(next_action)])
+
+        def critic_loss_fn(params):
+            q_both, stats = critic.apply({**state.critic_params, "params": params}, both_obs, both_actions,
+                                         mutable=["batch_stats"])
+            q = q_both[:, :n]
+            return jnp.sum(jnp.mean(jnp.square(q - soft_target(q_both[:, n:])), axis=-1)), (q, stats)
+    else:
+        target = soft_target(critic.apply(state.target_critic_params, batch.next_obs, next_action))
+
+        def critic_loss_fn(params):
+            q = critic.apply({**state.critic_params, "params": params}, batch.obs, batch.action)
+            return jnp.sum(jnp.mean(jnp.square(q - target), axis=-1)), (q, {})
+
+    (critic_loss, (q, stats)), grads = jax.value_and_grad(critic_loss_fn, has_aux=True)(
+        state.critic_params["params"])
+    updates, critic_opt_state = critic_tx.update(grads, state.critic_opt_state, state.critic_params["params"])
+    critic_params = {**state.critic_params, **stats,
+                     "params": optax.apply_updates(state.critic_params["params"], updates)}
+    evaluate_critic = _critic(config, train=False)
 
     def actor_loss_fn(params):
         action, logp = _sample_action(actor, params, state.frozen, batch.obs, k_pi)
-        q_pi = jnp.min(critic.apply(critic_params, batch.obs, action), axis=0)
+        q_pi = jnp.min(evaluate_critic.apply(critic_params, batch.obs, action), axis=0)
         return jnp.mean(alpha * logp - q_pi), logp
 
     def actor_and_temperature_update(_):
@@ -398,7 +486,7 @@ def _update(state: SACState, batch: Batch) -> tuple[SACState, dict[str, jax.Arra
         outcome = jax.lax.cond(due, actor_and_temperature_update, unchanged, None)
     actor_params, actor_opt_state, log_alpha, alpha_opt_state, actor_loss, entropy = outcome
 
-    target_critic_params = optax.incremental_update(
+    target_critic_params = None if config.crossq else optax.incremental_update(
         critic_params, state.target_critic_params, config.tau)
 
     new_state = state.replace(
@@ -467,9 +555,11 @@ def _layout(meta: Mapping[str, Any]) -> dict[str, Any]:
     The other hyperparameters (lr, gamma, matmul_dtype, ...) may differ on
     resume: the restored state takes the template's.
     """
+    config = meta["config"]
     return {"obs_dim": meta["obs_dim"], "act_dim": meta["act_dim"],
-            "hidden": list(meta["config"]["hidden"]),
-            "critic_layernorm": meta["config"]["critic_layernorm"],
+            "hidden": list(config["hidden"]),
+            "critic_hidden": list(config.get("critic_hidden") or config["hidden"]),
+            "critic_layernorm": config["critic_layernorm"], "crossq": config.get("crossq", False),
             "actor": meta.get("actor", "Actor"), "frozen_leaves": meta.get("frozen_leaves", 0)}
 
 
@@ -556,12 +646,17 @@ def warm_start(template: SACState, source: SACState) -> SACState:
             raise SkillswitchError(f"warm start of a {_meta(template).get('actor', 'Actor')} actor needs a learner of "
                                    f"the same layout: {_layout(_meta(template))}, got {_layout(_meta(source))}")
     extra = template.obs_dim - source.obs_dim
-    if extra < 0 or template.act_dim != source.act_dim or tuple(template.config.hidden) != tuple(source.config.hidden) \
-            or template.config.critic_layernorm != source.config.critic_layernorm:
+    if template.config.crossq and extra:
+        raise SkillswitchError("a CrossQ learner cannot warm-start from one that observes fewer entries: its "
+                               "critics' input statistics have no values for the new ones")
+    networks = ("hidden", "critic_hidden", "critic_layernorm", "crossq")
+    template_layout, source_layout = _layout(_meta(template)), _layout(_meta(source))
+    if extra < 0 or template.act_dim != source.act_dim or any(template_layout[k] != source_layout[k] for k in networks):
+        def describe(state, layout):
+            return f"obs {state.obs_dim}, act {state.act_dim}, " + ", ".join(f"{k} {layout[k]}" for k in networks)
         raise SkillswitchError(
-            f"cannot start from a learner with obs {source.obs_dim}, act {source.act_dim}, hidden "
-            f"{list(source.config.hidden)}: this run has obs {template.obs_dim}, act {template.act_dim}, hidden "
-            f"{list(template.config.hidden)} (only trailing observation entries may be added)")
+            f"cannot start from a learner with {describe(source, source_layout)}: this run has "
+            f"{describe(template, template_layout)} (only trailing observation entries may be added)")
 
     def widen(new, old):
         # first-layer kernels read (obs[, action]) on axis -2: the old obs rows, zeros, then the old
@@ -579,5 +674,5 @@ def warm_start(template: SACState, source: SACState) -> SACState:
     actor_tx, critic_tx, _ = _optimizers(template.config)
     return copy_state(template.replace(
         actor_params=actor_params, critic_params=critic_params, target_critic_params=target_params,
-        actor_opt_state=actor_tx.init(actor_params), critic_opt_state=critic_tx.init(critic_params),
+        actor_opt_state=actor_tx.init(actor_params), critic_opt_state=critic_tx.init(critic_params["params"]),
         log_alpha=source.log_alpha))

@@ -58,6 +58,20 @@ class SACConfig:
     actor_start: int = field(0, "SAC updates before the first actor and temperature update (the critics learn "
                              "alone first)", integer(0), "an integer >= 0")
     critic_layernorm: bool = field(False, "LayerNorm in the critics (fast, stable SAC at small budgets)", boolean, "true or false")
+    # CrossQ (Bhatt et al., ICLR 2024): batch-renormalised critics that see (s, a) and (s', a') in one
+    # batch, so their statistics cover both and no target network is needed; `tau` is then unused.
+    crossq: bool = field(False, "CrossQ critics: batch renormalization, one joint forward pass of (s, a) and "
+                         "(s', a'), no target networks (tau unused)", boolean, "true or false")
+    critic_hidden: tuple[int, ...] | None = field(None, "hidden widths of the critics (None: `hidden`)",
+                                                  lambda x: x is None or _is_hidden(x),
+                                                  "None or a non-empty list of positive integers")
+    adam_b1: float = field(0.9, "Adam's first-moment decay for every optimizer (CrossQ uses 0.5)",
+                           *_number(0.0, 1.0, hi_open=True))
+    batch_renorm_momentum: float = field(0.99, "running-statistics decay of the CrossQ critics' batch renormalization",
+                                         *_number(0.0, 1.0, lo_open=True, hi_open=True))
+    batch_renorm_warmup: int = field(100_000, "SAC updates during which the CrossQ critics' batch renormalization is "
+                                     "plain batch normalization (then its corrections are clipped to r 3, d 5)",
+                                     integer(0), "an integer >= 0")
     log_std_min: float = field(-5.0, "lower clip of the actor's log-std", *_number(-20.0, 5.0))
     log_std_max: float = field(2.0, "upper clip of the actor's log-std (> log_std_min)", *_number(-20.0, 5.0))
     matmul_dtype: str = field("float32", "hidden-layer matmul precision: " + " or ".join(MATMUL_DTYPES),
@@ -67,8 +81,18 @@ class SACConfig:
         validate(self)
         if not self.log_std_max > self.log_std_min:
             raise SkillswitchError(f"SACConfig.log_std_max = {self.log_std_max!r} must exceed log_std_min = {self.log_std_min!r}")
+        if self.crossq and self.critic_layernorm:
+            raise SkillswitchError("SACConfig.crossq and critic_layernorm exclude each other: CrossQ critics are "
+                                   "batch-renormalised")
         # YAML gives lists; a tuple keeps the config hashable (it is a jit static).
         object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
+        if self.critic_hidden is not None:
+            object.__setattr__(self, "critic_hidden", tuple(int(h) for h in self.critic_hidden))
+
+    @property
+    def critic_widths(self) -> tuple[int, ...]:
+        """The critics' hidden widths."""
+        return self.hidden if self.critic_hidden is None else self.critic_hidden
 
     @classmethod
     def from_dict(cls, values: Mapping[str, Any]) -> SACConfig:
