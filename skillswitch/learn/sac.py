@@ -641,17 +641,18 @@ def warm_start(template: SACState, source: SACState) -> SACState:
     entries (which the gating network reads last), and keep the template's frozen
     arrays (the experts this run composes).
     """
-    if not isinstance(template.actor, Actor) or not isinstance(source.actor, Actor):
-        if not _alike_but_obs(_layout(_meta(template)), _layout(_meta(source))):
-            raise SkillswitchError(f"warm start of a {_meta(template).get('actor', 'Actor')} actor needs a learner of "
-                                   f"the same layout: {_layout(_meta(template))}, got {_layout(_meta(source))}")
+    template_layout, source_layout = _layout(_meta(template)), _layout(_meta(source))
+    alike = _alike_but_obs(template_layout, source_layout)
+    if not alike and (not isinstance(template.actor, Actor) or not isinstance(source.actor, Actor)):
+        raise SkillswitchError(f"warm start of a {template_layout['actor']} actor needs a learner of "
+                               f"the same layout: {template_layout}, got {source_layout}")
     extra = template.obs_dim - source.obs_dim
     if template.config.crossq and extra:
         raise SkillswitchError("a CrossQ learner cannot warm-start from one that observes fewer entries: its "
                                "critics' input statistics have no values for the new ones")
-    networks = ("hidden", "critic_hidden", "critic_layernorm", "crossq")
-    template_layout, source_layout = _layout(_meta(template)), _layout(_meta(source))
-    if extra < 0 or template.act_dim != source.act_dim or any(template_layout[k] != source_layout[k] for k in networks):
+    if extra < 0 or not alike:
+        networks = ("hidden", "critic_hidden", "critic_layernorm", "crossq")
+
         def describe(state, layout):
             return f"obs {state.obs_dim}, act {state.act_dim}, " + ", ".join(f"{k} {layout[k]}" for k in networks)
         raise SkillswitchError(
