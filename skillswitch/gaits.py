@@ -18,6 +18,7 @@ for ablations.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -37,8 +38,11 @@ class ContactPattern:
 
     def desired_contact(self, phase: np.ndarray) -> np.ndarray:
         """(..., 4) bool: which feet should be in stance at `phase` (...,) in [0, 1)."""
-        rel = np.mod(np.asarray(phase)[..., None] - np.asarray(self.offsets), 1.0)
-        return rel < self.duty
+        return np.less(np.mod(np.subtract(np.asarray(phase)[..., None], self._offsets), 1.0), self.duty)
+
+    @cached_property
+    def _offsets(self) -> np.ndarray:
+        return np.array(self.offsets)
 
 
 def _from_literature(name: str, fl: float, fr: float, rl: float, rr: float, duty: float) -> ContactPattern:
@@ -76,12 +80,11 @@ def pattern(name: str, duty: float | None = None) -> ContactPattern:
 def phase_features(phase: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     """(N, 2): (sin 2 pi phi, cos 2 pi phi), the policy's view of the clock of
     each robot (phase of shape (N,)); written into `out` when given."""
-    angle = 2.0 * np.pi * np.asarray(phase)
-    if out is None:
-        out = np.empty(angle.shape + (2,))
-    out[..., 0] = np.sin(angle)
-    out[..., 1] = np.cos(angle)
-    return out
+    # cos x = sin(x + pi / 2): one sin of both columns
+    return np.sin(np.add(np.multiply(np.asarray(phase)[..., None], 2.0 * np.pi), _SIN_COS_SHIFT), out=out)
+
+
+_SIN_COS_SHIFT = np.array([0.0, 0.5 * np.pi])
 
 
 class PhaseClock:
@@ -106,5 +109,5 @@ class PhaseClock:
 
     def advance(self) -> np.ndarray:
         self.count += 1
-        self.phase = np.mod(self.start + self.count * self.dt / self.period, 1.0)
+        self.phase = np.mod(np.add(np.divide(np.multiply(self.count, self.dt), self.period), self.start), 1.0)
         return self.phase

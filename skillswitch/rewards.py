@@ -54,29 +54,67 @@ RECOVERY_WEIGHTS = dict(zip(TERM_NAMES, (0.189, 0.189, 0.114, 0.076, 0.076, 0.08
 GAIT_WEIGHTS = dict(zip(TERM_NAMES, (0.068, 0.068, 0.170, 0.017, 0.017, 0.048, 0.000, 0.034, 0.034, 0.068, 0.476, 0.000)))
 
 
+def squared_error(x, ref) -> np.ndarray:
+    """|xhat - x|^2, (N,), for x of shape (N,) or (N, D) (summed over the last axis)."""
+    err = np.subtract(ref, x)
+    return np.square(err) if err.ndim == 1 else np.vecdot(err, err)
+
+
 def rbf(x, ref, alpha: float) -> np.ndarray:
     """phi(x, xhat, alpha) = exp(alpha * |xhat - x|^2) for x of shape (N,) or
     (N, D): the squared error is summed over the last axis."""
-    err = np.subtract(ref, x)
-    return np.exp(alpha * (err * err if err.ndim == 1 else np.vecdot(err, err)))
+    return np.exp(alpha * squared_error(x, ref))
+
+
+class RBFTerm:
+    """A continuous Table 1 term, defined by its squared error and its alpha: calling it gives
+    phi = exp(alpha * error(...)); `rbf_terms` evaluates several from their `error`s at once."""
+
+    def __init__(self, error, alpha: float):
+        self.error = error
+        self.alpha = alpha
+        self.__name__ = error.__name__
+        self.__doc__ = error.__doc__
+
+    def __call__(self, *args, **kwargs) -> np.ndarray:
+        return np.exp(self.alpha * self.error(*args, **kwargs))
+
+
+def rbf_term(alpha: float):
+    """Decorator: the squared-error function below is the RBF term of this alpha."""
+    return lambda error: RBFTerm(error, alpha)
+
+
+def rbf_terms(errors: dict[str, np.ndarray], alphas: dict[str, float]) -> dict[str, np.ndarray]:
+    """phi = exp(alpha * squared error) of each named term, (N,) each, by one product and one exp
+    of the stacked errors: at one robot a step costs per numpy call, not per float."""
+    alpha = np.fromiter((alphas[name] for name in errors), float, len(errors))
+    return dict(zip(errors, np.exp(np.multiply(np.array(list(errors.values())), alpha[:, None]))))
 
 
 # ---------------------------------------------------------------- Table 1 terms
+@rbf_term(ALPHA_ORIENTATION)
 def orientation(s: RobotState) -> np.ndarray:
     """Gravity vector in the base frame against straight down."""
-    return rbf(s.gravity_base, UPRIGHT_GRAVITY, ALPHA_ORIENTATION)
+    return squared_error(s.gravity_base, UPRIGHT_GRAVITY)
 
 
+@rbf_term(ALPHA_HEIGHT)
 def height(s: RobotState, target: float) -> np.ndarray:
     """Trunk height against its target."""
-    return rbf(s.base_pos[:, 2], target, ALPHA_HEIGHT)
+    return squared_error(s.base_pos[:, 2], target)
+
+
+def velocity_error(s: RobotState, target: np.ndarray, heading_frame: bool = False) -> np.ndarray:
+    """The velocity term's squared error (its alpha is the task's `velocity_alpha`)."""
+    return squared_error(s.lin_vel_heading if heading_frame else s.lin_vel_world, target)
 
 
 def velocity_tracking(s: RobotState, target: np.ndarray, alpha: float = ALPHA_VELOCITY,
                       heading_frame: bool = False) -> np.ndarray:
     """Base velocity against a target velocity (trot, pace, bound, recovery): in the world
     frame (Table 1, the robot runs along +x) or, for a turning robot, the heading frame."""
-    return rbf(s.lin_vel_heading if heading_frame else s.lin_vel_world, target, alpha)
+    return np.exp(alpha * velocity_error(s, target, heading_frame))
 
 
 def velocity_maximizing(s: RobotState, cap: float, heading_frame: bool = False) -> np.ndarray:
@@ -87,17 +125,19 @@ def velocity_maximizing(s: RobotState, cap: float, heading_frame: bool = False) 
     return np.clip(v_x, 0.0, cap) ** 2
 
 
+@rbf_term(ALPHA_TORQUE)
 def torque(s: RobotState) -> np.ndarray:
-    return rbf(s.joint_torque, 0.0, ALPHA_TORQUE)
+    return np.vecdot(s.joint_torque, s.joint_torque)
 
 
+@rbf_term(ALPHA_JOINT_VELOCITY)
 def joint_velocity(s: RobotState) -> np.ndarray:
-    return rbf(s.joint_vel, 0.0, ALPHA_JOINT_VELOCITY)
+    return np.vecdot(s.joint_vel, s.joint_vel)
 
 
 def body_contact(s: RobotState) -> np.ndarray:
     """1 while no non-foot part of the robot touches the floor."""
-    return (~s.body_contact).astype(float)
+    return np.logical_not(s.body_contact).astype(float)
 
 
 def foot_contact(s: RobotState) -> np.ndarray:
@@ -105,68 +145,84 @@ def foot_contact(s: RobotState) -> np.ndarray:
     return np.logical_or.reduce(s.foot_contact, axis=1).astype(float)
 
 
+@rbf_term(ALPHA_FOOT_PLACEMENT)
 def foot_placement_recovery(s: RobotState, nominal_feet_base: np.ndarray) -> np.ndarray:
     """Feet in the base frame against their nominal-pose positions (4, 3)."""
     rel = s.foot_pos - s.base_pos[:, None, :]
     feet_base = np.einsum("nji,nkj->nki", s.base_rot, rel)
-    return rbf(feet_base.reshape(s.num, 12), nominal_feet_base.reshape(12), ALPHA_FOOT_PLACEMENT)
+    return squared_error(feet_base.reshape(s.num, 12), nominal_feet_base.reshape(12))
 
 
+@rbf_term(ALPHA_FOOT_PLACEMENT)
 def foot_placement_gait(s: RobotState) -> np.ndarray:
     """Mean foot position under the trunk, on the floor plane (x, y): with
     heights included the term would carry a constant standing-height offset."""
-    mean_xy = np.add.reduce(s.foot_pos[:, :, :2], axis=1) * 0.25
-    return rbf(mean_xy, s.base_pos[:, :2], ALPHA_FOOT_PLACEMENT)
+    mean_xy = np.multiply(np.add.reduce(s.foot_pos[:, :, :2], axis=1), 0.25)
+    return squared_error(mean_xy, s.base_pos[:, :2])
 
 
+@rbf_term(ALPHA_SWING_STANCE)
 def swing_stance(s: RobotState, swing_height: float) -> np.ndarray:
     """phi(h v, hhat v): a foot moving over the floor at speed v should be at the
     swing height hhat; a foot at rest (stance) may be anywhere, so a slipping
     stance foot is penalised too.  Summed over the four feet."""
     v_xy = s.foot_vel[:, :, :2]
-    v = np.sqrt(np.vecdot(v_xy, v_xy))
-    return rbf(s.foot_pos[:, :, 2] * v, swing_height * v, ALPHA_SWING_STANCE)
+    err = np.multiply(np.subtract(s.foot_pos[:, :, 2], swing_height), np.sqrt(np.vecdot(v_xy, v_xy)))
+    return np.vecdot(err, err)
 
 
+@rbf_term(ALPHA_YAW_RATE)
 def yaw_rate(s: RobotState, target=0.0) -> np.ndarray:
     """Yaw rate against its target: 0 (hold the heading, Table 1) or a commanded turn rate."""
-    return rbf(s.yaw_rate, target, ALPHA_YAW_RATE)
+    return squared_error(s.yaw_rate, target)
 
 
 def reference_contact(contact: np.ndarray, desired: np.ndarray, per_foot: bool = False) -> np.ndarray:
     """1 when all four feet match the desired contact pattern (Table 1); with
     `per_foot`, the fraction of feet that match (a denser variant)."""
-    match = contact == desired
+    match = np.equal(contact, desired)
     return match.mean(axis=1) if per_foot else np.logical_and.reduce(match, axis=1).astype(float)
 
 
+@rbf_term(ALPHA_ACTION_RATE)
 def action_rate(action: np.ndarray, previous_action: np.ndarray) -> np.ndarray:
     """phi(a_t, a_{t-1}): how little the policy's action changed since the last step."""
-    return rbf(action, previous_action, ALPHA_ACTION_RATE)
+    return squared_error(action, previous_action)
 
 
 # ---------------------------------------------------------------- composing terms by name
-def posture_terms(s: RobotState, base_height_target: float, foot_swing_height: float) -> dict[str, np.ndarray]:
-    """The Table 1 terms that need only the state and the two references, by name: every
-    task's posture and effort terms (the single skills' and the goal task's r_e)."""
+RBF_ALPHAS = {term.__name__: term.alpha for term in (orientation, height, torque, joint_velocity, swing_stance,
+                                                     yaw_rate, action_rate)} | {"foot_placement": ALPHA_FOOT_PLACEMENT}
+
+
+def posture_errors(s: RobotState, base_height_target: float, foot_swing_height: float) -> dict[str, np.ndarray]:
+    """The squared errors of the RBF terms that need only the state and the two references."""
     return {
-        "orientation": orientation(s),
-        "height": height(s, base_height_target),
-        "torque": torque(s),
-        "joint_velocity": joint_velocity(s),
-        "body_contact": body_contact(s),
-        "foot_contact": foot_contact(s),
-        "swing_stance": swing_stance(s, foot_swing_height),
+        "orientation": orientation.error(s),
+        "height": height.error(s, base_height_target),
+        "torque": torque.error(s),
+        "joint_velocity": joint_velocity.error(s),
+        "swing_stance": swing_stance.error(s, foot_swing_height),
     }
 
 
-def weighted_sum(terms: dict[str, np.ndarray], weights: dict[str, float]) -> np.ndarray:
-    """sum_name weights[name] * terms[name] over the weights' names (each term must be there)."""
-    used = [name for name, w in weights.items() if w]
-    if not used:
-        return np.zeros(np.shape(next(iter(terms.values()))))
-    # one product of the stacked terms: a step of one robot costs per numpy call, not per float
-    return np.array([weights[name] for name in used]) @ np.array([terms[name] for name in used], dtype=float)
+def contact_terms(s: RobotState) -> dict[str, np.ndarray]:
+    """The Table 1 terms that count contacts: body off the floor, a foot on it."""
+    return {"body_contact": body_contact(s), "foot_contact": foot_contact(s)}
+
+
+class WeightedSum:
+    """sum_name weights[name] * terms[name] over the weights' nonzero names (each term must be
+    there), as one product of a weight vector built once with the stacked terms."""
+
+    def __init__(self, weights: dict[str, float]):
+        self.names = tuple(name for name, w in weights.items() if w)
+        self.vector = np.array([weights[name] for name in self.names])
+
+    def __call__(self, terms: dict[str, np.ndarray]) -> np.ndarray:
+        if not self.names:
+            return np.zeros(np.shape(next(iter(terms.values()))))
+        return self.vector @ np.array([terms[name] for name in self.names], dtype=float)
 
 
 # ---------------------------------------------------------------- goal tracking

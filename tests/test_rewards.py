@@ -128,13 +128,20 @@ def test_weight_rows_are_table_2():
     assert row(R.GAIT_WEIGHTS) == [0.068, 0.068, 0.170, 0.017, 0.017, 0.048, 0, 0.034, 0.034, 0.068, 0.476, 0]
 
 
-def test_weighted_sum_applies_weights_by_name():
+def test_weighted_sum_applies_weights_by_name_and_rbf_terms_match_each_term():
     terms = {"height": np.array([1.0, 0.5]), "torque": np.array([0.2, 0.0]), "velocity": np.array([9.0, 9.0])}
-    np.testing.assert_allclose(R.weighted_sum(terms, {"height": 2.0, "torque": 10.0}), [4.0, 1.0])
-    np.testing.assert_allclose(R.weighted_sum(terms, {"height": 0.0}), [0.0, 0.0])
+    np.testing.assert_allclose(R.WeightedSum({"height": 2.0, "torque": 10.0})(terms), [4.0, 1.0])
+    np.testing.assert_allclose(R.WeightedSum({"height": 0.0})(terms), [0.0, 0.0])
     with pytest.raises(KeyError, match="foot_contact"):
-        R.weighted_sum(terms, {"foot_contact": 1.0})
+        R.WeightedSum({"foot_contact": 1.0})(terms)
     assert sum(R.GAIT_WEIGHTS.values()) == pytest.approx(1.0)
+    # evaluated together from their squared errors, the RBF terms are each term's own value
+    s = state(gravity_base=[[0.1, 0.0, -0.99]], base_pos=[[0, 0, 0.21]], joint_vel=np.full((1, 12), 0.7))
+    together = R.rbf_terms({"orientation": R.orientation.error(s), "height": R.height.error(s, 0.25),
+                            "joint_velocity": R.joint_velocity.error(s)}, R.RBF_ALPHAS)
+    assert together["orientation"][0] == pytest.approx(R.orientation(s)[0]) and together["orientation"][0] < 0.99
+    assert together["height"][0] == pytest.approx(R.height(s, 0.25)[0]) and together["height"][0] < 0.95
+    assert together["joint_velocity"][0] == pytest.approx(math.exp(-0.032 * 12 * 0.49))
 
 
 def test_goal_terms():

@@ -213,6 +213,10 @@
     <framezaxis name="base_zaxis" objtype="site" objname="imu"/>
     <framelinvel name="base_linvel" objtype="site" objname="imu"/>
     <gyro name="base_angvel" site="imu"/>
+    <!-- world up in the base frame (minus gravity's direction) and the trunk's world-frame angular
+         velocity (its z is the yaw rate): read, not computed, at each policy step -->
+    <framezaxis name="up_base" objtype="body" objname="world" reftype="site" refname="imu"/>
+    <frameangvel name="ang_vel_world" objtype="site" objname="imu"/>
     <jointpos name="q_FR_hip" joint="FR_hip_joint"/>
     <jointpos name="q_FR_thigh" joint="FR_thigh_joint"/>
     <jointpos name="q_FR_calf" joint="FR_calf_joint"/>
@@ -261,19 +265,20 @@
     <touch name="FL_foot_touch" site="FL_foot"/>
     <touch name="RR_foot_touch" site="RR_foot"/>
     <touch name="RL_foot_touch" site="RL_foot"/>
-    <!-- contacts of each non-foot body with the floor (body-ground contact) -->
+    <!-- contacts of each non-foot body with the floor (body-ground contact): the trunk, hips and
+         thighs first (a fall), then the calves (which may brush the floor) -->
     <contact name="trunk_floor" body1="trunk" geom2="floor" num="1" data="found"/>
     <contact name="FR_hip_floor" body1="FR_hip" geom2="floor" num="1" data="found"/>
-    <contact name="FR_thigh_floor" body1="FR_thigh" geom2="floor" num="1" data="found"/>
-    <contact name="FR_calf_floor" body1="FR_calf" geom2="floor" num="1" data="found"/>
     <contact name="FL_hip_floor" body1="FL_hip" geom2="floor" num="1" data="found"/>
-    <contact name="FL_thigh_floor" body1="FL_thigh" geom2="floor" num="1" data="found"/>
-    <contact name="FL_calf_floor" body1="FL_calf" geom2="floor" num="1" data="found"/>
     <contact name="RR_hip_floor" body1="RR_hip" geom2="floor" num="1" data="found"/>
-    <contact name="RR_thigh_floor" body1="RR_thigh" geom2="floor" num="1" data="found"/>
-    <contact name="RR_calf_floor" body1="RR_calf" geom2="floor" num="1" data="found"/>
     <contact name="RL_hip_floor" body1="RL_hip" geom2="floor" num="1" data="found"/>
+    <contact name="FR_thigh_floor" body1="FR_thigh" geom2="floor" num="1" data="found"/>
+    <contact name="FL_thigh_floor" body1="FL_thigh" geom2="floor" num="1" data="found"/>
+    <contact name="RR_thigh_floor" body1="RR_thigh" geom2="floor" num="1" data="found"/>
     <contact name="RL_thigh_floor" body1="RL_thigh" geom2="floor" num="1" data="found"/>
+    <contact name="FR_calf_floor" body1="FR_calf" geom2="floor" num="1" data="found"/>
+    <contact name="FL_calf_floor" body1="FL_calf" geom2="floor" num="1" data="found"/>
+    <contact name="RR_calf_floor" body1="RR_calf" geom2="floor" num="1" data="found"/>
     <contact name="RL_calf_floor" body1="RL_calf" geom2="floor" num="1" data="found"/>
   </sensor>
 

@@ -136,10 +136,10 @@ class A1Batch:
             ("foot_force", f"{first}_foot_touch", f"{last}_foot_touch"),
             ("base_axes", "base_xaxis", "base_zaxis"),
             ("body_floor", "trunk_floor", f"{last}_calf_floor"),
+            ("base_floor", "trunk_floor", f"{last}_thigh_floor"),   # a1.xml lists the calves last
         ):
             self._slices[key] = slice(self._slices[start].start, self._slices[stop].stop)
-        self._base_floor = np.array([self._slices[n].start for n in self._slices
-                                     if n.endswith("_floor") and not n.endswith("calf_floor") and n != "body_floor"])
+        self._opts = [m.opt for m in self.models]   # each access of `model.opt` builds a new wrapper
         self._sensors = np.zeros((self.num, model.nsensordata))
         threads = min(self.num, sim_threads())
         self._slices_of_robots = [range(k, self.num, threads) for k in range(threads)]
@@ -274,7 +274,7 @@ class A1Batch:
         else:
             for done in [self._pool.submit(self._step_robots, robots, joint_targets) for robots in self._slices_of_robots]:
                 done.result()
-        unstable = [i for i, data in enumerate(self.datas) if data.warning[_UNSTABLE].number]
+        unstable = [i for i, data in enumerate(self.datas) if data.warning.number[_UNSTABLE]]
         if unstable:
             raise SkillswitchError(f"the simulation of robot {unstable[0]} went unstable (non-finite or huge "
                                    "accelerations, which MuJoCo answers by resetting the robot): a force or setting is "
@@ -284,21 +284,22 @@ class A1Batch:
 
     def _step_robots(self, robots: range, joint_targets: np.ndarray) -> None:
         for i in robots:
-            model, data = self.models[i], self.datas[i]
-            data.ctrl[:] = joint_targets[i]
-            model.opt.disableflags |= _SENSORS_OFF
+            data, opt = self.datas[i], self._opts[i]
+            data.ctrl = joint_targets[i]
+            opt.disableflags |= _SENSORS_OFF
             self._advance(i, SUBSTEPS - 1)
-            model.opt.disableflags &= ~_SENSORS_OFF
+            opt.disableflags &= ~_SENSORS_OFF
             self._advance(i, 1)
             self._sensors[i] = data.sensordata
 
     def _advance(self, i: int, nstep: int) -> None:
         """`nstep` physics steps of robot i, ending its push when it runs out."""
         model, data = self.models[i], self.datas[i]
-        left = int(self._push_left[i])
+        left = self._push_left[i]
         if not left:
-            mujoco.mj_step(model, data, nstep=nstep)
+            mujoco.mj_step(model, data, nstep)
             return
+        left = int(left)
         pushed = min(left, nstep)
         data.xfrc_applied[self._trunk_id, :3] = self._push_force[i]
         mujoco.mj_step(model, data, nstep=pushed)
@@ -321,12 +322,13 @@ class A1Batch:
         # rows of the reshaped block are the base axes; transposed, they are columns
         rot = s[:, sl["base_axes"]].reshape(n, 3, 3).transpose(0, 2, 1)
         v, w = s[:, sl["base_linvel"]], s[:, sl["base_angvel"]]
-        # heading frame: rotate the floor-plane velocity by minus the yaw
-        hx, hy = rot[:, 0, 0], rot[:, 1, 0]
-        inv_norm = 1.0 / np.maximum(np.hypot(hx, hy), 1e-9)
-        v_heading = np.empty_like(v)
-        v_heading[:, 0] = (hx * v[:, 0] + hy * v[:, 1]) * inv_norm
-        v_heading[:, 1] = (hx * v[:, 1] - hy * v[:, 0]) * inv_norm
+        # heading frame: the floor-plane velocity rotated by minus the yaw, as complex numbers
+        # (vx + i vy) conj(h) / |h|, h = hx + i hy the trunk's x axis on the floor plane
+        x_axis, v_xy = s[:, sl["base_xaxis"].start:sl["base_xaxis"].start + 2], v[:, :2]
+        h = x_axis.view(np.complex128)[:, 0]
+        v_heading = np.empty((n, 3))
+        v_heading[:, :2].view(np.complex128)[:, 0] = np.divide(
+            np.multiply(v_xy.view(np.complex128)[:, 0], np.conjugate(h)), np.maximum(np.abs(h), 1e-9))
         v_heading[:, 2] = v[:, 2]
         return RobotState(
             base_pos=s[:, sl["base_pos"]],
@@ -340,11 +342,11 @@ class A1Batch:
             foot_pos=s[:, sl["foot_pos"]].reshape(n, 4, 3),
             foot_vel=s[:, sl["foot_vel"]].reshape(n, 4, 3),
             foot_force=foot_force,
-            foot_contact=foot_force > FOOT_CONTACT_FORCE_N,
+            foot_contact=np.greater(foot_force, FOOT_CONTACT_FORCE_N),
             # ufunc reductions: ndarray.any's Python wrapper costs as much as the work at N = 1
             body_contact=np.logical_or.reduce(s[:, sl["body_floor"]], axis=1),
-            base_contact=np.logical_or.reduce(s.take(self._base_floor, axis=1), axis=1),
-            gravity_base=-rot[:, 2, :],
+            base_contact=np.logical_or.reduce(s[:, sl["base_floor"]], axis=1),
+            gravity_base=np.negative(s[:, sl["up_base"]]),
             lin_vel_heading=v_heading,
-            yaw_rate=np.vecdot(rot[:, 2, :], w),
+            yaw_rate=s[:, sl["ang_vel_world"].stop - 1],
         )

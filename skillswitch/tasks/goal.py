@@ -251,6 +251,7 @@ class GoalTask:
         self.action_scale = np.tile(np.asarray(config.action_scale), 4)
         total = sum(config.rest_weights.values())
         self.rest_weights = {t: config.rest_weights[t] / total for t in R_E_TERMS}
+        self.rest_reward = rewards.WeightedSum(self.rest_weights)
         self.goal_xy = np.zeros((self.num, 2))
         self.steps = np.zeros(self.num, dtype=np.int64)
         self.x1, self.x2 = config.x1, config.x2   # the thresholds training uses (the CMA-ES mean)
@@ -336,13 +337,19 @@ class GoalTask:
         self.goal_xy[np.atleast_1d(idx)] = goal_xy
 
     # ---------------------------------------------------------------- stepping
+    def rest_terms(self, s: RobotState) -> dict[str, np.ndarray]:
+        """r_e's terms by name (R_E_TERMS, and the foot-contact term), (N,) each."""
+        c = self.config
+        errors = {**rewards.posture_errors(s, c.base_height_target, c.foot_swing_height),
+                  "foot_placement": rewards.foot_placement_gait.error(s)}
+        return {**rewards.rbf_terms(errors, rewards.RBF_ALPHAS), **rewards.contact_terms(s)}
+
     def components(self, s: RobotState, desired: dict[str, np.ndarray], fell: np.ndarray) -> dict[str, np.ndarray]:
         """The reward's components by name (COMPONENTS), (N,) each: r_g, r_e, the contact match
         under each switch pattern and standing, and `fell`."""
         c = self.config
         out = {"r_g": rewards.goal_tracking(s, self.goal_xy, c.base_height_target, c.speed_cap, c.normalized_goal_reward),
-               "r_e": rewards.weighted_sum({**rewards.posture_terms(s, c.base_height_target, c.foot_swing_height),
-                                            "foot_placement": rewards.foot_placement_gait(s)}, self.rest_weights)}
+               "r_e": self.rest_reward(self.rest_terms(s))}
         for name in SWITCH_PATTERNS:
             out[f"match_{name}"] = rewards.reference_contact(s.foot_contact, desired[name])
         out["match_stand"] = rewards.reference_contact(s.foot_contact, self._standing)

@@ -34,7 +34,8 @@ class ObservationLayout:
         return name in self.names
 
     @cached_property
-    def _slices(self) -> dict[str, slice]:
+    def slices(self) -> dict[str, slice]:
+        """Every block's slice by name (`slice(name)` for one, with a clear error)."""
         out, start = {}, 0
         for name, size in self.blocks:
             out[name] = slice(start, start + size)
@@ -43,13 +44,18 @@ class ObservationLayout:
 
     def slice(self, name: str) -> slice:
         """Where block `name` lies in the observation (KeyError if this layout has none)."""
-        if name not in self._slices:
+        if name not in self.slices:
             raise KeyError(f"observation layout {list(self.names)} has no block {name!r}")
-        return self._slices[name]
+        return self.slices[name]
 
     def indices(self, names: Iterable[str]) -> tuple[int, ...]:
         """The observation indices of blocks `names`, in the order given."""
         return tuple(i for name in names for i in range(self.slice(name).start, self.slice(name).stop))
+
+    @cached_property
+    def state_writers(self) -> tuple:
+        """(slice, reading) of each of STATE_BLOCKS, for `write_state` (looked up once)."""
+        return tuple((self.slice(name), READINGS[name]) for name, _ in STATE_BLOCKS)
 
     def to_list(self) -> list[list]:
         """`[[name, size], ...]`, as saved-policy metadata records it."""
@@ -73,8 +79,8 @@ READINGS = {
 
 def write_state(obs, layout: ObservationLayout, s) -> None:
     """Fill `layout`'s STATE_BLOCKS of `obs` (N, dim) from the RobotState `s`."""
-    for name, _ in STATE_BLOCKS:
-        obs[:, layout.slice(name)] = READINGS[name](s)
+    for where, read in layout.state_writers:
+        obs[:, where] = read(s)
 
 
 # The velocity estimator (`policies.estimator`): what it estimates, and what it reads: every

@@ -29,12 +29,13 @@ def observe(s: RobotState, phase: np.ndarray | None, yaw_rate_command: np.ndarra
     layout = skill_layout(phase is not None, yaw_rate_command is not None, previous_action is not None)
     obs = np.empty((s.num, layout.dim), dtype=np.float32)
     write_state(obs, layout, s)
+    slices = layout.slices
     if phase is not None:
-        phase_features(phase, out=obs[:, layout.slice("phase_sin_cos")])
+        phase_features(phase, out=obs[:, slices["phase_sin_cos"]])
     if yaw_rate_command is not None:
-        obs[:, layout.slice("yaw_rate_command")] = yaw_rate_command[:, None]
+        obs[:, slices["yaw_rate_command"]] = yaw_rate_command[:, None]
     if previous_action is not None:
-        obs[:, layout.slice("previous_action")] = previous_action
+        obs[:, slices["previous_action"]] = previous_action
     return obs
 
 
@@ -46,11 +47,11 @@ def joint_targets(actions: np.ndarray, action_scale: np.ndarray, num: int) -> np
     if actions.shape != (num, NUM_JOINTS) or actions.dtype.kind not in "biuf":
         raise SkillswitchError(f"actions must be numbers of shape ({num}, {NUM_JOINTS}), got {actions.dtype} "
                                f"of shape {actions.shape}")
-    finite = np.logical_and.reduce(np.isfinite(actions), axis=1)
-    if not np.logical_and.reduce(finite):
-        raise SkillswitchError(f"actions must be finite; robot(s) {np.flatnonzero(~finite).tolist()} got NaN or "
-                               "infinite values")
-    return NOMINAL_POSE + action_scale * np.minimum(np.maximum(actions, -1.0), 1.0)
+    finite = np.isfinite(actions)
+    if not np.logical_and.reduce(finite, axis=None):
+        bad = np.flatnonzero(~np.logical_and.reduce(finite, axis=1)).tolist()
+        raise SkillswitchError(f"actions must be finite; robot(s) {bad} got NaN or infinite values")
+    return np.add(np.multiply(np.minimum(np.maximum(actions, -1.0), 1.0), action_scale), NOMINAL_POSE)
 
 
 class SkillTask:
@@ -78,6 +79,8 @@ class SkillTask:
         self.pushes = (RandomPushes(self.num, config.push_force, config.push_duration_s, config.push_interval_s, self.rng)
                        if config.push_force > 0 else None)
         self.desired_contact = np.zeros((self.num, 4), dtype=bool)
+        self.rbf_alphas = {**rewards.RBF_ALPHAS, "velocity": config.velocity_alpha}
+        self.reward = rewards.WeightedSum(config.weights)
         self._never = np.zeros(self.num, dtype=bool)
         self._never.setflags(write=False)
 
@@ -124,21 +127,22 @@ class SkillTask:
         """Table 1's terms and the action rate by name (rewards.TERM_NAMES), unweighted, (N,) each."""
         c = self.config
         turning = self.yaw_rate_command is not None
-        terms = rewards.posture_terms(s, c.base_height_target, c.foot_swing_height)
+        errors = rewards.posture_errors(s, c.base_height_target, c.foot_swing_height)   # the RBF terms'
+        terms = rewards.contact_terms(s)
         if self.target_velocity is None:
             terms["velocity"] = rewards.velocity_maximizing(s, c.speed_cap, heading_frame=turning)
         else:
-            terms["velocity"] = rewards.velocity_tracking(s, self.target_velocity, c.velocity_alpha, heading_frame=turning)
+            errors["velocity"] = rewards.velocity_error(s, self.target_velocity, heading_frame=turning)
         if self.pattern is None:
-            terms["foot_placement"] = rewards.foot_placement_recovery(s, self.nominal_feet_base)
+            errors["foot_placement"] = rewards.foot_placement_recovery.error(s, self.nominal_feet_base)
             terms["reference_contact"] = np.zeros(s.num)
         else:
-            terms["foot_placement"] = rewards.foot_placement_gait(s)
+            errors["foot_placement"] = rewards.foot_placement_gait.error(s)
             terms["reference_contact"] = rewards.reference_contact(s.foot_contact, self.desired_contact,
                                                                    c.per_foot_contact_reward)
-        terms["yaw_rate"] = rewards.yaw_rate(s, 0.0 if self.yaw_rate_command is None else self.yaw_rate_command)
-        terms["action_rate"] = rewards.action_rate(actions, self.previous_action)
-        return terms
+        errors["yaw_rate"] = rewards.yaw_rate.error(s, 0.0 if self.yaw_rate_command is None else self.yaw_rate_command)
+        errors["action_rate"] = rewards.action_rate.error(actions, self.previous_action)
+        return {**rewards.rbf_terms(errors, self.rbf_alphas), **terms}
 
     def fallen(self, s: RobotState) -> np.ndarray:
         return is_fallen(s, self.cos_fall_tilt)
@@ -165,7 +169,7 @@ class SkillTask:
             truncated &= ~terminated
         else:
             terminated = self._never
-        return self.observe(s), rewards.weighted_sum(terms, self.config.weights), terminated, truncated, info
+        return self.observe(s), self.reward(terms), terminated, truncated, info
 
 
 def policy_metadata(task: SkillTask, run_config: dict | None = None) -> dict:
