@@ -1,20 +1,24 @@
-# Run config for `skillswitch train pace --config configs/pace.yaml`.
+# Run config for `skillswitch train pace --config configs/pace.yaml`: one stage, from scratch,
+# 2e5 env steps at 0.6 updates per env step (docs/experiments.md, "Training speed": no falls,
+# classified pace, contact match 0.83-0.84 on training seeds 0 and 1, 117k updates in 14.3 min).
 # Sections: train (the loop), task (skillswitch.tasks.TaskConfig), sac (skillswitch.learn.sac.SACConfig).
-# Paper defaults: batch 128, lr 3e-4, weight decay 1e-6, tau 0.001, gamma 0.955,
-# 5000 env steps per epoch. LayerNorm critics (docs/design.md, "SAC budgets").
-# init_alpha 0.05: rewards are at most ~1 per step, so alpha = 1 would let the entropy
-# bonus swamp them for the ~10k updates auto-tuning needs to bring it down.
+# Paper defaults but lr 1e-3 and tau 5e-3 (the paper's 3e-4 and 1e-3 need ~3x the updates):
+# batch 128, weight decay 1e-6, gamma 0.955, 5000 env steps per epoch.  At 0.3 updates per env
+# step the pace's contact match scattered from 0.49 to 0.83 over recipes and seeds; at 0.6 it is
+# 0.83-0.84.  LayerNorm critics (docs/design.md, "SAC budgets").  init_alpha 0.05: rewards are at
+# most ~1 per step, so alpha = 1 would let the entropy bonus swamp them for the ~10k updates
+# auto-tuning needs to bring it down.
 # Against control-rate chatter (stance feet tapping at 12.5 Hz, knee targets flipping
 # sign every 40 ms): the previous action is observed and the action-rate term weighted
 # 0.2. A yaw-rate command in [-1, 1] rad/s (tracking weighted 0.15) lets the
 # multi-skill stage steer it.
 skill: pace
 train:
-  steps: 400000
+  steps: 200000
   num_envs: 8
   epoch_steps: 5000
   warmup_steps: 5000
-  updates_per_step: 0.5
+  updates_per_step: 0.6
   updates_per_call: 50
   replay_size: 1000000
   save_replay: true
@@ -74,9 +78,9 @@ sac:
   - 256
   - 256
   batch_size: 128
-  lr: 0.0003
+  lr: 0.001
   weight_decay: 1.0e-06
-  tau: 0.001
+  tau: 0.005
   gamma: 0.955
   init_alpha: 0.05
   target_entropy: null

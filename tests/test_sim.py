@@ -54,6 +54,30 @@ def test_frames_of_a_yawed_moving_robot():
     assert not s.foot_contact.any() and not s.body_contact.any()
 
 
+
+def test_frames_of_a_tilted_spinning_robot_match_its_rotation():
+    """Gravity, yaw rate and heading velocity (read from sensors or a complex product) against
+    the same quantities computed from the base rotation by hand."""
+    sim = A1Batch(1)
+    model, data = sim.models[0], sim.datas[0]
+    q = np.array([0.9, 0.2, -0.3, 0.25])
+    data.qpos[2] = 1.0
+    data.qpos[3:7] = q / np.linalg.norm(q)
+    data.qvel[:3] = (0.7, -1.1, 0.3)
+    data.qvel[3:6] = (0.4, -0.6, 0.9)   # base frame
+    mujoco.mj_forward(model, data)
+    s = sim._refresh([0])
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, data.qpos[3:7])
+    rot = rot.reshape(3, 3)
+    np.testing.assert_allclose(s.base_rot[0], rot, atol=1e-9)
+    np.testing.assert_allclose(s.gravity_base[0], rot.T @ [0.0, 0.0, -1.0], atol=1e-9)
+    np.testing.assert_allclose(s.yaw_rate[0], (rot @ data.qvel[3:6])[2], atol=1e-9)
+    yaw = np.arctan2(rot[1, 0], rot[0, 0])
+    heading = np.array([[np.cos(yaw), np.sin(yaw), 0.0], [-np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
+    np.testing.assert_allclose(s.lin_vel_heading[0], heading @ data.qvel[:3], atol=1e-9)
+    assert abs(s.gravity_base[0, 2] + 1.0) > 0.1 and abs(s.lin_vel_heading[0, 1]) > 0.1   # not a trivial pose
+
 def test_fallen_reset_starts_on_the_ground():
     sim = A1Batch(4)
     rng = np.random.default_rng(0)
