@@ -1,17 +1,21 @@
-# Stage 1 of the gallop (straight, no turn command): `skillswitch train gallop --config configs/gallop.yaml`
-# trains it first, into OUT/init-run, and then stage 2 from it.
-# Sections: train (the loop), task (skillswitch.tasks.TaskConfig), sac (skillswitch.learn.sac.SACConfig).
-# Paper defaults: batch 128, lr 3e-4, weight decay 1e-6, tau 0.001, gamma 0.955,
-# 5000 env steps per epoch. LayerNorm critics (docs/design.md, "SAC budgets").
-# init_alpha 0.05: rewards are at most ~1 per step, so alpha = 1 would let the entropy
-# bonus swamp them for the ~10k updates auto-tuning needs to bring it down.
+# Stage 1 of the gallop recipe (`configs/gallop.yaml` runs it first, into OUT/init-run): the pattern,
+# from scratch, 1e5 env steps at 0.3 updates per env step.  Sections: train (the loop), task
+# (skillswitch.tasks.TaskConfig), sac (skillswitch.learn.sac.SACConfig).
+# Paper defaults but lr 1e-3 and tau 5e-3 (the paper's 3e-4 and 1e-3 need ~3x the updates): batch
+# 128, weight decay 1e-6, gamma 0.955, 5000 env steps per epoch.  LayerNorm critics (docs/design.md,
+# "SAC budgets").  init_alpha 0.05: rewards are at most ~1 per step, so alpha = 1 would let the
+# entropy bonus swamp them for the ~10k updates auto-tuning needs.
+# The contact term weighted 0.95 instead of Table 2's 0.476 and speed 0.40 instead of 0.17: with
+# both at Table 2's weights the gallop learned its pattern only in 400k steps; in one stage with
+# speed first (0.8) it ran fast and unclassified (docs/experiments.md, "Training speed").
+# A yaw-rate command in [-1, 1] rad/s (tracking weighted 0.15) lets the multi-skill stage steer it.
 skill: gallop
 train:
-  steps: 400000
+  steps: 100000
   num_envs: 8
   epoch_steps: 5000
   warmup_steps: 5000
-  updates_per_step: 0.5
+  updates_per_step: 0.3
   updates_per_call: 50
   replay_size: 1000000
   save_replay: true
@@ -45,30 +49,33 @@ task:
   foot_swing_height: 0.08
   target_speed: 2.5
   velocity_alpha: -4.0
-  speed_curriculum_lead: 0.3
+  speed_curriculum_lead: 0.4
   speed_curriculum_start: 0.5
   speed_cap: 4.0
   per_foot_contact_reward: false
   weights:
     orientation: 0.068
     height: 0.068
-    velocity: 0.17
+    velocity: 0.4
     torque: 0.017
     joint_velocity: 0.017
     body_contact: 0.048
     foot_contact: 0.0
     foot_placement: 0.034
     swing_stance: 0.034
-    yaw_rate: 0.068
-    reference_contact: 0.476
+    yaw_rate: 0.15
+    reference_contact: 0.95
+  yaw_rate_command_range:
+  - -1.0
+  - 1.0
 sac:
   hidden:
   - 256
   - 256
   batch_size: 128
-  lr: 0.0003
+  lr: 0.001
   weight_decay: 1.0e-06
-  tau: 0.001
+  tau: 0.005
   gamma: 0.955
   init_alpha: 0.05
   target_entropy: null

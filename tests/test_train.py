@@ -297,7 +297,10 @@ def test_a_config_extends_its_base_and_states_only_what_it_changes(tmp_path):
     configs = Path(__file__).resolve().parents[1] / "configs"
     stage1, stage2 = run_config("gallop", configs / "gallop-stage1.yaml"), run_config("gallop", configs / "gallop.yaml")
     assert stage2.sac == stage1.sac and stage2.train.num_envs == stage1.train.num_envs
-    assert stage2.task.yaw_rate_command_range == (-1.0, 1.0) and stage2.task.weights["yaw_rate"] == 0.15
+    assert stage2.task.yaw_rate_command_range == stage1.task.yaw_rate_command_range == (-1.0, 1.0)
+    assert (stage1.task.weights["velocity"], stage2.task.weights["velocity"]) == (0.4, 0.8)
+    assert (stage1.task.weights["yaw_rate"], stage2.task.weights["yaw_rate"]) == (0.15, 0.3)
+    assert stage1.train.steps + stage2.train.steps <= 200_000   # the speed issue's budget
 
 
 def test_both_trainees_are_what_the_training_loop_takes(random_experts_dir, tmp_path):
