@@ -1,6 +1,7 @@
 # Run config for `skillswitch train bound --config configs/bound.yaml`: one stage, from scratch,
 # 2e5 env steps (docs/experiments.md, "Training speed": no falls, classified bound, contact match
-# 0.79-0.80 on three unseen seeds at training seed 0 and 0.69-0.70 at seed 1, in 5.7-6.3 min).  Sections: train (the
+# 0.79-0.80 on three unseen seeds at training seed 0, 0.69-0.70 at seed 1, 0.64 at seed 2, in
+# 5.7-9.4 min).  Sections: train (the
 # loop), task (skillswitch.tasks.TaskConfig), sac (skillswitch.learn.sac.SACConfig).
 # Paper defaults but lr 1e-3 and tau 5e-3 (the paper's 3e-4 and 1e-3 need ~3x the updates):
 # batch 128, weight decay 1e-6, gamma 0.955, 5000 env steps per epoch, 0.3 updates per env step.
