@@ -1,6 +1,6 @@
 # Run config for `skillswitch train pace --config configs/pace.yaml`: one stage, from scratch,
 # 2e5 env steps at 0.6 updates per env step (docs/experiments.md, "Training speed": no falls,
-# classified pace, contact match 0.83-0.84 on training seeds 0 and 1, 117k updates in 14.3 min).
+# classified pace, contact match 0.83-0.91 on training seeds 0-2, 117k updates in 14.3-16.8 min).
 # Sections: train (the loop), task (skillswitch.tasks.TaskConfig), sac (skillswitch.learn.sac.SACConfig).
 # Paper defaults but lr 1e-3 and tau 5e-3 (the paper's 3e-4 and 1e-3 need ~3x the updates):
 # batch 128, weight decay 1e-6, gamma 0.955, 5000 env steps per epoch.  At 0.3 updates per env
