@@ -105,16 +105,12 @@ def height(s: RobotState, target: float) -> np.ndarray:
     return squared_error(s.base_pos[:, 2], target)
 
 
-def velocity_error(s: RobotState, target: np.ndarray, heading_frame: bool = False) -> np.ndarray:
-    """The velocity term's squared error (its alpha is the task's `velocity_alpha`)."""
-    return squared_error(s.lin_vel_heading if heading_frame else s.lin_vel_world, target)
-
-
-def velocity_tracking(s: RobotState, target: np.ndarray, alpha: float = ALPHA_VELOCITY,
-                      heading_frame: bool = False) -> np.ndarray:
+@rbf_term(ALPHA_VELOCITY)
+def velocity_tracking(s: RobotState, target: np.ndarray, heading_frame: bool = False) -> np.ndarray:
     """Base velocity against a target velocity (trot, pace, bound, recovery): in the world
-    frame (Table 1, the robot runs along +x) or, for a turning robot, the heading frame."""
-    return np.exp(alpha * velocity_error(s, target, heading_frame))
+    frame (Table 1, the robot runs along +x) or, for a turning robot, the heading frame.  Its
+    alpha here is Table 1's; a task gives its own (`velocity_alpha`) to `rbf_terms`."""
+    return squared_error(s.lin_vel_heading if heading_frame else s.lin_vel_world, target)
 
 
 def velocity_maximizing(s: RobotState, cap: float, heading_frame: bool = False) -> np.ndarray:

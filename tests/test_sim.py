@@ -54,7 +54,6 @@ def test_frames_of_a_yawed_moving_robot():
     assert not s.foot_contact.any() and not s.body_contact.any()
 
 
-
 def test_frames_of_a_tilted_spinning_robot_match_its_rotation():
     """Gravity, yaw rate and heading velocity (read from sensors or a complex product) against
     the same quantities computed from the base rotation by hand."""
@@ -77,6 +76,7 @@ def test_frames_of_a_tilted_spinning_robot_match_its_rotation():
     heading = np.array([[np.cos(yaw), np.sin(yaw), 0.0], [-np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
     np.testing.assert_allclose(s.lin_vel_heading[0], heading @ data.qvel[:3], atol=1e-9)
     assert abs(s.gravity_base[0, 2] + 1.0) > 0.1 and abs(s.lin_vel_heading[0, 1]) > 0.1   # not a trivial pose
+
 
 def test_fallen_reset_starts_on_the_ground():
     sim = A1Batch(4)

@@ -242,9 +242,9 @@ class A1Batch:
                 data.qpos[7:] = rng.uniform(JOINT_LOWER, JOINT_UPPER)
                 data.ctrl[:] = data.qpos[7:]
                 self._clear_push(i)
-                model.opt.disableflags |= _SENSORS_OFF  # nobody reads the fall itself
+                self._opts[i].disableflags |= _SENSORS_OFF  # nobody reads the fall itself
                 mujoco.mj_step(model, data, nstep=settle_steps)
-                model.opt.disableflags &= ~_SENSORS_OFF
+                self._opts[i].disableflags &= ~_SENSORS_OFF
                 mujoco.mj_forward(model, data)
                 if data.sensordata[body_floor].any() or data.xmat[self._trunk_id][8] < cos_down:
                     break

@@ -132,7 +132,7 @@ class SkillTask:
         if self.target_velocity is None:
             terms["velocity"] = rewards.velocity_maximizing(s, c.speed_cap, heading_frame=turning)
         else:
-            errors["velocity"] = rewards.velocity_error(s, self.target_velocity, heading_frame=turning)
+            errors["velocity"] = rewards.velocity_tracking.error(s, self.target_velocity, heading_frame=turning)
         if self.pattern is None:
             errors["foot_placement"] = rewards.foot_placement_recovery.error(s, self.nominal_feet_base)
             terms["reference_contact"] = np.zeros(s.num)
