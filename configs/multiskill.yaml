@@ -1,12 +1,12 @@
 # Run config for `skillswitch train-multiskill --experts policies --config configs/multiskill.yaml`.
 # Sections: train (the loop), goal (skillswitch.tasks.goal.GoalConfig), sac (SACConfig),
 # composite (gating network), switch (CMA-ES, skillswitch.learn.switching.SwitchSearchConfig).
-# One RL iteration = one epoch: 1000 steps on 8 robots is half a 10 s episode per robot.  The
-# search waits 200 iterations (200k env steps) for the gating network to walk to goals and read the
-# thresholds it is told, then runs a generation every 10.  Not yet a working from-scratch recipe:
-# at 300k env steps its gating network still lost goal tracking whenever it galloped, so the search
-# moved to the trot everywhere (docs/experiments.md, runs multiskill-e and -f); the shipped
-# composite came from 1.5M steps of warm-started runs (policies/multiskill/config.yaml).
+# One RL iteration = one epoch: 1000 steps on 8 robots is half a 10 s episode per robot.
+# From scratch in one run: the gating network observes its thresholds and trains on every feasible
+# pair (each episode's drawn uniformly), then CMA-ES searches the trained policy, fixed, on one set
+# of episodes until it converges (docs/design.md, "Switch discovery"; a search during training
+# moved to the trot everywhere before the gating network had learned the gallop, runs multiskill-e
+# and -f in docs/experiments.md).
 train:
   steps: 400000
   num_envs: 8
@@ -33,8 +33,8 @@ goal:
   # each fall (down after 0.5 s on its feet) costs 3, ~7 steps of reward: in the paper's r a fall
   # costs only the steps it loses, and the composite stumbled at the bound -> trot switch
   fall_penalty: 3.0
-  # the gating network sees each episode's (x1, x2), drawn from the CMA-ES search distribution:
-  # blind to them, it hears of a candidate only through K updates and the fitness is noise
+  # the gating network sees each episode's (x1, x2): blind to them, it hears of a candidate only
+  # through K updates and the fitness is noise
   observe_thresholds: true
   weight_goal: 0.6
   weight_contact: 0.2
@@ -48,16 +48,21 @@ composite:
 switch:
   # paper: population 50, sigma 1 m, start (2, 5), bounds [0, 15], a generation per 20 RL
   # iterations, fitness -sum r_g, each candidate trained before it is scored
-  population: 8
+  population: 6
   sigma0: 1.0
   x0: [2.0, 5.0]
-  bounds: [0.0, 15.0]
-  warmup_iterations: 200
-  rl_iterations_per_generation: 10
+  # x1 at least 0.5 m and x2 at most 12 m: the trot keeps a near band beyond the 0.5 m that counts
+  # as reached, the gallop a far band of at least 3 m of the 15 m goal range
+  bounds: [0.5, 12.0]
+  schedule: after_training
+  generations: 25
+  stop_std: 0.15
   # ours (docs/design.md, "CMA-ES fitness"): the gating network observes its thresholds, so a
-  # candidate is the current policy told them, on E episodes all candidates share
+  # candidate is the trained policy told them, on E episodes every candidate of every generation
+  # shares: one fixed landscape, which CMA-ES converges on
   candidate_fitness: rollout
-  eval_episodes: 16
+  eval_episodes: 64
+  fixed_episodes: true
   # the training reward without its contact-pattern term: goal tracking, r_e's price on torque,
   # joint speed and posture, and the fall cost (docs/design.md, "Switch discovery"); -sum r pays
   # a candidate for agreeing with its own contact pattern
@@ -66,19 +71,17 @@ switch:
   # steps of mid bands 0.6-1.5 m wide (the gating hands over more slowly than the robot crosses them)
   min_gap: 2.0
   common_random_numbers: true
-  # the training episodes' thresholds: half from the search distribution, spread by at least 0.5 m
-  # once CMA-ES narrows, half from every feasible pair (a first run drawing all of them from the
-  # search locked into trotting everywhere, docs/experiments.md)
-  train_std_min: 0.5
-  train_uniform_fraction: 0.5
+  # every training episode's thresholds uniform over the feasible pairs (x2 - x1 >= min_gap)
+  train_uniform_fraction: 1.0
   executor: process
   workers: 2
 sac:
   hidden: [256, 256]
   batch_size: 128
-  lr: 0.0003
+  # the experts' learner (docs/design.md, "SAC budgets"): the paper's 3e-4 and 1e-3 need ~3x the updates
+  lr: 0.001
   weight_decay: 1.0e-06
-  tau: 0.001
+  tau: 0.005
   gamma: 0.955
   init_alpha: 0.05
   critic_layernorm: true

@@ -57,6 +57,15 @@ def _add_acting_device() -> None:
         os.environ["XLA_FLAGS"] = (flags + " --xla_force_host_platform_device_count=2").strip()
 
 
+def _one_blas_thread() -> None:
+    """One OpenBLAS thread for numpy, set before numpy is first imported: its matrix products here
+    are small (a policy's MLP on at most a few hundred robots), and a pool of BLAS threads that
+    wakes beside MuJoCo's stepping threads ran a composite's rollout 3-4x slower (docs/design.md,
+    "Switch discovery").  An OPENBLAS_NUM_THREADS the user set is kept."""
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+
+_one_blas_thread()
 _choose_headless_gl()
 _enable_compilation_cache()
 _add_acting_device()

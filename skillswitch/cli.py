@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from functools import partial
 from pathlib import Path
 
 from skillswitch import jsonio
@@ -398,8 +399,7 @@ def _report_all(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep_thresholds(args: argparse.Namespace) -> int:
-    from skillswitch.evaluate.sweep import (cma_path, grid_pairs, landscape_figure, parse_axis, parse_pairs,
-                                            sweep_thresholds)
+    from skillswitch.evaluate.sweep import grid_pairs, parse_axis, parse_pairs, sweep_thresholds, write_landscape
     from skillswitch.learn.executors import executor_options, make_executor
 
     if args.pairs is not None:
@@ -411,18 +411,11 @@ def _cmd_sweep_thresholds(args: argparse.Namespace) -> int:
     else:
         pairs = grid_pairs(parse_axis(args.x1, "x1"), parse_axis(args.x2, "x2"))
     reference = parse_pairs(args.reference)[0] if args.reference else None
-    out = Path(args.out) if args.out else None
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
     with make_executor(args.executor, **executor_options(args.executor, args.workers)) as executor:
-        result = sweep_thresholds(args.policy, pairs, args.episodes, args.seed, args.objective, reference, executor,
-                                  in_flight=args.workers if args.executor != "serial" else 1,
-                                  progress_bar=not args.quiet)
-    if out is not None:
-        from skillswitch.npzio import write_text_atomic
-
-        write_text_atomic(out / "sweep.json", jsonio.dumps(result, indent=1) + "\n")
-        landscape_figure(result, out / "landscape.png", cma_path(args.policy))
+        sweep = partial(sweep_thresholds, args.policy) if args.out is None else \
+            partial(write_landscape, args.policy, args.out)
+        result = sweep(pairs, args.episodes, args.seed, args.objective, reference, executor,
+                       in_flight=args.workers if args.executor != "serial" else 1, progress_bar=not args.quiet)
     if args.json:
         return _print_result(result, True)
     rows = [f"{'x1':>6} {'x2':>6} {'mean':>9} {'paired_se':>9} {'reach':>6} {'falls':>6}  band_follow near/mid/far"]
@@ -446,7 +439,8 @@ def _cmd_discover_thresholds(args: argparse.Namespace) -> int:
 
     settings = load_yaml(args.config) if args.config else {}
     flags = {"population": args.population, "sigma0": args.sigma0, "eval_episodes": args.eval_episodes,
-             "seed": args.seed, "fitness": args.objective}
+             "seed": args.seed, "fitness": args.objective, "generations": args.generations,
+             "stop_std": args.stop_std}
     settings.update({k: v for k, v in flags.items() if v is not None})
     policy = load_multiskill(args.policy)
     settings.setdefault("fitness", policy_objective(policy))
@@ -454,7 +448,7 @@ def _cmd_discover_thresholds(args: argparse.Namespace) -> int:
     settings["candidate_fitness"] = "rollout"
     config = switch_search_config(**settings)
     with make_executor(config.executor, **config.executor_options()) as executor:
-        record = discover_thresholds(args.policy, config, args.generations, args.out, executor,
+        record = discover_thresholds(args.policy, config, config.generations, args.out, executor,
                                      progress_bar=not args.quiet)
     return _print_result({"out": args.out, "objective": config.fitness, **record}, True)
 
@@ -799,15 +793,19 @@ def _add_discover_thresholds(sub) -> None:
         description=_paragraphs(
             "For a composite whose gating network observes its switch distances: CMA-ES over (x1, x2), each "
             "candidate scored by the composite told its thresholds on --eval-episodes episodes of the training task "
-            "that every candidate of a generation shares (switch.candidate_fitness rollout), on an objective of "
-            "sweep-thresholds. The policy does not change, so the fitness differences are the thresholds' alone. "
+            "that every candidate of a generation shares (switch.candidate_fitness rollout; with fixed_episodes: true "
+            "in --config, every generation the same episodes), on an objective of sweep-thresholds. The policy does "
+            "not change, so the fitness differences are the thresholds' alone. It stops after --generations, or "
+            "sooner once both thresholds' standard deviations are below --stop-std. "
             "Writes OUT/cma_history.json after every generation (rerun the same command to continue) and "
             "OUT/cma_es.png; `sweep-thresholds --policy` on a copy of the composite with the found thresholds, "
             "or `eval multiskill --x1 --x2`, checks the result on other episodes."),
         epilog="config file keys (the switch section of a multi-skill run config):\n" + describe(SwitchSearchConfig))
     discover.add_argument("--policy", required=True, help="the composite's folder (gating.npz + multiskill.json)")
     discover.add_argument("--config", help="YAML of switch-search keys (population, sigma0, x0, bounds, seed, ...)")
-    discover.add_argument("--generations", type=_integer(1), default=15, help="CMA-ES generations (default: 15)")
+    _config_option(discover, SwitchSearchConfig, "generations", note="at most this many (default: the config's, "
+                   "else 30)")
+    _config_option(discover, SwitchSearchConfig, "stop_std")
     _config_option(discover, SwitchSearchConfig, "population")
     _config_option(discover, SwitchSearchConfig, "sigma0")
     _config_option(discover, SwitchSearchConfig, "eval_episodes")

@@ -72,6 +72,10 @@ class PipelineConfig:
     video_seconds: float = field(8.0, "length of each expert's video, s (the composite's showcase is 20 s)",
                                  positive, "> 0")
     showcase_seconds: float = field(20.0, "length of the composite's showcase run and video, s", positive, "> 0")
+    landscape_episodes: int = field(50, "episodes of each cell of the composite's shipped landscape (sweep.json, "
+                                    "landscape.png: its start, its switch distances and a 5x5 grid); 0: none",
+                                    integer(0), "integer >= 0")
+    landscape_seed: int = field(2027, "seed of the landscape's episodes", integer(0), "integer >= 0")
     report_page: bool = field(True, "end with `report all` (DIR/report/index.html)", boolean, "true/false")
     report_quick: bool = field(False, "a report page that only checks it is whole (seconds, not minutes)", boolean,
                                "true/false")
@@ -126,7 +130,8 @@ def _sha256(obj: Any) -> str:
 def fingerprints(stages: list[Stage], config: PipelineConfig) -> dict[str, str]:
     """Each stage's config_sha256: its kind, its resolved recipe, the settings it reads from the
     pipeline config, and the fingerprints of the stages it is built on."""
-    settings = {"expert": ("report_episodes", "video_seconds"), "multiskill": ("report_episodes", "showcase_seconds"),
+    settings = {"expert": ("report_episodes", "video_seconds"), "multiskill": ("report_episodes", "showcase_seconds", "landscape_episodes",
+                                                                 "landscape_seed"),
                 "estimator": ("estimator_pairs", "report_episodes"), "report": ("report_quick",)}
     out: dict[str, str] = {}
     for s in stages:
@@ -237,7 +242,7 @@ def run_stage(stage: Stage, sha: str, root: str, config: PipelineConfig, executo
                      video_s=config.video_seconds, force=True)
     elif stage.kind == "multiskill":
         from skillswitch.evaluate.multiskill import multiskill_report
-        from skillswitch.learn.multiskill import MultiSkillTrainee, multiskill_run_config
+        from skillswitch.learn.multiskill import MultiSkillTrainee, multiskill_run_config, search_after_training
         from skillswitch.learn.train import has_checkpoint, training_epochs
 
         run = root / "multiskill"
@@ -245,8 +250,17 @@ def run_stage(stage: Stage, sha: str, root: str, config: PipelineConfig, executo
                                        ray_address=ray_address or None)
         _drive(training_epochs(MultiSkillTrainee(recipe, run), run, resume=has_checkpoint(run),
                                progress_bar=progress_bar, position=position), record, run, on_epoch)
+        if recipe.switch.schedule == "after_training":
+            search_after_training(run, recipe.switch, progress_bar)
         multiskill_report(run, policies / "multiskill", episodes=config.report_episodes,
                           showcase_s=config.showcase_seconds, force=True)
+        if config.landscape_episodes:
+            from skillswitch.evaluate.sweep import ship_landscape
+
+            kind = "process" if config.workers > 1 else "serial"
+            with make_executor(kind, **executor_options(kind, config.workers)) as pool:
+                ship_landscape(policies / "multiskill", config.landscape_episodes, config.landscape_seed, pool,
+                               in_flight=config.workers, progress_bar=progress_bar)
     elif stage.kind == "estimator":
         from skillswitch.learn.estimator import estimator_run_config, train_estimator
 

@@ -176,6 +176,10 @@ def test_resume_refuses_changed_experts(tmp_path, random_experts_dir, tiny_confi
     ({"composite": {"weighting": "sum"}}, "CompositeConfig.weighting = 'sum' is out of range"),
     ({"gating": {}}, "unknown run config section"),
     ({"switch": {"population": 1}}, "SwitchSearchConfig.population = 1 is out of range"),
+    ({"switch": {"schedule": "never"}}, "SwitchSearchConfig.schedule = 'never' is out of range"),
+    ({"switch": {"stop_std": 0.0}}, "SwitchSearchConfig.stop_std = 0.0 is out of range"),
+    ({"switch": {"schedule": "after_training", "train_uniform_fraction": 1.0}},
+     "after_training searches the trained policy, fixed: it needs candidate_fitness: rollout"),
 ])
 def test_bad_config_is_one_line_error(tmp_path, random_experts_dir, overrides, match):
     path = tmp_path / "bad.yaml"
@@ -418,3 +422,39 @@ def test_turning_experts_get_the_goal_bearing_as_their_turn_command(tmp_path, ti
     want_mean, want_log_std = numpy_actor_forward(policy.experts["trot"].weights, obs[:, list(inputs["trot"])])
     np.testing.assert_allclose(mean, want_mean, atol=1e-4)
     np.testing.assert_allclose(log_std, want_log_std, atol=1e-4)
+
+
+def test_a_search_after_training_runs_on_the_trained_policy_fixed_and_ships_its_converged_thresholds(
+        tmp_path, random_experts_dir):
+    """switch.schedule after_training: no generation during training (every episode's thresholds
+    uniform over the feasible pairs), then CMA-ES on the trained composite with one episode set
+    for the whole search, until both stds fall below stop_std; multiskill.json gets the search's
+    thresholds; a second --resume changes nothing."""
+    settings = {**TINY, "goal": {**TINY["goal"], "observe_thresholds": True},
+                "switch": {**TINY["switch"], "candidate_fitness": "rollout", "fitness": "energy",
+                           "schedule": "after_training", "train_uniform_fraction": 1.0, "fixed_episodes": True,
+                           "generations": 40, "stop_std": 0.3, "sigma0": 0.5, "min_gap": 0.5}}
+    config = tmp_path / "after.yaml"
+    config.write_text(yaml.safe_dump(settings))
+    run = tmp_path / "run"
+    train_multiskill(multiskill_run_config(random_experts_dir, config), run, progress_bar=False)
+    rows = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
+    assert len(rows) == 2 and not any("switch/generation" in r for r in rows)
+    history = json.loads((run / "cma_history.json").read_text())["generations"]
+    assert 1 < len(history) < 40 and max(history[-1]["stds"]) < 0.3 <= max(history[-2]["stds"])
+    assert len({g["seed"] for g in history}) == 1          # one episode set for the whole search
+    meta = load_multiskill(run).metadata
+    assert (meta["x1"], meta["x2"]) == (history[-1]["x1"], history[-1]["x2"]) != (2.0, 5.0)
+    assert meta["cma_generations"] == len(history) and meta["cma_converged"] is True
+    # every candidate scored on the fixed episodes: the same thresholds score the same in any generation
+    scored = {}
+    for g in history:
+        for x1, x2, cost in g["candidates"]:
+            assert scored.setdefault((x1, x2), cost) == cost
+    before = (run / "cma_history.json").read_text()
+    train_multiskill(multiskill_run_config(random_experts_dir, config), run, resume=True, progress_bar=False)
+    assert (run / "cma_history.json").read_text() == before
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump({**settings, "switch": {**settings["switch"], "train_uniform_fraction": 0.5}}))
+    with pytest.raises(SkillswitchError, match="after_training searches the trained policy"):
+        multiskill_run_config(random_experts_dir, bad)

@@ -20,8 +20,9 @@ COMPOSITE = {"train": {"steps": 160, "epoch_steps": 40, "warmup_steps": 0, "num_
              "goal": {"episode_steps": 40, "observe_thresholds": True},
              "sac": {"hidden": [32, 32], "batch_size": 32},
              "composite": {"gating_hidden": [32, 32], "exploration_segment_s": [0.1, 0.3]},
-             "switch": {"population": 4, "warmup_iterations": 2, "rl_iterations_per_generation": 1,
-                        "candidate_fitness": "rollout", "eval_episodes": 1, "fitness": "r_task", "executor": "serial"}}
+             "switch": {"population": 4, "schedule": "after_training", "train_uniform_fraction": 1.0,
+                        "fixed_episodes": True, "generations": 2, "candidate_fitness": "rollout", "eval_episodes": 1,
+                        "fitness": "r_task", "executor": "serial"}}
 ESTIMATOR = {"train": {"pairs": 1200, "robots": 2, "validation_robots": 1, "epochs": 2, "hidden": [16, 16],
                        "batch_size": 128}}
 RUN_STAGES = [*(f"expert/{n}" for n in EXPERTS[:-1]), "expert/gallop/stage1", "expert/gallop", "multiskill",
@@ -41,7 +42,8 @@ def write_recipes(folder):
     (folder / "estimator.yaml").write_text(yaml.safe_dump(ESTIMATOR))
     config = folder / "pipeline.yaml"
     config.write_text(yaml.safe_dump({"estimator": "estimator.yaml", "report_episodes": 1, "video_seconds": 0.2,
-                                      "showcase_seconds": 1.0, "report_quick": True}))
+                                      "showcase_seconds": 1.0, "report_quick": True,
+                                      "landscape_episodes": 2}))
     return config
 
 
@@ -79,6 +81,14 @@ def test_one_command_trains_and_ships_every_policy_and_records_each_stage(finish
         assert ev["episodes"] == 1 and 0.0 <= ev["fall_rate"] <= 1.0
     composite = json.loads((shipped / "multiskill" / "multiskill.json").read_text())
     assert composite["objective"] == "r_task" and composite["cma_generations"] == 2
+    # searched after training, the policy fixed: its landscape ships beside it, on its own objective
+    history = json.loads((shipped / "multiskill" / "cma_history.json").read_text())["generations"]
+    assert (composite["x1"], composite["x2"]) == (history[-1]["x1"], history[-1]["x2"])
+    sweep = json.loads((shipped / "multiskill" / "sweep.json").read_text())
+    cells = [(c["x1"], c["x2"]) for c in sweep["cells"]]
+    assert sweep["objective"] == "r_task" and sweep["episodes"] == 2 and sweep["reference"] == [2.0, 5.0]
+    assert cells[:2] == [(2.0, 5.0), (composite["x1"], composite["x2"])] and len(cells) == 2 + 23   # 23 grid cells with x1 < x2
+    assert sweep["cells"][0]["paired_se"] == 0.0 and (shipped / "multiskill" / "landscape.png").stat().st_size > 10000
     hashes = yaml.safe_load((out / "multiskill" / "config.yaml").read_text())["expert_sha256"]
     assert set(hashes) == set(EXPERTS)
     est = json.loads((shipped / "estimator" / "eval.json").read_text())

@@ -105,31 +105,16 @@ def sweep_thresholds(policy_dir: str | Path, pairs: list[tuple[float, float]], e
 
 def discover_thresholds(policy_dir: str | Path, config, generations: int, out: str | Path, executor=None,
                         progress_bar: bool = True) -> dict:
-    """CMA-ES over (x1, x2) for a trained composite that observes its thresholds, the policy fixed:
-    each candidate is the composite told its thresholds on `config.eval_episodes` episodes shared by
-    the generation (`learn.fitness.RolloutFitness`, objective `config.fitness`), so the search
-    sees the thresholds' effect and nothing else.  Writes `out/cma_history.json` after every
-    generation and `out/cma_es.png`; resumes from that history if present.  Returns the last
-    record."""
-    from tqdm import tqdm
-
+    """CMA-ES over (x1, x2) for a trained composite that observes its thresholds, the policy fixed
+    (`learn.switching.search_policy`: at most `generations` generations, fewer once converged).
+    Writes `out/cma_history.json` after every generation and `out/cma_es.png`; resumes from that
+    history if present.  Returns the last record."""
     from skillswitch.evaluate.figures import plot_history
-    from skillswitch.learn.fitness import RolloutFitness
-    from skillswitch.learn.switching import HISTORY_FILE, SwitchSearch
-    from skillswitch.policies.multiskill import load_multiskill, trained_goal_config
+    from skillswitch.learn.switching import HISTORY_FILE, search_policy
 
-    policy = load_multiskill(policy_dir)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    # the training task (its goals, fallen starts and pushes), as candidates are scored in training
-    fitness = RolloutFitness(str(policy.path), trained_goal_config(policy), config.fitness)
-    search = SwitchSearch.resume(config, out / HISTORY_FILE)
-    with tqdm(total=generations, initial=min(search.generation, generations), desc="CMA-ES", unit="gen",
-              disable=not progress_bar) as bar:
-        while search.generation < generations:
-            record = search.step(fitness, executor)
-            bar.update(1)
-            bar.set_postfix(x=f"{record['x1']:.2f}/{record['x2']:.2f}", std=f"{max(record['stds']):.2f}")
+    search = search_policy(policy_dir, config, out / HISTORY_FILE, generations, executor, progress_bar)
     if not search.history:
         raise SkillswitchError("discover-thresholds: no generation to run (--generations 0)")
     plot_history(out / HISTORY_FILE, out / "cma_es.png")
@@ -193,6 +178,41 @@ def landscape_figure(result: dict, png: str | Path, path: list[tuple[float, floa
     return save_figure(fig, png)
 
 
+LANDSCAPE_GRID = ((0.5, 4.0, 5), (3.0, 12.0, 5))   # x1 and x2 axes (start, stop, count) a shipped landscape covers
+
+
+def write_landscape(policy_dir: str | Path, out: str | Path, pairs: list[tuple[float, float]], episodes: int,
+                    seed: int, objective: str | None = None, reference: tuple[float, float] | None = None,
+                    executor=None, in_flight: int = 1, progress_bar: bool = True) -> dict:
+    """`sweep_thresholds` over `pairs`, written to out/sweep.json with its heatmap out/landscape.png
+    (the policy folder's CMA-ES path drawn on it).  Returns the sweep."""
+    from skillswitch import jsonio
+    from skillswitch.npzio import write_text_atomic
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    result = sweep_thresholds(policy_dir, pairs, episodes, seed, objective, reference, executor, in_flight,
+                              progress_bar)
+    write_text_atomic(out / "sweep.json", jsonio.dumps(result, indent=1) + "\n")
+    landscape_figure(result, out / "landscape.png", cma_path(policy_dir))
+    return result
+
+
+def ship_landscape(policy_dir: str | Path, episodes: int, seed: int, executor=None, in_flight: int = 1,
+                   progress_bar: bool = True) -> dict:
+    """The shipped composite's own landscape, into its folder: its objective over the search's start
+    (the reference), its switch distances and the LANDSCAPE_GRID, every cell on the same episodes."""
+    from skillswitch.policies.multiskill import load_multiskill
+
+    path = cma_path(policy_dir)
+    meta = load_multiskill(policy_dir).metadata
+    start = path[0] if path else (2.0, 5.0)
+    found = (float(meta["x1"]), float(meta["x2"]))
+    pairs = list(dict.fromkeys([tuple(start), found, *grid_pairs(*LANDSCAPE_GRID)]))
+    return write_landscape(policy_dir, policy_dir, pairs, episodes, seed, reference=tuple(start), executor=executor,
+                           in_flight=in_flight, progress_bar=progress_bar)
+
+
 def parse_pairs(text: str) -> list[tuple[float, float]]:
     """--pairs "x1,x2;x1,x2;..." as a list."""
     try:
@@ -218,5 +238,5 @@ def parse_axis(text: str, name: str) -> tuple[float, float, int]:
     return lo, hi, n
 
 
-__all__ = ["cma_path", "grid_pairs", "landscape_figure", "parse_axis", "parse_pairs", "policy_objective",
-           "sweep_thresholds"]
+__all__ = ["LANDSCAPE_GRID", "cma_path", "grid_pairs", "landscape_figure", "parse_axis", "parse_pairs",
+           "policy_objective", "ship_landscape", "sweep_thresholds", "write_landscape"]

@@ -335,7 +335,8 @@ class MultiSkillTrainee:
     def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
         if state:
             self.search.load_state_dict(state)
-            self.search.write_history(self.out / HISTORY_FILE)  # drop generations newer than the checkpoint
+            if self.config.switch.schedule == "during_training":   # after training, the history is the search's own
+                self.search.write_history(self.out / HISTORY_FILE)  # drop generations newer than the checkpoint
             self.task.set_thresholds(*self.search.thresholds)
 
 
@@ -345,8 +346,26 @@ def train_multiskill(config: MultiSkillRunConfig, out: str | os.PathLike, resume
     if is_run_config(config.train.init_from):
         raise SkillswitchError(f"train.init_from {config.train.init_from!r}: a multi-skill run starts from another "
                                "multi-skill run directory or checkpoint, not from a run config")
-    return run_training(MultiSkillTrainee(config, out), out, resume, progress_bar)
+    summary = run_training(MultiSkillTrainee(config, out), out, resume, progress_bar)
+    if config.switch.schedule == "after_training":
+        search_after_training(out, config.switch, progress_bar)
+    return summary
+
+
+def search_after_training(run: str | os.PathLike, switch: SwitchSearchConfig, progress_bar: bool = True) -> dict:
+    """`switch.schedule: after_training`: CMA-ES on the trained composite in run directory `run`, the
+    policy fixed (`learn.switching.search_policy`), resumed from run/cma_history.json; the search's
+    last thresholds become the composite's (run/multiskill.json).  Returns the last record."""
+    from skillswitch.learn.switching import search_policy
+    from skillswitch.policies.multiskill import set_switch_distances
+
+    run = Path(run)
+    with make_executor(switch.executor, **switch.executor_options()) as executor:
+        search = search_policy(run, switch, run / HISTORY_FILE, switch.generations, executor, progress_bar)
+    x1, x2 = search.thresholds
+    set_switch_distances(run, x1, x2, cma_generations=search.generation, cma_converged=search.converged())
+    return search.history[-1]
 
 
 __all__ = ["CompositeConfig", "MultiSkillRunConfig", "MultiSkillTrainee", "multiskill_run_config",
-           "train_multiskill"]
+           "search_after_training", "train_multiskill"]

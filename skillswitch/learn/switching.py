@@ -51,6 +51,7 @@ HISTORY_FILE = "cma_history.json"
 RECORD_KEYS = ("generation", "x1", "x2", "mean", "sigma", "stds", "best_x", "best_cost",
                "generation_best_cost", "generation_mean_cost", "seed", "candidates")
 THRESHOLD_SOURCES = ("mean", "best")
+SCHEDULES = ("during_training", "after_training")
 
 
 # ---------------------------------------------------------------------- config
@@ -103,6 +104,21 @@ class SwitchSearchConfig:
         "then E episodes; the paper's setting) or rollout (the current policy told the candidate's thresholds on E "
         "shared episodes, no training; needs goal.observe_thresholds)", lambda x: x in CANDIDATE_FITNESSES,
         " or ".join(CANDIDATE_FITNESSES))
+    # Ours: with a gating network that observes its thresholds, the policy can be trained over every
+    # feasible pair first and searched afterwards, fixed: the search then converges onto one landscape
+    # instead of chasing one that training moves (docs/design.md, "Switch discovery").
+    schedule: str = field("during_training", "when generations run: during_training (one every "
+                          "rl_iterations_per_generation RL iterations, the paper's) or after_training (on the trained "
+                          "policy, fixed, until converged; needs candidate_fitness rollout and train_uniform_fraction 1)",
+                          lambda x: x in SCHEDULES, " or ".join(SCHEDULES))
+    generations: int = field(30, "after_training: the most generations the search runs", integer(1), "integer >= 1")
+    stop_std: float = field(0.15, "after_training: the search ends once both thresholds' standard deviations are "
+                            "below this, m", positive, "> 0")
+    # Ours: a generation that draws its own episodes has costs no other generation's compare with,
+    # and the episode noise (larger than a flat landscape's slope) keeps sigma from shrinking.
+    fixed_episodes: bool = field(False, "every generation scores its candidates on the same episodes (one seed for "
+                                 "the whole search): the fitness is one fixed function of (x1, x2)", boolean,
+                                 "true/false")
     common_random_numbers: bool = field(
         True, "all candidates of a generation share one seed (same replay batches, SAC noise and evaluation "
         "episodes), so their fitness differences come from the thresholds, not from sampling luck",
@@ -127,6 +143,11 @@ class SwitchSearchConfig:
             raise SkillswitchError(f"SwitchSearchConfig.bounds = {self.bounds!r} needs lower < upper")
         if not self.min_gap < hi - lo:
             raise SkillswitchError(f"SwitchSearchConfig.min_gap = {self.min_gap!r} must be below the bounds' width {hi - lo:g}")
+        if self.schedule == "after_training" and (self.candidate_fitness != "rollout"
+                                                  or self.train_uniform_fraction != 1.0):
+            raise SkillswitchError("switch.schedule after_training searches the trained policy, fixed: it needs "
+                                   "candidate_fitness: rollout and train_uniform_fraction: 1.0 (training on every "
+                                   "feasible pair)")
         x1, x2 = self.x0
         if not (lo <= x1 < x2 <= hi and x2 - x1 >= self.min_gap):
             raise SkillswitchError(f"SwitchSearchConfig.x0 = {self.x0!r} needs {lo:g} <= x1 < x2 <= {hi:g} "
@@ -245,11 +266,15 @@ class SwitchSearch:
 
     def due(self, rl_iteration: int) -> bool:
         """Whether a generation runs after RL iteration `rl_iteration` (counted from 1)."""
+        if self.config.schedule != "during_training":
+            return False
         since = rl_iteration - self.config.warmup_iterations
         return since > 0 and since % self.config.rl_iterations_per_generation == 0
 
     def generation_seed(self, generation: int | None = None) -> int:
         """The seed candidates of `generation` (default: the next, 0-based) share under common random numbers."""
+        if self.config.fixed_episodes:
+            return _seed(self.config.seed, 0x46_49_58)
         g = self.generation if generation is None else generation
         return _seed(self.config.seed, g)
 
@@ -258,7 +283,7 @@ class SwitchSearch:
         g = self.generation if generation is None else generation
         if self.config.common_random_numbers:
             return self.generation_seed(g)
-        return _seed(self.config.seed, g, index + 1)
+        return _seed(self.config.seed, 0x46_49_58 if self.config.fixed_episodes else g, index + 1)
 
     # ------------------------------------------------------------ one generation
     def ask(self) -> list[tuple[float, float]]:
@@ -338,6 +363,10 @@ class SwitchSearch:
         if self.history_path is not None:
             self.write_history(self.history_path)
         return record
+
+    def converged(self) -> bool:
+        """Whether the last generation left both thresholds' standard deviations below `stop_std`."""
+        return bool(self.history) and max(self.history[-1]["stds"]) < self.config.stop_std
 
     def step(self, fitness: Fitness, executor: Executor | None = None) -> dict[str, Any]:
         """One generation: ask, evaluate, tell; returns the record."""
@@ -427,6 +456,31 @@ class SwitchSearch:
             self._thresholds = (last["x1"], last["x2"])
             if last["best_x"] is not None:
                 self.best_x, self.best_cost = tuple(last["best_x"]), last["best_cost"]
+
+
+def search_policy(policy_dir: str | os.PathLike, config: SwitchSearchConfig, history_path: str | os.PathLike,
+                  generations: int, executor: Executor | None = None, progress_bar: bool = True) -> SwitchSearch:
+    """CMA-ES over the switch distances of the trained composite in `policy_dir` (one that observes
+    them), the policy fixed: each candidate is the composite told its thresholds on
+    `config.eval_episodes` episodes of its training task (`learn.fitness.RolloutFitness`, objective
+    `config.fitness`), shared by the generation, or by the whole search with `config.fixed_episodes`.
+    Runs until `generations` generations are done or `converged()`; resumes from, and rewrites after
+    every generation, the history at `history_path`."""
+    from tqdm import tqdm
+
+    from skillswitch.learn.fitness import RolloutFitness
+    from skillswitch.policies.multiskill import load_multiskill, trained_goal_config
+
+    policy = load_multiskill(policy_dir)
+    fitness = RolloutFitness(str(policy.path), trained_goal_config(policy), config.fitness)
+    search = SwitchSearch.resume(config, history_path)
+    with tqdm(total=generations, initial=min(search.generation, generations), desc="CMA-ES", unit="gen",
+              disable=not progress_bar, dynamic_ncols=True) as bar:
+        while search.generation < generations and not search.converged():
+            record = search.step(fitness, executor)
+            bar.update(1)
+            bar.set_postfix(x=f"{record['x1']:.2f}/{record['x2']:.2f}", std=f"{max(record['stds']):.2f}")
+    return search
 
 
 def _json_number(v: float) -> float | None:

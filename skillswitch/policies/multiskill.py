@@ -172,6 +172,15 @@ def save_multiskill(directory: str | os.PathLike, gating: dict[str, np.ndarray],
     return directory
 
 
+def set_switch_distances(directory: str | os.PathLike, x1: float, x2: float, **metadata) -> None:
+    """Give the composite in `directory` the switch distances (x1, x2) (and `metadata`), in place."""
+    path = Path(directory) / "multiskill.json"
+    meta = read_format_json(path, FORMAT, "multi-skill metadata", missing="multi-skill policy")
+    if not (np.isfinite(x1) and np.isfinite(x2) and 0 <= x1 < x2):
+        raise SkillswitchError(f"switch distances ({x1!r}, {x2!r}) need finite 0 <= x1 < x2")
+    write_text_atomic(path, json.dumps({**meta, **metadata, "x1": float(x1), "x2": float(x2)}, indent=2))
+
+
 def load_multiskill(path: str | os.PathLike) -> MultiSkillPolicy:
     """Load a multi-skill policy folder, checking its experts' hashes and the gating shapes."""
     directory = Path(path)

@@ -28,7 +28,8 @@
   </visual>
 
   <asset>
-    <texture type="skybox" builtin="gradient" rgb1="0.35 0.5 0.7" rgb2="0.05 0.07 0.1" width="512" height="512"/>
+    <!-- 64 px: a gradient needs no more, and every robot of a batch owns a copy of the model -->
+    <texture type="skybox" builtin="gradient" rgb1="0.35 0.5 0.7" rgb2="0.05 0.07 0.1" width="64" height="64"/>
     <texture name="grid" type="2d" builtin="checker" rgb1="0.22 0.25 0.28" rgb2="0.3 0.33 0.36" width="512" height="512" mark="edge" markrgb="0.45 0.48 0.5"/>
     <material name="floor" texture="grid" texrepeat="1 1" texuniform="true" reflectance="0.1"/>
     <material name="body" rgba="0.12 0.12 0.13 1" specular="0.4" shininess="0.6"/>
