@@ -90,6 +90,9 @@ class MultiSkillRunConfig:
         if self.switch.candidate_fitness == "rollout" and not self.goal.observe_thresholds:
             raise SkillswitchError("switch.candidate_fitness: rollout needs goal.observe_thresholds: true (a gating "
                                    "network blind to its thresholds would score every candidate alike)")
+        if self.train.mirror_fraction:
+            raise SkillswitchError("train.mirror_fraction: the goal task is not its own mirror image (its goal and "
+                                   "the transverse gallop are not); set it to 0")
         if self.sac.n_step != 1:
             raise SkillswitchError(f"sac.n_step = {self.sac.n_step}: the multi-skill learner relabels each "
                                    "transition's own reward for the switch search, so it needs n_step: 1")

@@ -28,7 +28,8 @@ import numpy as np
 import yaml
 
 from skillswitch import jsonio
-from skillswitch.config import boolean, build, field, integer, load_run_file, optional_text, positive, to_dict, validate
+from skillswitch.config import (boolean, build, field, integer, interval, load_run_file, number_in, optional_text,
+                                positive, to_dict, validate)
 from skillswitch.errors import SkillswitchError
 from skillswitch.npzio import load_npz, save_npz_atomic, write_text_atomic
 from skillswitch.rewards import TERM_NAMES
@@ -53,6 +54,12 @@ class TrainConfig:
     replay_size: int = field(1_000_000, "replay buffer capacity, transitions", integer(1), "integer >= 1")
     save_replay: bool = field(True, "store the replay buffer with each checkpoint (exact resume)", boolean, "true/false")
     seed: int = field(0, "seed of everything random in the run", integer(0), "integer >= 0")
+    # Ours: a left-right symmetric task's transitions mirrored are transitions of the same task with
+    # the same reward (tasks.symmetry): free data, and a push towards symmetric gaits.
+    mirror_fraction: float = field(0.0, "fraction of each sampled batch replaced by its left-right mirror image "
+                                   "(observations, actions; the reward is the same): for recovery and the gaits "
+                                   "whose pattern is its own mirror image (trot, pace, bound)", number_in(0.0, 1.0),
+                                   interval(0.0, 1.0))
     # Fine-tuning with changed rewards, or teaching a trained gait a new command input,
     # costs a fraction of training from scratch.
     init_from: str | None = field(
@@ -317,6 +324,14 @@ class SkillTrainee:
         self.task = SkillTask(config.task, num=config.train.num_envs, seed=config.train.seed)
         self.policy_meta = policy_metadata(self.task, config.to_dict())
         self.speed_target = config.task.speed_curriculum_start if config.task.speed_curriculum else None
+        self.obs_mirror = None
+        if config.train.mirror_fraction > 0:
+            from skillswitch.tasks.symmetry import observation_mirror
+
+            self.obs_mirror = observation_mirror(self.task.layout, self.task.pattern)
+            if self.obs_mirror is None:
+                raise SkillswitchError(f"train.mirror_fraction: the {config.skill} task is not its own mirror image "
+                                       f"(its {config.task.gait} pattern has a lead leg); set it to 0")
 
     def config_dict(self) -> dict:
         return self.config.to_dict()
@@ -342,7 +357,11 @@ class SkillTrainee:
         return step.info["reward_terms"], {}, sums
 
     def prepare_batches(self, batches: dict) -> dict:
-        return batches
+        if self.obs_mirror is None:
+            return batches
+        from skillswitch.tasks.symmetry import mirror_rows
+
+        return mirror_rows(batches, self.obs_mirror, self.train.mirror_fraction)
 
     def epoch_end(self, epoch: int, state, replay, summary: dict) -> dict:
         out = {} if self.task.target_velocity is None else {"task/target_speed": float(self.task.target_velocity[0])}
