@@ -60,8 +60,8 @@ def _add_acting_device() -> None:
 def _one_blas_thread() -> None:
     """One OpenBLAS thread for numpy, set before numpy is first imported: its matrix products here
     are small (a policy's MLP on at most a few hundred robots), and a pool of BLAS threads that
-    wakes beside MuJoCo's stepping threads ran a composite's rollout 3-4x slower (docs/design.md,
-    "Switch discovery").  An OPENBLAS_NUM_THREADS the user set is kept."""
+    wakes beside MuJoCo's stepping threads made a composite's MLPs 12x slower in a rollout
+    (docs/design.md, "Switch discovery").  An OPENBLAS_NUM_THREADS the user set is kept."""
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
