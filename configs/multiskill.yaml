@@ -6,7 +6,10 @@
 # pair (each episode's drawn uniformly), then CMA-ES searches the trained policy, fixed, on one set
 # of episodes until it converges (docs/design.md, "Switch discovery"; a search during training
 # moved to the trot everywhere before the gating network had learned the gallop, runs multiskill-e
-# and -f in docs/experiments.md).
+# and -f in docs/experiments.md).  Not yet a working recipe: on experts from the 2e5-step recipes,
+# which barely follow their turn command, it followed the bands and reached 0.25-0.38 of the goals
+# at 215k env steps (docs/experiments.md); the shipped composite came from 1.5M steps of
+# warm-started runs (policies/multiskill/config.yaml).
 train:
   steps: 400000
   num_envs: 8
