@@ -454,6 +454,12 @@ def test_a_search_after_training_runs_on_the_trained_policy_fixed_and_ships_its_
     before = (run / "cma_history.json").read_text()
     train_multiskill(multiskill_run_config(random_experts_dir, config), run, resume=True, progress_bar=False)
     assert (run / "cma_history.json").read_text() == before
+    # trained further, the policy changes: the search starts again on it, not from the stale history
+    train_multiskill(multiskill_run_config(random_experts_dir, config, steps=240), run, resume=True,
+                     progress_bar=False)
+    again = json.loads((run / "cma_history.json").read_text())["generations"]
+    assert [c[:2] for c in again[0]["candidates"]] == [c[:2] for c in history[0]["candidates"]]   # same draws
+    assert [c[2] for c in again[0]["candidates"]] != [c[2] for c in history[0]["candidates"]]
     bad = tmp_path / "bad.yaml"
     bad.write_text(yaml.safe_dump({**settings, "switch": {**settings["switch"], "train_uniform_fraction": 0.5}}))
     with pytest.raises(SkillswitchError, match="after_training searches the trained policy"):

@@ -273,6 +273,9 @@ class MultiSkillTrainee:
         from skillswitch.learn import sac
 
         out = {"switch/x1": self.task.x1, "switch/x2": self.task.x2}
+        if self.config.switch.schedule == "after_training":
+            # a run trained on (--resume with more --steps) makes an earlier search's scores stale
+            (self.out / HISTORY_FILE).unlink(missing_ok=True)
         if self.config.composite.expert_exploration:
             out["explore/expert_fraction"] = self.explored_steps / max(1, self.train.epoch_steps)
         probe = replay.sample(self.probe_rng, 2048)["obs"][0]
