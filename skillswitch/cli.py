@@ -448,7 +448,7 @@ def _cmd_discover_thresholds(args: argparse.Namespace) -> int:
     settings["candidate_fitness"] = "rollout"
     config = switch_search_config(**settings)
     with make_executor(config.executor, **config.executor_options()) as executor:
-        record = discover_thresholds(args.policy, config, config.generations, args.out, executor,
+        record = discover_thresholds(args.policy, config, args.out, executor,
                                      progress_bar=not args.quiet)
     return _print_result({"out": args.out, "objective": config.fitness, **record}, True)
 

@@ -130,8 +130,8 @@ def _sha256(obj: Any) -> str:
 def fingerprints(stages: list[Stage], config: PipelineConfig) -> dict[str, str]:
     """Each stage's config_sha256: its kind, its resolved recipe, the settings it reads from the
     pipeline config, and the fingerprints of the stages it is built on."""
-    settings = {"expert": ("report_episodes", "video_seconds"), "multiskill": ("report_episodes", "showcase_seconds", "landscape_episodes",
-                                                                 "landscape_seed"),
+    settings = {"expert": ("report_episodes", "video_seconds"),
+                "multiskill": ("report_episodes", "showcase_seconds", "landscape_episodes", "landscape_seed"),
                 "estimator": ("estimator_pairs", "report_episodes"), "report": ("report_quick",)}
     out: dict[str, str] = {}
     for s in stages:
@@ -242,16 +242,14 @@ def run_stage(stage: Stage, sha: str, root: str, config: PipelineConfig, executo
                      video_s=config.video_seconds, force=True)
     elif stage.kind == "multiskill":
         from skillswitch.evaluate.multiskill import multiskill_report
-        from skillswitch.learn.multiskill import MultiSkillTrainee, multiskill_run_config, search_after_training
-        from skillswitch.learn.train import has_checkpoint, training_epochs
+        from skillswitch.learn.multiskill import multiskill_epochs, multiskill_run_config
+        from skillswitch.learn.train import has_checkpoint
 
         run = root / "multiskill"
         recipe = multiskill_run_config(str(policies), stage.recipe, executor=executor,
                                        ray_address=ray_address or None)
-        _drive(training_epochs(MultiSkillTrainee(recipe, run), run, resume=has_checkpoint(run),
-                               progress_bar=progress_bar, position=position), record, run, on_epoch)
-        if recipe.switch.schedule == "after_training":
-            search_after_training(run, recipe.switch, progress_bar)
+        _drive(multiskill_epochs(recipe, run, resume=has_checkpoint(run), progress_bar=progress_bar,
+                                 position=position), record, run, on_epoch)
         multiskill_report(run, policies / "multiskill", episodes=config.report_episodes,
                           showcase_s=config.showcase_seconds, force=True)
         if config.landscape_episodes:

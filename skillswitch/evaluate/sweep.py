@@ -103,10 +103,10 @@ def sweep_thresholds(policy_dir: str | Path, pairs: list[tuple[float, float]], e
             "seed": int(seed), "reference": list(reference), "cells": cells}
 
 
-def discover_thresholds(policy_dir: str | Path, config, generations: int, out: str | Path, executor=None,
+def discover_thresholds(policy_dir: str | Path, config, out: str | Path, executor=None,
                         progress_bar: bool = True) -> dict:
     """CMA-ES over (x1, x2) for a trained composite that observes its thresholds, the policy fixed
-    (`learn.switching.search_policy`: at most `generations` generations, fewer once converged).
+    (`learn.switching.search_policy`: at most `config.generations` generations, fewer once converged).
     Writes `out/cma_history.json` after every generation and `out/cma_es.png`; resumes from that
     history if present.  Returns the last record."""
     from skillswitch.evaluate.figures import plot_history
@@ -114,9 +114,7 @@ def discover_thresholds(policy_dir: str | Path, config, generations: int, out: s
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    search = search_policy(policy_dir, config, out / HISTORY_FILE, generations, executor, progress_bar)
-    if not search.history:
-        raise SkillswitchError("discover-thresholds: no generation to run (--generations 0)")
+    search = search_policy(policy_dir, config, out / HISTORY_FILE, executor, progress_bar)
     plot_history(out / HISTORY_FILE, out / "cma_es.png")
     return search.history[-1]
 

@@ -36,7 +36,7 @@ from skillswitch.learn.executors import EXECUTORS, make_executor
 from skillswitch.learn.fitness import BranchAndTrainFitness, RolloutFitness
 from skillswitch.learn.replay import named_components
 from skillswitch.learn.switching import HISTORY_FILE, SwitchSearch, SwitchSearchConfig
-from skillswitch.learn.train import TrainConfig, is_run_config, run_training
+from skillswitch.learn.train import TrainConfig, is_run_config, run_epochs, training_epochs
 from skillswitch.policies.composite import expert_inputs
 from skillswitch.policies.mcp import WEIGHTINGS
 from skillswitch.policies.multiskill import expert_clocks, expert_features, expert_hashes, load_experts
@@ -346,16 +346,23 @@ class MultiSkillTrainee:
             self.task.set_thresholds(*self.search.thresholds)
 
 
-def train_multiskill(config: MultiSkillRunConfig, out: str | os.PathLike, resume: bool = False,
-                     progress_bar: bool = True) -> dict:
-    """Train the gating network into run directory `out`; returns the last epoch's summary."""
+def multiskill_epochs(config: MultiSkillRunConfig, out: str | os.PathLike, resume: bool = False,
+                     progress_bar: bool = True, position: int = 0):
+    """`train-multiskill` one epoch at a time (`train.training_epochs`), then, with `switch.schedule:
+    after_training`, the search on the trained composite; returns the last epoch's summary."""
     if is_run_config(config.train.init_from):
         raise SkillswitchError(f"train.init_from {config.train.init_from!r}: a multi-skill run starts from another "
                                "multi-skill run directory or checkpoint, not from a run config")
-    summary = run_training(MultiSkillTrainee(config, out), out, resume, progress_bar)
+    summary = yield from training_epochs(MultiSkillTrainee(config, out), out, resume, progress_bar, position)
     if config.switch.schedule == "after_training":
         search_after_training(out, config.switch, progress_bar)
     return summary
+
+
+def train_multiskill(config: MultiSkillRunConfig, out: str | os.PathLike, resume: bool = False,
+                     progress_bar: bool = True) -> dict:
+    """Train the gating network into run directory `out`; returns the last epoch's summary."""
+    return run_epochs(multiskill_epochs(config, out, resume, progress_bar))
 
 
 def search_after_training(run: str | os.PathLike, switch: SwitchSearchConfig, progress_bar: bool = True) -> dict:
@@ -367,11 +374,11 @@ def search_after_training(run: str | os.PathLike, switch: SwitchSearchConfig, pr
 
     run = Path(run)
     with make_executor(switch.executor, **switch.executor_options()) as executor:
-        search = search_policy(run, switch, run / HISTORY_FILE, switch.generations, executor, progress_bar)
+        search = search_policy(run, switch, run / HISTORY_FILE, executor, progress_bar)
     x1, x2 = search.thresholds
     set_switch_distances(run, x1, x2, cma_generations=search.generation, cma_converged=search.converged())
     return search.history[-1]
 
 
 __all__ = ["CompositeConfig", "MultiSkillRunConfig", "MultiSkillTrainee", "multiskill_run_config",
-           "search_after_training", "train_multiskill"]
+           "multiskill_epochs", "search_after_training", "train_multiskill"]

@@ -52,6 +52,7 @@ RECORD_KEYS = ("generation", "x1", "x2", "mean", "sigma", "stds", "best_x", "bes
                "generation_best_cost", "generation_mean_cost", "seed", "candidates")
 THRESHOLD_SOURCES = ("mean", "best")
 SCHEDULES = ("during_training", "after_training")
+FIXED_EPISODES = 0x46_49_58   # the episode-set word of a search with fixed_episodes (no generation has it)
 
 
 # ---------------------------------------------------------------------- config
@@ -271,19 +272,22 @@ class SwitchSearch:
         since = rl_iteration - self.config.warmup_iterations
         return since > 0 and since % self.config.rl_iterations_per_generation == 0
 
+    def _episode_set(self, generation: int | None) -> int:
+        """The word seeding `generation`'s episodes (default: the next): the generation, or one word
+        for the whole search with `fixed_episodes`."""
+        if self.config.fixed_episodes:
+            return FIXED_EPISODES
+        return self.generation if generation is None else generation
+
     def generation_seed(self, generation: int | None = None) -> int:
         """The seed candidates of `generation` (default: the next, 0-based) share under common random numbers."""
-        if self.config.fixed_episodes:
-            return _seed(self.config.seed, 0x46_49_58)
-        g = self.generation if generation is None else generation
-        return _seed(self.config.seed, g)
+        return _seed(self.config.seed, self._episode_set(generation))
 
     def candidate_seed(self, index: int, generation: int | None = None) -> int:
         """Candidate `index`'s seed: the generation's under common random numbers, else its own."""
-        g = self.generation if generation is None else generation
         if self.config.common_random_numbers:
-            return self.generation_seed(g)
-        return _seed(self.config.seed, 0x46_49_58 if self.config.fixed_episodes else g, index + 1)
+            return self.generation_seed(generation)
+        return _seed(self.config.seed, self._episode_set(generation), index + 1)
 
     # ------------------------------------------------------------ one generation
     def ask(self) -> list[tuple[float, float]]:
@@ -459,12 +463,12 @@ class SwitchSearch:
 
 
 def search_policy(policy_dir: str | os.PathLike, config: SwitchSearchConfig, history_path: str | os.PathLike,
-                  generations: int, executor: Executor | None = None, progress_bar: bool = True) -> SwitchSearch:
+                  executor: Executor | None = None, progress_bar: bool = True) -> SwitchSearch:
     """CMA-ES over the switch distances of the trained composite in `policy_dir` (one that observes
     them), the policy fixed: each candidate is the composite told its thresholds on
     `config.eval_episodes` episodes of its training task (`learn.fitness.RolloutFitness`, objective
     `config.fitness`), shared by the generation, or by the whole search with `config.fixed_episodes`.
-    Runs until `generations` generations are done or `converged()`; resumes from, and rewrites after
+    Runs until `config.generations` generations are done or `converged()`; resumes from, and rewrites after
     every generation, the history at `history_path`."""
     from tqdm import tqdm
 
@@ -474,6 +478,7 @@ def search_policy(policy_dir: str | os.PathLike, config: SwitchSearchConfig, his
     policy = load_multiskill(policy_dir)
     fitness = RolloutFitness(str(policy.path), trained_goal_config(policy), config.fitness)
     search = SwitchSearch.resume(config, history_path)
+    generations = config.generations
     with tqdm(total=generations, initial=min(search.generation, generations), desc="CMA-ES", unit="gen",
               disable=not progress_bar, dynamic_ncols=True) as bar:
         while search.generation < generations and not search.converged():
