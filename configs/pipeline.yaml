@@ -5,7 +5,7 @@ experts:
   recovery: recovery.yaml
   trot: trot.yaml
   pace: pace.yaml
-  bound: bound.yaml
+  bound: bound.yaml         # two stages: bound-stage1.yaml first, inside the bound's run
   gallop: gallop.yaml       # two stages: gallop-stage1.yaml first, inside the gallop's run
 composite: multiskill.yaml
 # train-estimator's defaults (215k pairs, 60 epochs)
