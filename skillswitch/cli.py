@@ -581,7 +581,10 @@ def _add_train_multiskill(sub) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
         description=_paragraphs(
             "SAC on the goal task trains the gating network of the composite policy (MCP over the five frozen experts "
-            "in --experts); every switch.rl_iterations_per_generation epochs one CMA-ES generation scores candidate "
+            "in --experts).  With switch.schedule after_training (configs/multiskill.yaml) every training episode "
+            "draws its own switch distances, and CMA-ES then searches (x1, x2) once on the trained composite, its "
+            "policy fixed, until switch.stop_std or switch.generations (resumable from cma_history.json).  With "
+            "during_training (the paper's), every switch.rl_iterations_per_generation epochs one CMA-ES generation scores candidate "
             "switch distances (x1, x2) on switch.fitness (an objective of sweep-thresholds), either by branching the "
             "learner, training it on replay batches relabelled for the candidate and evaluating the branch "
             "(switch.candidate_fitness branch_and_train, the paper's) or, for a gating network that observes its "
