@@ -17,10 +17,12 @@ for ablations.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
+from numba import njit
 
 from skillswitch.errors import SkillswitchError
 
@@ -37,8 +39,8 @@ class ContactPattern:
     duty: float
 
     def desired_contact(self, phase: np.ndarray) -> np.ndarray:
-        """(..., 4) bool: which feet should be in stance at `phase` (...,) in [0, 1)."""
-        return np.less(np.mod(np.subtract(np.asarray(phase)[..., None], self._offsets), 1.0), self.duty)
+        """(N, 4) bool: which feet should be in stance at `phase` (N,) in [0, 1)."""
+        return _in_stance(np.asarray(phase, dtype=float), self._offsets, self.duty)
 
     @cached_property
     def _offsets(self) -> np.ndarray:
@@ -80,11 +82,11 @@ def pattern(name: str, duty: float | None = None) -> ContactPattern:
 def phase_features(phase: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     """(N, 2): (sin 2 pi phi, cos 2 pi phi), the policy's view of the clock of
     each robot (phase of shape (N,)); written into `out` when given."""
-    # cos x = sin(x + pi / 2): one sin of both columns
-    return np.sin(np.add(np.multiply(np.asarray(phase)[..., None], 2.0 * np.pi), _SIN_COS_SHIFT), out=out)
-
-
-_SIN_COS_SHIFT = np.array([0.0, 0.5 * np.pi])
+    phase = np.asarray(phase, dtype=float)
+    if out is None:
+        out = np.empty((phase.shape[0], 2))
+    _phase_features(phase, out)
+    return out
 
 
 class PhaseClock:
@@ -108,6 +110,37 @@ class PhaseClock:
         self.phase[idx] = self.start[idx]
 
     def advance(self) -> np.ndarray:
-        self.count += 1
-        self.phase = np.mod(np.add(np.divide(np.multiply(self.count, self.dt), self.period), self.start), 1.0)
+        self.phase = _advance(self.count, self.start, self.dt, self.period)
         return self.phase
+
+
+# The clock's and the patterns' arithmetic as compiled loops, one call each a policy step (at one
+# robot a numpy call costs more than its floats); the same operations in the same order as numpy's.
+@njit(cache=True)
+def _advance(count, start, dt, period):
+    """count += 1, and a new phase array (count dt / period + start) mod 1."""
+    phase = np.empty(count.shape[0])
+    for i in range(count.shape[0]):
+        count[i] += 1
+        phase[i] = (count[i] * dt / period + start[i]) % 1.0
+    return phase
+
+
+@njit(cache=True)
+def _phase_features(phase, out):
+    """out[i] = (sin 2 pi phi_i, cos 2 pi phi_i)."""
+    for i in range(phase.shape[0]):
+        angle = phase[i] * (2.0 * np.pi)
+        out[i, 0] = math.sin(angle)
+        # cos x as sin(x + pi / 2), as the policies were trained (cos x's float can differ in the last bit)
+        out[i, 1] = math.sin(angle + 0.5 * np.pi)
+
+
+@njit(cache=True)
+def _in_stance(phase, offsets, duty):
+    """(N, feet) bool: (phase - offset) mod 1 < duty."""
+    out = np.empty((phase.shape[0], offsets.shape[0]), dtype=np.bool_)
+    for i in range(phase.shape[0]):
+        for f in range(offsets.shape[0]):
+            out[i, f] = (phase[i] - offsets[f]) % 1.0 < duty
+    return out

@@ -4,15 +4,20 @@ Every term is a function of a batched RobotState (and task references) that
 returns one value per robot, shape (N,).  Continuous terms use the RBF kernel
 phi(x, xhat, alpha) = exp(alpha * |xhat - x|^2) with Table 1's (negative)
 alpha: 1 at the reference, falling off with the squared error summed over the
-quantity's components.  Tasks compose the terms; none is written twice.
+quantity's components.  A Table 1 term's formula is a compiled (numba) kernel
+over the state's arrays; a task evaluates all of its terms in one compiled call
+of those kernels (`skill_terms`, `rest_terms`), a table whose rows are the terms
+by name.  None is written twice.
 """
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numba import njit
 
-if TYPE_CHECKING:  # rewards need numpy only; the state comes from skillswitch.sim
+if TYPE_CHECKING:  # rewards need numpy and numba only; the state comes from skillswitch.sim
     from skillswitch.sim.physics import RobotState
 
 # Table 1 shape parameters.
@@ -68,7 +73,7 @@ def rbf(x, ref, alpha: float) -> np.ndarray:
 
 class RBFTerm:
     """A continuous Table 1 term, defined by its squared error and its alpha: calling it gives
-    phi = exp(alpha * error(...)); `rbf_terms` evaluates several from their `error`s at once."""
+    phi = exp(alpha * error(...))."""
 
     def __init__(self, error, alpha: float):
         self.error = error
@@ -85,76 +90,191 @@ def rbf_term(alpha: float):
     return lambda error: RBFTerm(error, alpha)
 
 
-def rbf_terms(errors: dict[str, np.ndarray], alphas: dict[str, float]) -> dict[str, np.ndarray]:
-    """phi = exp(alpha * squared error) of each named term, (N,) each, by one product and one exp
-    of the stacked errors: at one robot a step costs per numpy call, not per float."""
-    alpha = np.fromiter((alphas[name] for name in errors), float, len(errors))
-    return dict(zip(errors, np.exp(np.multiply(np.array(list(errors.values())), alpha[:, None]))))
-
-
 # ---------------------------------------------------------------- Table 1 terms
+# Each term's formula is a compiled kernel over the state's arrays (a loop over the N robots), and
+# the term by name reads those arrays from a RobotState.  The tasks evaluate all their terms in one
+# compiled call (`skill_terms`, `rest_terms`, below): at one robot a step's cost is its count of
+# numpy calls, not its floats.  Kernels that call each other live in this one file: numba's cache
+# notices a change of the file a kernel is in, not of the files its callees are in.
+@njit(cache=True)
+def _distance_to(x, ref):
+    """|ref - x|^2 of each row of x (N, D), against ref (D,)."""
+    out = np.empty(x.shape[0])
+    for i in range(x.shape[0]):
+        total = 0.0
+        for j in range(x.shape[1]):
+            d = ref[j] - x[i, j]
+            total += d * d
+        out[i] = total
+    return out
+
+
+@njit(cache=True)
+def _distance_between(x, ref):
+    """|ref - x|^2 of each row of x (N, D), against its own row of ref (N, D)."""
+    out = np.empty(x.shape[0])
+    for i in range(x.shape[0]):
+        total = 0.0
+        for j in range(x.shape[1]):
+            d = ref[i, j] - x[i, j]
+            total += d * d
+        out[i] = total
+    return out
+
+
+@njit(cache=True)
+def _squared_norm(x):
+    """|x|^2 of each row of x (N, D)."""
+    out = np.empty(x.shape[0])
+    for i in range(x.shape[0]):
+        total = 0.0
+        for j in range(x.shape[1]):
+            total += x[i, j] * x[i, j]
+        out[i] = total
+    return out
+
+
+@njit(cache=True)
+def _orientation(gravity_base):
+    return _distance_to(gravity_base, UPRIGHT_GRAVITY)
+
+
 @rbf_term(ALPHA_ORIENTATION)
 def orientation(s: RobotState) -> np.ndarray:
     """Gravity vector in the base frame against straight down."""
-    return squared_error(s.gravity_base, UPRIGHT_GRAVITY)
+    return _orientation(s.gravity_base)
+
+
+@njit(cache=True)
+def _height(base_pos, target):
+    out = np.empty(base_pos.shape[0])
+    for i in range(base_pos.shape[0]):
+        d = target - base_pos[i, 2]
+        out[i] = d * d
+    return out
 
 
 @rbf_term(ALPHA_HEIGHT)
 def height(s: RobotState, target: float) -> np.ndarray:
     """Trunk height against its target."""
-    return squared_error(s.base_pos[:, 2], target)
+    return _height(s.base_pos, float(target))
 
 
 @rbf_term(ALPHA_VELOCITY)
 def velocity_tracking(s: RobotState, target: np.ndarray, heading_frame: bool = False) -> np.ndarray:
     """Base velocity against a target velocity (trot, pace, bound, recovery): in the world
     frame (Table 1, the robot runs along +x) or, for a turning robot, the heading frame.  Its
-    alpha here is Table 1's; a task gives its own (`velocity_alpha`) to `rbf_terms`."""
-    return squared_error(s.lin_vel_heading if heading_frame else s.lin_vel_world, target)
+    alpha here is Table 1's; a task gives its own (`velocity_alpha`) to `skill_terms`."""
+    return _distance_to(s.lin_vel_heading if heading_frame else s.lin_vel_world, np.asarray(target, dtype=float))
+
+
+@njit(cache=True)
+def _velocity_maximizing(lin_vel, cap):
+    out = np.empty(lin_vel.shape[0])
+    for i in range(lin_vel.shape[0]):
+        v_x = min(max(lin_vel[i, 0], 0.0), cap)
+        out[i] = v_x * v_x
+    return out
 
 
 def velocity_maximizing(s: RobotState, cap: float, heading_frame: bool = False) -> np.ndarray:
     """Table 1's gallop case v_x^2, with v_x clipped to [0, cap]: the printed term
     also pays for running backwards and grows without bound.  v_x is the world
     frame's (Table 1) or, for a turning robot, the heading frame's."""
-    v_x = (s.lin_vel_heading if heading_frame else s.lin_vel_world)[:, 0]
-    return np.clip(v_x, 0.0, cap) ** 2
+    return _velocity_maximizing(s.lin_vel_heading if heading_frame else s.lin_vel_world, float(cap))
 
 
 @rbf_term(ALPHA_TORQUE)
 def torque(s: RobotState) -> np.ndarray:
-    return np.vecdot(s.joint_torque, s.joint_torque)
+    return _squared_norm(s.joint_torque)
 
 
 @rbf_term(ALPHA_JOINT_VELOCITY)
 def joint_velocity(s: RobotState) -> np.ndarray:
-    return np.vecdot(s.joint_vel, s.joint_vel)
+    return _squared_norm(s.joint_vel)
+
+
+@njit(cache=True)
+def _body_contact(body_contact):
+    out = np.empty(body_contact.shape[0])
+    for i in range(body_contact.shape[0]):
+        out[i] = 0.0 if body_contact[i] else 1.0
+    return out
 
 
 def body_contact(s: RobotState) -> np.ndarray:
     """1 while no non-foot part of the robot touches the floor."""
-    return np.logical_not(s.body_contact).astype(float)
+    return _body_contact(s.body_contact)
+
+
+@njit(cache=True)
+def _foot_contact(foot_contact):
+    out = np.zeros(foot_contact.shape[0])
+    for i in range(foot_contact.shape[0]):
+        for f in range(foot_contact.shape[1]):
+            if foot_contact[i, f]:
+                out[i] = 1.0
+    return out
 
 
 def foot_contact(s: RobotState) -> np.ndarray:
     """1 while at least one foot touches the floor."""
-    return np.logical_or.reduce(s.foot_contact, axis=1).astype(float)
+    return _foot_contact(s.foot_contact)
+
+
+@njit(cache=True)
+def _foot_placement_recovery(foot_pos, base_pos, base_rot, nominal_feet_base):
+    out = np.empty(foot_pos.shape[0])
+    for i in range(foot_pos.shape[0]):
+        total = 0.0
+        for f in range(foot_pos.shape[1]):
+            for a in range(3):   # the foot in the base frame: column a of the rotation against foot - base
+                in_base = 0.0
+                for w in range(3):
+                    in_base += base_rot[i, w, a] * (foot_pos[i, f, w] - base_pos[i, w])
+                d = nominal_feet_base[f, a] - in_base
+                total += d * d
+        out[i] = total
+    return out
 
 
 @rbf_term(ALPHA_FOOT_PLACEMENT)
 def foot_placement_recovery(s: RobotState, nominal_feet_base: np.ndarray) -> np.ndarray:
     """Feet in the base frame against their nominal-pose positions (4, 3)."""
-    rel = s.foot_pos - s.base_pos[:, None, :]
-    feet_base = np.einsum("nji,nkj->nki", s.base_rot, rel)
-    return squared_error(feet_base.reshape(s.num, 12), nominal_feet_base.reshape(12))
+    return _foot_placement_recovery(s.foot_pos, s.base_pos, s.base_rot, np.asarray(nominal_feet_base, dtype=float))
+
+
+@njit(cache=True)
+def _foot_placement_gait(foot_pos, base_pos):
+    out = np.empty(foot_pos.shape[0])
+    for i in range(foot_pos.shape[0]):
+        total = 0.0
+        for a in range(2):
+            mean = (foot_pos[i, 0, a] + foot_pos[i, 1, a] + foot_pos[i, 2, a] + foot_pos[i, 3, a]) * 0.25
+            d = base_pos[i, a] - mean
+            total += d * d
+        out[i] = total
+    return out
 
 
 @rbf_term(ALPHA_FOOT_PLACEMENT)
 def foot_placement_gait(s: RobotState) -> np.ndarray:
     """Mean foot position under the trunk, on the floor plane (x, y): with
     heights included the term would carry a constant standing-height offset."""
-    mean_xy = np.multiply(np.add.reduce(s.foot_pos[:, :, :2], axis=1), 0.25)
-    return squared_error(mean_xy, s.base_pos[:, :2])
+    return _foot_placement_gait(s.foot_pos, s.base_pos)
+
+
+@njit(cache=True)
+def _swing_stance(foot_pos, foot_vel, swing_height):
+    out = np.empty(foot_pos.shape[0])
+    for i in range(foot_pos.shape[0]):
+        total = 0.0
+        for f in range(foot_pos.shape[1]):
+            speed = math.sqrt(foot_vel[i, f, 0] * foot_vel[i, f, 0] + foot_vel[i, f, 1] * foot_vel[i, f, 1])
+            e = (foot_pos[i, f, 2] - swing_height) * speed
+            total += e * e
+        out[i] = total
+    return out
 
 
 @rbf_term(ALPHA_SWING_STANCE)
@@ -162,63 +282,134 @@ def swing_stance(s: RobotState, swing_height: float) -> np.ndarray:
     """phi(h v, hhat v): a foot moving over the floor at speed v should be at the
     swing height hhat; a foot at rest (stance) may be anywhere, so a slipping
     stance foot is penalised too.  Summed over the four feet."""
-    v_xy = s.foot_vel[:, :, :2]
-    err = np.multiply(np.subtract(s.foot_pos[:, :, 2], swing_height), np.sqrt(np.vecdot(v_xy, v_xy)))
-    return np.vecdot(err, err)
+    return _swing_stance(s.foot_pos, s.foot_vel, float(swing_height))
+
+
+@njit(cache=True)
+def _yaw_rate(yaw_rate, target):
+    out = np.empty(yaw_rate.shape[0])
+    for i in range(yaw_rate.shape[0]):
+        d = target[i] - yaw_rate[i]
+        out[i] = d * d
+    return out
 
 
 @rbf_term(ALPHA_YAW_RATE)
 def yaw_rate(s: RobotState, target=0.0) -> np.ndarray:
-    """Yaw rate against its target: 0 (hold the heading, Table 1) or a commanded turn rate."""
-    return squared_error(s.yaw_rate, target)
+    """Yaw rate against its target: 0 (hold the heading, Table 1) or a commanded turn rate (N,)."""
+    return _yaw_rate(s.yaw_rate, np.broadcast_to(np.asarray(target, dtype=float), (s.num,)))
+
+
+@njit(cache=True)
+def _reference_contact(contact, desired, per_foot):
+    out = np.empty(contact.shape[0])
+    for i in range(contact.shape[0]):
+        matched = 0
+        for f in range(contact.shape[1]):
+            if contact[i, f] == desired[i, f]:
+                matched += 1
+        out[i] = matched / contact.shape[1] if per_foot else (1.0 if matched == contact.shape[1] else 0.0)
+    return out
 
 
 def reference_contact(contact: np.ndarray, desired: np.ndarray, per_foot: bool = False) -> np.ndarray:
     """1 when all four feet match the desired contact pattern (Table 1); with
     `per_foot`, the fraction of feet that match (a denser variant)."""
-    match = np.equal(contact, desired)
-    return match.mean(axis=1) if per_foot else np.logical_and.reduce(match, axis=1).astype(float)
+    contact = np.asarray(contact, dtype=bool)
+    return _reference_contact(contact, np.broadcast_to(np.asarray(desired, dtype=bool), contact.shape), bool(per_foot))
 
 
 @rbf_term(ALPHA_ACTION_RATE)
 def action_rate(action: np.ndarray, previous_action: np.ndarray) -> np.ndarray:
     """phi(a_t, a_{t-1}): how little the policy's action changed since the last step."""
-    return squared_error(action, previous_action)
+    action = np.asarray(action)
+    return _distance_between(action, np.broadcast_to(np.asarray(previous_action, dtype=float), action.shape))
 
 
-# ---------------------------------------------------------------- composing terms by name
-RBF_ALPHAS = {term.__name__: term.alpha for term in (orientation, height, torque, joint_velocity, swing_stance,
-                                                     yaw_rate, action_rate)} | {"foot_placement": ALPHA_FOOT_PLACEMENT}
+# ---------------------------------------------------------------- a task's terms in one call
+# the terms of the state alone, foot placement last (a task chooses its reference): r_e's terms
+# (tasks.goal) and the foot-contact term, `rest_terms`' rows
+REST_TERM_NAMES = ("orientation", "height", "torque", "joint_velocity", "swing_stance", "body_contact", "foot_contact",
+                   "foot_placement")
+# rows of `skill_terms`' table (numba reads these as constants)
+_REST_ROWS = np.arange(len(REST_TERM_NAMES))
+_REST_ROWS_OF_SKILL = np.array([TERM_NAMES.index(name) for name in REST_TERM_NAMES])
+_FOOT_PLACEMENT, _VELOCITY, _YAW_RATE, _REFERENCE_CONTACT, _ACTION_RATE = (
+    TERM_NAMES.index(name) for name in ("foot_placement", "velocity", "yaw_rate", "reference_contact", "action_rate"))
 
 
-def posture_errors(s: RobotState, base_height_target: float, foot_swing_height: float) -> dict[str, np.ndarray]:
-    """The squared errors of the RBF terms that need only the state and the two references."""
-    return {
-        "orientation": orientation.error(s),
-        "height": height.error(s, base_height_target),
-        "torque": torque.error(s),
-        "joint_velocity": joint_velocity.error(s),
-        "swing_stance": swing_stance.error(s, foot_swing_height),
-    }
+@njit(cache=True)
+def _rbf(error, alpha):
+    return np.exp(alpha * error)
 
 
-def contact_terms(s: RobotState) -> dict[str, np.ndarray]:
-    """The Table 1 terms that count contacts: body off the floor, a foot on it."""
-    return {"body_contact": body_contact(s), "foot_contact": foot_contact(s)}
+@njit(cache=True)
+def _rest_terms_into(out, rows, gravity_base, base_pos, joint_torque, joint_vel, foot_pos, foot_vel, foot_contact,
+                     body_contact, height_target, swing_height):
+    """REST_TERM_NAMES' terms but the last (foot placement) into rows `rows[k]` of `out`."""
+    out[rows[0]] = _rbf(_orientation(gravity_base), ALPHA_ORIENTATION)
+    out[rows[1]] = _rbf(_height(base_pos, height_target), ALPHA_HEIGHT)
+    out[rows[2]] = _rbf(_squared_norm(joint_torque), ALPHA_TORQUE)
+    out[rows[3]] = _rbf(_squared_norm(joint_vel), ALPHA_JOINT_VELOCITY)
+    out[rows[4]] = _rbf(_swing_stance(foot_pos, foot_vel, swing_height), ALPHA_SWING_STANCE)
+    out[rows[5]] = _body_contact(body_contact)
+    out[rows[6]] = _foot_contact(foot_contact)
+
+
+@njit(cache=True)
+def rest_terms(gravity_base, base_pos, joint_torque, joint_vel, foot_pos, foot_vel, foot_contact, body_contact,
+               height_target, swing_height):
+    """(len(REST_TERM_NAMES), N), unweighted, in that order; the feet placed under the trunk (the gaits')."""
+    out = np.empty((len(REST_TERM_NAMES), base_pos.shape[0]))
+    _rest_terms_into(out, _REST_ROWS, gravity_base, base_pos, joint_torque, joint_vel, foot_pos, foot_vel, foot_contact,
+                     body_contact, height_target, swing_height)
+    out[-1] = _rbf(_foot_placement_gait(foot_pos, base_pos), ALPHA_FOOT_PLACEMENT)
+    return out
+
+
+@njit(cache=True)
+def skill_terms(gravity_base, base_pos, base_rot, lin_vel, joint_torque, joint_vel, foot_pos, foot_vel, foot_contact,
+                body_contact, yaw_rate, actions, previous_action, desired_contact, nominal_feet_base, target_velocity,
+                yaw_rate_target, height_target, swing_height, speed_cap, velocity_alpha, per_foot):
+    """(len(TERM_NAMES), N), unweighted, in TERM_NAMES' order: a single skill's terms.  `lin_vel` is the
+    velocity the task tracks (world or heading frame); `target_velocity` None: the gallop's
+    `velocity_maximizing`; `desired_contact` None (recovery): no reference contact (0);
+    `nominal_feet_base` None: the feet under the trunk (the gaits), else against those (recovery)."""
+    out = np.empty((len(TERM_NAMES), base_pos.shape[0]))
+    _rest_terms_into(out, _REST_ROWS_OF_SKILL, gravity_base, base_pos, joint_torque, joint_vel, foot_pos, foot_vel,
+                     foot_contact, body_contact, height_target, swing_height)
+    # numba compiles a branch on whether an argument is None only where that argument is the one used
+    if nominal_feet_base is None:
+        out[_FOOT_PLACEMENT] = _rbf(_foot_placement_gait(foot_pos, base_pos), ALPHA_FOOT_PLACEMENT)
+    else:
+        out[_FOOT_PLACEMENT] = _rbf(_foot_placement_recovery(foot_pos, base_pos, base_rot, nominal_feet_base),
+                                    ALPHA_FOOT_PLACEMENT)
+    if desired_contact is None:
+        out[_REFERENCE_CONTACT] = 0.0
+    else:
+        out[_REFERENCE_CONTACT] = _reference_contact(foot_contact, desired_contact, per_foot)
+    if target_velocity is None:
+        out[_VELOCITY] = _velocity_maximizing(lin_vel, speed_cap)
+    else:
+        out[_VELOCITY] = _rbf(_distance_to(lin_vel, target_velocity), velocity_alpha)
+    out[_YAW_RATE] = _rbf(_yaw_rate(yaw_rate, yaw_rate_target), ALPHA_YAW_RATE)
+    out[_ACTION_RATE] = _rbf(_distance_between(actions, previous_action), ALPHA_ACTION_RATE)
+    return out
 
 
 class WeightedSum:
-    """sum_name weights[name] * terms[name] over the weights' nonzero names (each term must be
-    there), as one product of a weight vector built once with the stacked terms."""
+    """sum_name weights[name] * terms[name] over a table of terms whose rows are the terms `order`
+    ((len(order), N)), as one product of a weight vector built once; a weighted name must be one
+    of `order`."""
 
-    def __init__(self, weights: dict[str, float]):
-        self.names = tuple(name for name, w in weights.items() if w)
-        self.vector = np.array([weights[name] for name in self.names])
+    def __init__(self, weights: dict[str, float], order: tuple[str, ...]):
+        missing = sorted(name for name, w in weights.items() if w and name not in order)
+        if missing:
+            raise KeyError(f"weighted terms {missing} are not among the table's rows {list(order)}")
+        self.vector = np.array([weights.get(name, 0.0) for name in order])
 
-    def __call__(self, terms: dict[str, np.ndarray]) -> np.ndarray:
-        if not self.names:
-            return np.zeros(np.shape(next(iter(terms.values()))))
-        return self.vector @ np.array([terms[name] for name in self.names], dtype=float)
+    def __call__(self, table: np.ndarray) -> np.ndarray:
+        return self.vector @ table
 
 
 # ---------------------------------------------------------------- goal tracking

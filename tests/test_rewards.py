@@ -128,20 +128,54 @@ def test_weight_rows_are_table_2():
     assert row(R.GAIT_WEIGHTS) == [0.068, 0.068, 0.170, 0.017, 0.017, 0.048, 0, 0.034, 0.034, 0.068, 0.476, 0]
 
 
-def test_weighted_sum_applies_weights_by_name_and_rbf_terms_match_each_term():
+def test_weighted_sum_applies_weights_by_name():
+    order = ("torque", "velocity", "height")
     terms = {"height": np.array([1.0, 0.5]), "torque": np.array([0.2, 0.0]), "velocity": np.array([9.0, 9.0])}
-    np.testing.assert_allclose(R.WeightedSum({"height": 2.0, "torque": 10.0})(terms), [4.0, 1.0])
-    np.testing.assert_allclose(R.WeightedSum({"height": 0.0})(terms), [0.0, 0.0])
+    table = np.array([terms[name] for name in order])   # rows are the terms in `order`
+    np.testing.assert_allclose(R.WeightedSum({"height": 2.0, "torque": 10.0}, order)(table), [4.0, 1.0])
+    np.testing.assert_allclose(R.WeightedSum({"height": 0.0}, order)(table), [0.0, 0.0])
     with pytest.raises(KeyError, match="foot_contact"):
-        R.WeightedSum({"foot_contact": 1.0})(terms)
+        R.WeightedSum({"foot_contact": 1.0}, order)
     assert sum(R.GAIT_WEIGHTS.values()) == pytest.approx(1.0)
-    # evaluated together from their squared errors, the RBF terms are each term's own value
-    s = state(gravity_base=[[0.1, 0.0, -0.99]], base_pos=[[0, 0, 0.21]], joint_vel=np.full((1, 12), 0.7))
-    together = R.rbf_terms({"orientation": R.orientation.error(s), "height": R.height.error(s, 0.25),
-                            "joint_velocity": R.joint_velocity.error(s)}, R.RBF_ALPHAS)
-    assert together["orientation"][0] == pytest.approx(R.orientation(s)[0]) and together["orientation"][0] < 0.99
-    assert together["height"][0] == pytest.approx(R.height(s, 0.25)[0]) and together["height"][0] < 0.95
-    assert together["joint_velocity"][0] == pytest.approx(math.exp(-0.032 * 12 * 0.49))
+
+
+def random_state(n: int = 3) -> RobotState:
+    """Robots in no particular state: every field drawn at random (the terms' formulas need no physics)."""
+    rng = np.random.default_rng(0)
+    normal = lambda *shape, scale=1.0: rng.normal(scale=scale, size=(n, *shape))
+    return RobotState(base_pos=normal(3, scale=0.2), base_quat=normal(4), base_rot=normal(3, 3), lin_vel_world=normal(3),
+                      ang_vel_base=normal(3), joint_pos=normal(12), joint_vel=normal(12, scale=3.0),
+                      joint_torque=normal(12, scale=10.0), foot_pos=normal(4, 3, scale=0.2), foot_vel=normal(4, 3),
+                      foot_force=normal(4), foot_contact=normal(4) > 0, body_contact=normal() > 0, base_contact=normal() > 0,
+                      gravity_base=normal(3), lin_vel_heading=normal(3), yaw_rate=normal(scale=0.5))
+
+
+def test_a_tasks_table_of_terms_is_each_terms_own_value_by_name():
+    s, rng = random_state(), np.random.default_rng(1)
+    actions, previous, desired = rng.uniform(-1, 1, (3, 12)), rng.uniform(-1, 1, (3, 12)), rng.uniform(size=(3, 4)) > 0.5
+    target, yaw_target, nominal = np.array([0.8, 0.0, 0.0]), rng.normal(size=3), rng.normal(scale=0.2, size=(4, 3))
+    shared = {"orientation": R.orientation(s), "height": R.height(s, 0.25), "torque": R.torque(s),
+              "joint_velocity": R.joint_velocity(s), "body_contact": R.body_contact(s), "foot_contact": R.foot_contact(s),
+              "swing_stance": R.swing_stance(s, 0.08), "yaw_rate": R.yaw_rate(s, yaw_target),
+              "action_rate": R.action_rate(actions, previous)}
+    gait = {**shared, "velocity": np.exp(-5.0 * R.velocity_tracking.error(s, target)),
+            "foot_placement": R.foot_placement_gait(s), "reference_contact": R.reference_contact(s.foot_contact, desired)}
+    recovery = {**shared, "velocity": R.velocity_maximizing(s, 4.0),
+                "foot_placement": R.foot_placement_recovery(s, nominal), "reference_contact": np.zeros(3)}
+    state_arrays = (s.gravity_base, s.base_pos, s.base_rot, s.lin_vel_world, s.joint_torque, s.joint_vel, s.foot_pos,
+                    s.foot_vel, s.foot_contact, s.body_contact, s.yaw_rate, actions, previous)
+    for expected, table in (
+            (gait, R.skill_terms(*state_arrays, desired, None, target, yaw_target, 0.25, 0.08, 4.0, -5.0, False)),
+            (recovery, R.skill_terms(*state_arrays, None, nominal, None, yaw_target, 0.25, 0.08, 4.0, -5.0, False))):
+        for name, row in zip(R.TERM_NAMES, table):
+            np.testing.assert_allclose(row, expected[name], rtol=1e-12, atol=1e-15, err_msg=name)
+    per_foot = R.skill_terms(*state_arrays, desired, None, target, yaw_target, 0.25, 0.08, 4.0, -5.0, True)
+    np.testing.assert_allclose(per_foot[R.TERM_NAMES.index("reference_contact")],
+                               R.reference_contact(s.foot_contact, desired, per_foot=True))
+    rest = R.rest_terms(s.gravity_base, s.base_pos, s.joint_torque, s.joint_vel, s.foot_pos, s.foot_vel, s.foot_contact,
+                        s.body_contact, 0.25, 0.08)
+    for name, row in zip(R.REST_TERM_NAMES, rest):
+        np.testing.assert_allclose(row, gait[name], rtol=1e-12, atol=1e-15, err_msg=name)
 
 
 def test_goal_terms():

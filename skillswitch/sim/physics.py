@@ -18,12 +18,15 @@ gives the same result bit for bit as stepping them one after the other.
 """
 from __future__ import annotations
 
+import math
+import operator
 import os
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from skillswitch.errors import SkillswitchError
 from skillswitch.robot.constants import (
@@ -44,6 +47,7 @@ FOOT_CONTACT_FORCE_N = 1.0
 _SENSORS_OFF = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
 # MuJoCo resets a robot whose accelerations become non-finite or huge, and only counts a warning
 _UNSTABLE = int(mujoco.mjtWarning.mjWARN_BADQACC)
+_UNPICKLED = ("_pool", "_ctrl", "_sensordata", "_warnings")
 
 
 def sim_threads() -> int:
@@ -56,13 +60,14 @@ def sim_threads() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
-@dataclass(frozen=True)
-class RobotState:
+class RobotState(NamedTuple):
     """What the robots look like now; every array has the batch as first axis.
 
     Frames: `world`; `base` (the trunk); `heading` (world rotated by the
     trunk's yaw only).  Leg order FR, FL, RR, RL.  Fields are views into one
-    snapshot array; derived quantities are computed on first use.
+    snapshot array and the arrays derived from it (`_derived`); `rpy` and `tilt`
+    are computed when asked.  A named tuple: it is built every step, and a frozen
+    dataclass, which sets each field through object.__setattr__, costs more.
     """
 
     base_pos: np.ndarray          # (N, 3) world
@@ -139,7 +144,16 @@ class A1Batch:
             ("base_floor", "trunk_floor", f"{last}_thigh_floor"),   # a1.xml lists the calves last
         ):
             self._slices[key] = slice(self._slices[start].start, self._slices[stop].stop)
+        sl = self._slices   # where `_derived` finds its sensors in the block
+        self._derived_columns = (sl["base_xaxis"].start, sl["base_linvel"].start, sl["up_base"].start,
+                                 sl["foot_force"].start, sl["base_floor"].start, sl["base_floor"].stop,
+                                 sl["body_floor"].stop)
+        # the snapshot's views of the block, all made by one call (at one robot each costs more than its floats)
+        self._sensor_views = operator.itemgetter(*((_ROWS, sl[name]) for name in (
+            "base_pos", "base_quat", "base_axes", "base_linvel", "base_angvel", "joint_pos", "joint_vel", "joint_torque",
+            "foot_pos", "foot_vel", "foot_force")), (_ROWS, sl["ang_vel_world"].stop - 1))   # its z: the yaw rate
         self._opts = [m.opt for m in self.models]   # each access of `model.opt` builds a new wrapper
+        self._bind_views()
         self._sensors = np.zeros((self.num, model.nsensordata))
         threads = min(self.num, sim_threads())
         self._slices_of_robots = [range(k, self.num, threads) for k in range(threads)]
@@ -152,12 +166,20 @@ class A1Batch:
             self._place_standing(i, None, 0.0)
         self.state = self._refresh(np.arange(self.num))
 
-    def __getstate__(self) -> dict:   # a thread pool does not pickle; the copy starts its own
-        return {k: v for k, v in self.__dict__.items() if k != "_pool"}
+    def __getstate__(self) -> dict:   # a thread pool does not pickle, nor views into MjData; the copy makes its own
+        return {k: v for k, v in self.__dict__.items() if k not in _UNPICKLED}
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
+        self._bind_views()
         self._start_pool()
+
+    def _bind_views(self) -> None:
+        """Numpy views of each robot's controls, sensors and warning counts: each access of
+        `data.ctrl` (and the others) through the bindings builds a new array."""
+        self._ctrl = [data.ctrl for data in self.datas]
+        self._sensordata = [data.sensordata for data in self.datas]
+        self._warnings = [data.warning.number for data in self.datas]
 
     def _start_pool(self) -> None:
         """One thread per slice of the robots; none for a single slice (it steps on the caller's)."""
@@ -274,7 +296,7 @@ class A1Batch:
         else:
             for done in [self._pool.submit(self._step_robots, robots, joint_targets) for robots in self._slices_of_robots]:
                 done.result()
-        unstable = [i for i, data in enumerate(self.datas) if data.warning.number[_UNSTABLE]]
+        unstable = [i for i, counts in enumerate(self._warnings) if counts[_UNSTABLE]]
         if unstable:
             raise SkillswitchError(f"the simulation of robot {unstable[0]} went unstable (non-finite or huge "
                                    "accelerations, which MuJoCo answers by resetting the robot): a force or setting is "
@@ -284,13 +306,13 @@ class A1Batch:
 
     def _step_robots(self, robots: range, joint_targets: np.ndarray) -> None:
         for i in robots:
-            data, opt = self.datas[i], self._opts[i]
-            data.ctrl = joint_targets[i]
+            opt = self._opts[i]
+            self._ctrl[i][:] = joint_targets[i]
             opt.disableflags |= _SENSORS_OFF
             self._advance(i, SUBSTEPS - 1)
             opt.disableflags &= ~_SENSORS_OFF
             self._advance(i, 1)
-            self._sensors[i] = data.sensordata
+            self._sensors[i] = self._sensordata[i]
 
     def _advance(self, i: int, nstep: int) -> None:
         """`nstep` physics steps of robot i, ending its push when it runs out."""
@@ -311,42 +333,60 @@ class A1Batch:
 
     def _refresh(self, idx) -> RobotState:
         for i in np.atleast_1d(idx):
-            data = self.datas[int(i)]
-            self._sensors[i] = data.sensordata
+            self._sensors[i] = self._sensordata[int(i)]
         self.state = self._snapshot()
         return self.state
 
     def _snapshot(self) -> RobotState:
-        s, sl, n = self._sensors.copy(), self._slices, self.num
-        foot_force = s[:, sl["foot_force"]]
-        # rows of the reshaped block are the base axes; transposed, they are columns
-        rot = s[:, sl["base_axes"]].reshape(n, 3, 3).transpose(0, 2, 1)
-        v, w = s[:, sl["base_linvel"]], s[:, sl["base_angvel"]]
-        # heading frame: the floor-plane velocity rotated by minus the yaw, as complex numbers
-        # (vx + i vy) conj(h) / |h|, h = hx + i hy the trunk's x axis on the floor plane
-        x_axis, v_xy = s[:, sl["base_xaxis"].start:sl["base_xaxis"].start + 2], v[:, :2]
-        h = x_axis.view(np.complex128)[:, 0]
-        v_heading = np.empty((n, 3))
-        v_heading[:, :2].view(np.complex128)[:, 0] = np.divide(
-            np.multiply(v_xy.view(np.complex128)[:, 0], np.conjugate(h)), np.maximum(np.abs(h), 1e-9))
-        v_heading[:, 2] = v[:, 2]
+        n = self.num
+        s, floats, contacts = _derived(self._sensors, *self._derived_columns)
+        pos, quat, axes, lin_vel, ang_vel, q, qd, tau, feet, feet_vel, force, yaw_rate = self._sensor_views(s)
+        foot_contact, body_contact, base_contact = _CONTACT_VIEWS(contacts)
+        gravity, lin_vel_heading = _FLOAT_VIEWS(floats)
         return RobotState(
-            base_pos=s[:, sl["base_pos"]],
-            base_quat=s[:, sl["base_quat"]],
-            base_rot=rot,
-            lin_vel_world=v,
-            ang_vel_base=w,
-            joint_pos=s[:, sl["joint_pos"]],
-            joint_vel=s[:, sl["joint_vel"]],
-            joint_torque=s[:, sl["joint_torque"]],
-            foot_pos=s[:, sl["foot_pos"]].reshape(n, 4, 3),
-            foot_vel=s[:, sl["foot_vel"]].reshape(n, 4, 3),
-            foot_force=foot_force,
-            foot_contact=np.greater(foot_force, FOOT_CONTACT_FORCE_N),
-            # ufunc reductions: ndarray.any's Python wrapper costs as much as the work at N = 1
-            body_contact=np.logical_or.reduce(s[:, sl["body_floor"]], axis=1),
-            base_contact=np.logical_or.reduce(s[:, sl["base_floor"]], axis=1),
-            gravity_base=np.negative(s[:, sl["up_base"]]),
-            lin_vel_heading=v_heading,
-            yaw_rate=s[:, sl["ang_vel_world"].stop - 1],
-        )
+            base_pos=pos, base_quat=quat,
+            # rows of the reshaped block are the base axes; transposed, they are columns
+            base_rot=axes.reshape(n, 3, 3).transpose(0, 2, 1),
+            lin_vel_world=lin_vel, ang_vel_base=ang_vel, joint_pos=q, joint_vel=qd, joint_torque=tau,
+            foot_pos=feet.reshape(n, 4, 3), foot_vel=feet_vel.reshape(n, 4, 3), foot_force=force,
+            foot_contact=foot_contact, body_contact=body_contact, base_contact=base_contact,
+            gravity_base=gravity, lin_vel_heading=lin_vel_heading, yaw_rate=yaw_rate)
+
+
+# `_derived`'s outputs as the snapshot's fields; an itemgetter makes all its views in one call
+_ROWS = slice(None)
+_CONTACT_VIEWS = operator.itemgetter((_ROWS, slice(0, 4)), (_ROWS, 4), (_ROWS, 5))   # each foot's, the body's, the base's
+_FLOAT_VIEWS = operator.itemgetter((_ROWS, slice(0, 3)), (_ROWS, slice(3, 6)))       # gravity, heading-frame velocity
+
+
+@njit(cache=True)
+def _derived(sensors, x_axis, lin_vel, up, foot_force, base_floor, base_floor_end, body_floor_end):
+    """The snapshot of the sensor block `sensors` (N, nsensordata), the other arguments its sensors'
+    first columns: a copy of the block, (N, 6) floats, gravity in the base frame and the base velocity
+    in the heading frame, and (N, 6) contacts, each foot's, the body's and the base's (a fall's)."""
+    s = sensors.copy()
+    n = s.shape[0]
+    floats = np.empty((n, 6))
+    contacts = np.empty((n, 6), dtype=np.bool_)
+    for i in range(n):
+        for k in range(3):
+            floats[i, k] = -s[i, up + k]
+        # heading frame: the floor-plane velocity rotated by minus the yaw, (vx + i vy) conj(h) / |h|
+        # with h = hx + i hy the trunk's x axis on the floor plane
+        hx, hy = s[i, x_axis], s[i, x_axis + 1]
+        vx, vy = s[i, lin_vel], s[i, lin_vel + 1]
+        scale = 1.0 / max(math.hypot(hx, hy), 1e-9)   # numpy's complex-by-real division is this product
+        floats[i, 3] = (vx * hx - vy * -hy) * scale
+        floats[i, 4] = (vx * -hy + vy * hx) * scale
+        floats[i, 5] = s[i, lin_vel + 2]
+        for f in range(4):
+            contacts[i, f] = s[i, foot_force + f] > FOOT_CONTACT_FORCE_N
+        # the contact sensors list the trunk, hips and thighs (a fall) before the calves
+        down = False
+        for k in range(base_floor, base_floor_end):
+            down = down or s[i, k] != 0.0
+        contacts[i, 5] = down
+        for k in range(base_floor_end, body_floor_end):
+            down = down or s[i, k] != 0.0
+        contacts[i, 4] = down
+    return s, floats, contacts

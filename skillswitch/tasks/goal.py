@@ -50,7 +50,7 @@ from skillswitch.tasks.config import TASK_DEFAULTS, TaskConfig
 from skillswitch.tasks.pushes import RandomPushes
 from skillswitch.tasks.layout import STATE_BLOCKS, ObservationLayout, write_state
 from skillswitch.tasks.falls import FallCounter, is_fallen, on_its_feet
-from skillswitch.tasks.skills import DT, joint_targets
+from skillswitch.tasks.skills import DT, count_step, joint_targets
 
 EXPERTS = ("recovery", "trot", "pace", "bound", "gallop")
 PERIODIC_EXPERTS = EXPERTS[1:]
@@ -251,7 +251,7 @@ class GoalTask:
         self.action_scale = np.tile(np.asarray(config.action_scale), 4)
         total = sum(config.rest_weights.values())
         self.rest_weights = {t: config.rest_weights[t] / total for t in R_E_TERMS}
-        self.rest_reward = rewards.WeightedSum(self.rest_weights)
+        self.rest_reward = rewards.WeightedSum(self.rest_weights, rewards.REST_TERM_NAMES)
         self.goal_xy = np.zeros((self.num, 2))
         self.steps = np.zeros(self.num, dtype=np.int64)
         self.x1, self.x2 = config.x1, config.x2   # the thresholds training uses (the CMA-ES mean)
@@ -339,17 +339,20 @@ class GoalTask:
     # ---------------------------------------------------------------- stepping
     def rest_terms(self, s: RobotState) -> dict[str, np.ndarray]:
         """r_e's terms by name (R_E_TERMS, and the foot-contact term), (N,) each."""
+        return dict(zip(rewards.REST_TERM_NAMES, self.rest_table(s)))
+
+    def rest_table(self, s: RobotState) -> np.ndarray:
+        """`rest_terms` as one (len(rewards.REST_TERM_NAMES), N) table, rows in that order."""
         c = self.config
-        errors = {**rewards.posture_errors(s, c.base_height_target, c.foot_swing_height),
-                  "foot_placement": rewards.foot_placement_gait.error(s)}
-        return {**rewards.rbf_terms(errors, rewards.RBF_ALPHAS), **rewards.contact_terms(s)}
+        return rewards.rest_terms(s.gravity_base, s.base_pos, s.joint_torque, s.joint_vel, s.foot_pos, s.foot_vel,
+                                  s.foot_contact, s.body_contact, c.base_height_target, c.foot_swing_height)
 
     def components(self, s: RobotState, desired: dict[str, np.ndarray], fell: np.ndarray) -> dict[str, np.ndarray]:
         """The reward's components by name (COMPONENTS), (N,) each: r_g, r_e, the contact match
         under each switch pattern and standing, and `fell`."""
         c = self.config
         out = {"r_g": rewards.goal_tracking(s, self.goal_xy, c.base_height_target, c.speed_cap, c.normalized_goal_reward),
-               "r_e": self.rest_reward(self.rest_terms(s))}
+               "r_e": self.rest_reward(self.rest_table(s))}
         for name in SWITCH_PATTERNS:
             out[f"match_{name}"] = rewards.reference_contact(s.foot_contact, desired[name])
         out["match_stand"] = rewards.reference_contact(s.foot_contact, self._standing)
@@ -364,7 +367,7 @@ class GoalTask:
         desired = {name: self.patterns[name].desired_contact(self.clocks[name].phase) for name in SWITCH_PATTERNS}
         s = self.sim.step(joint_targets(actions, self.action_scale, self.num))
         self.previous_action = np.array(actions, dtype=float)
-        self.steps += 1
+        truncated = count_step(self.steps, self.config.episode_steps)
         for clock in self.clocks.values():
             clock.advance()
         fallen = self.fallen(s)
@@ -374,5 +377,4 @@ class GoalTask:
         obs = self.observe(s)
         reward = relabel(comps, distance, self.robot_thresholds[:, 0], self.robot_thresholds[:, 1], self.config,
                          goal_bearing(obs))
-        truncated = self.steps >= self.config.episode_steps
         return obs, reward, self._never, truncated, {"components": comps, "distance": distance}

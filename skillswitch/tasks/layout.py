@@ -7,9 +7,13 @@ changes the layout function and the code that fills it, nothing else.
 """
 from __future__ import annotations
 
+import operator
 from collections.abc import Iterable
 from dataclasses import dataclass
 from functools import cache, cached_property
+
+import numpy as np
+from numba import literal_unroll, njit
 
 from skillswitch.robot.constants import NOMINAL_POSE, NUM_JOINTS
 
@@ -54,33 +58,59 @@ class ObservationLayout:
 
     @cached_property
     def state_writers(self) -> tuple:
-        """(slice, reading) of each of STATE_BLOCKS, for `write_state` (looked up once)."""
-        return tuple((self.slice(name), READINGS[name]) for name, _ in STATE_BLOCKS)
+        """What `write_state` needs of STATE_BLOCKS, looked up once: their first columns, a getter of
+        their fields from a state and their references."""
+        readings = [READINGS[name] for name, _ in STATE_BLOCKS]
+        return (np.array([self.slice(name).start for name, _ in STATE_BLOCKS]),
+                operator.attrgetter(*(field for field, _ in readings)), tuple(reference for _, reference in readings))
 
     def to_list(self) -> list[list]:
         """`[[name, size], ...]`, as saved-policy metadata records it."""
         return [[name, size] for name, size in self.blocks]
 
 
-def _joint_pos_minus_nominal(s):
-    return s.joint_pos - NOMINAL_POSE
+def _as_is(size: int) -> np.ndarray:
+    """The reference of a field read as it is: zeros, read-only like NOMINAL_POSE (one array type for numba)."""
+    zeros = np.zeros(size)
+    zeros.setflags(write=False)
+    return zeros
 
 
 # How each measured block is read from a RobotState (or anything with its fields, such as
-# `tasks.sensors`' sensed readings): the policies' STATE_BLOCKS and the estimator's blocks.
+# `tasks.sensors`' sensed readings): a field less a reference; the policies' STATE_BLOCKS and the
+# estimator's blocks.
 READINGS = {
-    "gravity_base": lambda s: s.gravity_base,
-    "ang_vel_base": lambda s: s.ang_vel_base,
-    "lin_vel_heading": lambda s: s.lin_vel_heading,
-    "joint_pos_minus_nominal": _joint_pos_minus_nominal,
-    "joint_vel": lambda s: s.joint_vel,
+    "gravity_base": ("gravity_base", _as_is(3)),
+    "ang_vel_base": ("ang_vel_base", _as_is(3)),
+    "lin_vel_heading": ("lin_vel_heading", _as_is(3)),
+    "joint_pos_minus_nominal": ("joint_pos", NOMINAL_POSE),
+    "joint_vel": ("joint_vel", _as_is(NUM_JOINTS)),
 }
 
 
+def read(name: str, s) -> np.ndarray:
+    """The measured block `name` (N, size) of the RobotState (or readings) `s`."""
+    field, reference = READINGS[name]
+    return getattr(s, field) - reference
+
+
 def write_state(obs, layout: ObservationLayout, s) -> None:
-    """Fill `layout`'s STATE_BLOCKS of `obs` (N, dim) from the RobotState `s`."""
-    for where, read in layout.state_writers:
-        obs[:, where] = read(s)
+    """Fill `layout`'s STATE_BLOCKS of `obs` (N, dim) from the RobotState `s`, in one compiled call
+    (at one robot a numpy call costs more than its floats)."""
+    starts, fields, references = layout.state_writers
+    _write_blocks(obs, starts, fields(s), references)
+
+
+@njit(cache=True)
+def _write_blocks(obs, starts, values, references):
+    """obs[:, starts[k]:starts[k] + size] = values[k] - references[k] for each block k."""
+    k = 0
+    for value in literal_unroll(values):
+        start, reference = starts[k], references[k]
+        for i in range(value.shape[0]):
+            for j in range(value.shape[1]):
+                obs[i, start + j] = value[i, j] - reference[j]
+        k += 1
 
 
 # The velocity estimator (`policies.estimator`): what it estimates, and what it reads: every
@@ -106,7 +136,7 @@ def write_estimator_input(x, history) -> None:
     """Fill the estimator's input `x` (N, ESTIMATOR_LAYOUT.dim) from `history`, the readings of
     now, one step ago, ... (ESTIMATOR_HISTORY of them, each with a RobotState's fields)."""
     for block, (name, lag) in _ESTIMATOR_SOURCES.items():
-        x[:, ESTIMATOR_LAYOUT.slice(block)] = READINGS[name](history[lag])
+        x[:, ESTIMATOR_LAYOUT.slice(block)] = read(name, history[lag])
 
 
 @cache   # every observation asks for its layout: build each once

@@ -6,7 +6,10 @@ uses it directly (N robots in one object).
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
 
 from skillswitch import rewards
 from skillswitch.gaits import PhaseClock, pattern, phase_features
@@ -47,11 +50,35 @@ def joint_targets(actions: np.ndarray, action_scale: np.ndarray, num: int) -> np
     if actions.shape != (num, NUM_JOINTS) or actions.dtype.kind not in "biuf":
         raise SkillswitchError(f"actions must be numbers of shape ({num}, {NUM_JOINTS}), got {actions.dtype} "
                                f"of shape {actions.shape}")
-    finite = np.isfinite(actions)
-    if not np.logical_and.reduce(finite, axis=None):
-        bad = np.flatnonzero(~np.logical_and.reduce(finite, axis=1)).tolist()
+    targets, finite = _joint_targets(actions, action_scale, NOMINAL_POSE)
+    if not finite:
+        bad = np.flatnonzero(~np.isfinite(actions).all(axis=1)).tolist()
         raise SkillswitchError(f"actions must be finite; robot(s) {bad} got NaN or infinite values")
-    return np.add(np.multiply(np.minimum(np.maximum(actions, -1.0), 1.0), action_scale), NOMINAL_POSE)
+    return targets
+
+
+@njit(cache=True)
+def _joint_targets(actions, action_scale, nominal):
+    """`joint_targets`' mapping in one compiled call, and whether every action is finite."""
+    targets = np.empty(actions.shape)
+    finite = True
+    for i in range(actions.shape[0]):
+        for j in range(actions.shape[1]):
+            a = actions[i, j] + 0.0   # a float64 of any dtype (float() takes no bool in numba)
+            finite = finite and math.isfinite(a)
+            targets[i, j] = min(max(a, -1.0), 1.0) * action_scale[j] + nominal[j]
+    return targets, finite
+
+
+@njit(cache=True)
+def count_step(steps, episode_steps):
+    """steps += 1, and whether each robot's episode is then at its time limit, in one compiled call:
+    numpy's integer loops are code that runs nowhere else in a step, cold after the physics."""
+    truncated = np.empty(steps.shape[0], dtype=np.bool_)
+    for i in range(steps.shape[0]):
+        steps[i] += 1
+        truncated[i] = steps[i] >= episode_steps
+    return truncated
 
 
 class SkillTask:
@@ -79,8 +106,9 @@ class SkillTask:
         self.pushes = (RandomPushes(self.num, config.push_force, config.push_duration_s, config.push_interval_s, self.rng)
                        if config.push_force > 0 else None)
         self.desired_contact = np.zeros((self.num, 4), dtype=bool)
-        self.rbf_alphas = {**rewards.RBF_ALPHAS, "velocity": config.velocity_alpha}
-        self.reward = rewards.WeightedSum(config.weights)
+        self.reward = rewards.WeightedSum(config.weights, rewards.TERM_NAMES)
+        # the yaw rate the yaw-rate term tracks: the turn command, else 0 (hold the heading)
+        self._yaw_rate_target = self.yaw_rate_command if self.yaw_rate_command is not None else np.zeros(self.num)
         self._never = np.zeros(self.num, dtype=bool)
         self._never.setflags(write=False)
 
@@ -125,24 +153,19 @@ class SkillTask:
     # ---------------------------------------------------------------- stepping
     def reward_terms(self, s: RobotState, actions: np.ndarray) -> dict[str, np.ndarray]:
         """Table 1's terms and the action rate by name (rewards.TERM_NAMES), unweighted, (N,) each."""
+        return dict(zip(rewards.TERM_NAMES, self.term_table(s, np.asarray(actions))))
+
+    def term_table(self, s: RobotState, actions: np.ndarray) -> np.ndarray:
+        """`reward_terms` as one (len(TERM_NAMES), N) table, rows in TERM_NAMES' order."""
         c = self.config
-        turning = self.yaw_rate_command is not None
-        errors = rewards.posture_errors(s, c.base_height_target, c.foot_swing_height)   # the RBF terms'
-        terms = rewards.contact_terms(s)
-        if self.target_velocity is None:
-            terms["velocity"] = rewards.velocity_maximizing(s, c.speed_cap, heading_frame=turning)
-        else:
-            errors["velocity"] = rewards.velocity_tracking.error(s, self.target_velocity, heading_frame=turning)
-        if self.pattern is None:
-            errors["foot_placement"] = rewards.foot_placement_recovery.error(s, self.nominal_feet_base)
-            terms["reference_contact"] = np.zeros(s.num)
-        else:
-            errors["foot_placement"] = rewards.foot_placement_gait.error(s)
-            terms["reference_contact"] = rewards.reference_contact(s.foot_contact, self.desired_contact,
-                                                                   c.per_foot_contact_reward)
-        errors["yaw_rate"] = rewards.yaw_rate.error(s, 0.0 if self.yaw_rate_command is None else self.yaw_rate_command)
-        errors["action_rate"] = rewards.action_rate.error(actions, self.previous_action)
-        return {**rewards.rbf_terms(errors, self.rbf_alphas), **terms}
+        gait = self.pattern is not None
+        tracked_velocity = s.lin_vel_heading if self.yaw_rate_command is not None else s.lin_vel_world
+        return rewards.skill_terms(
+            s.gravity_base, s.base_pos, s.base_rot, tracked_velocity, s.joint_torque, s.joint_vel, s.foot_pos,
+            s.foot_vel, s.foot_contact, s.body_contact, s.yaw_rate, actions, self.previous_action,
+            self.desired_contact if gait else None, None if gait else self.nominal_feet_base, self.target_velocity,
+            self._yaw_rate_target, c.base_height_target, c.foot_swing_height, c.speed_cap, c.velocity_alpha,
+            c.per_foot_contact_reward)
 
     def fallen(self, s: RobotState) -> np.ndarray:
         return is_fallen(s, self.cos_fall_tilt)
@@ -155,21 +178,21 @@ class SkillTask:
         advances for the next observation."""
         if self.pushes is not None:
             self.pushes.apply(self.sim, self.steps)
+        actions = np.asarray(actions)
         s = self.sim.step(joint_targets(actions, self.action_scale, self.num))
-        self.steps += 1
-        terms = self.reward_terms(s, actions)
+        truncated = count_step(self.steps, self.config.episode_steps)
+        table = self.term_table(s, actions)
         self.previous_action = np.array(actions, dtype=float)
-        info = {"reward_terms": terms}
+        info = {"reward_terms": dict(zip(rewards.TERM_NAMES, table))}
         if self.clock is not None:
             info["desired_contact"] = self.desired_contact
             self.desired_contact = self.pattern.desired_contact(self.clock.advance())
-        truncated = self.steps >= self.config.episode_steps
         if self.config.terminate_on_fall:
             terminated = self.fallen(s)
             truncated &= ~terminated
         else:
             terminated = self._never
-        return self.observe(s), self.reward(terms), terminated, truncated, info
+        return self.observe(s), self.reward(table), terminated, truncated, info
 
 
 def policy_metadata(task: SkillTask, run_config: dict | None = None) -> dict:
