@@ -74,6 +74,24 @@ def test_a_wide_minimum_band_is_a_bound_the_search_converges_onto():
     assert max(records[-1]["stds"]) < 0.05
 
 
+def test_an_optimum_in_a_corner_of_the_bounds_converges_in_the_thresholds():
+    # the widest bands the bounds allow, x1 = hi - min_gap and x2 = hi: every draw beyond the
+    # corner repairs to it, so the CMA-ES distribution widens there (sigma grows), but the
+    # thresholds it stands for, which `stds` and `converged` measure, are all the corner's
+    config = switch_search_config(seed=5, population=6, sigma0=1.0, bounds=(0.5, 12.0), min_gap=2.0, stop_std=0.15)
+    search = SwitchSearch(config)
+    fitness = lambda x: -(x[0] + x[1])   # lower cost for later switches: the corner (10, 12)
+    records = []
+    while not search.converged() and len(records) < 30:
+        records.append(search.tell([fitness(x) for x in search.ask()]))
+    assert_feasible(records, 2.0, (0.5, 12.0))
+    assert search.converged() and len(records) < 30, [r["stds"] for r in records]
+    assert abs(records[-1]["x1"] - 10.0) < 0.05 and records[-1]["x2"] == 12.0
+    # the distribution's own spread is no measure there: it is wider than the repaired draws'
+    genotype = np.sqrt(np.diag(search.threshold_distribution()[1]))
+    assert max(genotype) > 10 * max(records[-1]["stds"])
+
+
 def test_thresholds_from_best_follow_the_best_candidate():
     search = SwitchSearch(switch_search_config(seed=2, population=10, thresholds_from="best"))
     for r in run(search, 4, SyntheticBowlFitness(noise=0.3)):

@@ -173,6 +173,8 @@ def to_search(thresholds: Sequence[float]) -> np.ndarray:
 
 # (x1, x2) = THRESHOLDS_OF_SEARCH @ (x1, w): a linear map, so a Gaussian over (x1, w) is one over (x1, x2)
 THRESHOLDS_OF_SEARCH = np.array([[1.0, 0.0], [1.0, 1.0]])
+# `SwitchSearch.threshold_spread`: draws (a standard deviation to ~2%) and their fixed seed
+SPREAD_DRAWS, SPREAD_SEED = 4000, 0x5350
 
 
 def repair(z: Sequence[float], bounds: tuple[float, float], min_gap: float) -> tuple[float, float]:
@@ -247,6 +249,17 @@ class SwitchSearch:
         mean = THRESHOLDS_OF_SEARCH @ np.asarray(self.es.result.xfavorite, float)
         cov = THRESHOLDS_OF_SEARCH @ (self.es.sigma ** 2 * np.asarray(self.es.C, float)) @ THRESHOLDS_OF_SEARCH.T
         return mean, cov
+
+    def threshold_spread(self, mean: np.ndarray, cov: np.ndarray) -> list[float]:
+        """The standard deviations of x1 and x2 over SPREAD_DRAWS draws of the search distribution
+        (`mean`, `cov`), each repaired into the bounds.  At an optimum on a bound (the widest bands
+        the bounds allow, say) every draw beyond it repairs to the same thresholds: the distribution
+        itself widens there without end, as nothing beyond the bound scores differently, while the
+        thresholds it stands for have converged.  Inside the bounds this is its own spread."""
+        c = self.config
+        draws = np.random.default_rng(SPREAD_SEED).multivariate_normal(mean, cov, size=SPREAD_DRAWS, method="eigh")
+        repaired = np.array([repair(to_search(x), c.bounds, c.min_gap) for x in draws])
+        return [float(v) for v in repaired.std(axis=0)]
 
     def sample_thresholds(self, rng: np.random.Generator, n: int) -> np.ndarray:
         """(n, 2) repaired draws from the search distribution the next candidates come from
@@ -324,7 +337,8 @@ class SwitchSearch:
                                 this is the luckiest draw, and it sticks)
           mean                  the CMA-ES mean as (x1, x2), before repair
           sigma                 the CMA-ES step size
-          stds                  the search distribution's standard deviation of x1 and of x2, m
+          stds                  the standard deviation of x1 and of x2 over the thresholds the search
+                                distribution stands for (`threshold_spread`: its draws, repaired), m
           best_x, best_cost     the best candidate (repaired) and its fitness, so far
           generation_best_cost  the best fitness of this generation
           generation_mean_cost  the mean finite fitness of this generation (null if none is finite)
@@ -355,7 +369,7 @@ class SwitchSearch:
             "generation": self.generation + 1,
             "x1": self._thresholds[0], "x2": self._thresholds[1],
             "mean": [float(v) for v in mean], "sigma": float(self.es.sigma),
-            "stds": [float(v) for v in np.sqrt(np.diag(cov))],
+            "stds": self.threshold_spread(mean, cov),
             "best_x": None if self.best_x is None else list(self.best_x),
             "best_cost": _json_number(self.best_cost),
             "generation_best_cost": _json_number(told[i]),
