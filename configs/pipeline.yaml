@@ -3,7 +3,7 @@
 # this file.
 experts:
   recovery: recovery.yaml
-  trot: trot.yaml
+  trot: trot.yaml           # two stages: trot-stage1.yaml first, inside the trot's run
   pace: pace.yaml
   bound: bound.yaml         # two stages: bound-stage1.yaml first, inside the bound's run
   gallop: gallop.yaml       # two stages: gallop-stage1.yaml first, inside the gallop's run

@@ -301,13 +301,14 @@ def test_a_config_extends_its_base_and_states_only_what_it_changes(tmp_path):
     assert (stage1.task.weights["velocity"], stage2.task.weights["velocity"]) == (0.4, 0.8)
     assert (stage1.task.weights["yaw_rate"], stage2.task.weights["yaw_rate"]) == (0.15, 0.3)
     assert stage1.train.steps + stage2.train.steps <= 200_000   # the speed issue's budget
-    stage1, stage2 = run_config("bound", configs / "bound-stage1.yaml"), run_config("bound", configs / "bound.yaml")
-    assert stage2.sac == stage1.sac and stage2.task.gait == stage1.task.gait == "bound"
-    assert (stage1.task.weights["yaw_rate"], stage2.task.weights["yaw_rate"]) == (0.15, 0.4)
-    assert {k: v for k, v in stage2.task.weights.items() if k != "yaw_rate"} == \
-        {k: v for k, v in stage1.task.weights.items() if k != "yaw_rate"}
-    assert stage2.train.init_from.endswith("bound-stage1.yaml") and stage2.train.warmup_steps == 0
-    assert stage1.train.steps + stage2.train.steps <= 200_000
+    for skill in ("bound", "trot"):   # pattern and speed, then the turn
+        stage1, stage2 = run_config(skill, configs / f"{skill}-stage1.yaml"), run_config(skill, configs / f"{skill}.yaml")
+        assert stage2.sac == stage1.sac and stage2.task.gait == stage1.task.gait == skill
+        assert (stage1.task.weights["yaw_rate"], stage2.task.weights["yaw_rate"]) == (0.15, 0.4)
+        assert {k: v for k, v in stage2.task.weights.items() if k != "yaw_rate"} == \
+            {k: v for k, v in stage1.task.weights.items() if k != "yaw_rate"}
+        assert stage2.train.init_from.endswith(f"{skill}-stage1.yaml") and stage2.train.warmup_steps == 0
+        assert stage1.train.steps + stage2.train.steps <= 200_000
 
 
 def test_both_trainees_are_what_the_training_loop_takes(random_experts_dir, tmp_path):
