@@ -37,6 +37,7 @@ ALPHA_GOAL_POSITION = -0.74
 ALPHA_GOAL_HEADING = -2.35
 
 UPRIGHT_GRAVITY = np.array([0.0, 0.0, -1.0])
+_UPRIGHT_ROW = UPRIGHT_GRAVITY.reshape(1, 3)   # `_squared_distance`'s one-row reference
 
 # Table 2 columns, in order: the names of the single-skill reward components.
 TERM_NAMES = (
@@ -97,26 +98,15 @@ def rbf_term(alpha: float):
 # numpy calls, not its floats.  Kernels that call each other live in this one file: numba's cache
 # notices a change of the file a kernel is in, not of the files its callees are in.
 @njit(cache=True)
-def _distance_to(x, ref):
-    """|ref - x|^2 of each row of x (N, D), against ref (D,)."""
+def _squared_distance(x, ref):
+    """|ref - x|^2 of each row of x (N, D), against ref's own row (ref (N, D)) or its one row (ref (1, D))."""
     out = np.empty(x.shape[0])
+    shared = ref.shape[0] == 1
     for i in range(x.shape[0]):
+        r = 0 if shared else i
         total = 0.0
         for j in range(x.shape[1]):
-            d = ref[j] - x[i, j]
-            total += d * d
-        out[i] = total
-    return out
-
-
-@njit(cache=True)
-def _distance_between(x, ref):
-    """|ref - x|^2 of each row of x (N, D), against its own row of ref (N, D)."""
-    out = np.empty(x.shape[0])
-    for i in range(x.shape[0]):
-        total = 0.0
-        for j in range(x.shape[1]):
-            d = ref[i, j] - x[i, j]
+            d = ref[r, j] - x[i, j]
             total += d * d
         out[i] = total
     return out
@@ -125,18 +115,12 @@ def _distance_between(x, ref):
 @njit(cache=True)
 def _squared_norm(x):
     """|x|^2 of each row of x (N, D)."""
-    out = np.empty(x.shape[0])
-    for i in range(x.shape[0]):
-        total = 0.0
-        for j in range(x.shape[1]):
-            total += x[i, j] * x[i, j]
-        out[i] = total
-    return out
+    return _squared_distance(x, np.zeros((1, x.shape[1])))
 
 
 @njit(cache=True)
 def _orientation(gravity_base):
-    return _distance_to(gravity_base, UPRIGHT_GRAVITY)
+    return _squared_distance(gravity_base, _UPRIGHT_ROW)
 
 
 @rbf_term(ALPHA_ORIENTATION)
@@ -165,7 +149,8 @@ def velocity_tracking(s: RobotState, target: np.ndarray, heading_frame: bool = F
     """Base velocity against a target velocity (trot, pace, bound, recovery): in the world
     frame (Table 1, the robot runs along +x) or, for a turning robot, the heading frame.  Its
     alpha here is Table 1's; a task gives its own (`velocity_alpha`) to `skill_terms`."""
-    return _distance_to(s.lin_vel_heading if heading_frame else s.lin_vel_world, np.asarray(target, dtype=float))
+    return _squared_distance(s.lin_vel_heading if heading_frame else s.lin_vel_world,
+                             np.asarray(target, dtype=float).reshape(1, -1))
 
 
 @njit(cache=True)
@@ -323,7 +308,7 @@ def reference_contact(contact: np.ndarray, desired: np.ndarray, per_foot: bool =
 def action_rate(action: np.ndarray, previous_action: np.ndarray) -> np.ndarray:
     """phi(a_t, a_{t-1}): how little the policy's action changed since the last step."""
     action = np.asarray(action)
-    return _distance_between(action, np.broadcast_to(np.asarray(previous_action, dtype=float), action.shape))
+    return _squared_distance(action, np.broadcast_to(np.asarray(previous_action, dtype=float), action.shape))
 
 
 # ---------------------------------------------------------------- a task's terms in one call
@@ -391,9 +376,10 @@ def skill_terms(gravity_base, base_pos, base_rot, lin_vel, joint_torque, joint_v
     if target_velocity is None:
         out[_VELOCITY] = _velocity_maximizing(lin_vel, speed_cap)
     else:
-        out[_VELOCITY] = _rbf(_distance_to(lin_vel, target_velocity), velocity_alpha)
+        out[_VELOCITY] = _rbf(_squared_distance(lin_vel, target_velocity.reshape((1, target_velocity.shape[0]))),
+                              velocity_alpha)
     out[_YAW_RATE] = _rbf(_yaw_rate(yaw_rate, yaw_rate_target), ALPHA_YAW_RATE)
-    out[_ACTION_RATE] = _rbf(_distance_between(actions, previous_action), ALPHA_ACTION_RATE)
+    out[_ACTION_RATE] = _rbf(_squared_distance(actions, previous_action), ALPHA_ACTION_RATE)
     return out
 
 
