@@ -6,10 +6,10 @@
 # pair (each episode's drawn uniformly), then CMA-ES searches the trained policy, fixed, on one set
 # of episodes until it converges (docs/design.md, "Switch discovery"; a search during training
 # moved to the trot everywhere before the gating network had learned the gallop, runs multiskill-e
-# and -f in docs/experiments.md).  Not yet a working recipe: on experts from the 2e5-step recipes,
-# which barely follow their turn command, it followed the bands and reached 0.25-0.38 of the goals
-# at 215k env steps (docs/experiments.md); the shipped composite came from 1.5M steps of
-# warm-started runs (policies/multiskill/config.yaml).
+# and -f in docs/experiments.md).  On the shipped experts, 400k env steps reach 0.75-0.80 of the
+# goals with the bound asked for off the heading beyond 90 deg, 0.55-0.60 without, and at 120 deg
+# 0.77 at (1.375, 9.75) m with the gallop leading the far band (runs ms-A, ms-B, ms-C in
+# docs/experiments.md).
 train:
   steps: 400000
   num_envs: 8
@@ -39,6 +39,9 @@ goal:
   # the gating network sees each episode's (x1, x2): blind to them, it hears of a candidate only
   # through K updates and the fitness is noise
   observe_thresholds: true
+  # the far band asks for the bound while the goal lies further off the heading: the gallop turns
+  # least (about 0.04 rad/s at a 1 rad/s command), the bound turns the robot round first
+  gallop_heading_deg: 120.0
   weight_goal: 0.6
   weight_contact: 0.2
   weight_rest: 0.2
@@ -66,10 +69,11 @@ switch:
   candidate_fitness: rollout
   eval_episodes: 64
   fixed_episodes: true
-  # the training reward without its contact-pattern term: goal tracking, r_e's price on torque,
-  # joint speed and posture, and the fall cost (docs/design.md, "Switch discovery"); -sum r pays
-  # a candidate for agreeing with its own contact pattern
-  fitness: r_task
+  # the goal term at a price on energy (one unit of r_g per m g x 1 m of joint work), the biology's
+  # criterion (docs/design.md, "Switch discovery"): on a composite trained with this recipe it has its
+  # optimum at (1.375, 9.75), 2.2 paired SE above the start, where r_task is a plateau whose best
+  # cell reaches 0.32 of the goals; -sum r pays a candidate for agreeing with its own contact pattern
+  fitness: r_g_energy
   # the bound's band at least 2 m wide: on the shipped composite the bound led 0.19-0.49 of the
   # steps of mid bands 0.6-1.5 m wide (the gating hands over more slowly than the robot crosses them)
   min_gap: 2.0
