@@ -464,3 +464,20 @@ def test_a_search_after_training_runs_on_the_trained_policy_fixed_and_ships_its_
     bad.write_text(yaml.safe_dump({**settings, "switch": {**settings["switch"], "train_uniform_fraction": 0.5}}))
     with pytest.raises(SkillswitchError, match="after_training searches the trained policy"):
         multiskill_run_config(random_experts_dir, bad)
+
+
+def test_the_shipped_composite_recipe_loads_with_the_shipped_experts():
+    """configs/multiskill.yaml as `train-multiskill --experts policies` reads it: every key known, the
+    search after training on a rollout fitness of an objective that no candidate's own contact
+    pattern defines."""
+    from pathlib import Path
+
+    from skillswitch.tasks.objectives import OBJECTIVES
+
+    root = Path(__file__).resolve().parents[1]
+    config = multiskill_run_config(str(root / "policies"), root / "configs" / "multiskill.yaml")
+    assert config.goal.observe_thresholds and config.switch.schedule == "after_training"
+    assert config.switch.candidate_fitness == "rollout" and config.switch.fixed_episodes
+    assert config.switch.fitness in OBJECTIVES and config.switch.fitness != "r"
+    assert 90.0 <= config.goal.gallop_heading_deg < 180.0
+    assert config.switch.min_gap >= 2.0 and config.switch.bounds[0] >= 0.5
