@@ -70,8 +70,8 @@ switch:
   eval_episodes: 64
   fixed_episodes: true
   # the goal term at a price on energy (one unit of r_g per m g x 1 m of joint work), the biology's
-  # criterion (docs/design.md, "Switch discovery"): on a composite trained with this recipe it has its
-  # optimum at (1.375, 9.75), 2.2 paired SE above the start, where r_task is a plateau whose best
+  # criterion (docs/design.md, "Switch discovery"): on this recipe's composite at 90 deg (ms-B) it has
+  # its optimum at (1.375, 9.75), 2.2 paired SE above the start, where r_task is a plateau whose best
   # cell reaches 0.32 of the goals; -sum r pays a candidate for agreeing with its own contact pattern
   fitness: r_g_energy
   # the bound's band at least 2 m wide: on the shipped composite the bound led 0.19-0.49 of the
