@@ -29,6 +29,9 @@ goal:
   # r_g scaled to [0, 1]: with the paper's raw r_g (up to 76 a step) the contact term never
   # chose a gait (docs/design.md, "goal reward scale")
   normalized_goal_reward: true
+  # speed towards the goal paid linearly: with v^2 / cap^2 a composite on the pipeline's experts
+  # stood still (the recovery expert leading) short of a third of its far goals (docs/experiments.md)
+  goal_speed_power: 1.0
   # all four feet down on the goal, not the paper's trot: a trot that runs at 0.8 m/s can only
   # honour a trot there by circling the goal.  Half the 0.5 m that counts as reached: at 0.5 the
   # robot stopped as soon as the standing reward began, 0.33-0.61 m away

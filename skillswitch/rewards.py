@@ -409,11 +409,11 @@ def _goal_direction(s: RobotState, goal_xy: np.ndarray) -> np.ndarray:
     return delta / np.maximum(np.linalg.norm(delta, axis=1, keepdims=True), 1e-6)
 
 
-def goal_velocity(s: RobotState, goal_xy: np.ndarray, cap: float) -> np.ndarray:
-    """r_vg = v^2, v the horizontal speed towards the goal clipped to [0, cap]:
-    unclipped, v^2 is unbounded and also pays for running away."""
+def goal_velocity(s: RobotState, goal_xy: np.ndarray, cap: float, power: float = 2.0) -> np.ndarray:
+    """r_vg = v^power (the paper's v^2), v the horizontal speed towards the goal clipped to
+    [0, cap]: unclipped, v^2 is unbounded and also pays for running away."""
     v = (s.lin_vel_world[:, :2] * _goal_direction(s, goal_xy)).sum(axis=1)
-    return np.clip(v, 0.0, cap) ** 2
+    return np.clip(v, 0.0, cap) ** power
 
 
 def goal_heading(s: RobotState, goal_xy: np.ndarray) -> np.ndarray:
@@ -425,15 +425,17 @@ def goal_heading(s: RobotState, goal_xy: np.ndarray) -> np.ndarray:
 
 
 def goal_tracking(s: RobotState, goal_xy: np.ndarray, height_target: float, speed_cap: float,
-                  normalized: bool = False) -> np.ndarray:
+                  normalized: bool = False, speed_power: float = 2.0) -> np.ndarray:
     """r_g = r_hz r_phi (8 r_pg + 4 r_vg + 4 r_phig): tracking counts more the
     closer the trunk is to its nominal height and orientation.
 
-    `normalized` scales r_vg by 1 / cap^2 and the sum by 1 / 16, so r_g lies in
+    `normalized` scales r_vg by 1 / cap^power and the sum by 1 / 16, so r_g lies in
     [0, 1] like r_f and r_e and the weights 0.6 / 0.2 / 0.2 mean what they say.
     The paper's raw r_g reaches 8 + 4 cap^2 + 4; at 2.6 m/s its 4 v^2 alone is ~27
-    a step, which makes the contact term (at most 1) too small to choose a gait."""
-    velocity = goal_velocity(s, goal_xy, speed_cap)
-    total = 8.0 * goal_position(s, goal_xy) + 4.0 * (velocity / speed_cap ** 2 if normalized else velocity) \
+    a step, which makes the contact term (at most 1) too small to choose a gait.
+    `speed_power` 1 pays speed towards the goal linearly: normalized, v^2 / cap^2
+    pays a 0.8 m/s trot 0.04 of the term's range."""
+    velocity = goal_velocity(s, goal_xy, speed_cap, speed_power)
+    total = 8.0 * goal_position(s, goal_xy) + 4.0 * (velocity / speed_cap ** speed_power if normalized else velocity) \
         + 4.0 * goal_heading(s, goal_xy)
     return height(s, height_target) * orientation(s) * (total / 16.0 if normalized else total)

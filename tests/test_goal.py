@@ -4,6 +4,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import skillswitch
+from skillswitch import rewards as R
 from skillswitch.errors import SkillswitchError
 from skillswitch.tasks.goal import COMPONENTS, GOAL_OBS, GoalTask, goal_bearing, goal_config, relabel
 
@@ -114,6 +115,21 @@ def test_the_env_rewards_the_bound_for_a_far_goal_behind_it_when_told():
     assert (np.array(asked) != np.array(other)).any(axis=0).all()   # the other pattern would have paid otherwise
     with pytest.raises(SkillswitchError, match="gallop_heading_deg"):
         goal_config(gallop_heading_deg=0.0)
+
+
+def test_the_env_pays_speed_to_the_goal_with_the_configured_power():
+    """The task's r_g is rewards.goal_tracking at the config's speed power, and the power is checked."""
+    squared, linear = (GoalTask(goal_config(goal_speed_power=p, normalized_goal_reward=True, fallen_start_prob=0.0),
+                                num=2, seed=0) for p in (2.0, 1.0))
+    for task in (squared, linear):
+        task.reset()
+    action = np.random.default_rng(0).uniform(-0.3, 0.3, (2, 12))
+    r_g = [task.step(action)[4]["components"]["r_g"] for task in (squared, linear)]
+    s = linear.sim.state
+    np.testing.assert_allclose(r_g[1], R.goal_tracking(s, linear.goal_xy, 0.25, 4.0, normalized=True, speed_power=1.0))
+    np.testing.assert_allclose(r_g[0], R.goal_tracking(s, linear.goal_xy, 0.25, 4.0, normalized=True))
+    with pytest.raises(SkillswitchError, match="goal_speed_power"):
+        goal_config(goal_speed_power=3.0)
 
 
 def test_a_fall_is_charged_once_and_a_fallen_start_not_at_all():

@@ -199,3 +199,11 @@ def test_goal_terms():
     assert normalized == pytest.approx((8 * math.exp(-0.74 * 25) + 4 * 1.0 / 16 + 4 * math.exp(-2.35 * 0.8)) / 16)
     at_cap = state(base_pos=[[3.0, 4.0, 0.25]], lin_vel_world=[[6.0, 0.0, 0.0]])
     assert R.goal_tracking(at_cap, np.array([[3.001, 4.0]]), 0.25, 4.0, normalized=True)[0] == pytest.approx(1.0)
+    # speed_power 1: 2 m/s towards the goal pays half the term's range, not a quarter; still 1 at the cap
+    two = state(lin_vel_world=[[1.2, 1.6, 0.0]])
+    linear = R.goal_tracking(two, goal, 0.25, 4.0, normalized=True, speed_power=1.0)[0]
+    squared = R.goal_tracking(two, goal, 0.25, 4.0, normalized=True)[0]
+    assert linear - squared == pytest.approx(4 * (2.0 / 4.0 - 4.0 / 16.0) / 16)
+    assert R.goal_velocity(two, goal, 4.0, power=1.0)[0] == pytest.approx(2.0)
+    assert R.goal_tracking(at_cap, np.array([[3.001, 4.0]]), 0.25, 4.0, normalized=True,
+                           speed_power=1.0)[0] == pytest.approx(1.0)

@@ -101,6 +101,11 @@ class GoalConfig:
     normalized_goal_reward: bool = field(
         False, "scale r_g to [0, 1] (r_vg by 1 / speed_cap^2, the sum by 1 / 16) so the reference contact "
         "term can choose the gait; false: the paper's raw r_g", boolean, "true/false")
+    # Normalized, the paper's v^2 / cap^2 pays a standing robot almost what it pays a trot, and a
+    # composite on the pipeline's experts learned to stand far from its goals (docs/experiments.md).
+    goal_speed_power: float = field(
+        2.0, "r_vg = v^p, v the speed towards the goal clipped to [0, speed_cap] (normalized: / speed_cap^p); "
+        "2: the paper's v^2, 1: linear in speed", number_in(1.0, 2.0), interval(1.0, 2.0))
     # The paper asks for the trot pattern on the goal too, which a trot trained to run at 0.8 m/s
     # can only honour by circling it (docs/design.md, "standing on the goal").
     stand_at_goal_m: float = field(
@@ -351,7 +356,8 @@ class GoalTask:
         """The reward's components by name (COMPONENTS), (N,) each: r_g, r_e, the contact match
         under each switch pattern and standing, and `fell`."""
         c = self.config
-        out = {"r_g": rewards.goal_tracking(s, self.goal_xy, c.base_height_target, c.speed_cap, c.normalized_goal_reward),
+        out = {"r_g": rewards.goal_tracking(s, self.goal_xy, c.base_height_target, c.speed_cap,
+                                             c.normalized_goal_reward, c.goal_speed_power),
                "r_e": self.rest_reward(self.rest_table(s))}
         for name in SWITCH_PATTERNS:
             out[f"match_{name}"] = rewards.reference_contact(s.foot_contact, desired[name])
