@@ -6,7 +6,7 @@
 # pair (each episode's drawn uniformly), then CMA-ES searches the trained policy, fixed, on one set
 # of episodes until it converges (docs/design.md, "Switch discovery"; a search during training
 # moved to the trot everywhere before the gating network had learned the gallop, runs multiskill-e
-# and -f in docs/experiments.md).  On the shipped experts, 400k env steps reach 0.75-0.80 of the
+# and -f in docs/experiments.md).  On the shipped experts, with r_vg = v^2, 400k env steps reach 0.75-0.80 of the
 # goals with the bound asked for off the heading beyond 90 deg, 0.55-0.60 without, and at 120 deg
 # 0.77 at (1.375, 9.75) m with the gallop leading the far band (runs ms-A, ms-B, ms-C in
 # docs/experiments.md).
@@ -30,7 +30,7 @@ goal:
   # chose a gait (docs/design.md, "goal reward scale")
   normalized_goal_reward: true
   # speed towards the goal paid linearly: with v^2 / cap^2 a composite on the pipeline's experts
-  # stood still (the recovery expert leading) short of a third of its far goals (docs/experiments.md)
+  # stood still (the recovery expert leading) short of 8 of 20 goals at (2, 5) (docs/experiments.md)
   goal_speed_power: 1.0
   # all four feet down on the goal, not the paper's trot: a trot that runs at 0.8 m/s can only
   # honour a trot there by circling the goal.  Half the 0.5 m that counts as reached: at 0.5 the
@@ -73,7 +73,7 @@ switch:
   eval_episodes: 64
   fixed_episodes: true
   # the goal term at a price on energy (one unit of r_g per m g x 1 m of joint work), the biology's
-  # criterion (docs/design.md, "Switch discovery"): on this recipe's composite at 90 deg (ms-B) it has
+  # criterion (docs/design.md, "Switch discovery"): on ms-B (90 deg, r_vg = v^2) it has
   # its optimum at (1.375, 9.75), 2.2 paired SE above the start, where r_task is a plateau whose best
   # cell reaches 0.32 of the goals; -sum r pays a candidate for agreeing with its own contact pattern
   fitness: r_g_energy

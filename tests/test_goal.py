@@ -119,15 +119,14 @@ def test_the_env_rewards_the_bound_for_a_far_goal_behind_it_when_told():
 
 def test_the_env_pays_speed_to_the_goal_with_the_configured_power():
     """The task's r_g is rewards.goal_tracking at the config's speed power, and the power is checked."""
-    squared, linear = (GoalTask(goal_config(goal_speed_power=p, normalized_goal_reward=True, fallen_start_prob=0.0),
-                                num=2, seed=0) for p in (2.0, 1.0))
-    for task in (squared, linear):
-        task.reset()
     action = np.random.default_rng(0).uniform(-0.3, 0.3, (2, 12))
-    r_g = [task.step(action)[4]["components"]["r_g"] for task in (squared, linear)]
-    s = linear.sim.state
-    np.testing.assert_allclose(r_g[1], R.goal_tracking(s, linear.goal_xy, 0.25, 4.0, normalized=True, speed_power=1.0))
-    np.testing.assert_allclose(r_g[0], R.goal_tracking(s, linear.goal_xy, 0.25, 4.0, normalized=True))
+    for power in (2.0, 1.0):
+        task = GoalTask(goal_config(goal_speed_power=power, normalized_goal_reward=True, fallen_start_prob=0.0),
+                        num=2, seed=0)
+        task.reset()
+        r_g = task.step(action)[4]["components"]["r_g"]
+        np.testing.assert_allclose(r_g, R.goal_tracking(task.sim.state, task.goal_xy, 0.25, 4.0, normalized=True,
+                                                        speed_power=power))
     with pytest.raises(SkillswitchError, match="goal_speed_power"):
         goal_config(goal_speed_power=3.0)
 

@@ -99,7 +99,7 @@ class GoalConfig:
     # The paper's raw r_g (up to 8 + 4 cap^2 + 4 a step) drowns the contact term (at most 1), so
     # r_f cannot choose the gait (docs/design.md, "goal reward scale").
     normalized_goal_reward: bool = field(
-        False, "scale r_g to [0, 1] (r_vg by 1 / speed_cap^2, the sum by 1 / 16) so the reference contact "
+        False, "scale r_g to [0, 1] (r_vg by 1 / speed_cap^goal_speed_power, the sum by 1 / 16) so the reference contact "
         "term can choose the gait; false: the paper's raw r_g", boolean, "true/false")
     # Normalized, the paper's v^2 / cap^2 pays a standing robot almost what it pays a trot, and a
     # composite on the pipeline's experts learned to stand far from its goals (docs/experiments.md).
