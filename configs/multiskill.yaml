@@ -6,10 +6,10 @@
 # pair (each episode's drawn uniformly), then CMA-ES searches the trained policy, fixed, on one set
 # of episodes until it converges (docs/design.md, "Switch discovery"; a search during training
 # moved to the trot everywhere before the gating network had learned the gallop, runs multiskill-e
-# and -f in docs/experiments.md).  On the shipped experts, with r_vg = v^2, 400k env steps reach 0.75-0.80 of the
-# goals with the bound asked for off the heading beyond 90 deg, 0.55-0.60 without, and at 120 deg
-# 0.77 at (1.375, 9.75) m with the gallop leading the far band (runs ms-A, ms-B, ms-C in
-# docs/experiments.md).
+# and -f in docs/experiments.md).  On the pipeline's experts with a gallop that steers, 400k env steps
+# follow every band (trot 0.94-1.00 of the near band, bound 0.74-0.99 of mid bands at least 2 m
+# wide, gallop 0.72-0.79 of far bands from x2 <= 9.75 m) and reach 0.77-0.91 of the goals (run
+# ms-G in docs/experiments.md).
 train:
   steps: 400000
   num_envs: 8
@@ -42,11 +42,14 @@ goal:
   # the gating network sees each episode's (x1, x2): blind to them, it hears of a candidate only
   # through K updates and the fitness is noise
   observe_thresholds: true
-  # the far band asks for the bound while the goal lies further off the heading: the gallop turns
-  # least (about 0.04 rad/s at a 1 rad/s command), the bound turns the robot round first
-  gallop_heading_deg: 120.0
-  weight_goal: 0.6
-  weight_contact: 0.2
+  # the far band asks for the bound while the goal lies more than 90 deg off the heading: the bound
+  # turns the robot round on the spot, the gallop steers (-0.55..+0.41 rad/s) to goals within 90 deg
+  # (at 45 deg the bound turned the robot to three quarters of the far goals, run ms-F)
+  gallop_heading_deg: 90.0
+  # the contact term at 0.4, r_g at 0.4: at 0.2 / 0.6 the bound stood in for the gallop in the
+  # far band (0.23-0.56 of its steps, run ms-D); at 0.4 / 0.4 every band is followed (ms-E, ms-G)
+  weight_goal: 0.4
+  weight_contact: 0.4
   weight_rest: 0.2
 composite:
   gating_hidden: [256, 256]
@@ -60,9 +63,15 @@ switch:
   population: 6
   sigma0: 1.0
   x0: [2.0, 5.0]
-  # x1 at least 0.5 m and x2 at most 12 m: the trot keeps a near band beyond the 0.5 m that counts
-  # as reached, the gallop a far band of at least 3 m of the 15 m goal range
+  # training episodes' thresholds: x1 at least 0.5 m, x2 at most 12 m, so the trot keeps a near
+  # band beyond the 0.5 m that counts as reached and the gallop a far band of at least 3 m
   bounds: [0.5, 12.0]
+  # the search's: x2 at most 10 m, a far band of at least 5 m.  Every objective measured rises or
+  # is flat up to x2 = 12 (the gallop costs more work per metre than the bound and saves 0.2-0.3 s
+  # a trip), but a far band of 12-15 m is mostly the first turn to a goal: there the gallop led
+  # 0.54-0.59 of it and 0.87-0.88 of the goals ahead were reached, against 0.73-0.78 and 0.95-1.00
+  # at x2 = 9.75-10 (run ms-G).  A bound the bars set, not one the search found
+  search_bounds: [0.5, 10.0]
   schedule: after_training
   generations: 25
   stop_std: 0.15
@@ -72,11 +81,12 @@ switch:
   candidate_fitness: rollout
   eval_episodes: 64
   fixed_episodes: true
-  # the goal term at a price on energy (one unit of r_g per m g x 1 m of joint work), the biology's
-  # criterion (docs/design.md, "Switch discovery"): on ms-B (90 deg, r_vg = v^2) it has
-  # its optimum at (1.375, 9.75), 2.2 paired SE above the start, where r_task is a plateau whose best
-  # cell reaches 0.32 of the goals; -sum r pays a candidate for agreeing with its own contact pattern
-  fitness: r_g_energy
+  # the time to the goal with its work priced (0.1 s per m g x 1 m), the biology's least energy per
+  # distance traded against getting there (docs/design.md, "Switch discovery").  On ms-G's
+  # landscape r_g and r_task are flat over x1 1.4-4 m and x2 7.5-12 m, r_g_energy's best x1 is 3 m
+  # (goals ahead reached 0.88-0.90: the trot is cheap and slow), time_to_goal's is 0.5 m (no near
+  # band: the trot only costs time); time_energy's is 1.375 m for every price from 0.05 to 0.3 s
+  fitness: time_energy
   # the bound's band at least 2 m wide: on the shipped composite the bound led 0.19-0.49 of the
   # steps of mid bands 0.6-1.5 m wide (the gating hands over more slowly than the robot crosses them)
   min_gap: 2.0

@@ -12,17 +12,21 @@ from skillswitch.policies.composite import gating_inputs
 from skillswitch.policies.multiskill import save_multiskill
 from skillswitch.robot.constants import GRAVITY
 from skillswitch.tasks.goal import GoalTask, goal_config
-from skillswitch.tasks.objectives import OBJECTIVES, EpisodeTotals
+from skillswitch.tasks.objectives import OBJECTIVES, TIME_PER_WORK_S, EpisodeTotals
 from skillswitch.tasks.runner import run
 
 
 def test_episode_totals_are_the_sums_of_the_steps():
     task = GoalTask(goal_config(fallen_start_prob=0.0, normalized_goal_reward=True, episode_steps=30), num=3, seed=0)
     totals = EpisodeTotals(task)
-    seen = {"r": np.zeros(3), "r_g": np.zeros(3), "r_e": np.zeros(3), "work": np.zeros(3), "falls": np.zeros(3)}
+    seen = {"r": np.zeros(3), "r_g": np.zeros(3), "r_e": np.zeros(3), "work": np.zeros(3), "falls": np.zeros(3),
+            "arrived": np.full(3, 30.0), "t": 0}
 
     def add(step):
         totals.add(step)
+        seen["t"] += 1
+        first = (step.info["distance"] < 0.5) & (seen["arrived"] == 30.0) & (seen["t"] < 30)
+        seen["arrived"][first] = seen["t"]
         seen["r"] += step.reward
         seen["r_g"] += step.info["components"]["r_g"]   # normalised: the task's own r_g
         seen["falls"] += step.info["components"]["fell"]
@@ -41,12 +45,28 @@ def test_episode_totals_are_the_sums_of_the_steps():
     np.testing.assert_allclose(v["r_g_energy"], v["r_g"] - v["energy"] / (totals.mass * GRAVITY))
     np.testing.assert_allclose(v["cost_of_transport"], v["energy"] / (totals.mass * GRAVITY))   # moved under 1 m
     np.testing.assert_array_equal(v["fall_cost"], seen["falls"])
+    np.testing.assert_allclose(v["time_to_goal"], seen["arrived"] / 25.0)   # never reached: the 1.2 s episode
+    np.testing.assert_allclose(v["time_energy"], v["time_to_goal"] + TIME_PER_WORK_S * v["energy"] / (totals.mass * GRAVITY))
     c = task.config
     np.testing.assert_allclose(v["r_task"], c.weight_goal * seen["r_g"] + c.weight_rest * seen["r_e"]
                                - c.fall_penalty * seen["falls"])
     contact_term = v["r"] - v["r_task"]     # weight_contact r_f summed, r_f in [0, 1] a step
     assert ((contact_term >= 0) & (contact_term <= c.weight_contact * 30 + 1e-9)).all() and contact_term.max() > 0
     assert v["fall_cost"].sum() >= 1        # random actions of 0.5 knock these robots over
+
+
+def test_time_to_goal_counts_the_steps_until_the_goal_is_first_reached():
+    """Goals drawn within 0.3 m are reached on the first step; goals 9-10 m away are not reached in
+    20 steps (0.8 s), which counts as the whole episode."""
+    for reach, expected in ((0.3, 1 / 25), (10.0, 20 / 25)):
+        task = GoalTask(goal_config(fallen_start_prob=0.0, goal_distance_max=reach, x1=0.1, x2=0.2, episode_steps=20),
+                        num=4, seed=3)
+        obs = task.reset()
+        if reach > 1:
+            task.goal_xy[:] = task.sim.state.base_pos[:, :2] + [9.5, 0.0]
+        totals = EpisodeTotals(task)
+        run(task, lambda o, t: np.zeros((4, 12)), 20, obs=obs, on_step=totals.add)
+        np.testing.assert_allclose(totals.values()["time_to_goal"], expected)
 
 
 @pytest.fixture(scope="module")

@@ -92,6 +92,21 @@ def test_an_optimum_in_a_corner_of_the_bounds_converges_in_the_thresholds():
     assert max(genotype) > 10 * max(records[-1]["stds"])
 
 
+def test_search_bounds_keep_the_search_in_its_box_and_training_over_the_bounds():
+    # later switches cost less: the corner of the search's box (8, 10), not of the bounds (10, 12);
+    # training episodes drawn uniformly still cover every feasible pair of the bounds
+    config = switch_search_config(seed=5, population=6, sigma0=1.0, bounds=(0.5, 12.0), search_bounds=(0.5, 10.0),
+                                  min_gap=2.0, stop_std=0.15, train_uniform_fraction=1.0)
+    search = SwitchSearch(config)
+    records = []
+    while not search.converged() and len(records) < 30:
+        records.append(search.tell([-(x[0] + x[1]) for x in search.ask()]))
+    assert_feasible(records, 2.0, (0.5, 10.0))
+    assert search.converged() and abs(records[-1]["x1"] - 8.0) < 0.05 and records[-1]["x2"] == 10.0
+    drawn = search.sample_thresholds(np.random.default_rng(0), 4000)
+    assert drawn[:, 1].max() > 11.5 and (drawn[:, 1] <= 12.0).all() and (drawn[:, 1] - drawn[:, 0] >= 2.0 - 1e-9).all()
+
+
 def test_thresholds_from_best_follow_the_best_candidate():
     search = SwitchSearch(switch_search_config(seed=2, population=10, thresholds_from="best"))
     for r in run(search, 4, SyntheticBowlFitness(noise=0.3)):
@@ -287,6 +302,9 @@ def test_resume_from_a_checkpoint_or_the_history_file_continues_identically(tmp_
     ({"x0": (2.0,)}, "x0"),
     ({"bounds": (15.0, 0.0)}, "bounds"),
     ({"min_gap": 20.0}, "min_gap"),
+    ({"search_bounds": (0.0, 16.0)}, "search_bounds"),
+    ({"search_bounds": (5.0, 5.5), "min_gap": 1.0}, "search_bounds"),
+    ({"search_bounds": (1.0, 4.0)}, "x0"),
     ({"candidate_updates": 0}, "candidate_updates"),
     ({"eval_episodes": 1.5}, "eval_episodes"),
     ({"thresholds_from": "median"}, "thresholds_from"),

@@ -299,7 +299,7 @@ def test_a_config_extends_its_base_and_states_only_what_it_changes(tmp_path):
     assert stage2.sac == stage1.sac and stage2.train.num_envs == stage1.train.num_envs
     assert stage2.task.yaw_rate_command_range == stage1.task.yaw_rate_command_range == (-1.0, 1.0)
     assert (stage1.task.weights["velocity"], stage2.task.weights["velocity"]) == (0.4, 0.8)
-    assert (stage1.task.weights["yaw_rate"], stage2.task.weights["yaw_rate"]) == (0.15, 0.3)
+    assert (stage1.task.weights["yaw_rate"], stage2.task.weights["yaw_rate"]) == (0.15, 0.6)
     assert stage1.train.steps + stage2.train.steps <= 200_000   # the speed issue's budget
     for skill in ("bound", "trot"):   # pattern and speed, then the turn
         stage1, stage2 = run_config(skill, configs / f"{skill}-stage1.yaml"), run_config(skill, configs / f"{skill}.yaml")

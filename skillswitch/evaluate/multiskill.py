@@ -31,12 +31,11 @@ from skillswitch.evaluate.rollout import DT
 from skillswitch.evaluate.transitions import robot_transitions, transition_statistics
 from skillswitch.policies.multiskill import MultiSkillPolicy, load_multiskill, save_multiskill, trained_goal_config
 from skillswitch.tasks.falls import ON_FEET_HOLD_STEPS, RECOVERY_DEADLINE_S, FallCounter, on_its_feet
-from skillswitch.tasks.goal import BANDS, EXPERTS, SWITCH_PATTERNS, GoalConfig, GoalTask, band_index
+from skillswitch.tasks.goal import BANDS, EXPERTS, GOAL_REACHED_M, SWITCH_PATTERNS, GoalConfig, GoalTask, band_index
 from skillswitch.tasks.objectives import EpisodeTotals
 from skillswitch.tasks.runner import Step, run
 
 
-GOAL_REACHED_M = 0.5              # the trunk within this of the goal: reached
 FRONT_ANGLE_DEG = 45.0            # the second batch's goals lie within this of the initial heading
 # classify_gait needs three touchdowns per foot: three 0.4 s strides
 MIN_GAIT_SEGMENT_S = 1.2

@@ -71,6 +71,11 @@ class SwitchSearchConfig:
     x0: tuple[float, float] = field((2.0, 5.0), "initial (x1, x2), m", _is_pair, "two finite numbers")
     bounds: tuple[float, float] = field((0.0, 15.0), "box bounds of x1 and x2, m (the goal distance range)", _is_pair,
                                         "two finite numbers")
+    # Ours: the gating network trains on every feasible pair within `bounds`, so a landscape over them
+    # is one of trained thresholds, while the search may be kept to a smaller box.
+    search_bounds: tuple[float, float] | None = field(
+        None, "box bounds of x1 and x2 the search moves in, m, within bounds (null: bounds); training "
+        "episodes still draw over bounds", lambda x: x is None or _is_pair(x), "null or two finite numbers")
     rl_iterations_per_generation: int = field(20, "RL iterations between CMA-ES generations", integer(1), "integer >= 1")
     # Ours: a gating network that observes its thresholds first learns to walk to the goal and only
     # later to read the thresholds; generations before then score every candidate alike.
@@ -144,15 +149,26 @@ class SwitchSearchConfig:
             raise SkillswitchError(f"SwitchSearchConfig.bounds = {self.bounds!r} needs lower < upper")
         if not self.min_gap < hi - lo:
             raise SkillswitchError(f"SwitchSearchConfig.min_gap = {self.min_gap!r} must be below the bounds' width {hi - lo:g}")
+        if self.search_bounds is not None:
+            slo, shi = self.search_bounds
+            if not (lo <= slo < shi <= hi and self.min_gap < shi - slo):
+                raise SkillswitchError(f"SwitchSearchConfig.search_bounds = {list(self.search_bounds)} must lie within "
+                                       f"bounds {list(self.bounds)}, lower < upper, wider than min_gap {self.min_gap:g}")
         if self.schedule == "after_training" and (self.candidate_fitness != "rollout"
                                                   or self.train_uniform_fraction != 1.0):
             raise SkillswitchError("switch.schedule after_training searches the trained policy, fixed: it needs "
                                    "candidate_fitness: rollout and train_uniform_fraction: 1.0 (training on every "
                                    "feasible pair)")
         x1, x2 = self.x0
+        lo, hi = self.box
         if not (lo <= x1 < x2 <= hi and x2 - x1 >= self.min_gap):
             raise SkillswitchError(f"SwitchSearchConfig.x0 = {self.x0!r} needs {lo:g} <= x1 < x2 <= {hi:g} "
                                    f"and x2 - x1 >= min_gap {self.min_gap:g}")
+
+    @property
+    def box(self) -> tuple[float, float]:
+        """The bounds the search moves in: `search_bounds`, else `bounds`."""
+        return self.bounds if self.search_bounds is None else self.search_bounds
 
     def executor_options(self) -> dict[str, Any]:
         """`make_executor(config.executor, **config.executor_options())`."""
@@ -217,7 +233,7 @@ class SwitchSearch:
 
         self.config = config = config or SwitchSearchConfig()
         self.history_path = None if history_path is None else Path(history_path)
-        lo, hi = config.bounds
+        lo, hi = config.box
         options = {
             "bounds": [[lo, config.min_gap], [hi, hi - lo]],   # x1 in [lo, hi], w in [min_gap, hi - lo]
             "popsize": config.population,
@@ -231,7 +247,7 @@ class SwitchSearch:
         self.best_x: tuple[float, float] | None = None
         self.best_cost = math.inf
         self._pending: list[np.ndarray] | None = None
-        self._thresholds = repair(to_search(config.x0), config.bounds, config.min_gap)
+        self._thresholds = repair(to_search(config.x0), config.box, config.min_gap)
 
     # ------------------------------------------------------------ state
     @property
@@ -258,7 +274,7 @@ class SwitchSearch:
         thresholds it stands for have converged.  Inside the bounds this is its own spread."""
         c = self.config
         draws = np.random.default_rng(SPREAD_SEED).multivariate_normal(mean, cov, size=SPREAD_DRAWS, method="eigh")
-        repaired = np.array([repair(to_search(x), c.bounds, c.min_gap) for x in draws])
+        repaired = np.array([repair(to_search(x), c.box, c.min_gap) for x in draws])
         return [float(v) for v in repaired.std(axis=0)]
 
     def sample_thresholds(self, rng: np.random.Generator, n: int) -> np.ndarray:
@@ -270,7 +286,7 @@ class SwitchSearch:
         mean, cov = self.threshold_distribution()
         cov = cov + np.diag(np.maximum(0.0, c.train_std_min ** 2 - np.diag(cov)))
         draws = rng.multivariate_normal(mean, cov, size=n, method="eigh")
-        out = np.array([repair(to_search(x), c.bounds, c.min_gap) for x in draws]).reshape(n, 2)
+        out = np.array([repair(to_search(x), c.box, c.min_gap) for x in draws]).reshape(n, 2)
         uniform = rng.uniform(size=n) < c.train_uniform_fraction
         if uniform.any():   # two sorted uniforms on [lo, hi - min_gap]: uniform over the feasible triangle
             lo, hi = c.bounds
@@ -308,7 +324,7 @@ class SwitchSearch:
         if self._pending is None:
             self._pending = [np.array(x, dtype=float) for x in self.es.ask()]
         c = self.config
-        return [repair(x, c.bounds, c.min_gap) for x in self._pending]
+        return [repair(x, c.box, c.min_gap) for x in self._pending]
 
     def evaluate(self, fitness: Fitness, candidates: Sequence[tuple[float, float]],
                  executor: Executor | None = None) -> list[float]:
@@ -364,7 +380,7 @@ class SwitchSearch:
         if c.thresholds_from == "best" and self.best_x is not None:
             self._thresholds = self.best_x
         else:
-            self._thresholds = repair(to_search(mean), c.bounds, c.min_gap)
+            self._thresholds = repair(to_search(mean), c.box, c.min_gap)
         record = {
             "generation": self.generation + 1,
             "x1": self._thresholds[0], "x2": self._thresholds[1],
@@ -468,7 +484,7 @@ class SwitchSearch:
     def _restore(self, history: list[dict[str, Any]]) -> None:
         self.history = history
         self.best_x, self.best_cost = None, math.inf
-        self._thresholds = repair(to_search(self.config.x0), self.config.bounds, self.config.min_gap)
+        self._thresholds = repair(to_search(self.config.x0), self.config.box, self.config.min_gap)
         if history:
             last = history[-1]
             self._thresholds = (last["x1"], last["x2"])

@@ -203,6 +203,7 @@ def goal_config(**overrides) -> GoalConfig:
 
 
 BANDS = ("near", "mid", "far")    # d < x1, x1 <= d < x2, d >= x2: band_index's 0, 1, 2
+GOAL_REACHED_M = 0.5              # the trunk within this of the goal: reached
 
 
 def band_index(distance: np.ndarray, x1: float, x2: float) -> np.ndarray:

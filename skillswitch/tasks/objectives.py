@@ -20,6 +20,15 @@ threshold sweep, `eval multiskill --json`) means the same thing by a name.
                      sum (weight_goal r_g + weight_rest r_e - fall_penalty fell):
                      the task's own price on torque, joint speed, posture and
                      falls, and nothing a candidate's thresholds define
+  time_to_goal       seconds until the trunk is first within GOAL_REACHED_M of
+                     the goal; the episode's length where it never is: what a
+                     switch should buy, and what r_g barely sees (its position
+                     kernel pays a robot close to the goal almost as much as
+                     one on it, its height and attitude factors pay a steady
+                     bound over a fast gallop)
+  time_energy        time_to_goal + TIME_PER_WORK_S x energy / (m g * 1 m): the
+                     trip's time with its work priced in seconds, the biology's
+                     least energy per distance traded against getting there
 """
 from __future__ import annotations
 
@@ -30,10 +39,15 @@ import numpy as np
 from skillswitch import rewards
 from skillswitch.errors import SkillswitchError
 from skillswitch.robot.constants import GRAVITY
-from skillswitch.tasks.goal import pattern_free_reward
+from skillswitch.tasks.goal import GOAL_REACHED_M, pattern_free_reward
 from skillswitch.tasks.skills import DT
 
 COT_MIN_PATH_M = 1.0   # cost of transport divides by at least this path (a robot that stays put)
+# time_energy's price of work: 0.1 s per m g x 1 m of joint work (1 s is worth lifting the robot by
+# 10 m), the ratio of the two terms' spreads over a composite's threshold landscape (1.3 s of time
+# against 12 m g x 1 m of work); every price from 0.05 to 0.3 s has the same best cell there
+# (docs/design.md, "Switch discovery")
+TIME_PER_WORK_S = 0.1
 
 
 @dataclass(frozen=True)
@@ -53,6 +67,9 @@ OBJECTIVES = {o.name: o for o in (
     Objective("cost_of_transport", False, "", "mechanical work / (m g path length), path floored at 1 m"),
     Objective("r_g_energy", True, "", "r_g summed minus the mechanical work in units of m g x 1 m"),
     Objective("r_task", True, "", "the training reward summed without its contact-pattern term (goal, r_e, falls)"),
+    Objective("time_to_goal", False, "s", "seconds until the goal is first reached (within 0.5 m); the episode's "
+                                         "length if never"),
+    Objective("time_energy", False, "s", "time_to_goal plus 0.1 s per m g x 1 m of mechanical work"),
 )}
 
 
@@ -74,6 +91,7 @@ class EpisodeTotals:
         self.r_g, self.r_g_raw, self.r, self.r_task = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
         self.falls, self.work, self.path = np.zeros(n), np.zeros(n), np.zeros(n)
         self._xy = task.sim.state.base_pos[:, :2].copy()
+        self.steps, self.reached_after = 0, np.full(n, np.nan)   # steps until first within GOAL_REACHED_M
 
     def add(self, step) -> None:
         s, c = step.state, self.task.config
@@ -86,11 +104,16 @@ class EpisodeTotals:
         xy = s.base_pos[:, :2]
         self.path += np.linalg.norm(xy - self._xy, axis=1)
         self._xy = xy.copy()
+        self.steps += 1
+        first = (step.info["distance"] < GOAL_REACHED_M) & np.isnan(self.reached_after)
+        self.reached_after[first] = self.steps
 
     def values(self) -> dict[str, np.ndarray]:
         """Every objective of OBJECTIVES, (N,) per episode."""
         weight = self.mass * GRAVITY
+        time_to_goal = np.where(np.isnan(self.reached_after), self.steps, self.reached_after) * DT
         return {"r_g": self.r_g.copy(), "r_g_raw": self.r_g_raw.copy(), "r": self.r.copy(),
                 "fall_cost": self.falls.copy(), "energy": self.work.copy(),
                 "cost_of_transport": self.work / (weight * np.maximum(self.path, COT_MIN_PATH_M)),
-                "r_g_energy": self.r_g - self.work / weight, "r_task": self.r_task.copy()}
+                "r_g_energy": self.r_g - self.work / weight, "r_task": self.r_task.copy(),
+                "time_to_goal": time_to_goal, "time_energy": time_to_goal + TIME_PER_WORK_S * self.work / weight}
