@@ -516,6 +516,28 @@ def _add_pipeline(sub) -> None:
     p.set_defaults(func=_cmd_pipeline)
 
 
+def _cmd_ship(args: argparse.Namespace) -> int:
+    from skillswitch.pipeline import ship
+
+    for name in ship(args.run, args.to):
+        print(f"shipped {Path(args.run) / 'policies' / name} -> {Path(args.to) / name}")
+    print(f"wrote {Path(args.to) / 'pipeline.json'} (the run's record)")
+    return 0
+
+
+def _add_ship(sub) -> None:
+    p = sub.add_parser(
+        "ship", help="copy a finished pipeline run's policies into policies/, each naming the run",
+        description=_paragraphs(
+            "Every folder of DIR/policies replaces its namesake in --to whole; each policy's metadata "
+            "(policy.json, multiskill.json, estimator.json) gets `pipeline`: the run, its commit, the stage and "
+            "the stage's fingerprint, and the composite's expert hashes follow its stamped experts.  The run's "
+            "record goes to --to/pipeline.json.  Nothing is written unless every stage of the run is done."))
+    p.add_argument("--run", required=True, help="a finished `skillswitch pipeline` run directory, e.g. runs/pipeline")
+    p.add_argument("--to", default="policies", help="where the policies go (default: policies)")
+    p.set_defaults(func=_cmd_ship)
+
+
 def _add_run_arguments(parser: argparse.ArgumentParser, default_out: str, resume_note: str = "") -> None:
     """The options every training command shares: budget, run directory, seed, resume, quiet."""
     from skillswitch.learn.train import TrainConfig
@@ -904,7 +926,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for add in (_add_info, _add_train, _add_train_multiskill, _add_train_estimator, _add_eval, _add_report,
                 _add_sweep_thresholds, _add_discover_thresholds, _add_energetics, _add_play, _add_export, _add_bench,
-                _add_pipeline):
+                _add_pipeline, _add_ship):
         add(sub)
     return parser
 

@@ -307,6 +307,21 @@ def _stage_outputs(root: Path, stage: Stage) -> list[Path]:
     return [root / stage.kind, root / "policies" / stage.kind]
 
 
+def read_record(root: Path) -> dict:
+    """DIR/pipeline.json of the run in `root`; a missing, corrupt or cut-short one is a one-line error."""
+    path = Path(root) / RECORD
+    if not path.is_file():
+        raise SkillswitchError(f"{path} does not exist: {root} holds no pipeline run")
+    try:
+        data = json.loads(path.read_text())
+        assert isinstance(data, dict) and isinstance(data["stages"], list)
+        assert all(isinstance(row, dict) and {"name", "status"} <= set(row) for row in data["stages"])
+        float(data["total_wall_clock_s"])
+        return data
+    except (ValueError, KeyError, TypeError, AssertionError):
+        raise SkillswitchError(f"{path} is not a pipeline record (corrupt or cut short)") from None
+
+
 class Pipeline:
     """The run in DIR: its plan, fingerprints and record (`pipeline.json`)."""
 
@@ -325,22 +340,13 @@ class Pipeline:
                                    "or choose another --out")
         if resume and not record.is_file():
             raise SkillswitchError(f"nothing to resume: {record} does not exist")
-        self.saved = self._read_record() if resume else None
+        self.saved = read_record(self.root) if resume else None
         self.config_sha = _sha256({"config": to_dict(self.config), "stages": self.shas})
         self.commit = _commit()
         self._session_start = time.monotonic()
         self._wall_before = float(self.saved["total_wall_clock_s"]) if self.saved else 0.0
         self.started = self.saved["started"] if self.saved else \
             datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
-
-    def _read_record(self) -> dict:
-        try:
-            data = json.loads((self.root / RECORD).read_text())
-            assert isinstance(data, dict) and isinstance(data["stages"], list)
-            float(data["total_wall_clock_s"])
-            return data
-        except (ValueError, KeyError, TypeError, AssertionError):
-            raise SkillswitchError(f"{self.root / RECORD} is not a pipeline record (corrupt or cut short)") from None
 
     # ------------------------------------------------------------ changed recipes
     def retire_changed(self) -> list[str]:
@@ -470,3 +476,75 @@ def run_pipeline(out: str | os.PathLike, config_path: str | os.PathLike | None =
 
 __all__ = ["Pipeline", "PipelineConfig", "Stage", "fingerprints", "pipeline_config", "plan", "run_pipeline",
            "run_stage"]
+
+
+# ---------------------------------------------------------------- shipping a finished run
+# the file of each policy folder that says what it is, and which stage of the run made it
+POLICY_METADATA = ("policy.json", "multiskill.json", "estimator.json")
+
+
+def _shipped_stage(name: str) -> str:
+    return name if name in ("multiskill", "estimator") else f"expert/{name}"
+
+
+def _repin_experts(composite: Path, experts: dict[str, Path]) -> None:
+    """Point the staged composite's expert hashes at the staged (stamped) experts, after checking
+    that it was trained on exactly the run's experts: only the metadata stamp may differ."""
+    from skillswitch.policies.saved import policy_files_sha256
+
+    path = composite / "multiskill.json"
+    meta = json.loads(path.read_text())
+    for name, ref in meta["experts"].items():
+        if name not in experts or ref["sha256"] != policy_files_sha256(experts[name]["run"]):
+            raise SkillswitchError(f"{path}: expert {name!r} is not the run's {name} it was trained on")
+        ref["path"], ref["sha256"] = f"../{name}", policy_files_sha256(experts[name]["staged"])
+    write_text_atomic(path, json.dumps(meta, indent=2))
+
+
+def ship(run: str | os.PathLike, dest: str | os.PathLike = "policies") -> list[str]:
+    """Copy every policy of the finished pipeline run in `run` (DIR/policies/*) into `dest`, each
+    folder replacing its namesake whole, each policy's metadata naming the run (`pipeline`: run,
+    commit, stage and the stage's fingerprint; the composite's expert hashes follow), and the run's
+    record to `dest`/pipeline.json.  Returns the folders shipped.  Nothing in `dest` changes unless
+    every stage of the run is done and every policy folder is whole."""
+    run, dest = Path(run), Path(dest)
+    record = read_record(run)
+    unfinished = [f"{row['name']} ({row['status']})" for row in record["stages"] if row["status"] != "done"]
+    if unfinished:
+        raise SkillswitchError(f"{run} is not finished: {', '.join(unfinished)}; only a finished run ships "
+                               f"(`skillswitch pipeline --out {run} --resume`)")
+    rows = {row["name"]: row for row in record["stages"]}
+    source = run / "policies"
+    folders = sorted(p for p in source.iterdir() if p.is_dir()) if source.is_dir() else []
+    if not folders:
+        raise SkillswitchError(f"{source} holds no policy to ship")
+    dest.mkdir(parents=True, exist_ok=True)
+    staged = {}
+    for folder in folders:
+        stage = _shipped_stage(folder.name)
+        metadata = [m for m in POLICY_METADATA if (folder / m).is_file()]
+        if stage not in rows or len(metadata) != 1:
+            raise SkillswitchError(f"{folder} is not a policy of a stage of {run} (stage {stage!r}, metadata files "
+                                   f"{metadata})")
+        staging = dest / f".{folder.name}.shipping"
+        if staging.exists():   # left by an interrupted ship
+            shutil.rmtree(staging)
+        shutil.copytree(folder, staging)
+        meta = json.loads((staging / metadata[0]).read_text())
+        meta["pipeline"] = {"run": record["run"], "commit": record.get("commit"), "stage": stage,
+                            "stage_config_sha256": rows[stage].get("config_sha256")}
+        write_text_atomic(staging / metadata[0], json.dumps(meta, indent=2))
+        staged[folder.name] = {"run": folder, "staged": staging}
+    if "multiskill" in staged:
+        _repin_experts(staged["multiskill"]["staged"], {k: v for k, v in staged.items() if k in EXPERTS})
+    for name, paths in staged.items():
+        target, old = dest / name, dest / f".{name}.old"
+        if old.exists():
+            shutil.rmtree(old)
+        if target.exists():
+            target.rename(old)
+        paths["staged"].rename(target)
+        if old.exists():
+            shutil.rmtree(old)
+    write_text_atomic(dest / RECORD, jsonio.dumps(record, indent=1) + "\n")
+    return list(staged)

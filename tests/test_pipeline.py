@@ -1,6 +1,7 @@
 """`skillswitch pipeline` end to end on tiny recipes: record, resume, a changed recipe, kill -9, errors."""
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -94,6 +95,48 @@ def test_one_command_trains_and_ships_every_policy_and_records_each_stage(finish
     est = json.loads((shipped / "estimator" / "eval.json").read_text())
     assert set(est["gaits"]) == {*EXPERTS, "multiskill"}
     assert "<html" in (out / "report" / "index.html").read_text().lower()
+
+
+def test_ship_copies_a_finished_run_into_policies_each_policy_naming_the_run(finished, tmp_path, capsys):
+    import shutil
+
+    from skillswitch.policies.multiskill import load_multiskill
+
+    root, config, out, _ = finished
+    record = json.loads((out / "pipeline.json").read_text())
+    rows = stage_rows(record)
+    dest = tmp_path / "policies"
+    (dest / "trot").mkdir(parents=True)
+    (dest / "trot" / "stale.txt").write_text("from another run")
+    (dest / "notes").mkdir()
+    (dest / "notes" / "keep.txt").write_text("not a policy of the run")
+    assert main(["ship", "--run", str(out), "--to", str(dest)]) == 0
+    assert "wrote" in capsys.readouterr().out
+    for name, metadata in [*((n, "policy.json") for n in EXPERTS), ("multiskill", "multiskill.json"),
+                           ("estimator", "estimator.json")]:
+        stage = name if name in ("multiskill", "estimator") else f"expert/{name}"
+        stamp = json.loads((dest / name / metadata).read_text())["pipeline"]
+        assert stamp == {"run": "run", "commit": record["commit"], "stage": stage,
+                         "stage_config_sha256": rows[stage]["config_sha256"]}
+        assert sorted(p.name for p in (dest / name).iterdir()) == sorted(p.name for p in (out / "policies" / name).iterdir())
+    assert (dest / "trot" / "policy.npz").read_bytes() == (out / "policies" / "trot" / "policy.npz").read_bytes()
+    assert not (dest / "trot" / "stale.txt").exists() and (dest / "notes" / "keep.txt").exists()
+    assert json.loads((dest / "pipeline.json").read_text()) == record
+    assert not [p.name for p in dest.iterdir() if p.name.startswith(".")]
+    composite = load_multiskill(dest / "multiskill")   # its expert hashes follow the stamped experts
+    assert {n: e.path.resolve() for n, e in composite.experts.items()} == {n: (dest / n).resolve() for n in EXPERTS}
+    # an unfinished run, or none, ships nothing
+    half = tmp_path / "half"
+    shutil.copytree(out, half, ignore=shutil.ignore_patterns("experts", "superseded", "report", "stages"))
+    cut = {**record, "stages": [{**row, "status": "running"} if row["name"] == "estimator" else row
+                                for row in record["stages"]]}
+    (half / "pipeline.json").write_text(json.dumps(cut))
+    before = sorted(str(p) for p in dest.rglob("*"))
+    for run, match in [(half, "is not finished: estimator \\(running\\)"), (tmp_path / "nowhere", "does not exist")]:
+        assert main(["ship", "--run", str(run), "--to", str(dest)]) == 2
+        err = capsys.readouterr().err
+        assert re.search(match, err) and err.count("\n") == 1, err
+    assert sorted(str(p) for p in dest.rglob("*")) == before
 
 
 def test_resume_retrains_a_changed_recipe_and_what_is_built_on_it_only(finished, capsys):
