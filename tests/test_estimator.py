@@ -20,7 +20,7 @@ from skillswitch.tasks.sensors import DEFAULT_NOISE, SensedTask, SensorConfig, s
 from skillswitch.tasks.skills import SkillTask
 
 POLICIES = Path(__file__).resolve().parents[1] / "policies"
-SMALL = {"pairs": 2400, "robots": 4, "validation_robots": 1, "epochs": 4, "hidden": [64, 64], "batch_size": 256}
+SMALL = {"pairs": 2400, "robots": 4, "validation_robots": 1, "epochs": 10, "hidden": [64, 64], "batch_size": 256}
 
 
 def trot_task(num=2, seed=1):

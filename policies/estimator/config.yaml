@@ -1,4 +1,4 @@
-policies: policies
+policies: runs/pipeline-c/policies
 train:
   pairs: 215000
   robots: 16

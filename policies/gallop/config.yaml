@@ -1,15 +1,16 @@
 skill: gallop
 train:
-  steps: 300000
+  steps: 100000
   num_envs: 8
   epoch_steps: 5000
   warmup_steps: 0
-  updates_per_step: 0.5
+  updates_per_step: 0.3
   updates_per_call: 50
   replay_size: 1000000
   save_replay: true
   seed: 0
-  init_from: runs/gallop-c
+  mirror_fraction: 0.0
+  init_from: configs/gallop-stage1.yaml
 task:
   name: gallop
   gait: gallop
@@ -44,32 +45,42 @@ task:
   yaw_rate_command_range:
   - -1.0
   - 1.0
+  observe_previous_action: false
   speed_cap: 4.0
   per_foot_contact_reward: false
   weights:
     orientation: 0.068
     height: 0.068
-    velocity: 0.4
+    velocity: 0.8
     torque: 0.017
     joint_velocity: 0.017
     body_contact: 0.048
     foot_contact: 0.0
     foot_placement: 0.034
     swing_stance: 0.034
-    yaw_rate: 0.15
-    reference_contact: 0.476
+    yaw_rate: 0.6
+    reference_contact: 0.95
+    action_rate: 0.0
 sac:
   hidden:
   - 256
   - 256
   batch_size: 128
-  lr: 0.0003
+  lr: 0.001
   weight_decay: 1.0e-06
-  tau: 0.001
+  tau: 0.005
   gamma: 0.955
   init_alpha: 0.05
   target_entropy: null
+  n_step: 1
+  policy_delay: 1
+  actor_start: 0
   critic_layernorm: true
+  crossq: false
+  critic_hidden: null
+  adam_b1: 0.9
+  batch_renorm_momentum: 0.99
+  batch_renorm_warmup: 100000
   log_std_min: -5.0
   log_std_max: 2.0
   matmul_dtype: float32

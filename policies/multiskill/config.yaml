@@ -1,12 +1,22 @@
-experts: policies
+experts: runs/pipeline-c/policies
 expert_sha256:
-  recovery: 294e9d4e64966c242b4b072663b1f47cf30c5b0794337f3f14fc74e81f37146f
-  trot: cb6bee9495f0fa36993fdebfc99c67edc76ec7330da146bfecf7b45ebac915ef
-  pace: 220abb27bc7a1cf0f9825277ba006648743596e28e9090fb09a7302bc01b5721
-  bound: 25c3607b51a06e6523106491d9a3693902c1d845aa75e20f575e7e2431530fbc
-  gallop: 5e0beeadd224544ffa962039cda25f68ea9c4f358e46a877f5c75af842e641d6
+  recovery:
+    policy.npz: d77224891534cea8dea7607ec5d4052ab830ccb8aea97b6ac5fee8c24677474d
+    policy.json: 585b8cfe7ad63c2e77ea57e8d60fa7af0fc8967aaf2c8f824aea062f16368541
+  trot:
+    policy.npz: 22a3ceae24d2d76dd55d8229481dbe431e4582fcabc5e711cbbb189880437e2d
+    policy.json: f04605362438838a7ddd2dff77674efc1048f54632c47d11e2542dbf5b52186a
+  pace:
+    policy.npz: a9b1d7e387cd4ac56e9a50c0a2a1bb5f464c95fddc52f61ce232945c182833f5
+    policy.json: 547795ffec9282cf1f0cf7a5d37729511057491ebf7744216724d5943a15972b
+  bound:
+    policy.npz: 3a26d3d390855efe6bfee32d53aac62090103e061410899c1357b337d2f07fcd
+    policy.json: 9f80c0354bdaf5d1b5521271afadb13f79c44e98130a7499609eecc4d7ba6252
+  gallop:
+    policy.npz: 664755684444c38782d3049973437014c263e0bf725ced9af3ea398726d51711
+    policy.json: aaafb2c3788fec8fca9d722dc688796b176738eb2aed1718bfac6f3b963f7b96
 train:
-  steps: 1000000
+  steps: 400000
   num_envs: 8
   epoch_steps: 1000
   warmup_steps: 0
@@ -15,7 +25,8 @@ train:
   replay_size: 1000000
   save_replay: true
   seed: 0
-  init_from: runs/multiskill-t
+  mirror_fraction: 0.0
+  init_from: null
 goal:
   goal_distance_max: 15.0
   goal_angle_max_deg: 180.0
@@ -32,12 +43,22 @@ goal:
   foot_swing_height: 0.08
   speed_cap: 4.0
   normalized_goal_reward: true
+  goal_speed_power: 1.0
   stand_at_goal_m: 0.25
   fall_penalty: 3.0
   observe_thresholds: true
-  weight_goal: 0.6
-  weight_contact: 0.2
+  gallop_heading_deg: 90.0
+  weight_goal: 0.4
+  weight_contact: 0.4
   weight_rest: 0.2
+  rest_weights:
+    orientation: 0.068
+    height: 0.068
+    torque: 0.017
+    joint_velocity: 0.017
+    body_contact: 0.048
+    foot_placement: 0.034
+    swing_stance: 0.034
   action_scale:
   - 0.6
   - 1.2
@@ -74,13 +95,21 @@ sac:
   - 256
   - 256
   batch_size: 128
-  lr: 0.0003
+  lr: 0.001
   weight_decay: 1.0e-06
-  tau: 0.001
+  tau: 0.005
   gamma: 0.955
   init_alpha: 0.05
   target_entropy: null
+  n_step: 1
+  policy_delay: 1
+  actor_start: 0
   critic_layernorm: true
+  crossq: false
+  critic_hidden: null
+  adam_b1: 0.9
+  batch_renorm_momentum: 0.99
+  batch_renorm_warmup: 100000
   log_std_min: -5.0
   log_std_max: 2.0
   matmul_dtype: float32
@@ -94,20 +123,31 @@ composite:
   - 1.0
   - 3.0
 switch:
-  population: 50
+  population: 6
   sigma0: 1.0
   x0:
   - 2.0
   - 5.0
   bounds:
-  - 0.0
-  - 15.0
+  - 0.5
+  - 12.0
+  search_bounds:
+  - 0.5
+  - 10.0
   rl_iterations_per_generation: 20
+  warmup_iterations: 0
+  train_std_min: 0.0
+  train_uniform_fraction: 1.0
   candidate_updates: 200
-  eval_episodes: 4
-  fitness: r
+  eval_episodes: 64
+  fitness: time_energy
+  candidate_fitness: rollout
+  schedule: after_training
+  generations: 25
+  stop_std: 0.15
+  fixed_episodes: true
   common_random_numbers: true
-  min_gap: 0.05
+  min_gap: 2.0
   thresholds_from: mean
   executor: process
   workers: 2

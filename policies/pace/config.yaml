@@ -1,14 +1,15 @@
 skill: pace
 train:
-  steps: 400000
+  steps: 200000
   num_envs: 8
   epoch_steps: 5000
   warmup_steps: 5000
-  updates_per_step: 0.5
+  updates_per_step: 0.6
   updates_per_call: 50
   replay_size: 1000000
   save_replay: true
   seed: 0
+  mirror_fraction: 0.0
   init_from: null
 task:
   name: pace
@@ -65,13 +66,21 @@ sac:
   - 256
   - 256
   batch_size: 128
-  lr: 0.0003
+  lr: 0.001
   weight_decay: 1.0e-06
-  tau: 0.001
+  tau: 0.005
   gamma: 0.955
   init_alpha: 0.05
   target_entropy: null
+  n_step: 1
+  policy_delay: 1
+  actor_start: 0
   critic_layernorm: true
+  crossq: false
+  critic_hidden: null
+  adam_b1: 0.9
+  batch_renorm_momentum: 0.99
+  batch_renorm_warmup: 100000
   log_std_min: -5.0
   log_std_max: 2.0
   matmul_dtype: float32

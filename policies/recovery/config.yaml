@@ -1,14 +1,16 @@
 skill: recovery
 train:
-  steps: 400000
+  steps: 200000
   num_envs: 8
   epoch_steps: 5000
   warmup_steps: 5000
-  updates_per_step: 0.5
+  updates_per_step: 0.3
   updates_per_call: 50
   replay_size: 1000000
   save_replay: true
   seed: 0
+  mirror_fraction: 0.0
+  init_from: null
 task:
   name: recovery
   gait: null
@@ -37,6 +39,11 @@ task:
   base_height_target: 0.25
   foot_swing_height: 0.08
   target_speed: 0.0
+  velocity_alpha: -18.42
+  speed_curriculum_lead: 0.0
+  speed_curriculum_start: 0.0
+  yaw_rate_command_range: null
+  observe_previous_action: false
   speed_cap: 4.0
   per_foot_contact_reward: false
   weights:
@@ -51,18 +58,27 @@ task:
     swing_stance: 0.0
     yaw_rate: 0.0
     reference_contact: 0.0
+    action_rate: 0.0
 sac:
   hidden:
   - 256
   - 256
   batch_size: 128
-  lr: 0.0003
+  lr: 0.001
   weight_decay: 1.0e-06
-  tau: 0.001
+  tau: 0.005
   gamma: 0.995
   init_alpha: 0.05
   target_entropy: null
+  n_step: 1
+  policy_delay: 2
+  actor_start: 0
   critic_layernorm: true
+  crossq: false
+  critic_hidden: null
+  adam_b1: 0.9
+  batch_renorm_momentum: 0.99
+  batch_renorm_warmup: 100000
   log_std_min: -5.0
   log_std_max: 2.0
   matmul_dtype: float32
