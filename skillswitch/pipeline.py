@@ -474,10 +474,6 @@ def run_pipeline(out: str | os.PathLike, config_path: str | os.PathLike | None =
     return Pipeline(out, config_path, resume, executor, ray_address, progress_bar).run(stop_after)
 
 
-__all__ = ["Pipeline", "PipelineConfig", "Stage", "fingerprints", "pipeline_config", "plan", "run_pipeline",
-           "run_stage"]
-
-
 # ---------------------------------------------------------------- shipping a finished run
 # the file of each policy folder that says what it is, and which stage of the run made it
 POLICY_METADATA = ("policy.json", "multiskill.json", "estimator.json")
@@ -487,17 +483,19 @@ def _shipped_stage(name: str) -> str:
     return name if name in ("multiskill", "estimator") else f"expert/{name}"
 
 
-def _repin_experts(composite: Path, experts: dict[str, Path]) -> None:
-    """Point the staged composite's expert hashes at the staged (stamped) experts, after checking
-    that it was trained on exactly the run's experts: only the metadata stamp may differ."""
+def _stamped(folder: Path, metadata: str, stamp: dict, experts: dict[str, Path] | None = None) -> None:
+    """Write `stamp` into `folder`/`metadata` as its `pipeline` entry.  For the composite, `experts`
+    maps each expert to (its folder in the run, its stamped copy): the composite must name exactly
+    the run's experts, and its hashes then follow the stamped copies (only the stamp differs)."""
     from skillswitch.policies.saved import policy_files_sha256
 
-    path = composite / "multiskill.json"
+    path = folder / metadata
     meta = json.loads(path.read_text())
-    for name, ref in meta["experts"].items():
-        if name not in experts or ref["sha256"] != policy_files_sha256(experts[name]["run"]):
+    meta["pipeline"] = stamp
+    for name, ref in (meta["experts"].items() if experts is not None else ()):
+        if name not in experts or ref["sha256"] != policy_files_sha256(experts[name][0]):
             raise SkillswitchError(f"{path}: expert {name!r} is not the run's {name} it was trained on")
-        ref["path"], ref["sha256"] = f"../{name}", policy_files_sha256(experts[name]["staged"])
+        ref["path"], ref["sha256"] = f"../{name}", policy_files_sha256(experts[name][1])
     write_text_atomic(path, json.dumps(meta, indent=2))
 
 
@@ -518,33 +516,42 @@ def ship(run: str | os.PathLike, dest: str | os.PathLike = "policies") -> list[s
     folders = sorted(p for p in source.iterdir() if p.is_dir()) if source.is_dir() else []
     if not folders:
         raise SkillswitchError(f"{source} holds no policy to ship")
-    dest.mkdir(parents=True, exist_ok=True)
-    staged = {}
+    shipping = []   # (folder in the run, its stage, its metadata file, its staged copy beside dest's)
     for folder in folders:
         stage = _shipped_stage(folder.name)
         metadata = [m for m in POLICY_METADATA if (folder / m).is_file()]
         if stage not in rows or len(metadata) != 1:
             raise SkillswitchError(f"{folder} is not a policy of a stage of {run} (stage {stage!r}, metadata files "
                                    f"{metadata})")
-        staging = dest / f".{folder.name}.shipping"
-        if staging.exists():   # left by an interrupted ship
-            shutil.rmtree(staging)
-        shutil.copytree(folder, staging)
-        meta = json.loads((staging / metadata[0]).read_text())
-        meta["pipeline"] = {"run": record["run"], "commit": record.get("commit"), "stage": stage,
-                            "stage_config_sha256": rows[stage].get("config_sha256")}
-        write_text_atomic(staging / metadata[0], json.dumps(meta, indent=2))
-        staged[folder.name] = {"run": folder, "staged": staging}
-    if "multiskill" in staged:
-        _repin_experts(staged["multiskill"]["staged"], {k: v for k, v in staged.items() if k in EXPERTS})
-    for name, paths in staged.items():
-        target, old = dest / name, dest / f".{name}.old"
+        shipping.append((folder, stage, metadata[0], dest / f".{folder.name}.shipping"))
+    experts = {folder.name: (folder, staged) for folder, _, _, staged in shipping if folder.name in EXPERTS}
+    dest.mkdir(parents=True, exist_ok=True)
+    try:
+        for folder, stage, metadata, staged in shipping:
+            if staged.exists():   # left by an interrupted ship
+                shutil.rmtree(staged)
+            shutil.copytree(folder, staged)
+        # the composite last: its hashes are those of the stamped experts
+        for folder, stage, metadata, staged in sorted(shipping, key=lambda f: f[2] == "multiskill.json"):
+            stamp = {"run": record["run"], "commit": record.get("commit"), "stage": stage,
+                     "stage_config_sha256": rows[stage].get("config_sha256")}
+            _stamped(staged, metadata, stamp, experts if metadata == "multiskill.json" else None)
+    except BaseException:
+        for *_, staged in shipping:
+            shutil.rmtree(staged, ignore_errors=True)
+        raise
+    for folder, _, _, staged in shipping:
+        target, old = dest / folder.name, dest / f".{folder.name}.old"
         if old.exists():
             shutil.rmtree(old)
         if target.exists():
             target.rename(old)
-        paths["staged"].rename(target)
+        staged.rename(target)
         if old.exists():
             shutil.rmtree(old)
     write_text_atomic(dest / RECORD, jsonio.dumps(record, indent=1) + "\n")
-    return list(staged)
+    return [folder.name for folder, *_ in shipping]
+
+
+__all__ = ["Pipeline", "PipelineConfig", "Stage", "fingerprints", "pipeline_config", "plan", "read_record",
+           "run_pipeline", "run_stage", "ship"]

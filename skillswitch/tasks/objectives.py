@@ -67,9 +67,9 @@ OBJECTIVES = {o.name: o for o in (
     Objective("cost_of_transport", False, "", "mechanical work / (m g path length), path floored at 1 m"),
     Objective("r_g_energy", True, "", "r_g summed minus the mechanical work in units of m g x 1 m"),
     Objective("r_task", True, "", "the training reward summed without its contact-pattern term (goal, r_e, falls)"),
-    Objective("time_to_goal", False, "s", "seconds until the goal is first reached (within 0.5 m); the episode's "
-                                         "length if never"),
-    Objective("time_energy", False, "s", "time_to_goal plus 0.1 s per m g x 1 m of mechanical work"),
+    Objective("time_to_goal", False, "s", f"seconds until the goal is first reached (within {GOAL_REACHED_M:g} m); "
+                                         "the episode's length if never"),
+    Objective("time_energy", False, "s", f"time_to_goal plus {TIME_PER_WORK_S:g} s per m g x 1 m of mechanical work"),
 )}
 
 
