@@ -13,6 +13,7 @@ from functools import partial
 from pathlib import Path
 
 from skillswitch import jsonio
+from skillswitch.config import recipe
 from skillswitch.errors import SkillswitchError
 
 RUNS = Path("runs")   # where runs go by default (git-ignored)
@@ -145,7 +146,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         configs = []
         for skill in args.skill:
             given = None if args.config_dir is None else str(Path(args.config_dir) / f"{skill}.yaml")
-            path = _run_config_file(args, out / skill, given) or str(Path("configs") / f"{skill}.yaml")
+            path = _run_config_file(args, out / skill, given) or str(recipe(skill))
             configs.append(run_config(skill, path, steps=args.steps, seed=args.seed))
         summaries = train_many(configs, out, resume=args.resume, progress_bar=not args.quiet, stage_steps=args.steps)
         print(jsonio.dumps({"out": str(out), "runs": {
@@ -503,7 +504,7 @@ def _add_pipeline(sub) -> None:
             "(announced on one line; its old outputs are moved to DIR/superseded/)."),
         epilog="config file keys (paths relative to the config file):\n" + describe(PipelineConfig))
     p.add_argument("--out", required=True, help="the run's directory, e.g. runs/pipeline")
-    p.add_argument("--config", help="pipeline YAML (default: configs/pipeline.yaml's defaults, recipes in configs/)")
+    p.add_argument("--config", help="pipeline YAML (default: skillswitch/configs/pipeline.yaml's defaults, recipes in skillswitch/configs/)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
     p.add_argument("--executor", choices=EXECUTORS,
                    help="where independent work runs: the five experts (serial: one after another in this process; "
@@ -574,13 +575,13 @@ def _add_train(sub) -> None:
                                "(policy.npz + policy.json).",
                                "Several skills (e.g. `train recovery trot pace bound gallop --out DIR`) train in one "
                                "process, an epoch of each in turn, each into DIR/SKILL with its own config, curves and "
-                               "checkpoints, from --config-dir/SKILL.yaml (default: the shipped recipes in configs/); "
+                               "checkpoints, from --config-dir/SKILL.yaml (default: the shipped recipes in skillswitch/configs/); "
                                "--resume continues every run that has a checkpoint and starts the others."),
                            epilog="config file sections and keys:\n train:\n" + describe(TrainConfig)
                                   + "\n task:\n" + describe(TaskConfig)
                                   + "\n sac:\n" + describe(SACConfig))
     train.add_argument("skill", nargs="+", help="recovery, trot, pace, bound or gallop; several: one run of each")
-    train.add_argument("--config", help="YAML run config with sections train, task, sac (see configs/); one skill only")
+    train.add_argument("--config", help="YAML run config with sections train, task, sac (see skillswitch/configs/); one skill only")
     train.add_argument("--config-dir", metavar="DIR", help="several skills: the folder of their run configs, "
                                                            "DIR/SKILL.yaml (default: configs; on --resume each run's "
                                                            "own config.yaml)")
@@ -603,7 +604,7 @@ def _add_train_multiskill(sub) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
         description=_paragraphs(
             "SAC on the goal task trains the gating network of the composite policy (MCP over the five frozen experts "
-            "in --experts).  With switch.schedule after_training (configs/multiskill.yaml) every training episode "
+            "in --experts).  With switch.schedule after_training (skillswitch/configs/multiskill.yaml) every training episode "
             "draws its own switch distances, and CMA-ES then searches (x1, x2) once on the trained composite, its "
             "policy fixed, until switch.stop_std or switch.generations (resumable from cma_history.json).  With "
             "during_training (the paper's), every switch.rl_iterations_per_generation epochs one CMA-ES generation scores candidate "
@@ -623,7 +624,7 @@ def _add_train_multiskill(sub) -> None:
     multi.add_argument("--experts", help="folder holding recovery/, trot/, pace/, bound/, gallop/ (e.g. policies); "
                                          "required except on --resume, which reads it from the run's config.yaml")
     multi.add_argument("--config", help="YAML run config with sections train, goal, sac, composite, switch "
-                                        "(see configs/multiskill.yaml)")
+                                        "(see skillswitch/configs/multiskill.yaml)")
     _add_run_arguments(multi, str(RUNS / "multiskill-seedS"), resume_note=" (the executor may change)")
     _config_option(multi, SwitchSearchConfig, "executor", "switch.executor", choices=EXECUTORS)
     _config_option(multi, SwitchSearchConfig, "ray_address", "switch.ray_address")

@@ -152,6 +152,25 @@ def parse_yaml(text: str, source: str) -> Any:
 
 
 EXTENDS = "extends"   # a config file's key naming the file it builds on
+# The recipes that install with the package: `skillswitch/configs/SKILL.yaml`, `multiskill.yaml`, `pipeline.yaml`.
+RECIPES = Path(__file__).resolve().parent / "configs"
+# (section, key) of the run config values that name a file or run: like `extends`, each is relative to
+# the file that names it, so a recipe means the same from any working directory and once installed.
+PATH_KEYS = (("train", "init_from"),)
+
+
+def recipe(name: str) -> Path:
+    """The installed recipe `name` (`trot`, `multiskill`, `pipeline`, ...): RECIPES/name.yaml."""
+    return RECIPES / f"{name}.yaml"
+
+
+def _paths_resolved(data: dict[str, Any], folder: Path) -> dict[str, Any]:
+    """`data` with each relative PATH_KEYS value made relative to `folder` (the file's own)."""
+    for section, key in PATH_KEYS:
+        value = (data.get(section) or {}).get(key) if isinstance(data.get(section), Mapping) else None
+        if isinstance(value, str) and value and not Path(value).expanduser().is_absolute():
+            data = {**data, section: {**data[section], key: str(folder / value)}}
+    return data
 
 
 def merged(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str, Any]:
@@ -180,6 +199,7 @@ def load_yaml(path: str | Path, _chain: tuple[Path, ...] = ()) -> dict[str, Any]
         data = {}
     if not isinstance(data, dict):
         raise SkillswitchError(f"config file {str(path)!r} must hold a mapping of keys to values")
+    data = _paths_resolved(data, path.parent)
     if EXTENDS not in data:
         return data
     base = data.pop(EXTENDS)

@@ -37,7 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from skillswitch import jsonio
-from skillswitch.config import boolean, build, field, integer, load_yaml, positive, to_dict
+from skillswitch.config import RECIPES, boolean, build, field, integer, load_yaml, positive, to_dict
 from skillswitch.errors import SkillswitchError
 from skillswitch.learn.executors import EXECUTORS, executor_options, make_executor
 from skillswitch.npzio import write_text_atomic
@@ -84,9 +84,9 @@ class PipelineConfig:
 
 
 def pipeline_config(path: str | os.PathLike | None) -> tuple[PipelineConfig, Path]:
-    """The config at `path` (None: the defaults, recipes in configs/) and the folder its paths are relative to."""
+    """The config at `path` (None: the defaults, the installed recipes) and the folder its paths are relative to."""
     if path is None:
-        return PipelineConfig(), Path("configs")
+        return PipelineConfig(), RECIPES
     return build(PipelineConfig, load_yaml(path)), Path(path).parent
 
 
@@ -276,17 +276,19 @@ def run_stage(stage: Stage, sha: str, root: str, config: PipelineConfig, executo
 
 
 def ship_estimator(run: Path, out: Path, policies: Path, episodes: int) -> None:
-    """The trained estimator as a policy folder: its files and config, eval.json and estimate.png."""
+    """The trained estimator as a policy folder: its files and config, eval.json and estimate.png, both
+    with the default sensor noise (the readings a deployed estimator gets, and what the README quotes)."""
     from skillswitch.evaluate.estimator import estimator_figure, evaluate_estimator
     from skillswitch.policies.estimator import load_estimator
+    from skillswitch.tasks.sensors import DEFAULT_NOISE
 
     out.mkdir(parents=True, exist_ok=True)
     for name in ("estimator.npz", "estimator.json", "config.yaml"):
         shutil.copy2(run / name, out / name)
     estimator = load_estimator(out)
-    write_text_atomic(out / "eval.json", jsonio.dumps(evaluate_estimator(estimator, policies, episodes=episodes),
-                                                      indent=1) + "\n")
-    estimator_figure(estimator, policies, out / "estimate.png")
+    write_text_atomic(out / "eval.json", jsonio.dumps(evaluate_estimator(estimator, policies, episodes=episodes,
+                                                                         sensors=DEFAULT_NOISE), indent=1) + "\n")
+    estimator_figure(estimator, policies, out / "estimate.png", sensors=DEFAULT_NOISE)
 
 
 # ---------------------------------------------------------------- the whole run

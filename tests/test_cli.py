@@ -40,7 +40,7 @@ def test_bench_learner_ratio_is_the_shipped_recipes_dtype_against_sb3(tmp_path):
 
     result = bench_learner(seconds=0.05, repeats=1, dtypes=())   # the shipped dtype only, to keep it short
     shipped = result["shipped_matmul_dtype"]
-    assert shipped == shipped_matmul_dtype("configs") and set(result) & {"float32", "bfloat16"} == {shipped}
+    assert shipped == shipped_matmul_dtype() and set(result) & {"float32", "bfloat16"} == {shipped}
     assert result["ratio"] == result[shipped]["updates_per_s"] / result["sb3"]["updates_per_s"] > 0
     assert result["sb3"]["updates_per_s"] == max(v for k, v in result["sb3"].items() if k.endswith("_threads"))
     # recipes that disagree are named, not averaged

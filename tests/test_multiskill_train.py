@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import yaml
 
+from skillswitch.config import recipe
 from skillswitch.errors import SkillswitchError
 from skillswitch.learn import sac
 from skillswitch.learn.multiskill import MultiSkillTrainee, multiskill_run_config, train_multiskill
@@ -475,7 +476,7 @@ def test_the_shipped_composite_recipe_loads_with_the_shipped_experts():
     from skillswitch.tasks.objectives import OBJECTIVES
 
     root = Path(__file__).resolve().parents[1]
-    config = multiskill_run_config(str(root / "policies"), root / "configs" / "multiskill.yaml")
+    config = multiskill_run_config(str(root / "policies"), recipe("multiskill"))
     assert config.goal.observe_thresholds and config.switch.schedule == "after_training"
     assert config.switch.candidate_fitness == "rollout" and config.switch.fixed_episodes
     assert config.switch.fitness in OBJECTIVES and config.switch.fitness != "r"

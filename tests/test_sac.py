@@ -461,7 +461,7 @@ def train_pendulum(config, seed=0):
 def test_sac_solves_pendulum_within_10k_steps():
     # in the dtype the shipped recipes train with; bfloat16's products and gradients are
     # checked against float32's in test_bf16_matmul_is_close_to_float32_in_value_and_gradient
-    config = sac.SACConfig(gamma=0.99, tau=0.005, lr=1e-3, matmul_dtype=shipped_matmul_dtype("configs"))
+    config = sac.SACConfig(gamma=0.99, tau=0.005, lr=1e-3, matmul_dtype=shipped_matmul_dtype())
     score, step = train_pendulum(config)
     assert score > -250, f"best mean return {score:.0f} (at step {step}) after {PENDULUM_STEPS} steps"
 
@@ -469,7 +469,7 @@ def test_sac_solves_pendulum_within_10k_steps():
 def test_crossq_solves_pendulum_within_10k_steps():
     # the CrossQ paper's optimizer settings (Adam b1 0.5, actor every third update), no target networks
     config = sac.SACConfig(gamma=0.99, lr=1e-3, crossq=True, adam_b1=0.5, policy_delay=3,
-                           matmul_dtype=shipped_matmul_dtype("configs"))
+                           matmul_dtype=shipped_matmul_dtype())
     score, step = train_pendulum(config)
     assert score > -250, f"best mean return {score:.0f} (at step {step}) after {PENDULUM_STEPS} steps"
 

@@ -7,6 +7,7 @@ import pytest
 import yaml
 
 from skillswitch.cli import main
+from skillswitch.config import RECIPES, recipe
 from skillswitch.errors import SkillswitchError
 from skillswitch.learn.train import run_config, train
 from skillswitch.npzio import load_npz
@@ -165,7 +166,7 @@ def test_eval_rejects_missing_corrupt_and_foreign_policies(tmp_path, tiny_config
 def test_shipped_configs_load(skill):
     from pathlib import Path
 
-    path = Path(__file__).resolve().parents[1] / "configs" / f"{skill}.yaml"
+    path = recipe(skill)
     config = run_config(skill, path)
     assert config.task.name == skill and config.train.epoch_steps == 5000
 
@@ -294,7 +295,7 @@ def test_a_config_extends_its_base_and_states_only_what_it_changes(tmp_path):
     with pytest.raises(SkillswitchError, match="gone.yaml' does not exist \\(extended by"):
         run_config("trot", tmp_path / "child.yaml")
     # the shipped second stage is its first stage with what the header says changed
-    configs = Path(__file__).resolve().parents[1] / "configs"
+    configs = RECIPES
     stage1, stage2 = run_config("gallop", configs / "gallop-stage1.yaml"), run_config("gallop", configs / "gallop.yaml")
     assert stage2.sac == stage1.sac and stage2.train.num_envs == stage1.train.num_envs
     assert stage2.task.yaw_rate_command_range == stage1.task.yaw_rate_command_range == (-1.0, 1.0)

@@ -114,15 +114,16 @@ def _sb3(gradient_steps: int, seed: int, thread_counts: list[int]) -> dict[int, 
     return runners
 
 
-def shipped_matmul_dtype(config_dir: str = "configs") -> str:
+def shipped_matmul_dtype(config_dir: str | None = None) -> str:
     """The matmul precision the shipped expert recipes (`configs/SKILL.yaml`) train with."""
     from pathlib import Path
 
+    from skillswitch.config import RECIPES
     from skillswitch.errors import SkillswitchError
     from skillswitch.learn.train import run_config
     from skillswitch.tasks.config import TASK_NAMES
 
-    paths = [Path(config_dir) / f"{skill}.yaml" for skill in TASK_NAMES]
+    paths = [(RECIPES if config_dir is None else Path(config_dir)) / f"{skill}.yaml" for skill in TASK_NAMES]
     if not all(p.is_file() for p in paths):   # run outside a checkout: the default
         from skillswitch.learn.sac_config import SACConfig
 
@@ -133,7 +134,7 @@ def shipped_matmul_dtype(config_dir: str = "configs") -> str:
     return dtypes.pop()
 
 
-def bench_learner(seconds: float = 3.0, repeats: int = 3, updates_per_call: int = 50, config_dir: str = "configs",
+def bench_learner(seconds: float = 3.0, repeats: int = 3, updates_per_call: int = 50, config_dir: str | None = None,
                   dtypes: tuple[str, ...] | None = None) -> dict:
     """Median SAC updates/s of ours (float32 and bfloat16 products) and of SB3, and their ratios.
 

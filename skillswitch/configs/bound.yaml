@@ -10,7 +10,7 @@ extends: bound-stage1.yaml
 train:
   steps: 100000
   warmup_steps: 0
-  init_from: configs/bound-stage1.yaml
+  init_from: bound-stage1.yaml
 task:
   speed_curriculum_start: 1.0
   weights:

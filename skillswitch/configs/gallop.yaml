@@ -11,7 +11,7 @@ extends: gallop-stage1.yaml
 train:
   steps: 100000
   warmup_steps: 0
-  init_from: configs/gallop-stage1.yaml
+  init_from: gallop-stage1.yaml
 task:
   speed_curriculum_start: 1.2
   weights:

@@ -9,7 +9,7 @@ extends: trot-stage1.yaml
 train:
   steps: 100000
   warmup_steps: 0
-  init_from: configs/trot-stage1.yaml
+  init_from: trot-stage1.yaml
 task:
   weights:
     yaw_rate: 0.4
