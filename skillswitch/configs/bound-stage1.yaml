@@ -1,4 +1,4 @@
-# Stage 1 of the bound recipe (`configs/bound.yaml` runs it first, into OUT/init-run): the pattern
+# Stage 1 of the bound recipe (`bound.yaml` runs it first, into OUT/init-run): the pattern
 # and the speed, from scratch, 1e5 env steps at 0.3 updates per env step.  Sections: train (the
 # loop), task (skillswitch.tasks.TaskConfig), sac (skillswitch.learn.sac.SACConfig).
 # Paper defaults but lr 1e-3 and tau 5e-3 (the paper's 3e-4 and 1e-3 need ~3x the updates):

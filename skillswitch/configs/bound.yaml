@@ -1,5 +1,5 @@
-# Run config for `skillswitch train bound --config configs/bound.yaml`, from scratch in two stages
-# of 1e5 env steps each: stage 1 (configs/bound-stage1.yaml, the pattern and the speed) trains into
+# Run config for `skillswitch train bound --config "$(skillswitch recipes bound)"`, from scratch in two stages
+# of 1e5 env steps each: stage 1 (bound-stage1.yaml, the pattern and the speed) trains into
 # OUT/init-run first; this stage 2 starts from it and weights yaw-rate tracking 0.4 instead of
 # 0.15, with the speed curriculum starting at 1.0 m/s.  In one stage of 2e5 steps at 0.15 the bound
 # hardly turned (-0.21 / -0.08 rad/s at turn commands of -0.5 / +0.5), and at 0.4 from the start

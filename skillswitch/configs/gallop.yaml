@@ -1,11 +1,11 @@
-# Run config for `skillswitch train gallop --config configs/gallop.yaml`, from scratch in two stages
-# of 1e5 env steps each: stage 1 (configs/gallop-stage1.yaml, the pattern) trains into OUT/init-run
+# Run config for `skillswitch train gallop --config "$(skillswitch recipes gallop)"`, from scratch in two stages
+# of 1e5 env steps each: stage 1 (gallop-stage1.yaml, the pattern) trains into OUT/init-run
 # first; this stage 2 starts from it, weights speed 0.8 instead of 0.4, starts the speed curriculum
 # at 1.2 m/s and weights yaw-rate tracking 0.6 instead of 0.15: at 0.15 one training seed drifted at
 # 0.49 rad/s unasked (docs/experiments.md, "Training speed"), and at 0.3 the gallop did not steer
 # (yaw rate within +-0.06 rad/s at commands of +-1), so the composite could only run it straight
-# past goals off its heading; at 0.6 it steers over -0.55..+0.41 rad/s (runs gallop-U, -V in
-# docs/experiments.md).  58.5k updates in about 8.5 min in all.  Everything else is stage 1's
+# past goals off its heading; at 0.6 it steers over -0.55..+0.41 rad/s (docs/experiments.md,
+# "Training speed").  58.5k updates in about 8.5 min in all.  Everything else is stage 1's
 # (`extends`).
 extends: gallop-stage1.yaml
 train:

@@ -1,15 +1,12 @@
-# Run config for `skillswitch train-multiskill --experts policies --config configs/multiskill.yaml`.
+# Run config for `skillswitch train-multiskill --experts policies --config <this file>`.
 # Sections: train (the loop), goal (skillswitch.tasks.goal.GoalConfig), sac (SACConfig),
 # composite (gating network), switch (CMA-ES, skillswitch.learn.switching.SwitchSearchConfig).
 # One RL iteration = one epoch: 1000 steps on 8 robots is half a 10 s episode per robot.
 # From scratch in one run: the gating network observes its thresholds and trains on every feasible
 # pair (each episode's drawn uniformly), then CMA-ES searches the trained policy, fixed, on one set
-# of episodes until it converges (docs/design.md, "Switch discovery"; a search during training
-# moved to the trot everywhere before the gating network had learned the gallop, runs multiskill-e
-# and -f in docs/experiments.md).  On the pipeline's experts with a gallop that steers, 400k env steps
-# follow every band (trot 0.94-1.00 of the near band, bound 0.74-0.99 of mid bands at least 2 m
-# wide, gallop 0.72-0.79 of far bands from x2 <= 9.75 m) and reach 0.77-0.91 of the goals (run
-# ms-G in docs/experiments.md).
+# of episodes until it converges (docs/design.md, "Switch discovery": a search during training
+# moved to the trot everywhere before the gating network had learned the gallop).  What each choice
+# below was measured against is in docs/experiments.md, "The composite".
 train:
   steps: 400000
   num_envs: 8
@@ -30,7 +27,7 @@ goal:
   # chose a gait (docs/design.md, "goal reward scale")
   normalized_goal_reward: true
   # speed towards the goal paid linearly: with v^2 / cap^2 a composite on the pipeline's experts
-  # stood still (the recovery expert leading) short of 8 of 20 goals at (2, 5) (docs/experiments.md)
+  # stood still (the recovery expert leading) short of 8 of 20 goals at (2, 5)
   goal_speed_power: 1.0
   # all four feet down on the goal, not the paper's trot: a trot that runs at 0.8 m/s can only
   # honour a trot there by circling the goal.  Half the 0.5 m that counts as reached: at 0.5 the
@@ -44,17 +41,17 @@ goal:
   observe_thresholds: true
   # the far band asks for the bound while the goal lies more than 90 deg off the heading: the bound
   # turns the robot round on the spot, the gallop steers (-0.55..+0.41 rad/s) to goals within 90 deg
-  # (at 45 deg the bound turned the robot to three quarters of the far goals, run ms-F)
+  # (at 45 deg the bound turned the robot to only three quarters of the far goals)
   gallop_heading_deg: 90.0
   # the contact term at 0.4, r_g at 0.4: at 0.2 / 0.6 the bound stood in for the gallop in the
-  # far band (0.23-0.56 of its steps, run ms-D); at 0.4 / 0.4 every band is followed (ms-E, ms-G)
+  # far band (0.23-0.56 of its steps); at 0.4 / 0.4 every band is followed
   weight_goal: 0.4
   weight_contact: 0.4
   weight_rest: 0.2
 composite:
   gating_hidden: [256, 256]
   weighting: product
-  # a first run without it put pace first everywhere for 176k steps (docs/experiments.md)
+  # a first run without it put pace first everywhere for 176k steps
   expert_exploration: 0.3
   exploration_segment_s: [1.0, 3.0]
 switch:
@@ -70,7 +67,7 @@ switch:
   # is flat up to x2 = 12 (the gallop costs more work per metre than the bound and saves 0.2-0.3 s
   # a trip), but a far band of 12-15 m is mostly the first turn to a goal: there the gallop led
   # 0.54-0.59 of it and 0.87-0.88 of the goals ahead were reached, against 0.73-0.78 and 0.95-1.00
-  # at x2 = 9.75-10 (run ms-G).  A bound the bars set, not one the search found
+  # at x2 = 9.75-10.  A bound the bars set, not one the search found
   search_bounds: [0.5, 10.0]
   schedule: after_training
   generations: 25
@@ -82,8 +79,8 @@ switch:
   eval_episodes: 64
   fixed_episodes: true
   # the time to the goal with its work priced (0.1 s per m g x 1 m), the biology's least energy per
-  # distance traded against getting there (docs/design.md, "Switch discovery").  On ms-G's
-  # landscape r_g and r_task are flat over x1 1.4-4 m and x2 7.5-12 m, r_g_energy's best x1 is 3 m
+  # distance traded against getting there (docs/design.md, "Switch discovery").  On a trained
+  # composite's landscape r_g and r_task are flat over x1 1.4-4 m and x2 7.5-12 m, r_g_energy's best x1 is 3 m
   # (goals ahead reached 0.88-0.90: the trot is cheap and slow), time_to_goal's is 0.5 m (no near
   # band: the trot only costs time); time_energy's is 1.375 m for every price from 0.05 to 0.3 s
   fitness: time_energy

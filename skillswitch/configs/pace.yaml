@@ -1,4 +1,4 @@
-# Run config for `skillswitch train pace --config configs/pace.yaml`: one stage, from scratch,
+# Run config for `skillswitch train pace --config "$(skillswitch recipes pace)"`: one stage, from scratch,
 # 2e5 env steps at 0.6 updates per env step (docs/experiments.md, "Training speed": no falls,
 # classified pace, contact match 0.83-0.91 on training seeds 0-2, 117k updates in 14.3-16.8 min).
 # Sections: train (the loop), task (skillswitch.tasks.TaskConfig), sac (skillswitch.learn.sac.SACConfig).

@@ -1,4 +1,4 @@
-# `skillswitch pipeline --out runs/pipeline --config configs/pipeline.yaml`: every shipped policy
+# `skillswitch pipeline --out runs/pipeline` (whose defaults are these values): every shipped policy
 # from scratch, one recipe per stage (skillswitch.pipeline.PipelineConfig).  Paths are relative to
 # this file.
 experts:

@@ -1,4 +1,4 @@
-# Run config for `skillswitch train recovery --config configs/recovery.yaml`: from scratch, 2e5 env
+# Run config for `skillswitch train recovery --config "$(skillswitch recipes recovery)"`: from scratch, 2e5 env
 # steps (docs/experiments.md, "Training speed": 20/20 unseen falls recovered in 0.95 s mean, in
 # 10.6 min).  Sections: train (the loop), task (skillswitch.tasks.TaskConfig), sac
 # (skillswitch.learn.sac.SACConfig).

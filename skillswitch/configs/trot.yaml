@@ -1,5 +1,5 @@
-# Run config for `skillswitch train trot --config configs/trot.yaml`, from scratch in two stages
-# of 1e5 env steps each: stage 1 (configs/trot-stage1.yaml, the pattern and the speed) trains into
+# Run config for `skillswitch train trot --config "$(skillswitch recipes trot)"`, from scratch in two stages
+# of 1e5 env steps each: stage 1 (trot-stage1.yaml, the pattern and the speed) trains into
 # OUT/init-run first; this stage 2 starts from it and weights yaw-rate tracking 0.4 instead of
 # 0.15.  In one stage of 2e5 steps at 0.15 the trot turned -0.41 / +0.18 rad/s at turn commands of
 # -0.5 / +0.5; in two stages, -0.46 / +0.48 (and -0.96 / +0.93 at -1 / +1), contact match 0.89,
