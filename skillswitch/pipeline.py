@@ -3,13 +3,16 @@
 Stages, in order (`PipelineConfig` names each one's recipe):
   expert/<skill>   `train` the five experts (a staged recipe's first stage inside
                    its run, as `train` does), each shipped to DIR/policies/<skill>
-                   with `report SKILL`;
+                   (`ship SKILL`);
   multiskill       `train-multiskill` on DIR/policies (CMA-ES included), shipped
-                   to DIR/policies/multiskill with `report multiskill`;
+                   to DIR/policies/multiskill (`ship multiskill`) with its landscape;
   estimator        `train-estimator` on DIR/policies (its sources: the five
                    experts and the composite), shipped to DIR/policies/estimator
-                   with its evaluation and figure;
-  report           `report all` on DIR/policies into DIR/report.
+                   (`ship estimator`);
+  report           `report` on DIR/policies into DIR/report.
+
+Every stage ships with `skillswitch.ship.ship_policy`, and `ship pipeline`
+(`skillswitch.ship.ship_pipeline_run`) copies a finished run into policies/.
 
 Each stage owns a record, DIR/stages/<name>.json (status, fingerprint, env
 steps, updates, wall-clock), which the process running it rewrites after every
@@ -76,7 +79,7 @@ class PipelineConfig:
                                     "landscape.png: its start, its switch distances and a 5x5 grid); 0: none",
                                     integer(0), "integer >= 0")
     landscape_seed: int = field(2027, "seed of the landscape's episodes", integer(0), "integer >= 0")
-    report_page: bool = field(True, "end with `report all` (DIR/report/index.html)", boolean, "true/false")
+    report_page: bool = field(True, "end with `report` (DIR/report/index.html)", boolean, "true/false")
     report_quick: bool = field(False, "a report page that only checks it is whole (seconds, not minutes)", boolean,
                                "true/false")
     workers: int = field(2, "parallel expert workers with --executor process or a local Ray", integer(1),
@@ -220,6 +223,8 @@ def run_stage(stage: Stage, sha: str, root: str, config: PipelineConfig, executo
               position: int = 1, progress_bar: bool = True, on_epoch=None) -> dict:
     """Run (or continue) one stage to its end; returns its record.  Module-level and plain-argument,
     so that a worker process or a Ray task can run it."""
+    from skillswitch.ship import ship_policy
+
     root = Path(root)
     record = StageRecord(root, stage, sha)
     if record.data["status"] == "done":
@@ -227,7 +232,6 @@ def run_stage(stage: Stage, sha: str, root: str, config: PipelineConfig, executo
     record.update(status="running")
     policies = root / "policies"
     if stage.kind == "expert":
-        from skillswitch.evaluate.report import skill_report
         from skillswitch.learn.train import INIT_RUN, has_checkpoint, is_run_config, run_config, skill_epochs
 
         run = root / "experts" / stage.skill
@@ -238,10 +242,9 @@ def run_stage(stage: Stage, sha: str, root: str, config: PipelineConfig, executo
             record.data["init_from"] = f"{stage.name}/stage1"
         _drive(skill_epochs(recipe, run, resume=resume, progress_bar=progress_bar, position=position),
                record, run, on_epoch)
-        skill_report(stage.skill, run, policies / stage.skill, episodes=config.report_episodes,
-                     video_s=config.video_seconds, force=True)
+        ship_policy(stage.skill, run, policies / stage.skill, episodes=config.report_episodes, force=True,
+                    video_s=config.video_seconds)
     elif stage.kind == "multiskill":
-        from skillswitch.evaluate.multiskill import multiskill_report
         from skillswitch.learn.multiskill import multiskill_epochs, multiskill_run_config
         from skillswitch.learn.train import has_checkpoint
 
@@ -250,8 +253,8 @@ def run_stage(stage: Stage, sha: str, root: str, config: PipelineConfig, executo
                                        ray_address=ray_address or None)
         _drive(multiskill_epochs(recipe, run, resume=has_checkpoint(run), progress_bar=progress_bar,
                                  position=position), record, run, on_epoch)
-        multiskill_report(run, policies / "multiskill", episodes=config.report_episodes,
-                          showcase_s=config.showcase_seconds, force=True)
+        ship_policy("multiskill", run, policies / "multiskill", episodes=config.report_episodes, force=True,
+                    showcase_s=config.showcase_seconds)
         if config.landscape_episodes:
             from skillswitch.evaluate.sweep import ship_landscape
 
@@ -265,7 +268,8 @@ def run_stage(stage: Stage, sha: str, root: str, config: PipelineConfig, executo
         run = root / "estimator"
         recipe = estimator_run_config(str(policies), stage.recipe, pairs=config.estimator_pairs)
         train_estimator(recipe, run, resume=(run / "config.yaml").is_file(), progress_bar=progress_bar)
-        ship_estimator(run, policies / "estimator", policies, config.report_episodes)
+        ship_policy("estimator", run, policies / "estimator", episodes=config.report_episodes, force=True,
+                    experts=policies)
     else:
         from skillswitch.evaluate.report_page import QUICK, ReportSettings, build_report
 
@@ -273,22 +277,6 @@ def run_stage(stage: Stage, sha: str, root: str, config: PipelineConfig, executo
                      progress_bar=progress_bar)
     record.update(status="done")
     return record.data
-
-
-def ship_estimator(run: Path, out: Path, policies: Path, episodes: int) -> None:
-    """The trained estimator as a policy folder: its files and config, eval.json and estimate.png, both
-    with the default sensor noise (the readings a deployed estimator gets, and what the README quotes)."""
-    from skillswitch.evaluate.estimator import estimator_figure, evaluate_estimator
-    from skillswitch.policies.estimator import load_estimator
-    from skillswitch.tasks.sensors import DEFAULT_NOISE
-
-    out.mkdir(parents=True, exist_ok=True)
-    for name in ("estimator.npz", "estimator.json", "config.yaml"):
-        shutil.copy2(run / name, out / name)
-    estimator = load_estimator(out)
-    write_text_atomic(out / "eval.json", jsonio.dumps(evaluate_estimator(estimator, policies, episodes=episodes,
-                                                                         sensors=DEFAULT_NOISE), indent=1) + "\n")
-    estimator_figure(estimator, policies, out / "estimate.png", sensors=DEFAULT_NOISE)
 
 
 # ---------------------------------------------------------------- the whole run
@@ -476,84 +464,5 @@ def run_pipeline(out: str | os.PathLike, config_path: str | os.PathLike | None =
     return Pipeline(out, config_path, resume, executor, ray_address, progress_bar).run(stop_after)
 
 
-# ---------------------------------------------------------------- shipping a finished run
-# the file of each policy folder that says what it is, and which stage of the run made it
-POLICY_METADATA = ("policy.json", "multiskill.json", "estimator.json")
-
-
-def _shipped_stage(name: str) -> str:
-    return name if name in ("multiskill", "estimator") else f"expert/{name}"
-
-
-def _stamped(folder: Path, metadata: str, stamp: dict, experts: dict[str, Path] | None = None) -> None:
-    """Write `stamp` into `folder`/`metadata` as its `pipeline` entry.  For the composite, `experts`
-    maps each expert to (its folder in the run, its stamped copy): the composite must name exactly
-    the run's experts, and its hashes then follow the stamped copies (only the stamp differs)."""
-    from skillswitch.policies.saved import policy_files_sha256
-
-    path = folder / metadata
-    meta = json.loads(path.read_text())
-    meta["pipeline"] = stamp
-    for name, ref in (meta["experts"].items() if experts is not None else ()):
-        if name not in experts or ref["sha256"] != policy_files_sha256(experts[name][0]):
-            raise SkillswitchError(f"{path}: expert {name!r} is not the run's {name} it was trained on")
-        ref["path"], ref["sha256"] = f"../{name}", policy_files_sha256(experts[name][1])
-    write_text_atomic(path, json.dumps(meta, indent=2))
-
-
-def ship(run: str | os.PathLike, dest: str | os.PathLike = "policies") -> list[str]:
-    """Copy every policy of the finished pipeline run in `run` (DIR/policies/*) into `dest`, each
-    folder replacing its namesake whole, each policy's metadata naming the run (`pipeline`: run,
-    commit, stage and the stage's fingerprint; the composite's expert hashes follow), and the run's
-    record to `dest`/pipeline.json.  Returns the folders shipped.  Nothing in `dest` changes unless
-    every stage of the run is done and every policy folder is whole."""
-    run, dest = Path(run), Path(dest)
-    record = read_record(run)
-    unfinished = [f"{row['name']} ({row['status']})" for row in record["stages"] if row["status"] != "done"]
-    if unfinished:
-        raise SkillswitchError(f"{run} is not finished: {', '.join(unfinished)}; only a finished run ships "
-                               f"(`skillswitch pipeline --out {run} --resume`)")
-    rows = {row["name"]: row for row in record["stages"]}
-    source = run / "policies"
-    folders = sorted(p for p in source.iterdir() if p.is_dir()) if source.is_dir() else []
-    if not folders:
-        raise SkillswitchError(f"{source} holds no policy to ship")
-    shipping = []   # (folder in the run, its stage, its metadata file, its staged copy beside dest's)
-    for folder in folders:
-        stage = _shipped_stage(folder.name)
-        metadata = [m for m in POLICY_METADATA if (folder / m).is_file()]
-        if stage not in rows or len(metadata) != 1:
-            raise SkillswitchError(f"{folder} is not a policy of a stage of {run} (stage {stage!r}, metadata files "
-                                   f"{metadata})")
-        shipping.append((folder, stage, metadata[0], dest / f".{folder.name}.shipping"))
-    experts = {folder.name: (folder, staged) for folder, _, _, staged in shipping if folder.name in EXPERTS}
-    dest.mkdir(parents=True, exist_ok=True)
-    try:
-        for folder, stage, metadata, staged in shipping:
-            if staged.exists():   # left by an interrupted ship
-                shutil.rmtree(staged)
-            shutil.copytree(folder, staged)
-        # the composite last: its hashes are those of the stamped experts
-        for folder, stage, metadata, staged in sorted(shipping, key=lambda f: f[2] == "multiskill.json"):
-            stamp = {"run": record["run"], "commit": record.get("commit"), "stage": stage,
-                     "stage_config_sha256": rows[stage].get("config_sha256")}
-            _stamped(staged, metadata, stamp, experts if metadata == "multiskill.json" else None)
-    except BaseException:
-        for *_, staged in shipping:
-            shutil.rmtree(staged, ignore_errors=True)
-        raise
-    for folder, _, _, staged in shipping:
-        target, old = dest / folder.name, dest / f".{folder.name}.old"
-        if old.exists():
-            shutil.rmtree(old)
-        if target.exists():
-            target.rename(old)
-        staged.rename(target)
-        if old.exists():
-            shutil.rmtree(old)
-    write_text_atomic(dest / RECORD, jsonio.dumps(record, indent=1) + "\n")
-    return [folder.name for folder, *_ in shipping]
-
-
 __all__ = ["Pipeline", "PipelineConfig", "Stage", "fingerprints", "pipeline_config", "plan", "read_record",
-           "run_pipeline", "run_stage", "ship"]
+           "run_pipeline", "run_stage"]

@@ -1,8 +1,15 @@
-"""Shared fixtures: a folder of five small random experts, as `skillswitch train` would export them."""
-from pathlib import Path
+"""Shared fixtures: a folder of five small random experts, as `skillswitch train` would export them.
 
-import numpy as np
-import pytest
+The tests run with the process-wide settings of skillswitch's commands (two XLA devices, one BLAS
+thread, a headless GL backend), made before numpy, MuJoCo or JAX is first imported."""
+from skillswitch import runtime
+
+runtime.configure()
+
+from pathlib import Path  # noqa: E402  (after the process-wide settings)
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
 
 from skillswitch.policies.saved import save_policy
 from skillswitch.tasks import task_config

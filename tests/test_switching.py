@@ -13,7 +13,8 @@ from skillswitch.learn import sac
 from skillswitch.learn.replay import ReplayBuffer
 from skillswitch.learn.executors import EXECUTORS, make_executor
 from skillswitch.learn.fitness import BranchAndTrainFitness, Candidate, SyntheticBowlFitness
-from skillswitch.learn.switching import RECORD_KEYS, SwitchSearch, repair, switch_search_config
+from skillswitch.learn.switch_config import switch_search_config
+from skillswitch.learn.switching import RECORD_KEYS, SwitchSearch, repair
 from skillswitch.tasks.goal import COMPONENTS, goal_config
 
 

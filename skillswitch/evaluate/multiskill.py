@@ -10,8 +10,8 @@ gallop far away, recovery after a fall.
 
 `showcase_run` films the same claim in one run: a goal that jumps farther
 ahead every few seconds, so the robot passes through every band, and one
-forced fall.  `showcase_figure`, `weight_bars_figure` and `multiskill_report`
-(`skillswitch report multiskill`) turn it into the paper's figures and a video.
+forced fall.  `showcase_figure`, `weight_bars_figure` and `showcase_video` turn it
+into the paper's figures and a video (`skillswitch ship multiskill`, `skillswitch report`).
 """
 from __future__ import annotations
 
@@ -459,49 +459,3 @@ def showcase_video(run: dict, mp4, width: int = 640, height: int = 480, draft: b
     goal = np.concatenate((run["goal_xy"], np.full((len(run["goal_xy"]), 1), radius)), axis=1)
     return write_video(render_qpos(run["qpos"], width, height, marker_xyz=goal, marker_radius=radius, draft=draft),
                        mp4)
-
-
-# ---------------------------------------------------------------------- report
-REPORT_FILES = ("gating.npz", "multiskill.json", "config.yaml")
-# what `skillswitch train-multiskill` logs to metrics.jsonl, per epoch
-MULTISKILL_CURVES = (("episode/return", "episode return"), ("goal/distance", "mean distance to the goal, m"),
-                     ("goal/within_0.5m", "fraction of steps within 0.5 m of the goal"),
-                     ("goal/forward_speed", "forward speed, m/s"))
-
-
-def multiskill_report(run: str | Path, out: str | Path, episodes: int = 20, showcase_s: float = 20.0,
-                      video_size: tuple[int, int] = (640, 480), episode_steps: int | None = None,
-                      force: bool = False) -> dict:
-    """Ship a multi-skill training run as a folder: the policy (expert paths rewritten relative
-    to `out`), config.yaml, cma_history.json, eval.json, the CMA-ES and learning curves, the
-    showcase figure, weight bars, footfalls and video.mp4.  Returns what eval.json holds."""
-    from skillswitch.evaluate.figures import footfall_diagram, learning_curve, plot_history
-    from skillswitch.evaluate.report import check_destination
-    from skillswitch.learn.switching import HISTORY_FILE
-
-    run, out = Path(run), Path(out)
-    missing = [name for name in REPORT_FILES if not (run / name).is_file()]
-    if missing:
-        raise SkillswitchError(f"no multi-skill run in {run} ({', '.join(missing)} missing)")
-    policy = load_multiskill(run)
-    check_destination(out, {"gating.npz": (run / "gating.npz").read_bytes()}, force)
-    out.mkdir(parents=True, exist_ok=True)
-    save_multiskill(out, policy.gating, policy.experts,
-                    {k: v for k, v in policy.metadata.items() if k not in ("format", "experts")})
-    for name in ("config.yaml", HISTORY_FILE):
-        if (run / name).is_file() and (run / name).resolve() != (out / name).resolve():
-            shutil.copyfile(run / name, out / name)
-    policy = load_multiskill(out)  # what ships is what is evaluated
-    result = evaluate_multiskill(policy, episodes=episodes, episode_steps=episode_steps)
-    result["policy"] = str(out)
-    write_text_atomic(out / "eval.json", jsonio.dumps(result, indent=2) + "\n")
-    if (out / HISTORY_FILE).is_file():
-        plot_history(out / HISTORY_FILE, out / "cma_es.png")
-    if (run / "metrics.jsonl").is_file():
-        learning_curve(run / "metrics.jsonl", out / "learning_curve.png", title="multiskill", panels=MULTISKILL_CURVES)
-    show = showcase_run(policy, seconds=showcase_s)
-    showcase_figure(show, out / "showcase.png")
-    weight_bars_figure(show, out / "weight_bars.png")
-    footfall_diagram(show["foot_contact"], out / "footfalls.png", title="multiskill showcase: footfalls")
-    showcase_video(show, out / "video.mp4", *video_size)
-    return result

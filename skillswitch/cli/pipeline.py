@@ -1,0 +1,46 @@
+"""`skillswitch pipeline`: every policy from scratch, in one resumable run."""
+from __future__ import annotations
+
+import argparse
+
+from skillswitch.cli.common import paragraphs, print_result
+
+
+def add_commands(sub) -> None:
+    from skillswitch.config import describe
+    from skillswitch.learn.executors import EXECUTORS
+    from skillswitch.pipeline import PipelineConfig
+
+    p = sub.add_parser(
+        "pipeline", help="retrain every policy from scratch: experts, composite with CMA-ES, estimator, reports",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description=paragraphs(
+            "Stages: expert/recovery, expert/trot, expert/pace, expert/bound, expert/gallop (train + ship SKILL "
+            "into DIR/policies), multiskill (train-multiskill on DIR/policies + ship multiskill), estimator "
+            "(train-estimator on DIR/policies + ship estimator), report (report into DIR/report).",
+            "DIR/pipeline.json records the run: its commit, config hash, start, and per stage its status, config "
+            "hash, init_from, env steps, updates and wall-clock.  kill -9 at any moment and --resume continues: a "
+            "finished stage is never retrained; one whose recipe changed is retrained with everything downstream "
+            "(announced on one line; its old outputs are moved to DIR/superseded/).  `skillswitch ship pipeline --run DIR` "
+            "then ships the finished run into policies/."),
+        epilog="config file keys (paths relative to the config file):\n" + describe(PipelineConfig))
+    p.add_argument("--out", required=True, help="the run's directory, e.g. runs/pipeline")
+    p.add_argument("--config", help="pipeline YAML (default: skillswitch/configs/pipeline.yaml's defaults, recipes in skillswitch/configs/)")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out")
+    p.add_argument("--executor", choices=EXECUTORS,
+                   help="where independent work runs: the five experts (serial: one after another in this process; "
+                        "process: `workers` local processes; ray: Ray tasks) and the composite's CMA-ES candidates "
+                        "(default: experts serial, candidates as the composite's recipe says)")
+    p.add_argument("--ray-address", help="with --executor ray: a running cluster's address ('' starts a local Ray)")
+    p.add_argument("--stop-after", metavar="STAGE",
+                   help="stop once this stage is done (a stage's name, or experts); --resume goes on from there")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=_cmd_pipeline)
+
+
+def _cmd_pipeline(args: argparse.Namespace) -> int:
+    from skillswitch.pipeline import run_pipeline
+
+    record = run_pipeline(args.out, args.config, resume=args.resume, executor=args.executor,
+                          ray_address=args.ray_address or "", progress_bar=not args.quiet, stop_after=args.stop_after)
+    return print_result(record, True)

@@ -1,0 +1,69 @@
+"""Process-wide settings, made by the entry points (`skillswitch.cli.main`, tests/conftest.py), never by
+importing the library: a library import must not change the process it is imported into.
+
+Each setting is an environment variable that numpy, MuJoCo or JAX reads once, when first imported, so
+`configure()` runs before any of them is: this module imports nothing of theirs.  A value the user set
+is kept.
+"""
+from __future__ import annotations
+
+import ctypes.util
+import os
+import sys
+
+# the acting device of `learn.train.Learner`: see `_add_acting_device`
+XLA_HOST_DEVICES = 2
+
+
+def configure() -> None:
+    """Make every process-wide setting skillswitch's commands run with (idempotent)."""
+    _one_blas_thread()
+    _choose_headless_gl()
+    _enable_compilation_cache()
+    _add_acting_device()
+
+
+def _one_blas_thread() -> None:
+    """One OpenBLAS thread for numpy: its matrix products here are small (a policy's MLP on at most a
+    few hundred robots), and a pool of BLAS threads that wakes beside MuJoCo's stepping threads made a
+    composite's MLPs 12x slower in a rollout (docs/design.md, "Switch discovery")."""
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+
+def _choose_headless_gl() -> None:
+    """With no display, MuJoCo's default OpenGL backend (GLFW) cannot render: pick EGL, else OSMesa
+    (MuJoCo reads MUJOCO_GL when first imported)."""
+    if "MUJOCO_GL" in os.environ or not sys.platform.startswith("linux") \
+            or os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
+        return
+    for backend, library in (("egl", "EGL"), ("osmesa", "OSMesa")):
+        if ctypes.util.find_library(library):
+            os.environ["MUJOCO_GL"] = backend
+            return
+
+
+def _enable_compilation_cache() -> None:
+    """JAX's persistent compilation cache in ~/.cache/skillswitch/jax (XDG_CACHE_HOME respected): every
+    command compiles the same SAC update and actor, ~20 s of a short command's start on this project's
+    2-core reference machine, ~5 s once cached.  SKILLSWITCH_JAX_CACHE=off turns it off."""
+    if os.environ.get("SKILLSWITCH_JAX_CACHE", "").lower() == "off" or "JAX_COMPILATION_CACHE_DIR" in os.environ:
+        return
+    root = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = os.path.join(root, "skillswitch", "jax")
+    # the default (1 s) leaves out the many sub-second compiles that together dominate a start
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
+    if "jax" in sys.modules:   # imported already: it has read its environment
+        import jax
+
+        jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
+        jax.config.update("jax_persistent_cache_min_compile_time_secs",
+                          float(os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"]))
+
+
+def _add_acting_device() -> None:
+    """Two XLA CPU devices instead of one: XLA runs one device's computations in order, so a behaviour
+    policy on the second device acts while the first is still computing the learner's updates
+    (`learn.train.Learner`).  With JAX imported first there is one device and acting waits its turn."""
+    flags = os.environ.get("XLA_FLAGS", "")
+    if "jax" not in sys.modules and "xla_force_host_platform_device_count" not in flags:
+        os.environ["XLA_FLAGS"] = (flags + f" --xla_force_host_platform_device_count={XLA_HOST_DEVICES}").strip()
