@@ -1,6 +1,4 @@
 """Evaluation metrics on known rollouts."""
-import dataclasses
-
 import numpy as np
 import pytest
 
@@ -44,24 +42,29 @@ def test_evaluation_is_reproducible_and_seeded():
     assert a == b and a["mean_episode_return"] != c["mean_episode_return"]
 
 
-def test_a_turning_expert_is_evaluated_at_a_fixed_turn_command(tmp_path):
+def test_a_turning_expert_is_evaluated_at_a_fixed_turn_command_and_follows_it(tmp_path):
+    from pathlib import Path
+
     from skillswitch.errors import SkillswitchError
     from skillswitch.evaluate.rollout import evaluation_config
     from skillswitch.policies.saved import load_policy, save_policy
     from skillswitch.tasks.skills import SkillTask, policy_metadata
 
-    def saved(name, **task):
-        t = SkillTask(task_config("trot", **task))
-        rng = np.random.default_rng(0)
-        weights = {"w0": rng.normal(0, 0.1, (t.obs_dim, 8)).astype(np.float32), "b0": np.zeros(8, np.float32),
-                   "w1": rng.normal(0, 0.1, (8, 24)).astype(np.float32), "b1": np.zeros(24, np.float32),
-                   "log_std_min": np.float32(-5), "log_std_max": np.float32(2)}
-        return load_policy(save_policy(tmp_path / name, weights, policy_metadata(t)))
-
-    turning = saved("turning", yaw_rate_command_range=(-1.0, 1.0))
-    config = evaluation_config(turning, "trot", yaw_rate=0.5)
-    assert config.yaw_rate_command_range == (0.5, 0.5)
-    result = evaluate(dataclasses.replace(config, episode_steps=60), turning.act, episodes=2, seed=0)
-    assert result["yaw_rate_command"] == 0.5 and np.isfinite(result["mean_yaw_rate"])
+    trot = load_policy(Path(__file__).resolve().parents[1] / "policies" / "trot")   # trained on [-1, 1] rad/s
+    for command in (0.5, -0.5):
+        config = evaluation_config(trot, "trot", yaw_rate=command)
+        assert config.yaw_rate_command_range == (command, command)
+        result = evaluate(config, trot.act, episodes=4, seed=0)
+        # measured: 0.471 rad/s at +0.5, -0.450 at -0.5 (straight: 0.001)
+        assert result["yaw_rate_command"] == command and result["fall_rate"] == 0.0
+        assert np.sign(result["mean_yaw_rate"]) == np.sign(command)
+        assert abs(result["mean_yaw_rate"] - command) <= 0.1
+    with pytest.raises(SkillswitchError, match="lies outside the turn commands"):
+        evaluation_config(trot, "trot", yaw_rate=1.5)
+    straight = SkillTask(task_config("trot"))
+    weights = {"w0": np.zeros((straight.obs_dim, 8), np.float32), "b0": np.zeros(8, np.float32),
+               "w1": np.zeros((8, 24), np.float32), "b1": np.zeros(24, np.float32),
+               "log_std_min": np.float32(-5), "log_std_max": np.float32(2)}
+    untrained_to_turn = load_policy(save_policy(tmp_path / "straight", weights, policy_metadata(straight)))
     with pytest.raises(SkillswitchError, match="trained without a turn command"):
-        evaluation_config(saved("straight"), "trot", yaw_rate=0.5)
+        evaluation_config(untrained_to_turn, "trot", yaw_rate=0.5)

@@ -2,19 +2,19 @@ experts: runs/pipeline-c/policies
 expert_sha256:
   recovery:
     policy.npz: d77224891534cea8dea7607ec5d4052ab830ccb8aea97b6ac5fee8c24677474d
-    policy.json: 585b8cfe7ad63c2e77ea57e8d60fa7af0fc8967aaf2c8f824aea062f16368541
+    policy.json: 1102e315035438994cd0ec32fff4a361bcacb5ed835e1002b4a9518b45d9f610
   trot:
     policy.npz: 22a3ceae24d2d76dd55d8229481dbe431e4582fcabc5e711cbbb189880437e2d
-    policy.json: f04605362438838a7ddd2dff77674efc1048f54632c47d11e2542dbf5b52186a
+    policy.json: 4c72f1ac8b39afca74068c0aa5dd0cb34e206941a87f177d7dbe7e75934d76b2
   pace:
     policy.npz: a9b1d7e387cd4ac56e9a50c0a2a1bb5f464c95fddc52f61ce232945c182833f5
-    policy.json: 547795ffec9282cf1f0cf7a5d37729511057491ebf7744216724d5943a15972b
+    policy.json: 6c8dd55bb851f532e52198d52b36b84ae861fe85cbfd9a2987c075bc5513b766
   bound:
     policy.npz: 3a26d3d390855efe6bfee32d53aac62090103e061410899c1357b337d2f07fcd
-    policy.json: 9f80c0354bdaf5d1b5521271afadb13f79c44e98130a7499609eecc4d7ba6252
+    policy.json: f768016c58ed91f5c5f3ffa031f818a9dab89420efc43a1335c4296ca7d22ea3
   gallop:
     policy.npz: 664755684444c38782d3049973437014c263e0bf725ced9af3ea398726d51711
-    policy.json: aaafb2c3788fec8fca9d722dc688796b176738eb2aed1718bfac6f3b963f7b96
+    policy.json: b0280fbb6b6ac9d7630c14eeea8819e219ef3516301a0b4b93b83c2ac38da302
 train:
   steps: 400000
   num_envs: 8
