@@ -10,12 +10,13 @@ from conftest import write_random_experts
 
 from skillswitch.cli import main
 from skillswitch.errors import SkillswitchError
-from skillswitch.evaluate.multiskill import (BANDS, CONTEXTS, evaluate_multiskill, robot_falls, showcase_run)
+from skillswitch.evaluate.multiskill import (BANDS, CONTEXTS, evaluate_multiskill, evaluation_goal_config, robot_falls,
+                                             showcase_run)
 from skillswitch.evaluate.rollout import DT
 from skillswitch.policies.composite import gating_inputs
 from skillswitch.policies.multiskill import load_multiskill, save_multiskill, switching_policy
 from skillswitch.policies.saved import load_policy
-from skillswitch.tasks.goal import EXPERTS, GOAL_OBS, GoalConfig, GoalTask
+from skillswitch.tasks.goal import EXPERTS, GOAL_OBS, GOAL_REACHED_M, GoalConfig, GoalTask, band_index
 
 EVAL_KEYS = {"episodes", "seed", "push_n", "goal_reach_rate", "goal_reach_rate_front", "mean_time_to_goal_s",
              "fall_rate", "recovered_falls", "x1", "x2", "bands", "objectives"}
@@ -91,7 +92,8 @@ def test_a_robot_that_gets_up_and_bounds_on_has_recovered():
     assert [(f.onset, f.upright_step, f.recovered) for f in robot_falls(tilt > 60, tilt, height)] == [(50, None, False)]
 
 
-def test_evaluation_reports_every_key_in_range(policies_dir):
+def test_a_pushed_random_composite_falls_in_every_episode_and_never_gets_up(policies_dir):
+    """Random experts fall within a second or so; a random recovery expert does not get up again."""
     policy = load_multiskill(policies_dir / "multiskill")
     result = evaluate_multiskill(policy, episodes=4, seed=3, push=30.0, episode_steps=100)
     assert EVAL_KEYS <= set(result)
@@ -101,19 +103,40 @@ def test_evaluation_reports_every_key_in_range(policies_dir):
     objectives = result["objectives"]
     assert set(objectives) == set(OBJECTIVES) and objectives["energy"] > 0 and objectives["r_g_raw"] > objectives["r_g"]
     assert objectives["fall_cost"] * 4 == pytest.approx(result["falls"])   # per-episode mean of the same falls
-    for key in ("goal_reach_rate", "goal_reach_rate_front", "fall_rate"):
-        assert 0.0 <= result[key] <= 1.0
-    assert result["recovered_falls"] is None or 0.0 <= result["recovered_falls"] <= 1.0
-    assert result["mean_time_to_goal_s"] is None or 0.0 < result["mean_time_to_goal_s"] <= 4.0
+    # measured: 4 falls, none recovered, no goal reached
+    assert result["fall_rate"] == 1.0 and result["falls"] >= 4 and result["recovered_falls"] == 0.0
+    assert (result["goal_reach_rate"], result["goal_reach_rate_front"], result["mean_time_to_goal_s"]) == (0.0, 0.0, None)
     assert set(result["bands"]) == set(BANDS)
-    assert sum(b["steps"] for b in result["bands"].values()) <= 4 * 100
+    # a robot that is down is in no band: of the 400 steps, only those before the falls (measured 46)
+    assert 0 < sum(b["steps"] for b in result["bands"].values()) < 4 * 25
     for band in result["bands"].values():
         if band["steps"]:
             assert sum(band["dominant_fraction"].values()) == pytest.approx(1.0)
             assert sum(band["mean_weights"].values()) == pytest.approx(1.0, abs=1e-5)
             assert set(band["dominant_fraction"]) == set(EXPERTS)
-        assert isinstance(band["gait"], str)
+        else:
+            assert (band["dominant_fraction"], band["mean_weights"], band["gait"]) == (None, None, "none")
     json.dumps(result)  # what --json prints
+
+
+def test_a_standing_composite_spends_every_step_in_the_band_of_its_goals_distance(tmp_path):
+    """The robot stands (every action 0), so each episode's steps all lie at its goal's starting distance:
+    at the goal (reached at the first step), or in the band of x1 = 2, x2 = 4 m that distance falls in."""
+    experts = save_experts(tmp_path, scale=0.0)
+    save_multiskill(tmp_path / "multiskill", gating_weights(np.random.default_rng(1)), experts, METADATA)
+    policy = load_multiskill(tmp_path / "multiskill")
+    episodes, steps, seed = 6, 100, 2
+    result = evaluate_multiskill(policy, episodes=episodes, seed=seed, episode_steps=steps)
+    task = GoalTask(evaluation_goal_config(policy, episode_steps=steps), num=episodes, seed=seed)
+    task.reset()
+    start = np.linalg.norm(task.goal_xy - task.sim.state.base_pos[:, :2], axis=1)   # seed 2: 4.13 3.33 0.25 1.78 5.56 4.71 m
+    at_goal = start < GOAL_REACHED_M
+    band = band_index(start, 2.0, 4.0)
+    assert at_goal.sum() == 1 and set(band[~at_goal]) == {0, 1, 2}
+    assert {name: result["bands"][name]["steps"] for name in BANDS} == {
+        name: steps * int((band[~at_goal] == k).sum()) for k, name in enumerate(BANDS)}
+    assert result["goal_reach_rate"] == at_goal.mean() and result["mean_time_to_goal_s"] == pytest.approx(DT)
+    assert (result["fall_rate"], result["falls"], result["recovered_falls"]) == (0.0, 0, None)
 
 
 @pytest.mark.parametrize("favourite", ["gallop", "recovery"])
