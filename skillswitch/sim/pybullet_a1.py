@@ -23,6 +23,7 @@ import numpy as np
 from skillswitch.errors import SkillswitchError
 from skillswitch.robot.constants import (
     GRAVITY,
+    JOINT_KINDS,
     JOINT_LOWER,
     JOINT_UPPER,
     KD,
@@ -38,7 +39,7 @@ from skillswitch.sim.physics import A1Batch, RobotState, _unit_quaternions
 
 # the URDF names our hip / thigh / calf joints hip / upper / lower
 URDF_JOINT_KINDS = {"hip": "hip", "thigh": "upper", "calf": "lower"}
-URDF_JOINT_NAMES = tuple(f"{leg}_{URDF_JOINT_KINDS[kind]}_joint" for leg in LEGS for kind in ("hip", "thigh", "calf"))
+URDF_JOINT_NAMES = tuple(f"{leg}_{URDF_JOINT_KINDS[kind]}_joint" for leg in LEGS for kind in JOINT_KINDS)
 FOOT_LINKS = tuple(f"{leg}_toe" for leg in LEGS)
 # the fixed massless link at the trunk's origin: its frame is our `imu` site
 IMU_LINK = "imu_link"
@@ -59,7 +60,8 @@ def _pybullet():
         import pybullet
         import pybullet_data
     except ImportError:
-        raise SkillswitchError("simulator 'pybullet' needs the pybullet package: pip install 'skillswitch[sim2sim]'") from None
+        raise SkillswitchError("simulator 'pybullet' needs the pybullet package: "
+                               "pip install 'skillswitch[sim2sim]'") from None
     return pybullet, pybullet_data
 
 
@@ -83,12 +85,11 @@ class PyBulletA1Batch:
         for _ in range(self.num):
             self._connect(data.getDataPath())
         self._name_links()
-        # the snapshot is A1Batch's, read from a sensor block laid out as a1.xml's: the same fields,
-        # frames and array types (the rewards' compiled code is reused as it is)
-        layout = A1Batch(1)
-        self._slices, self._derived_columns, self._sensor_views = (layout._slices, layout._derived_columns,
-                                                                   layout._sensor_views)
-        self._sensors = np.zeros((self.num, layout._sensors.shape[1]))
+        # MuJoCo's batch of one lends its checks and its snapshot: A1Batch's, read from a sensor block
+        # laid out as a1.xml's, so the same fields, frames and array types (the rewards' compiled code fits)
+        self._reference = ref = A1Batch(1)
+        self._slices, self._derived_columns, self._sensor_views = ref._slices, ref._derived_columns, ref._sensor_views
+        self._sensors = np.zeros((self.num, ref._sensors.shape[1]))
         pb, c, r = self._pb, self._clients[0], self._robots[0]
         dyn = pb.getDynamicsInfo(r, -1, physicsClientId=c)
         self._trunk_mass, self._trunk_inertia = dyn[0], np.array(dyn[2])
@@ -131,7 +132,8 @@ class PyBulletA1Batch:
         info = [pb.getJointInfo(r, j, physicsClientId=c) for j in range(self._num_links)]
         joints = {i[1].decode(): i[0] for i in info}
         links = {i[12].decode(): i[0] for i in info}
-        missing = [n for n in URDF_JOINT_NAMES if n not in joints] + [n for n in FOOT_LINKS + tuple(URDF_LINK_BODIES) if n not in links]
+        missing = ([n for n in URDF_JOINT_NAMES if n not in joints]
+                   + [n for n in FOOT_LINKS + tuple(URDF_LINK_BODIES) if n not in links])
         if missing:
             raise SkillswitchError(f"pybullet_data's a1.urdf lacks {', '.join(missing)}")
         self._joints = [joints[n] for n in URDF_JOINT_NAMES]
@@ -155,8 +157,7 @@ class PyBulletA1Batch:
         """Set the floor's sliding friction coefficient for robots `idx`."""
         idx = np.atleast_1d(idx)
         values = np.broadcast_to(np.asarray(friction, dtype=float), idx.shape)
-        if not np.all(np.isfinite(values)) or np.any(values <= 0):
-            raise SkillswitchError(f"floor friction must be > 0, got {values.tolist()}")
+        self._reference.set_friction(np.zeros(len(idx), dtype=int), values)   # A1Batch's checks and message
         for i, f in zip(idx, values):
             self._pb.changeDynamics(self._floors[i], -1, lateralFriction=float(f), physicsClientId=self._clients[i])
             self._floor_friction[i] = f
@@ -168,9 +169,9 @@ class PyBulletA1Batch:
         """Add `payload_kg` to the trunk mass of robots `idx`, scaling its inertia with it (as `A1Batch`)."""
         idx = np.atleast_1d(idx)
         values = np.broadcast_to(np.asarray(payload_kg, dtype=float), idx.shape)
+        # A1Batch's checks and message (its trunk is 1 g heavier: it carries the URDF's imu link)
+        self._reference.set_payload(np.zeros(len(idx), dtype=int), values)
         nominal = self._trunk_mass
-        if not np.all(np.isfinite(values)) or np.any(nominal + values <= 0.1 * nominal):
-            raise SkillswitchError(f"trunk payload must leave more than 10% of the trunk's {nominal:.3f} kg, got {values.tolist()}")
         for i, extra in zip(idx, values):
             scale = (nominal + extra) / nominal
             self._pb.changeDynamics(self._robots[i], -1, mass=nominal + extra,
@@ -241,7 +242,7 @@ class PyBulletA1Batch:
         for _ in range(SUBSTEPS):
             self._physics_step(robots)
         self.state = self._snapshot()
-        bad = np.flatnonzero(~np.isfinite(self.state.base_pos).all(axis=1) | ~np.isfinite(self.state.joint_vel).all(axis=1))
+        bad = np.flatnonzero(~np.isfinite(self._sensors).all(axis=1))
         if bad.size:
             raise SkillswitchError(f"the PyBullet simulation of robot {bad[0]} went unstable (non-finite state)")
         return self.state
