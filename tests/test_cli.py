@@ -7,7 +7,6 @@ import pytest
 
 from skillswitch.bench.env import bench_env
 from skillswitch.cli import main
-from skillswitch.errors import SkillswitchError
 
 
 def run(*args):
@@ -34,21 +33,12 @@ def test_bench_env_cli_json(capsys):
     assert result["task"] == "goal" and set(result["batch_8"]) == {"env_steps_per_s", "raw_steps_per_s", "ratio"}
 
 
-def test_bench_learner_ratio_is_the_shipped_recipes_dtype_against_sb3(tmp_path):
-    from skillswitch.bench.learner import bench_learner, shipped_matmul_dtype
-    from skillswitch.tasks.config import TASK_NAMES
+def test_bench_learner_ratio_is_ours_against_sb3():
+    from skillswitch.bench.learner import bench_learner
 
-    result = bench_learner(seconds=0.05, repeats=1, dtypes=())   # the shipped dtype only, to keep it short
-    shipped = result["shipped_matmul_dtype"]
-    assert shipped == shipped_matmul_dtype() and set(result) & {"float32", "bfloat16"} == {shipped}
-    assert result["ratio"] == result[shipped]["updates_per_s"] / result["sb3"]["updates_per_s"] > 0
+    result = bench_learner(seconds=0.05, repeats=1)
+    assert result["ratio"] == result["ours"]["updates_per_s"] / result["sb3"]["updates_per_s"] > 0
     assert result["sb3"]["updates_per_s"] == max(v for k, v in result["sb3"].items() if k.endswith("_threads"))
-    # recipes that disagree are named, not averaged
-    for skill in TASK_NAMES:
-        dtype = "bfloat16" if skill == "bound" else "float32"
-        (tmp_path / f"{skill}.yaml").write_text(f"sac:\n  matmul_dtype: {dtype}\n")
-    with pytest.raises(SkillswitchError, match="several matmul dtypes"):
-        shipped_matmul_dtype(str(tmp_path))
 
 
 def test_unknown_task_is_one_error_line():

@@ -89,13 +89,13 @@ def test_a_run_starts_from_a_shipped_composites_gating_with_fresh_critics(tmp_pa
     shipped.mkdir()
     for name in ("gating.npz", "multiskill.json"):
         shutil.copy2(run / name, shipped / name)
-    # the actor never updates in one epoch (actor_start): the new run's gating is the shipped one
+    # no update in one epoch (all of it warm-up): the new run's gating is the shipped one
     second = tmp_path / "second.yaml"
-    second.write_text(yaml.safe_dump({**observing, "train": {**observing["train"], "init_from": str(shipped)},
-                                      "sac": {**observing["sac"], "actor_start": 10_000}}))
+    second.write_text(yaml.safe_dump({**observing, "train": {**observing["train"], "init_from": str(shipped),
+                                                             "warmup_steps": 10_000}}))
     summary = train_multiskill(multiskill_run_config(random_experts_dir, second, steps=80), tmp_path / "again",
                                progress_bar=False)
-    assert summary["train/updates"] > 0 and "train/actor_loss" not in summary and "train/critic_loss" in summary
+    assert summary["train/updates"] == 0
     a, b = load_npz(shipped / "gating.npz"), load_npz(tmp_path / "again" / "gating.npz")
     for k in a:
         np.testing.assert_array_equal(a[k], b[k])
@@ -301,10 +301,6 @@ def test_the_rollout_fitness_scores_the_policy_told_each_candidates_thresholds(t
     blind.write_text(yaml.safe_dump({**TINY, "switch": {**TINY["switch"], "candidate_fitness": "rollout"}}))
     with pytest.raises(SkillswitchError, match="needs goal.observe_thresholds"):
         multiskill_run_config(random_experts_dir, blind)
-    n_step = tmp_path / "n_step.yaml"
-    n_step.write_text(yaml.safe_dump({**TINY, "sac": {**TINY.get("sac", {}), "n_step": 3}}))
-    with pytest.raises(SkillswitchError, match="needs n_step: 1"):
-        multiskill_run_config(random_experts_dir, n_step)
     # a training run with it: CMA-ES generations record their own best and mean, the export its objective
     train_multiskill(run_config, tmp_path / "trained", progress_bar=False)
     history = json.loads((tmp_path / "trained" / "cma_history.json").read_text())["generations"]

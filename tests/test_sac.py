@@ -1,15 +1,12 @@
 """SAC learner, replay buffer and numpy actor: unit checks, then Pendulum-v1 must be solved."""
-import dataclasses
-
 import gymnasium as gym
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from skillswitch.bench.learner import shipped_matmul_dtype
 from skillswitch.errors import SkillswitchError
-from skillswitch.learn import sac
+from skillswitch.learn import sac, sac_io
 from skillswitch.learn.replay import ReplayBuffer, named_components
 from skillswitch.policies.gaussian import numpy_actor_forward
 
@@ -56,35 +53,6 @@ def test_policy_delay_updates_actor_and_temperature_on_every_nth_step_and_the_cr
     assert changed == [(True, True, True), (False, False, False), (True, True, True)]
     _, metrics = sac.update_many(state, random_batches(4, k=4))   # averages the two actor steps of four
     assert np.isfinite(float(metrics["actor_loss"])) and np.isfinite(float(metrics["entropy"]))
-
-
-def test_actor_start_lets_the_critics_learn_alone_first():
-    state = sac.init(jax.random.PRNGKey(0), OBS, ACT, sac.SACConfig(hidden=(32, 32), batch_size=B, actor_start=3))
-    first = sac.copy_state(state)
-    state, metrics = sac.update_many(state, random_batches(0, k=3))   # updates 0-2: the critics only
-    np.testing.assert_array_equal(leaves(first.actor_params)[0], leaves(state.actor_params)[0])
-    assert float(first.log_alpha) == float(state.log_alpha) and not np.isfinite(float(metrics["actor_loss"]))
-    assert not np.allclose(leaves(first.critic_params)[0], leaves(state.critic_params)[0])
-    before = sac.copy_state(state)
-    state, metrics = sac.update_many(state, random_batches(1, k=1))   # update 3: the actor too
-    assert not np.allclose(leaves(before.actor_params)[0], leaves(state.actor_params)[0])
-    assert np.isfinite(float(metrics["actor_loss"]))
-
-
-def test_n_step_targets_discount_the_bootstrap_by_gamma_to_the_k():
-    """One critic step on the same batch: bootstrap_steps k = 1 (given or absent) alike; k = 3 is
-    the 1-step target with gamma^3 in place of gamma, i.e. the same loss as a config of gamma^3."""
-    config = sac.SACConfig(hidden=(32, 32), batch_size=B, gamma=0.9)
-    state = sac.init(jax.random.PRNGKey(1), OBS, ACT, config)
-    batch = random_batches(5, k=1)
-    loss = {}
-    for label, extra, gamma in (("absent", {}, 0.9), ("k1", {"bootstrap_steps": np.ones((1, B), np.float32)}, 0.9),
-                                ("k3", {"bootstrap_steps": np.full((1, B), 3.0, np.float32)}, 0.9),
-                                ("gamma3", {}, 0.9 ** 3)):
-        start = sac.copy_state(state).replace(config=dataclasses.replace(config, gamma=gamma))
-        loss[label] = float(sac.update_many(start, {**batch, **extra})[1]["critic_loss"])
-    assert loss["absent"] == loss["k1"] and loss["k3"] == pytest.approx(loss["gamma3"], rel=1e-5)
-    assert loss["k3"] != pytest.approx(loss["k1"], rel=1e-3)
 
 
 def test_squashed_log_prob_matches_change_of_variables_numerically():
@@ -144,69 +112,11 @@ def test_critic_loss_is_against_the_soft_bellman_target(terminated):
     np.testing.assert_allclose(float(metrics["critic_loss"]), expected, rtol=1e-4)
 
 
-def test_batch_renorm_normalises_by_the_batch_then_corrects_towards_running_statistics():
-    rng = np.random.default_rng(0)
-    x = jnp.asarray(rng.normal(3.0, 2.0, (256, 4)), jnp.float32)
-    layer = sac.BatchRenorm(use_running_average=False, momentum=0.9, warmup_steps=1)
-    variables = layer.init(jax.random.PRNGKey(0), x)
-    y, stats = layer.apply(variables, x, mutable=["batch_stats"])
-    # the first call (before warm-up ends) is plain batch normalisation
-    np.testing.assert_allclose(np.mean(y, axis=0), 0.0, atol=1e-5)
-    np.testing.assert_allclose(np.std(y, axis=0), 1.0, atol=1e-3)
-    running = stats["batch_stats"]
-    np.testing.assert_allclose(running["mean"], 0.1 * np.mean(x, axis=0), rtol=1e-5)
-    np.testing.assert_allclose(running["var"], 0.9 + 0.1 * np.var(x, axis=0), rtol=1e-5)
-    assert int(running["steps"]) == 1
-    # after warm-up, with running statistics equal to the batch's, training and evaluation agree
-    settled = {"params": variables["params"],
-               "batch_stats": {"mean": jnp.mean(x, axis=0), "var": jnp.var(x, axis=0), "steps": jnp.asarray(5)}}
-    trained, _ = layer.apply(settled, x, mutable=["batch_stats"])
-    evaluated = sac.BatchRenorm(use_running_average=True).apply(settled, x)
-    np.testing.assert_allclose(trained, evaluated, atol=1e-4)
-    # far from the running statistics, the correction is clipped (r <= 3): not the batch's normalisation
-    far = {"params": variables["params"],
-           "batch_stats": {"mean": jnp.zeros(4), "var": jnp.full(4, 0.01), "steps": jnp.asarray(5)}}
-    clipped, _ = layer.apply(far, x, mutable=["batch_stats"])
-    assert float(jnp.min(jnp.std(clipped, axis=0))) > 2.5
-
-
-CROSSQ = dataclasses.replace(SMALL, crossq=True, adam_b1=0.5)
-
-
-def test_crossq_has_no_target_critics_and_normalises_both_halves_of_its_batch_together():
-    state = sac.init(jax.random.PRNGKey(3), OBS, ACT, CROSSQ)
-    assert state.target_critic_params is None and "batch_stats" in state.critic_params
-    batches = random_batches(seed=4, k=1)
-    shifted = {**batches, "next_obs": batches["next_obs"] + 5.0}
-    # one update's critic loss: the current Q values of the same (s, a) change with s',
-    # because (s, a) and (s', a') share the batch statistics
-    _, plain = sac.update_many(sac.copy_state(state), batches)
-    _, moved = sac.update_many(sac.copy_state(state), shifted)
-    assert abs(float(plain["mean_q"]) - float(moved["mean_q"])) > 1e-3
-    state, _ = sac.update_many(state, random_batches(seed=5))
-    first = state.critic_params["batch_stats"]["BatchRenorm_0"]
-    assert np.asarray(first["steps"]).tolist() == [K, K]   # one renormalisation call per update, each twin
-    assert not np.allclose(first["mean"], 0.0)
-
-
-def test_crossq_checkpoints_roundtrip_and_do_not_load_into_a_sac_learner(tmp_path):
-    state, _ = sac.update_many(sac.init(jax.random.PRNGKey(0), OBS, ACT, CROSSQ), random_batches())
-    sac.save_state(tmp_path / "crossq.npz", state)
-    loaded = sac.load_learner(tmp_path / "crossq.npz")
-    assert loaded.config.crossq
-    for a, b in zip(leaves(state), leaves(loaded)):
-        np.testing.assert_array_equal(a, b)
-    with pytest.raises(SkillswitchError, match="another SAC network layout.*'crossq': True"):
-        sac.load_state(tmp_path / "crossq.npz", sac.init(jax.random.PRNGKey(0), OBS, ACT, SMALL))
-    with pytest.raises(SkillswitchError, match="crossq True"):
-        sac.warm_start(sac.init(jax.random.PRNGKey(0), OBS, ACT, SMALL), loaded)
-
-
 def test_save_load_roundtrip_restores_everything(tmp_path):
     state = sac.init(jax.random.PRNGKey(0), OBS, ACT, SMALL)
     state, _ = sac.update_many(state, random_batches())
-    sac.save_state(tmp_path / "learner.npz", state)
-    loaded = sac.load_state(tmp_path / "learner.npz", sac.init(jax.random.PRNGKey(9), OBS, ACT, SMALL))
+    sac_io.save_state(tmp_path / "learner.npz", state)
+    loaded = sac_io.load_state(tmp_path / "learner.npz", sac.init(jax.random.PRNGKey(9), OBS, ACT, SMALL))
     for a, b in zip(leaves(state), leaves(loaded)):
         np.testing.assert_array_equal(a, b)
     assert int(loaded.step) == K
@@ -219,19 +129,19 @@ def test_save_load_roundtrip_restores_everything(tmp_path):
 def test_load_errors_are_one_line_skillswitch_errors(tmp_path):
     template = sac.init(jax.random.PRNGKey(0), OBS, ACT, SMALL)
     with pytest.raises(SkillswitchError, match="not found"):
-        sac.load_state(tmp_path / "missing.npz", template)
+        sac_io.load_state(tmp_path / "missing.npz", template)
     (tmp_path / "junk.npz").write_bytes(b"not a zip file")
     with pytest.raises(SkillswitchError, match="corrupt"):
-        sac.load_state(tmp_path / "junk.npz", template)
-    sac.save_state(tmp_path / "ok.npz", template)
+        sac_io.load_state(tmp_path / "junk.npz", template)
+    sac_io.save_state(tmp_path / "ok.npz", template)
     (tmp_path / "torn.npz").write_bytes((tmp_path / "ok.npz").read_bytes()[:5000])
     with pytest.raises(SkillswitchError):
-        sac.load_state(tmp_path / "torn.npz", template)
+        sac_io.load_state(tmp_path / "torn.npz", template)
     bigger = sac.init(jax.random.PRNGKey(0), OBS, ACT, sac.SACConfig(hidden=(64, 64)))
     with pytest.raises(SkillswitchError, match="layout"):
-        sac.load_state(tmp_path / "ok.npz", bigger)
+        sac_io.load_state(tmp_path / "ok.npz", bigger)
     # Hyperparameters that do not change shapes may differ: the template's win.
-    resumed = sac.load_state(tmp_path / "ok.npz", sac.init(jax.random.PRNGKey(1), OBS, ACT,
+    resumed = sac_io.load_state(tmp_path / "ok.npz", sac.init(jax.random.PRNGKey(1), OBS, ACT,
                                                            sac.SACConfig(hidden=(32, 32), lr=1e-3)))
     assert resumed.config.lr == 1e-3
     assert not list(tmp_path.glob(".*tmp")), "atomic writes leave no temporary files"
@@ -253,7 +163,7 @@ def test_numpy_actor_equals_jax_actor():
     state = sac.init(jax.random.PRNGKey(2), OBS, ACT, SMALL)
     state, _ = sac.update_many(state, random_batches())
     obs = np.random.default_rng(0).normal(size=(7, OBS)).astype(np.float32) * 3
-    weights = sac.export_actor(state)
+    weights = sac_io.export_actor(state)
     assert all(isinstance(v, np.ndarray) for v in weights.values())
     mean, log_std = numpy_actor_forward(weights, obs)
     jax_mean, jax_log_std = sac.Actor(SMALL.hidden, ACT, SMALL.log_std_min, SMALL.log_std_max).apply(
@@ -264,20 +174,6 @@ def test_numpy_actor_equals_jax_actor():
                                atol=1e-5)
     one_mean, _ = numpy_actor_forward(weights, obs[0])
     np.testing.assert_allclose(one_mean, mean[0], atol=1e-6)
-
-
-def test_bf16_matmul_is_close_to_float32_in_value_and_gradient():
-    kx, kw = jax.random.split(jax.random.PRNGKey(0))
-    x = jax.random.normal(kx, (64, 256))
-    w = jax.random.normal(kw, (256, 128)) / 16
-
-    def loss(matmul, x, w):
-        return jnp.sum(jnp.sin(matmul(x, w)))
-
-    for got, want in zip(jax.value_and_grad(lambda x, w: loss(sac.bf16_matmul, x, w), (0, 1))(x, w)[1],
-                         jax.value_and_grad(lambda x, w: loss(jnp.matmul, x, w), (0, 1))(x, w)[1]):
-        assert float(jnp.linalg.norm(got - want) / jnp.linalg.norm(want)) < 1e-2
-    np.testing.assert_allclose(np.asarray(sac.bf16_matmul(x, w)), np.asarray(x @ w), atol=0.05)
 
 
 def test_replay_wraps_around_and_samples_stacked_batches(tmp_path):
@@ -332,68 +228,31 @@ def test_replay_wraps_around_and_samples_stacked_batches(tmp_path):
         ReplayBuffer(4, 2, 1).sample(np.random.default_rng(0), 2)
 
 
-def test_replay_n_step_transitions_sum_one_robots_rewards_until_its_episode_ends():
-    """Two robots written as training writes them (one row each per step): robot 0's episode is
-    cut by a time limit after step 3, robot 1's ends (terminated) at step 1; the ring keeps
-    steps 1-6.  Every sampled 3-step transition must equal the one walked out by hand."""
-    gamma, steps, robots = 0.5, 7, 2
-    ends = {(0, 3): False, (1, 1): True}   # (robot, step) -> terminated (False: truncated)
-    buffer = ReplayBuffer(2 * (steps - 1), 2, 1)
-    rows, obs = {}, {r: np.array([r, 100.0 * r], np.float32) for r in range(robots)}
-    for t in range(steps):
-        o, a, rew, nxt, term = [], [], [], [], []
-        for r in range(robots):
-            following = obs[r] + [0.0, 1.0]
-            rows[r, t] = dict(obs=obs[r], reward=10.0 * r + t + 1, next_obs=following, terminated=float(ends.get((r, t), 0)))
-            o.append(obs[r]), a.append([t]), rew.append(10.0 * r + t + 1), nxt.append(following)
-            term.append(float(ends.get((r, t), 0)))
-            obs[r] = np.array([r, 1000.0 + t], np.float32) if (r, t) in ends else following   # a reset
-        buffer.add_batch(np.array(o), np.array(a, np.float32), np.array(rew), np.array(nxt), np.array(term))
-
-    def by_hand(r, t):
-        total, k, last = 0.0, 0, (r, t)
-        while k < 3 and (r, t + k) in rows:
-            if k and (rows[last]["terminated"] or (r, t + k - 1) in ends):
-                break
-            total += gamma ** k * rows[r, t + k]["reward"]
-            last, k = (r, t + k), k + 1
-        return total, k, rows[last]["next_obs"], rows[last]["terminated"]
-
-    batch = buffer.sample(np.random.default_rng(0), 256, n_step=3, gamma=gamma, stride=robots)
-    one_step = buffer.sample(np.random.default_rng(0), 256)
-    seen = set()
-    for i in range(256):
-        r, t = int(batch["obs"][0, i, 0]), int(batch["action"][0, i, 0])
-        seen.add((r, t))
-        total, k, next_obs, terminated = by_hand(r, t)
-        assert batch["reward"][0, i] == pytest.approx(total) and batch["bootstrap_steps"][0, i] == k
-        np.testing.assert_array_equal(batch["next_obs"][0, i], next_obs)
-        assert batch["terminated"][0, i] == terminated
-    assert seen == {(r, t) for r in range(robots) for t in range(1, steps)}
-    assert set(np.unique(batch["bootstrap_steps"])) == {1, 2, 3}
-    assert (one_step["bootstrap_steps"] == 1).all()
-    np.testing.assert_array_equal(one_step["obs"], batch["obs"])   # the same draws: n-step changes no sampling
-
-
 @pytest.mark.parametrize("values, match", [
     ({"tau": 1.5}, r"SACConfig\.tau = 1\.5 is out of range; valid: a number in \(0, 1\]"),
     ({"gamma": 1.0}, r"SACConfig\.gamma = 1\.0 is out of range; valid: a number in \[0, 1\)"),
     ({"lr": 0}, r"SACConfig\.lr"),
     ({"batch_size": 0}, r"SACConfig\.batch_size = 0 is out of range; valid: an integer >= 1"),
-    ({"n_step": 0}, r"SACConfig\.n_step = 0 is out of range; valid: an integer in \[1, 20\]"),
     ({"hidden": []}, r"SACConfig\.hidden = \(\) is out of range; valid: a non-empty list"),
     ({"hidden": [256, "x"]}, r"SACConfig\.hidden"),
     ({"critic_layernorm": "yes"}, r"SACConfig\.critic_layernorm"),
-    ({"crossq": True, "critic_layernorm": True}, r"SACConfig\.crossq and critic_layernorm exclude each other"),
-    ({"critic_hidden": [0]}, r"SACConfig\.critic_hidden"),
-    ({"adam_b1": 1.0}, r"SACConfig\.adam_b1 = 1\.0 is out of range"),
     ({"log_std_min": 1.0, "log_std_max": 0.0}, r"SACConfig\.log_std_max = 0\.0 must exceed log_std_min"),
-    ({"matmul_dtype": "float16"}, r"SACConfig\.matmul_dtype = 'float16' is out of range; valid: one of float32, bfloat16"),
+    ({"policy_delay": 0}, r"SACConfig\.policy_delay = 0 is out of range; valid: an integer in \[1, 10\]"),
+    ({"n_step": 3}, r"^sac\.n_step was removed \(no recipe used it\); only its old default 1 is accepted, got 3$"),
+    ({"matmul_dtype": "bfloat16"}, r"sac\.matmul_dtype was removed .* 'float32' is accepted, got 'bfloat16'"),
+    ({"crossq": True}, r"sac\.crossq was removed"),
     ({"taw": 0.01}, r"unknown SACConfig key\(s\) 'taw'; valid keys: hidden, batch_size, .*tau"),
 ])
 def test_bad_config_values_and_keys_raise(values, match):
     with pytest.raises(SkillswitchError, match=match):
         sac.SACConfig.from_dict(values)
+
+
+def test_removed_options_are_accepted_at_their_old_defaults():
+    """Shipped policies' configs name every option there ever was, at the value it had."""
+    old = {"n_step": 1, "actor_start": 0, "crossq": False, "critic_hidden": None, "adam_b1": 0.9,
+           "batch_renorm_momentum": 0.99, "batch_renorm_warmup": 100_000, "matmul_dtype": "float32"}
+    assert sac.SACConfig.from_dict({**old, "policy_delay": 2}) == sac.SACConfig(policy_delay=2)
 
 
 def test_config_from_yaml_style_dict():
@@ -404,7 +263,7 @@ def test_config_from_yaml_style_dict():
 
 
 # ------------------------------------------------------------------ learning
-PENDULUM_STEPS = 10_000
+PENDULUM_STEPS = 5_000   # seed 0 first scores above -250 at the 4,000-step evaluation
 START_STEPS = 1_000
 EVAL_EVERY = 1_000
 
@@ -428,7 +287,7 @@ def train_pendulum(config, seed=0):
     """Train on Pendulum-v1 (actions scaled by 2); the best evaluation and when it came.
 
     Stops at the first evaluation above -250: the claim is "solved within
-    10k env steps", and stopping keeps the test short.
+    5k env steps", and stopping keeps the test short.
     """
     env = gym.make("Pendulum-v1")
     rng = np.random.default_rng(seed)
@@ -458,18 +317,8 @@ def train_pendulum(config, seed=0):
     return best
 
 
-def test_sac_solves_pendulum_within_10k_steps():
-    # in the dtype the shipped recipes train with; bfloat16's products and gradients are
-    # checked against float32's in test_bf16_matmul_is_close_to_float32_in_value_and_gradient
-    config = sac.SACConfig(gamma=0.99, tau=0.005, lr=1e-3, matmul_dtype=shipped_matmul_dtype())
-    score, step = train_pendulum(config)
-    assert score > -250, f"best mean return {score:.0f} (at step {step}) after {PENDULUM_STEPS} steps"
-
-
-def test_crossq_solves_pendulum_within_10k_steps():
-    # the CrossQ paper's optimizer settings (Adam b1 0.5, actor every third update), no target networks
-    config = sac.SACConfig(gamma=0.99, lr=1e-3, crossq=True, adam_b1=0.5, policy_delay=3,
-                           matmul_dtype=shipped_matmul_dtype())
+def test_sac_solves_pendulum_within_5k_steps():
+    config = sac.SACConfig(gamma=0.99, tau=0.005, lr=1e-3)
     score, step = train_pendulum(config)
     assert score > -250, f"best mean return {score:.0f} (at step {step}) after {PENDULUM_STEPS} steps"
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from skillswitch.errors import SkillswitchError
-from skillswitch.learn import sac
+from skillswitch.learn import sac, sac_io
 from skillswitch.policies.composite import composite_gaussian, expert_inputs, export_gating, make_composite_actor
 from skillswitch.policies.gaussian import numpy_actor_forward
 from skillswitch.tasks.goal import EXPERTS, GoalTask, goal_config
@@ -151,9 +151,9 @@ def test_log_prob_is_the_squashed_composite_gaussian_and_matches_numpy():
 def test_save_load_roundtrip_restores_experts_and_gating(tmp_path):
     state = composite_state(seed=0)
     state, _ = sac.update_many(state, random_batches(1))
-    sac.save_state(tmp_path / "learner.npz", state)
+    sac_io.save_state(tmp_path / "learner.npz", state)
     template = composite_state(seed=9, experts_seed=5)  # other gating, other experts, same shapes
-    loaded = sac.load_state(tmp_path / "learner.npz", template)
+    loaded = sac_io.load_state(tmp_path / "learner.npz", template)
     assert_trees_equal(loaded.frozen, state.frozen)
     assert_trees_equal(loaded.actor_params, state.actor_params)
     assert_trees_equal(loaded, state)
@@ -164,27 +164,27 @@ def test_save_load_roundtrip_restores_experts_and_gating(tmp_path):
     # A composite checkpoint is not a default-actor learner, nor the other way round.
     default = sac.init(jax.random.PRNGKey(0), OBS, ACT, CONFIG)
     with pytest.raises(SkillswitchError, match="layout"):
-        sac.load_state(tmp_path / "learner.npz", default)
-    sac.save_state(tmp_path / "default.npz", default)
+        sac_io.load_state(tmp_path / "learner.npz", default)
+    sac_io.save_state(tmp_path / "default.npz", default)
     with pytest.raises(SkillswitchError, match="layout"):
-        sac.load_state(tmp_path / "default.npz", composite_state())
+        sac_io.load_state(tmp_path / "default.npz", composite_state())
     with pytest.raises(SkillswitchError, match="export_gating"):
-        sac.export_actor(loaded)
+        sac_io.export_actor(loaded)
 
 
 def test_a_composite_run_starts_from_another_runs_gating_and_keeps_its_own_experts(tmp_path):
     trained = composite_state(seed=0)
     trained, _ = sac.update_many(trained, random_batches(1))
-    sac.save_state(tmp_path / "learner.npz", trained)
+    sac_io.save_state(tmp_path / "learner.npz", trained)
     fresh = composite_state(seed=9, experts_seed=5)   # this run composes other experts
-    warm = sac.warm_start(fresh, sac.load_learner(tmp_path / "learner.npz", like=fresh))
+    warm = sac_io.warm_start(fresh, sac_io.load_learner(tmp_path / "learner.npz", like=fresh))
     for part in ("actor_params", "critic_params", "target_critic_params"):
         assert_trees_equal(getattr(warm, part), getattr(trained, part))
     assert float(warm.log_alpha) == float(trained.log_alpha)
     assert_trees_equal(warm.frozen, fresh.frozen)
     assert_trees_equal(warm.actor_opt_state, fresh.actor_opt_state)   # fresh optimizer moments
     with pytest.raises(SkillswitchError, match="same layout"):
-        sac.warm_start(fresh, sac.init(jax.random.PRNGKey(0), OBS, ACT, CONFIG))
+        sac_io.warm_start(fresh, sac.init(jax.random.PRNGKey(0), OBS, ACT, CONFIG))
 
 
 def test_copy_state_branches_are_independent_under_donation():

@@ -27,7 +27,8 @@ def tiny_config(tmp_path):
 def test_robots_act_on_their_own_device_with_the_actor_from_before_each_update_call(tiny_config):
     import jax
 
-    from skillswitch.learn.train import EpochStats, Learner, SkillTrainee
+    from skillswitch.learn.loop import EpochStats, Learner
+    from skillswitch.learn.train import SkillTrainee
     from skillswitch.tasks.runner import run
 
     trainee = SkillTrainee(run_config("trot", tiny_config, steps=800))
@@ -171,7 +172,7 @@ def test_shipped_configs_load(skill):
     assert config.task.name == skill and config.train.epoch_steps == 5000
 
 
-def test_report_ships_a_self_describing_folder(tmp_path, tiny_config):
+def test_ship_writes_a_self_describing_folder(tmp_path, tiny_config):
     import os
     import subprocess
     import sys
@@ -180,7 +181,7 @@ def test_report_ships_a_self_describing_folder(tmp_path, tiny_config):
     train(run_config("pace", tiny_config, steps=400), run, progress_bar=False)
     out = tmp_path / "shipped"
     env = {**os.environ, "MUJOCO_GL": "egl"}
-    done = subprocess.run([sys.executable, "-m", "skillswitch.cli", "report", "pace", "--run", str(run),
+    done = subprocess.run([sys.executable, "-m", "skillswitch.cli", "ship", "pace", "--run", str(run),
                            "--out", str(out), "--episodes", "2", "--video-seconds", "1"], capture_output=True, text=True, env=env)
     assert done.returncode == 0, done.stderr
     for name in ("policy.npz", "policy.json", "config.yaml", "eval.json", "robustness.json", "learning_curve.png",
@@ -212,22 +213,23 @@ def test_init_from_starts_a_turning_gait_from_a_straight_one(tmp_path, tiny_conf
     """A run with one more (trailing) input starts from a trained run's networks, unchanged on the old inputs."""
     import jax
 
-    from skillswitch.learn import sac
-    from skillswitch.learn.train import learner_path
+    from skillswitch.learn import sac, sac_io
+    from skillswitch.learn.run_checkpoints import learner_path
+    from skillswitch.learn.sac_networks import twin_critic
 
     straight = tmp_path / "straight"
     train(run_config("trot", tiny_config, steps=400), straight, progress_bar=False)
-    source = sac.load_learner(learner_path(straight))
+    source = sac_io.load_learner(learner_path(straight))
     config = run_config("trot", tiny_config)
     template = sac.init(jax.random.PRNGKey(5), source.obs_dim + 1, source.act_dim, config.sac)
-    widened = sac.warm_start(template, source)
+    widened = sac_io.warm_start(template, source)
     obs = np.random.default_rng(0).normal(size=(6, source.obs_dim)).astype(np.float32)
     command = np.random.default_rng(1).uniform(-1, 1, size=(6, 1)).astype(np.float32)
     np.testing.assert_allclose(sac.act(widened, np.hstack([obs, command]), None, deterministic=True),
                                sac.act(source, obs, None, deterministic=True), atol=1e-6)
     action = np.zeros((6, source.act_dim), np.float32)
-    q_old = sac._critic(source.config).apply(source.critic_params, obs, action)
-    q_new = sac._critic(template.config).apply(widened.critic_params, np.hstack([obs, command]), action)
+    q_old = twin_critic(source.config).apply(source.critic_params, obs, action)
+    q_new = twin_critic(template.config).apply(widened.critic_params, np.hstack([obs, command]), action)
     np.testing.assert_allclose(q_new, q_old, atol=1e-5)
     assert float(widened.log_alpha) == float(source.log_alpha)
     # through the CLI config: the turning run starts from the straight run and trains on
@@ -241,14 +243,15 @@ def test_init_from_starts_a_turning_gait_from_a_straight_one(tmp_path, tiny_conf
         learner_path(tmp_path / "nowhere")
     bigger = sac.init(jax.random.PRNGKey(5), source.obs_dim, source.act_dim, sac.SACConfig.from_dict({"hidden": [16]}))
     with pytest.raises(SkillswitchError, match="only trailing observation entries may be added"):
-        sac.warm_start(bigger, source)
+        sac_io.warm_start(bigger, source)
 
 
 def test_init_from_a_run_config_trains_the_first_stage_then_this_one_and_resumes_either(tmp_path, tiny_config):
     """One command retrains a staged recipe: the first stage runs into OUT/init-run, the second
     starts from it; an interrupted first stage continues with --resume, a finished one is kept."""
-    from skillswitch.learn import sac
-    from skillswitch.learn.train import INIT_RUN, learner_path
+    from skillswitch.learn import sac_io
+    from skillswitch.learn.run_checkpoints import learner_path
+    from skillswitch.learn.train import INIT_RUN
 
     stage1 = tmp_path / "stage1.yaml"
     stage1.write_text(yaml.safe_dump({**TINY, "train": {**TINY["train"], "steps": 800}}))
@@ -274,7 +277,7 @@ def test_init_from_a_run_config_trains_the_first_stage_then_this_one_and_resumes
     before = learner_path(tmp_path / "fresh" / INIT_RUN).stat().st_mtime_ns
     train(run_config("trot", stage2, steps=800), tmp_path / "fresh", resume=True, progress_bar=False)
     assert learner_path(tmp_path / "fresh" / INIT_RUN).stat().st_mtime_ns == before
-    assert sac.load_learner(learner_path(tmp_path / "fresh")).obs_dim == 24
+    assert sac_io.load_learner(learner_path(tmp_path / "fresh")).obs_dim == 24
 
 
 def test_a_config_extends_its_base_and_states_only_what_it_changes(tmp_path):
@@ -314,7 +317,8 @@ def test_a_config_extends_its_base_and_states_only_what_it_changes(tmp_path):
 
 def test_both_trainees_are_what_the_training_loop_takes(random_experts_dir, tmp_path):
     from skillswitch.learn.multiskill import MultiSkillTrainee, multiskill_run_config
-    from skillswitch.learn.train import SkillTrainee, Trainee
+    from skillswitch.learn.loop import Trainee
+    from skillswitch.learn.train import SkillTrainee
 
     assert isinstance(SkillTrainee(run_config("trot")), Trainee)
     multi = MultiSkillTrainee(multiskill_run_config(random_experts_dir), tmp_path / "run")

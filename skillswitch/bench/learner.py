@@ -39,7 +39,7 @@ def _random_transitions(rng: np.random.Generator, n: int) -> dict[str, np.ndarra
             "terminated": rng.random(n) < 0.01}
 
 
-def _ours(matmul_dtype: str, updates_per_call: int, seed: int) -> Callable[[], int]:
+def _ours(updates_per_call: int, seed: int) -> Callable[[], int]:
     import jax
 
     from skillswitch.learn import sac
@@ -50,7 +50,7 @@ def _ours(matmul_dtype: str, updates_per_call: int, seed: int) -> Callable[[], i
     buffer.add_batch(**_random_transitions(rng, FILL))
     # A few distinct stacks, already on the device, cycled through.
     stacks = [jax.device_put(buffer.sample(rng, BATCH, updates_per_call)) for _ in range(4)]
-    config = sac.SACConfig(batch_size=BATCH, matmul_dtype=matmul_dtype)
+    config = sac.SACConfig(batch_size=BATCH)
     holder = {"state": sac.init(jax.random.PRNGKey(seed), OBS_DIM, ACT_DIM, config), "calls": 0}
 
     def run_chunk() -> int:
@@ -114,46 +114,18 @@ def _sb3(gradient_steps: int, seed: int, thread_counts: list[int]) -> dict[int, 
     return runners
 
 
-def shipped_matmul_dtype(config_dir: str | None = None) -> str:
-    """The matmul precision the shipped expert recipes (`configs/SKILL.yaml`) train with."""
-    from pathlib import Path
-
-    from skillswitch.config import RECIPES
-    from skillswitch.errors import SkillswitchError
-    from skillswitch.learn.train import run_config
-    from skillswitch.tasks.config import TASK_NAMES
-
-    paths = [(RECIPES if config_dir is None else Path(config_dir)) / f"{skill}.yaml" for skill in TASK_NAMES]
-    if not all(p.is_file() for p in paths):   # run outside a checkout: the default
-        from skillswitch.learn.sac_config import SACConfig
-
-        return SACConfig().matmul_dtype
-    dtypes = {run_config(skill, path).sac.matmul_dtype for skill, path in zip(TASK_NAMES, paths)}
-    if len(dtypes) != 1:
-        raise SkillswitchError(f"the recipes in {config_dir} train with several matmul dtypes: {sorted(dtypes)}")
-    return dtypes.pop()
-
-
-def bench_learner(seconds: float = 3.0, repeats: int = 3, updates_per_call: int = 50, config_dir: str | None = None,
-                  dtypes: tuple[str, ...] | None = None) -> dict:
-    """Median SAC updates/s of ours (float32 and bfloat16 products) and of SB3, and their ratios.
+def bench_learner(seconds: float = 3.0, repeats: int = 3, updates_per_call: int = 50) -> dict:
+    """Median SAC updates/s of ours and of SB3, and their ratio.
 
     Each repeat times every learner for `seconds`, one after the other. SB3 is
     timed with torch on all cores and on one: when another process holds a
     core, torch's OpenMP threads wait on each other and the all-core rate
     collapses (~2 updates/s seen here), so SB3's rate is the better of the two
-    and the ratios are against it.  The top-level `ratio` is the dtype the shipped
-    recipes train with (`shipped_matmul_dtype`) against SB3.  `dtypes`: the matmul dtypes
-    timed (default: all; the shipped one always).
+    and the ratio is against it.
     """
-    from skillswitch.learn.sac_config import MATMUL_DTYPES
-
     cores = os.cpu_count() or 1
     thread_counts = sorted({1, cores})
-    shipped = shipped_matmul_dtype(config_dir)
-    wanted = {shipped, *(MATMUL_DTYPES if dtypes is None else dtypes)}
-    timed = [d for d in MATMUL_DTYPES if d in wanted]
-    learners = {dtype: _ours(dtype, updates_per_call, seed=0) for dtype in timed}
+    learners = {"ours": _ours(updates_per_call, seed=0)}
     # SB3 runs 10 steps per call: a window overshoots `seconds` by at most one call.
     for threads, run_chunk in _sb3(10, seed=0, thread_counts=thread_counts).items():
         learners[f"sb3_{threads}_threads"] = run_chunk
@@ -163,10 +135,9 @@ def bench_learner(seconds: float = 3.0, repeats: int = 3, updates_per_call: int 
             rates[name].append(_rate(run_chunk, seconds))
     median = {name: statistics.median(values) for name, values in rates.items()}
     sb3 = max(median[f"sb3_{t}_threads"] for t in thread_counts)
-    result = {"ratio": median[shipped] / sb3, "shipped_matmul_dtype": shipped}
-    result.update({dtype: {"updates_per_s": median[dtype], "ratio": median[dtype] / sb3} for dtype in timed})
-    result["sb3"] = {"updates_per_s": sb3, **{f"updates_per_s_{t}_threads": median[f"sb3_{t}_threads"]
-                                               for t in thread_counts}}
+    result = {"ratio": median["ours"] / sb3, "ours": {"updates_per_s": median["ours"]},
+              "sb3": {"updates_per_s": sb3, **{f"updates_per_s_{t}_threads": median[f"sb3_{t}_threads"]
+                                               for t in thread_counts}}}
     # Other processes skew every number here: say how busy the machine was.
     result.update(updates_per_call=updates_per_call, batch_size=BATCH, hidden=[256, 256], obs_dim=OBS_DIM,
                   act_dim=ACT_DIM, repeats=repeats, seconds_per_measurement=seconds, cpu_count=cores,

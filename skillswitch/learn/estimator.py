@@ -12,7 +12,7 @@ A run directory holds:
   config.yaml          the resolved run config (train, sensors)
   pairs/SOURCE.npz     each source's pairs, written when that source is collected
   tb/, metrics.jsonl   training loss and validation RMSE per epoch
-  checkpoint/          the parameters and optimizer state after each epoch (`learn.train`'s rotation)
+  checkpoint/          the parameters and optimizer state after each epoch (`learn.run_checkpoints`)
   estimator.npz, .json the estimator (`policies.estimator`), rewritten every epoch
 
 `--resume` skips the sources already collected and continues from the last epoch.
@@ -20,7 +20,6 @@ A run directory holds:
 from __future__ import annotations
 
 import hashlib
-import json
 import os
 import time
 from dataclasses import dataclass
@@ -29,7 +28,6 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from skillswitch import jsonio
 from skillswitch.config import (PUSH_FORCE_MAX_N, build, field, integer, load_run_file, load_yaml, number_in, positive,
                                 to_dict, validate)
 from skillswitch.errors import SkillswitchError
@@ -160,13 +158,15 @@ def init_params(key, sizes: tuple[int, ...]) -> dict:
     return params
 
 
-def _save_tree(path, tree) -> None:
+def save_estimator_state(path, state) -> None:
+    """Write the estimator's training state (parameters and optimizer state), one array per leaf."""
     import jax
 
-    save_npz_atomic(path, {f"leaf_{i:04d}": np.asarray(leaf) for i, leaf in enumerate(jax.tree.leaves(tree))})
+    save_npz_atomic(path, {f"leaf_{i:04d}": np.asarray(leaf) for i, leaf in enumerate(jax.tree.leaves(state))})
 
 
-def _load_tree(path, template):
+def load_estimator_state(path, template):
+    """Read what `save_estimator_state` wrote, in the structure of `template`."""
     import jax
 
     data = load_npz(path)
@@ -188,21 +188,8 @@ def rmse(pred: np.ndarray, truth: np.ndarray) -> list[float]:
 
 
 # ---------------------------------------------------------------- the run
-def train_estimator(config: EstimatorRunConfig, out: str | os.PathLike, resume: bool = False,
-                    progress_bar: bool = True) -> dict:
-    """Collect the pairs (each source once), train the estimator into `out`; returns the last epoch's summary."""
-    import jax
-    import jax.numpy as jnp
-    import optax
-    from tensorboardX import SummaryWriter
-    from tqdm import tqdm
-
-    from skillswitch import __version__
-    from skillswitch.learn.train import _read_checkpoint, _write_checkpoint, has_checkpoint
-    from skillswitch.policies.estimator import OUTPUT_LAYOUT, VelocityEstimator, save_estimator
-    from skillswitch.policies.gaussian import mlp_forward
-
-    out, tc, policies = Path(out), config.train, Path(config.policies)
+def _check_run_directory(config: EstimatorRunConfig, out: Path, resume: bool) -> None:
+    """A fresh run needs an --out without a run; a resumed one its own config.yaml, unchanged."""
     config_path = out / "config.yaml"
     if resume:
         if not config_path.is_file():
@@ -212,13 +199,15 @@ def train_estimator(config: EstimatorRunConfig, out: str | os.PathLike, resume: 
             raise SkillswitchError(f"--resume with settings that differ from {config_path}")
     elif config_path.exists():
         raise SkillswitchError(f"{out} already holds an estimator run; pass --resume to continue it or choose another --out")
-    sources = {name: _source_policy(policies, name) for name in SOURCES}   # fails before anything is written
-    out.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(config_path, yaml.safe_dump(config.to_dict(), sort_keys=False))
 
-    # ---- pairs
+
+def _collect_pairs(config: EstimatorRunConfig, out: Path, sources: dict, progress_bar: bool) -> tuple[dict, dict]:
+    """Each source's pairs (read back if an earlier run collected them) and their provenance."""
+    from tqdm import tqdm
+
+    tc, policies = config.train, Path(config.policies)
     per_source = -(-tc.pairs // len(SOURCES))
-    data, provenance, t0 = {}, {}, time.perf_counter()
+    data, provenance = {}, {}
     bar = tqdm(total=per_source * len(SOURCES), unit="pair", disable=not progress_bar, dynamic_ncols=True,
                desc="collect pairs")
     for k, (name, (policy, make_task, sha)) in enumerate(sources.items()):
@@ -232,20 +221,17 @@ def train_estimator(config: EstimatorRunConfig, out: str | os.PathLike, resume: 
         provenance[name] = {"path": str(policies / name), "sha256": sha,   # as given to --policies
                             "seed": seed, "pairs": int(len(data[name]["x"]))}
     bar.close()
-    collect_s = time.perf_counter() - t0
-    names = list(SOURCES)
-    train_x = np.concatenate([d["x"][~d["validation"]] for d in data.values()])
-    train_y = np.concatenate([d["y"][~d["validation"]] for d in data.values()])
-    val = {n: (data[n]["x"][data[n]["validation"]], data[n]["y"][data[n]["validation"]]) for n in names}
-    norm = _normalisation(train_x, train_y)
-    zx = jnp.asarray((train_x - norm["input_mean"]) / norm["input_std"], jnp.float32)
-    zy = jnp.asarray((train_y - norm["output_mean"]) / norm["output_std"], jnp.float32)
+    return data, provenance
 
-    # ---- training
-    optimizer = optax.adamw(tc.lr, weight_decay=tc.weight_decay)
-    params = init_params(jax.random.PRNGKey(tc.seed), (ESTIMATOR_LAYOUT.dim, *tc.hidden, 3))
-    state = {"params": params, "opt": optimizer.init(params)}
-    batch = min(tc.batch_size, len(zx))
+
+def _epoch_function(optimizer, zx, zy, batch: int):
+    """A jitted epoch: `(state, order) -> (state, mean loss)`, one AdamW step per batch of `order`."""
+    import jax
+    import jax.numpy as jnp
+    import optax
+
+    from skillswitch.policies.gaussian import mlp_forward
+
     n_batches = len(zx) // batch
 
     @jax.jit
@@ -258,53 +244,85 @@ def train_estimator(config: EstimatorRunConfig, out: str | os.PathLike, resume: 
             return {"params": optax.apply_updates(state["params"], updates), "opt": opt}, loss
         state, losses = jax.lax.scan(one, state, order.reshape(n_batches, batch))
         return state, losses.mean()
+    return epoch_fn
 
+
+def _estimator_metadata(config: EstimatorRunConfig, norm: dict, val_rmse: dict, data: dict, provenance: dict,
+                        training_pairs: int, validation_pairs: int, epoch: int) -> dict:
+    """estimator.json's content."""
+    from skillswitch import __version__
+    from skillswitch.policies.estimator import OUTPUT_LAYOUT
+
+    return {
+        "input_layout": ESTIMATOR_LAYOUT.to_list(), "output_layout": OUTPUT_LAYOUT,
+        "output_frame": "heading frame (the trunk's yaw only), m/s, as the policies observe it",
+        "activation": "relu", "hidden": list(config.train.hidden),
+        "formula": "v = mlp((x - input_mean) / input_std) * output_std + output_mean",
+        "normalisation": {k: v.tolist() for k, v in norm.items()},
+        "validation_rmse": val_rmse,
+        "data": {"policies": provenance, "pairs": int(sum(len(d["x"]) for d in data.values())),
+                 "training_pairs": training_pairs, "validation_pairs": validation_pairs,
+                 "sensors": to_dict(config.sensors), "collection": to_dict(config.train)},
+        "epoch": epoch, "code_version": __version__,
+    }
+
+
+def train_estimator(config: EstimatorRunConfig, out: str | os.PathLike, resume: bool = False,
+                    progress_bar: bool = True) -> dict:
+    """Collect the pairs (each source once), train the estimator into `out`; returns the last epoch's summary."""
+    import jax
+    import jax.numpy as jnp
+    import optax
+
+    from skillswitch.learn.run_checkpoints import has_checkpoint, read_checkpoint, write_checkpoint
+    from skillswitch.learn.run_log import RunLog
+    from skillswitch.policies.estimator import VelocityEstimator, save_estimator
+
+    out, tc = Path(out), config.train
+    _check_run_directory(config, out, resume)
+    sources = {name: _source_policy(Path(config.policies), name) for name in SOURCES}   # fails before anything is written
+    out.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(out / "config.yaml", yaml.safe_dump(config.to_dict(), sort_keys=False))
+    t0 = time.perf_counter()
+    data, provenance = _collect_pairs(config, out, sources, progress_bar)
+    collect_s = time.perf_counter() - t0
+    train_x = np.concatenate([d["x"][~d["validation"]] for d in data.values()])
+    train_y = np.concatenate([d["y"][~d["validation"]] for d in data.values()])
+    val = {n: (d["x"][d["validation"]], d["y"][d["validation"]]) for n, d in data.items()}
+    norm = _normalisation(train_x, train_y)
+    zx = jnp.asarray((train_x - norm["input_mean"]) / norm["input_std"], jnp.float32)
+    zy = jnp.asarray((train_y - norm["output_mean"]) / norm["output_std"], jnp.float32)
+
+    optimizer = optax.adamw(tc.lr, weight_decay=tc.weight_decay)
+    params = init_params(jax.random.PRNGKey(tc.seed), (ESTIMATOR_LAYOUT.dim, *tc.hidden, 3))
+    state = {"params": params, "opt": optimizer.init(params)}
+    batch = min(tc.batch_size, len(zx))
+    epoch_fn = _epoch_function(optimizer, zx, zy, batch)
     rng = np.random.default_rng([tc.seed, 3])
     epoch, wall_before = 0, 0.0
     if resume and has_checkpoint(out):
-        state, progress, _ = _read_checkpoint(out, state, None, load_state=_load_tree)
+        state, progress, _ = read_checkpoint(out, state, load_estimator_state)
         epoch, wall_before = progress["epoch"], progress["wall_s"]
         rng.bit_generator.state = progress["rng"]
-    writer = SummaryWriter(str(out / "tb"), purge_step=epoch if resume else None)
-    metrics_path = out / "metrics.jsonl"
-    rows = [json.loads(line) for line in metrics_path.read_text().splitlines()] if resume and metrics_path.exists() else []
-    write_text_atomic(metrics_path, "".join(jsonio.dumps(r) + "\n" for r in rows if r["epoch"] <= epoch))
-    bar = tqdm(total=tc.epochs, initial=epoch, unit="epoch", disable=not progress_bar, dynamic_ncols=True,
-               desc="train estimator")
+    log = RunLog(out, "epoch", epoch, resume, total=tc.epochs, unit="epoch", desc="train estimator",
+                 progress_bar=progress_bar)
     summary: dict = {}
     t_start = time.perf_counter()
     while epoch < tc.epochs:
-        order = jnp.asarray(rng.permutation(len(zx))[:n_batches * batch])
+        order = jnp.asarray(rng.permutation(len(zx))[:len(zx) // batch * batch])
         state, loss = epoch_fn(state, order)
         epoch += 1
         weights = {k: np.asarray(v) for k, v in state["params"].items()}
-        estimator = VelocityEstimator(weights, {"normalisation": norm})
-        val_rmse = {n: rmse(estimator(x), y) for n, (x, y) in val.items()}
+        val_rmse = {n: rmse(VelocityEstimator(weights, {"normalisation": norm})(x), y) for n, (x, y) in val.items()}
         summary = {"train/loss": float(loss),
                    **{f"val_rmse/{n}/{axis}": r[i] for n, r in val_rmse.items() for i, axis in enumerate("xyz")}}
-        for k, v in summary.items():
-            writer.add_scalar(k, v, epoch)
-        writer.flush()
         wall = wall_before + time.perf_counter() - t_start
-        with open(metrics_path, "a") as f:
-            f.write(jsonio.dumps({"epoch": epoch, "wall_s": wall, **summary}) + "\n")
-        bar.update(1)
-        bar.set_postfix({"loss": f"{float(loss):.4f}", "val_vx": f"{np.mean([r[0] for r in val_rmse.values()]):.3f}"})
-        save_estimator(out, weights, {
-            "input_layout": ESTIMATOR_LAYOUT.to_list(), "output_layout": OUTPUT_LAYOUT,
-            "output_frame": "heading frame (the trunk's yaw only), m/s, as the policies observe it",
-            "activation": "relu", "hidden": list(tc.hidden),
-            "formula": "v = mlp((x - input_mean) / input_std) * output_std + output_mean",
-            "normalisation": {k: v.tolist() for k, v in norm.items()},
-            "validation_rmse": val_rmse,
-            "data": {"policies": provenance, "pairs": int(sum(len(d["x"]) for d in data.values())),
-                     "training_pairs": int(len(zx)), "validation_pairs": int(sum(len(v[0]) for v in val.values())),
-                     "sensors": to_dict(config.sensors), "collection": to_dict(tc)},
-            "epoch": epoch, "code_version": __version__,
-        })
-        _write_checkpoint(out, epoch, state, None, {"epoch": epoch, "wall_s": wall, "rng": rng.bit_generator.state,
-                                                     "replay_saved": False, "summary": summary}, False,
-                          save_state=_save_tree)
-    bar.close()
-    writer.close()
+        log.write(epoch, {"wall_s": wall}, summary)
+        log.bar.update(1)
+        log.bar.set_postfix({"loss": f"{float(loss):.4f}", "val_vx": f"{np.mean([r[0] for r in val_rmse.values()]):.3f}"})
+        save_estimator(out, weights, _estimator_metadata(config, norm, val_rmse, data, provenance, len(zx),
+                                                         sum(len(v[0]) for v in val.values()), epoch))
+        write_checkpoint(out, epoch, state, save_estimator_state,
+                         {"epoch": epoch, "wall_s": wall, "rng": rng.bit_generator.state, "summary": summary})
+    log.close()
     return {**summary, "collect_s": collect_s, "train_s": time.perf_counter() - t_start}

@@ -93,9 +93,6 @@ class MultiSkillRunConfig:
         if self.train.mirror_fraction:
             raise SkillswitchError("train.mirror_fraction: the goal task is not its own mirror image (its goal and "
                                    "the transverse gallop are not); set it to 0")
-        if self.sac.n_step != 1:
-            raise SkillswitchError(f"sac.n_step = {self.sac.n_step}: the multi-skill learner relabels each "
-                                   "transition's own reward for the switch search, so it needs n_step: 1")
 
     def to_dict(self) -> dict:
         return {"experts": self.experts, "expert_sha256": dict(self.expert_sha256), "train": to_dict(self.train),
@@ -198,8 +195,7 @@ class MultiSkillTrainee:
 
     def start_from_policy(self, state, source: str):
         """`state` with the gating network of the shipped composite in folder `source` (multiskill.json +
-        gating.npz, no learner: critics and temperature stay fresh, so `sac.actor_start` should let the
-        critics learn first), or None if `source` is not one."""
+        gating.npz, no learner: critics and temperature stay fresh), or None if `source` is not one."""
         from skillswitch.learn.train import has_checkpoint
         from skillswitch.policies.composite import import_gating
         from skillswitch.policies.multiskill import load_multiskill

@@ -90,44 +90,14 @@ class ReplayBuffer:
             return np.zeros((n, 0), np.float32)
         return np.stack([np.asarray(components[name], np.float32) for name in self.component_names], axis=-1)
 
-    def sample(self, rng: np.random.Generator, batch_size: int, n_batches: int = 1,
-               n_step: int = 1, gamma: float = 1.0, stride: int = 1) -> dict[str, np.ndarray]:
-        """Uniformly sampled transitions (with replacement), each field shaped (n_batches, batch_size, ...),
-        plus "bootstrap_steps".
-
-        With `n_step` > 1 each becomes an n-step transition: "reward" the gamma-discounted sum of
-        up to `n_step` rewards of the same robot, "next_obs" and "terminated" those of its last
-        transition, "bootstrap_steps" how many it summed (fewer where the episode ended or the
-        buffer has no later step).  The same robot's next transition is `stride` rows on (the
-        number of robots each `add_batch` call wrote), and it continues the episode only if it
-        starts where this one ended: an episode end or a reset breaks the chain however the rows
-        were written.  "reward_components" and the extras stay the first step's.
+    def sample(self, rng: np.random.Generator, batch_size: int, n_batches: int = 1) -> dict[str, np.ndarray]:
+        """Uniformly sampled transitions (with replacement), each field shaped (n_batches, batch_size, ...).
         Feed the result to `skillswitch.learn.sac.update_many`.
         """
         if self._size == 0:
             raise SkillswitchError("cannot sample from an empty replay buffer")
         index = rng.integers(0, self._size, size=(n_batches, batch_size))
-        batch = {name: array[index] for name, array in self._data.items()}
-        batch["bootstrap_steps"] = np.ones((n_batches, batch_size), np.float32)
-        if n_step > 1:
-            self._sum_n_steps(batch, index, n_step, gamma, stride)
-        return batch
-
-    def _sum_n_steps(self, batch: dict, index: np.ndarray, n_step: int, gamma: float, stride: int) -> None:
-        data = self._data
-        age = (index - self._oldest_row()) % self.capacity        # position in time order, oldest 0
-        last = index
-        going = np.ones(index.shape, bool)
-        for k in range(1, n_step):
-            following = (index + k * stride) % self.capacity
-            going &= ((age + k * stride < self._size) & (data["terminated"][last] == 0)
-                      & (data["next_obs"][last] == data["obs"][following]).all(axis=-1))
-            if not going.any():
-                break
-            batch["reward"] += np.where(going, np.float32(gamma ** k) * data["reward"][following], 0.0).astype(np.float32)
-            last = np.where(going, following, last)
-            batch["bootstrap_steps"] += going
-        batch["next_obs"], batch["terminated"] = data["next_obs"][last], data["terminated"][last]
+        return {name: array[index] for name, array in self._data.items()}
 
     def _oldest_row(self) -> int:
         return self._ptr if self._size == self.capacity else 0
