@@ -1,24 +1,26 @@
 """Reward terms of the paper's Table 1, the weights of Table 2, and the goal-tracking terms.
 
-Every term is a function of a batched RobotState (and task references) that
-returns one value per robot, shape (N,).  Continuous terms use the RBF kernel
-phi(x, xhat, alpha) = exp(alpha * |xhat - x|^2) with Table 1's (negative)
-alpha: 1 at the reference, falling off with the squared error summed over the
-quantity's components.  A Table 1 term's formula is a compiled (numba) kernel
-over the state's arrays; a task evaluates all of its terms in one compiled call
-of those kernels (`skill_terms`, `rest_terms`), a table whose rows are the terms
-by name.  None is written twice.
+A Table 1 term is one compiled (numba) function of two named records, the
+robots' `RobotState` s and the task's `TermReferences` r, that returns one
+value per robot, shape (N,); `reward_term` registers it under its name, and
+TERM_NAMES (Table 2's columns) is the order of registration.  Continuous terms
+use the RBF kernel phi(x, xhat, alpha) = exp(alpha * |xhat - x|^2) with Table
+1's (negative) alpha: 1 at the reference, falling off with the squared error
+summed over the quantity's components.  A task evaluates the terms it names in
+one compiled call of those same functions (`term_table`); a test calls each
+one by name.  Table 2's rows are weights by term name (`weights_by_name`).
 """
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
-if TYPE_CHECKING:  # rewards need numpy and numba only; the state comes from skillswitch.sim
-    from skillswitch.sim.physics import RobotState
+from skillswitch.errors import SkillswitchError
+from skillswitch.robot.constants import NUM_JOINTS
+from skillswitch.sim.physics import RobotState
 
 # Table 1 shape parameters.
 ALPHA_ORIENTATION = -2.35
@@ -39,25 +41,42 @@ ALPHA_GOAL_HEADING = -2.35
 UPRIGHT_GRAVITY = np.array([0.0, 0.0, -1.0])
 _UPRIGHT_ROW = UPRIGHT_GRAVITY.reshape(1, 3)   # `_squared_distance`'s one-row reference
 
-# Table 2 columns, in order: the names of the single-skill reward components.
-TERM_NAMES = (
-    "orientation",     # w_phi
-    "height",          # w_h
-    "velocity",        # w_v
-    "torque",          # w_tau
-    "joint_velocity",  # w_qdot
-    "body_contact",    # w_bg
-    "foot_contact",    # w_fg
-    "foot_placement",  # w_pf
-    "swing_stance",    # w_hf
-    "yaw_rate",        # w_psidot
-    "reference_contact",  # w_f
-    "action_rate",     # not in Table 2 (weight 0 there): smooth actions, against 25 Hz contact chatter
-)
 
-# Table 2 rows.
-RECOVERY_WEIGHTS = dict(zip(TERM_NAMES, (0.189, 0.189, 0.114, 0.076, 0.076, 0.083, 0.083, 0.189, 0.000, 0.000, 0.000, 0.000)))
-GAIT_WEIGHTS = dict(zip(TERM_NAMES, (0.068, 0.068, 0.170, 0.017, 0.017, 0.048, 0.000, 0.034, 0.034, 0.068, 0.476, 0.000)))
+class TermReferences(NamedTuple):
+    """What a task gives its terms besides the state: the step's action, the references the state is
+    compared with, and which of a term's Table 1 variants the task uses."""
+
+    action: np.ndarray             # (N, 12) the action of this step
+    previous_action: np.ndarray    # (N, 12) the action of the step before
+    desired_contact: np.ndarray    # (N, 4) bool: the gait pattern's feet down
+    nominal_feet_base: np.ndarray  # (4, 3) the feet in the base frame in the nominal pose
+    target_velocity: np.ndarray    # (3,) m/s
+    yaw_rate_target: np.ndarray    # (N,) rad/s
+    height_target: float           # m, the trunk's
+    swing_height: float            # m, a moving foot's
+    speed_cap: float               # m/s, where the gallop's v_x^2 stops growing
+    velocity_alpha: float          # the velocity term's RBF alpha (Table 1: ALPHA_VELOCITY)
+    heading_frame: bool            # velocity in the heading frame (a turning robot), else the world frame
+    maximize_speed: bool           # the gallop's v_x^2 instead of tracking target_velocity
+    feet_under_trunk: bool         # foot placement: the gaits' mean foot under the trunk, else nominal_feet_base
+    track_contact: bool            # false (recovery): no contact pattern, the reference-contact term is 0
+    per_foot_contact: bool         # reference contact as the fraction of matching feet, not all four
+
+
+def term_references(num: int, **given) -> TermReferences:
+    """TermReferences of `num` robots: those `given` by name, the others those of a robot that holds
+    still (zero actions, velocities and yaw rate), its feet under the trunk, with no contact pattern.
+    A length not given is NaN, so that a term that reads it says so."""
+    unknown = sorted(set(given) - set(TermReferences._fields))
+    if unknown:
+        raise SkillswitchError(f"unknown term reference(s) {', '.join(unknown)}; valid: {', '.join(TermReferences._fields)}")
+    still = TermReferences(
+        action=np.zeros((num, NUM_JOINTS)), previous_action=np.zeros((num, NUM_JOINTS)),
+        desired_contact=np.zeros((num, 4), dtype=bool), nominal_feet_base=np.zeros((4, 3)),
+        target_velocity=np.zeros(3), yaw_rate_target=np.zeros(num), height_target=math.nan, swing_height=math.nan,
+        speed_cap=math.nan, velocity_alpha=ALPHA_VELOCITY, heading_frame=False, maximize_speed=False,
+        feet_under_trunk=True, track_contact=False, per_foot_contact=False)
+    return still._replace(**given)
 
 
 def squared_error(x, ref) -> np.ndarray:
@@ -72,31 +91,27 @@ def rbf(x, ref, alpha: float) -> np.ndarray:
     return np.exp(alpha * squared_error(x, ref))
 
 
-class RBFTerm:
-    """A continuous Table 1 term, defined by its squared error and its alpha: calling it gives
-    phi = exp(alpha * error(...))."""
-
-    def __init__(self, error, alpha: float):
-        self.error = error
-        self.alpha = alpha
-        self.__name__ = error.__name__
-        self.__doc__ = error.__doc__
-
-    def __call__(self, *args, **kwargs) -> np.ndarray:
-        return np.exp(self.alpha * self.error(*args, **kwargs))
-
-
-def rbf_term(alpha: float):
-    """Decorator: the squared-error function below is the RBF term of this alpha."""
-    return lambda error: RBFTerm(error, alpha)
-
-
 # ---------------------------------------------------------------- Table 1 terms
-# Each term's formula is a compiled kernel over the state's arrays (a loop over the N robots), and
-# the term by name reads those arrays from a RobotState.  The tasks evaluate all their terms in one
-# compiled call (`skill_terms`, `rest_terms`, below): at one robot a step's cost is its count of
-# numpy calls, not its floats.  Kernels that call each other live in this one file: numba's cache
-# notices a change of the file a kernel is in, not of the files its callees are in.
+# Each term is a compiled function of (s, r), a loop over the N robots, and `term_table` composes
+# them into one compiled call: at one robot a step's cost is its count of numpy calls, not its
+# floats.  Terms and the kernels they call live in this one file: numba's cache notices a change of
+# the file a kernel is in, not of the files its callees are in.
+TERMS: dict = {}   # term name -> its compiled function, in Table 2's column order
+
+
+def reward_term(formula):
+    """Decorator: compile `formula(s: RobotState, r: TermReferences) -> (N,)` and make it the reward
+    term named after it; Table 2's rows weight it by that name."""
+    term = njit(cache=True, inline="always")(formula)
+    TERMS[formula.__name__] = term
+    return term
+
+
+@njit(cache=True)
+def _rbf(error, alpha):
+    return np.exp(alpha * error)
+
+
 @njit(cache=True)
 def _squared_distance(x, ref):
     """|ref - x|^2 of each row of x (N, D), against ref's own row (ref (N, D)) or its one row (ref (1, D))."""
@@ -118,97 +133,92 @@ def _squared_norm(x):
     return _squared_distance(x, np.zeros((1, x.shape[1])))
 
 
-@njit(cache=True)
-def _orientation(gravity_base):
-    return _squared_distance(gravity_base, _UPRIGHT_ROW)
+@reward_term
+def orientation(s, r):
+    """w_phi: gravity in the base frame against straight down."""
+    return _rbf(_squared_distance(s.gravity_base, _UPRIGHT_ROW), ALPHA_ORIENTATION)
 
 
-@rbf_term(ALPHA_ORIENTATION)
-def orientation(s: RobotState) -> np.ndarray:
-    """Gravity vector in the base frame against straight down."""
-    return _orientation(s.gravity_base)
-
-
-@njit(cache=True)
-def _height(base_pos, target):
-    out = np.empty(base_pos.shape[0])
+@reward_term
+def height(s, r):
+    """w_h: trunk height against its target."""
+    base_pos = s.base_pos   # a field read once: each read of a record's array counts a reference
+    error = np.empty(base_pos.shape[0])
     for i in range(base_pos.shape[0]):
-        d = target - base_pos[i, 2]
-        out[i] = d * d
-    return out
+        d = r.height_target - base_pos[i, 2]
+        error[i] = d * d
+    return _rbf(error, ALPHA_HEIGHT)
 
 
-@rbf_term(ALPHA_HEIGHT)
-def height(s: RobotState, target: float) -> np.ndarray:
-    """Trunk height against its target."""
-    return _height(s.base_pos, float(target))
-
-
-@rbf_term(ALPHA_VELOCITY)
-def velocity_tracking(s: RobotState, target: np.ndarray, heading_frame: bool = False) -> np.ndarray:
-    """Base velocity against a target velocity (trot, pace, bound, recovery): in the world
-    frame (Table 1, the robot runs along +x) or, for a turning robot, the heading frame.  Its
-    alpha here is Table 1's; a task gives its own (`velocity_alpha`) to `skill_terms`."""
-    return _squared_distance(s.lin_vel_heading if heading_frame else s.lin_vel_world,
-                             np.asarray(target, dtype=float).reshape(1, -1))
-
-
-@njit(cache=True)
-def _velocity_maximizing(lin_vel, cap):
+@reward_term
+def velocity(s, r):
+    """w_v: base velocity against the target velocity (trot, pace, bound, recovery), in the world
+    frame (Table 1, the robot runs along +x) or, for a turning robot, the heading frame.  With
+    `maximize_speed`, Table 1's gallop case v_x^2, v_x clipped to [0, speed_cap]: the printed term
+    also pays for running backwards and grows without bound."""
+    lin_vel = s.lin_vel_heading if r.heading_frame else s.lin_vel_world
+    if not r.maximize_speed:
+        return _rbf(_squared_distance(lin_vel, r.target_velocity.reshape((1, r.target_velocity.shape[0]))),
+                    r.velocity_alpha)
     out = np.empty(lin_vel.shape[0])
     for i in range(lin_vel.shape[0]):
-        v_x = min(max(lin_vel[i, 0], 0.0), cap)
+        v_x = min(max(lin_vel[i, 0], 0.0), r.speed_cap)
         out[i] = v_x * v_x
     return out
 
 
-def velocity_maximizing(s: RobotState, cap: float, heading_frame: bool = False) -> np.ndarray:
-    """Table 1's gallop case v_x^2, with v_x clipped to [0, cap]: the printed term
-    also pays for running backwards and grows without bound.  v_x is the world
-    frame's (Table 1) or, for a turning robot, the heading frame's."""
-    return _velocity_maximizing(s.lin_vel_heading if heading_frame else s.lin_vel_world, float(cap))
+@reward_term
+def torque(s, r):
+    """w_tau: joint torques against none."""
+    return _rbf(_squared_norm(s.joint_torque), ALPHA_TORQUE)
 
 
-@rbf_term(ALPHA_TORQUE)
-def torque(s: RobotState) -> np.ndarray:
-    return _squared_norm(s.joint_torque)
+@reward_term
+def joint_velocity(s, r):
+    """w_qdot: joint velocities against none."""
+    return _rbf(_squared_norm(s.joint_vel), ALPHA_JOINT_VELOCITY)
 
 
-@rbf_term(ALPHA_JOINT_VELOCITY)
-def joint_velocity(s: RobotState) -> np.ndarray:
-    return _squared_norm(s.joint_vel)
-
-
-@njit(cache=True)
-def _body_contact(body_contact):
-    out = np.empty(body_contact.shape[0])
-    for i in range(body_contact.shape[0]):
-        out[i] = 0.0 if body_contact[i] else 1.0
+@reward_term
+def body_contact(s, r):
+    """w_bg: 1 while no non-foot part of the robot touches the floor."""
+    contact = s.body_contact
+    out = np.empty(contact.shape[0])
+    for i in range(contact.shape[0]):
+        out[i] = 0.0 if contact[i] else 1.0
     return out
 
 
-def body_contact(s: RobotState) -> np.ndarray:
-    """1 while no non-foot part of the robot touches the floor."""
-    return _body_contact(s.body_contact)
-
-
-@njit(cache=True)
-def _foot_contact(foot_contact):
-    out = np.zeros(foot_contact.shape[0])
-    for i in range(foot_contact.shape[0]):
-        for f in range(foot_contact.shape[1]):
-            if foot_contact[i, f]:
+@reward_term
+def foot_contact(s, r):
+    """w_fg: 1 while at least one foot touches the floor."""
+    contact = s.foot_contact
+    out = np.zeros(contact.shape[0])
+    for i in range(contact.shape[0]):
+        for f in range(contact.shape[1]):
+            if contact[i, f]:
                 out[i] = 1.0
     return out
 
 
-def foot_contact(s: RobotState) -> np.ndarray:
-    """1 while at least one foot touches the floor."""
-    return _foot_contact(s.foot_contact)
+@njit(cache=True)
+def _mean_foot_off_trunk(foot_pos, base_pos):
+    """|base - mean foot|^2 on the floor plane (x, y): with heights included the gaits' foot
+    placement would carry a constant standing-height offset."""
+    out = np.empty(foot_pos.shape[0])
+    for i in range(foot_pos.shape[0]):
+        total = 0.0
+        for a in range(2):
+            mean = (foot_pos[i, 0, a] + foot_pos[i, 1, a] + foot_pos[i, 2, a] + foot_pos[i, 3, a]) * 0.25
+            d = base_pos[i, a] - mean
+            total += d * d
+        out[i] = total
+    return out
 
 
 @njit(cache=True)
-def _foot_placement_recovery(foot_pos, base_pos, base_rot, nominal_feet_base):
+def _feet_off_nominal(foot_pos, base_pos, base_rot, nominal_feet_base):
+    """sum over feet of |nominal - foot|^2, the feet in the base frame."""
     out = np.empty(foot_pos.shape[0])
     for i in range(foot_pos.shape[0]):
         total = 0.0
@@ -223,70 +233,47 @@ def _foot_placement_recovery(foot_pos, base_pos, base_rot, nominal_feet_base):
     return out
 
 
-@rbf_term(ALPHA_FOOT_PLACEMENT)
-def foot_placement_recovery(s: RobotState, nominal_feet_base: np.ndarray) -> np.ndarray:
-    """Feet in the base frame against their nominal-pose positions (4, 3)."""
-    return _foot_placement_recovery(s.foot_pos, s.base_pos, s.base_rot, np.asarray(nominal_feet_base, dtype=float))
+@reward_term
+def foot_placement(s, r):
+    """w_pf: the gaits' mean foot position under the trunk, or (recovery, not `feet_under_trunk`) the
+    feet in the base frame against their nominal-pose positions."""
+    if r.feet_under_trunk:
+        return _rbf(_mean_foot_off_trunk(s.foot_pos, s.base_pos), ALPHA_FOOT_PLACEMENT)
+    return _rbf(_feet_off_nominal(s.foot_pos, s.base_pos, s.base_rot, r.nominal_feet_base), ALPHA_FOOT_PLACEMENT)
 
 
-@njit(cache=True)
-def _foot_placement_gait(foot_pos, base_pos):
-    out = np.empty(foot_pos.shape[0])
-    for i in range(foot_pos.shape[0]):
-        total = 0.0
-        for a in range(2):
-            mean = (foot_pos[i, 0, a] + foot_pos[i, 1, a] + foot_pos[i, 2, a] + foot_pos[i, 3, a]) * 0.25
-            d = base_pos[i, a] - mean
-            total += d * d
-        out[i] = total
-    return out
-
-
-@rbf_term(ALPHA_FOOT_PLACEMENT)
-def foot_placement_gait(s: RobotState) -> np.ndarray:
-    """Mean foot position under the trunk, on the floor plane (x, y): with
-    heights included the term would carry a constant standing-height offset."""
-    return _foot_placement_gait(s.foot_pos, s.base_pos)
-
-
-@njit(cache=True)
-def _swing_stance(foot_pos, foot_vel, swing_height):
-    out = np.empty(foot_pos.shape[0])
+@reward_term
+def swing_stance(s, r):
+    """w_hf: phi(h v, hhat v): a foot moving over the floor at speed v should be at the swing
+    height hhat; a foot at rest (stance) may be anywhere, so a slipping stance foot is penalised
+    too.  Summed over the four feet."""
+    foot_pos, foot_vel = s.foot_pos, s.foot_vel
+    error = np.empty(foot_pos.shape[0])
     for i in range(foot_pos.shape[0]):
         total = 0.0
         for f in range(foot_pos.shape[1]):
             speed = math.sqrt(foot_vel[i, f, 0] * foot_vel[i, f, 0] + foot_vel[i, f, 1] * foot_vel[i, f, 1])
-            e = (foot_pos[i, f, 2] - swing_height) * speed
+            e = (foot_pos[i, f, 2] - r.swing_height) * speed
             total += e * e
-        out[i] = total
-    return out
+        error[i] = total
+    return _rbf(error, ALPHA_SWING_STANCE)
 
 
-@rbf_term(ALPHA_SWING_STANCE)
-def swing_stance(s: RobotState, swing_height: float) -> np.ndarray:
-    """phi(h v, hhat v): a foot moving over the floor at speed v should be at the
-    swing height hhat; a foot at rest (stance) may be anywhere, so a slipping
-    stance foot is penalised too.  Summed over the four feet."""
-    return _swing_stance(s.foot_pos, s.foot_vel, float(swing_height))
-
-
-@njit(cache=True)
-def _yaw_rate(yaw_rate, target):
-    out = np.empty(yaw_rate.shape[0])
-    for i in range(yaw_rate.shape[0]):
-        d = target[i] - yaw_rate[i]
-        out[i] = d * d
-    return out
-
-
-@rbf_term(ALPHA_YAW_RATE)
-def yaw_rate(s: RobotState, target=0.0) -> np.ndarray:
-    """Yaw rate against its target: 0 (hold the heading, Table 1) or a commanded turn rate (N,)."""
-    return _yaw_rate(s.yaw_rate, np.broadcast_to(np.asarray(target, dtype=float), (s.num,)))
+@reward_term
+def yaw_rate(s, r):
+    """w_psidot: yaw rate against its target: 0 (hold the heading, Table 1) or a commanded turn rate."""
+    rate, target = s.yaw_rate, r.yaw_rate_target
+    error = np.empty(rate.shape[0])
+    for i in range(rate.shape[0]):
+        d = target[i] - rate[i]
+        error[i] = d * d
+    return _rbf(error, ALPHA_YAW_RATE)
 
 
 @njit(cache=True)
-def _reference_contact(contact, desired, per_foot):
+def contact_match(contact, desired, per_foot):
+    """1 where all feet of `contact` (N, F) match `desired` (N, F) (Table 1); with `per_foot`, the
+    fraction of feet that match (a denser variant)."""
     out = np.empty(contact.shape[0])
     for i in range(contact.shape[0]):
         matched = 0
@@ -297,90 +284,92 @@ def _reference_contact(contact, desired, per_foot):
     return out
 
 
-def reference_contact(contact: np.ndarray, desired: np.ndarray, per_foot: bool = False) -> np.ndarray:
-    """1 when all four feet match the desired contact pattern (Table 1); with
-    `per_foot`, the fraction of feet that match (a denser variant)."""
-    contact = np.asarray(contact, dtype=bool)
-    return _reference_contact(contact, np.broadcast_to(np.asarray(desired, dtype=bool), contact.shape), bool(per_foot))
+@reward_term
+def reference_contact(s, r):
+    """w_f: the feet against the gait's contact pattern (`contact_match`); 0 without one (recovery)."""
+    if not r.track_contact:
+        return np.zeros(s.foot_contact.shape[0])
+    return contact_match(s.foot_contact, r.desired_contact, r.per_foot_contact)
 
 
-@rbf_term(ALPHA_ACTION_RATE)
-def action_rate(action: np.ndarray, previous_action: np.ndarray) -> np.ndarray:
-    """phi(a_t, a_{t-1}): how little the policy's action changed since the last step."""
-    action = np.asarray(action)
-    return _squared_distance(action, np.broadcast_to(np.asarray(previous_action, dtype=float), action.shape))
+@reward_term
+def action_rate(s, r):
+    """Not in Table 2 (weight 0 there): phi(a_t, a_{t-1}), how little the policy's action changed
+    since the last step; smooth actions, against 25 Hz contact chatter."""
+    return _rbf(_squared_distance(r.action, r.previous_action), ALPHA_ACTION_RATE)
+
+
+TERM_NAMES = tuple(TERMS)   # Table 2's columns
 
 
 # ---------------------------------------------------------------- a task's terms in one call
-# the terms of the state alone, foot placement last (a task chooses its reference): r_e's terms
-# (tasks.goal) and the foot-contact term, `rest_terms`' rows
-REST_TERM_NAMES = ("orientation", "height", "torque", "joint_velocity", "swing_stance", "body_contact", "foot_contact",
-                   "foot_placement")
-# rows of `skill_terms`' table (numba reads these as constants)
-_REST_ROWS = np.arange(len(REST_TERM_NAMES))
-_REST_ROWS_OF_SKILL = np.array([TERM_NAMES.index(name) for name in REST_TERM_NAMES])
-_FOOT_PLACEMENT, _VELOCITY, _YAW_RATE, _REFERENCE_CONTACT, _ACTION_RATE = (
-    TERM_NAMES.index(name) for name in ("foot_placement", "velocity", "yaw_rate", "reference_contact", "action_rate"))
+def _fill_rows(terms: tuple):
+    """A compiled fill(out, slots, s, r, k) that writes the value of terms[j] into row slots[k + j] of
+    out, skipping those whose slot is -1: the terms called one after another, which numba compiles
+    into its caller as direct calls (a loop over a tuple of functions would call through pointers)."""
+    if not terms:
+        return njit(inline="always")(lambda out, slots, s, r, k: None)
+    first, rest = terms[0], _fill_rows(terms[1:])
+
+    @njit(inline="always")
+    def fill(out, slots, s, r, k):
+        if slots[k] >= 0:
+            out[slots[k]] = first(s, r)
+        rest(out, slots, s, r, k + 1)
+    return fill
+
+
+_FILL_ROWS = _fill_rows(tuple(TERMS.values()))
 
 
 @njit(cache=True)
-def _rbf(error, alpha):
-    return np.exp(alpha * error)
-
-
-@njit(cache=True)
-def _rest_terms_into(out, rows, gravity_base, base_pos, joint_torque, joint_vel, foot_pos, foot_vel, foot_contact,
-                     body_contact, height_target, swing_height):
-    """REST_TERM_NAMES' terms but the last (foot placement) into rows `rows[k]` of `out`."""
-    out[rows[0]] = _rbf(_orientation(gravity_base), ALPHA_ORIENTATION)
-    out[rows[1]] = _rbf(_height(base_pos, height_target), ALPHA_HEIGHT)
-    out[rows[2]] = _rbf(_squared_norm(joint_torque), ALPHA_TORQUE)
-    out[rows[3]] = _rbf(_squared_norm(joint_vel), ALPHA_JOINT_VELOCITY)
-    out[rows[4]] = _rbf(_swing_stance(foot_pos, foot_vel, swing_height), ALPHA_SWING_STANCE)
-    out[rows[5]] = _body_contact(body_contact)
-    out[rows[6]] = _foot_contact(foot_contact)
-
-
-@njit(cache=True)
-def rest_terms(gravity_base, base_pos, joint_torque, joint_vel, foot_pos, foot_vel, foot_contact, body_contact,
-               height_target, swing_height):
-    """(len(REST_TERM_NAMES), N), unweighted, in that order; the feet placed under the trunk (the gaits')."""
-    out = np.empty((len(REST_TERM_NAMES), base_pos.shape[0]))
-    _rest_terms_into(out, _REST_ROWS, gravity_base, base_pos, joint_torque, joint_vel, foot_pos, foot_vel, foot_contact,
-                     body_contact, height_target, swing_height)
-    out[-1] = _rbf(_foot_placement_gait(foot_pos, base_pos), ALPHA_FOOT_PLACEMENT)
+def _term_table(slots, state_fields, reference_fields):
+    """The table of `term_table`, from the fields of the state and of the references as plain tuples:
+    numba types a named tuple argument field by field in Python, a plain tuple in C."""
+    s = RobotState(*state_fields)
+    r = TermReferences(*reference_fields)
+    out = np.empty((np.count_nonzero(slots >= 0), s.base_pos.shape[0]))
+    _FILL_ROWS(out, slots, s, r, 0)
     return out
 
 
-@njit(cache=True)
-def skill_terms(gravity_base, base_pos, base_rot, lin_vel, joint_torque, joint_vel, foot_pos, foot_vel, foot_contact,
-                body_contact, yaw_rate, actions, previous_action, desired_contact, nominal_feet_base, target_velocity,
-                yaw_rate_target, height_target, swing_height, speed_cap, velocity_alpha, per_foot):
-    """(len(TERM_NAMES), N), unweighted, in TERM_NAMES' order: a single skill's terms.  `lin_vel` is the
-    velocity the task tracks (world or heading frame); `target_velocity` None: the gallop's
-    `velocity_maximizing`; `desired_contact` None (recovery): no reference contact (0);
-    `nominal_feet_base` None: the feet under the trunk (the gaits), else against those (recovery)."""
-    out = np.empty((len(TERM_NAMES), base_pos.shape[0]))
-    _rest_terms_into(out, _REST_ROWS_OF_SKILL, gravity_base, base_pos, joint_torque, joint_vel, foot_pos, foot_vel,
-                     foot_contact, body_contact, height_target, swing_height)
-    # numba compiles a branch on whether an argument is None only where that argument is the one used
-    if nominal_feet_base is None:
-        out[_FOOT_PLACEMENT] = _rbf(_foot_placement_gait(foot_pos, base_pos), ALPHA_FOOT_PLACEMENT)
-    else:
-        out[_FOOT_PLACEMENT] = _rbf(_foot_placement_recovery(foot_pos, base_pos, base_rot, nominal_feet_base),
-                                    ALPHA_FOOT_PLACEMENT)
-    if desired_contact is None:
-        out[_REFERENCE_CONTACT] = 0.0
-    else:
-        out[_REFERENCE_CONTACT] = _reference_contact(foot_contact, desired_contact, per_foot)
-    if target_velocity is None:
-        out[_VELOCITY] = _velocity_maximizing(lin_vel, speed_cap)
-    else:
-        out[_VELOCITY] = _rbf(_squared_distance(lin_vel, target_velocity.reshape((1, target_velocity.shape[0]))),
-                              velocity_alpha)
-    out[_YAW_RATE] = _rbf(_yaw_rate(yaw_rate, yaw_rate_target), ALPHA_YAW_RATE)
-    out[_ACTION_RATE] = _rbf(_squared_distance(actions, previous_action), ALPHA_ACTION_RATE)
-    return out
+def term_slots(names) -> np.ndarray:
+    """Which terms a table holds, and in which rows: for each of TERM_NAMES, its row among `names`
+    (-1: not evaluated).  Built once per task."""
+    names = tuple(names)
+    unknown = sorted(set(names) - set(TERM_NAMES))
+    if unknown:
+        raise SkillswitchError(f"unknown reward term(s) {', '.join(map(repr, unknown))}; valid terms: {', '.join(TERM_NAMES)}")
+    return np.array([names.index(name) if name in names else -1 for name in TERM_NAMES])
+
+
+def term_table(s: RobotState, r: TermReferences, slots: np.ndarray) -> np.ndarray:
+    """The unweighted terms that `slots` (`term_slots(names)`) names, of state s under references r, in
+    one compiled call of the terms: (len(names), N), rows in names' order."""
+    return _term_table(slots, tuple(s), tuple(r))
+
+
+def term_values(s: RobotState, r: TermReferences, names=TERM_NAMES) -> dict[str, np.ndarray]:
+    """The terms `names` by name, (N,) each, as a task's `term_table` computes them."""
+    names = tuple(names)
+    return dict(zip(names, term_table(s, r, term_slots(names))))
+
+
+# ---------------------------------------------------------------- Table 2
+def weights_by_name(**weights: float) -> dict[str, float]:
+    """A weight row by term name: every term of TERM_NAMES, 0 where not `weights`."""
+    unknown = sorted(set(weights) - set(TERM_NAMES))
+    if unknown:
+        raise SkillswitchError(f"weights for unknown reward term(s) {', '.join(map(repr, unknown))}; "
+                               f"valid terms: {', '.join(TERM_NAMES)}")
+    return {name: weights.get(name, 0.0) for name in TERM_NAMES}
+
+
+RECOVERY_WEIGHTS = weights_by_name(orientation=0.189, height=0.189, velocity=0.114, torque=0.076, joint_velocity=0.076,
+                                   body_contact=0.083, foot_contact=0.083, foot_placement=0.189)
+GAIT_WEIGHTS = weights_by_name(orientation=0.068, height=0.068, velocity=0.170, torque=0.017, joint_velocity=0.017,
+                               body_contact=0.048, foot_placement=0.034, swing_stance=0.034, yaw_rate=0.068,
+                               reference_contact=0.476)
 
 
 class WeightedSum:
@@ -391,7 +380,7 @@ class WeightedSum:
     def __init__(self, weights: dict[str, float], order: tuple[str, ...]):
         missing = sorted(name for name, w in weights.items() if w and name not in order)
         if missing:
-            raise KeyError(f"weighted terms {missing} are not among the table's rows {list(order)}")
+            raise SkillswitchError(f"weighted terms {missing} are not among the table's rows {list(order)}")
         self.vector = np.array([weights.get(name, 0.0) for name in order])
 
     def __call__(self, table: np.ndarray) -> np.ndarray:
@@ -399,6 +388,9 @@ class WeightedSum:
 
 
 # ---------------------------------------------------------------- goal tracking
+_UPRIGHT_SLOTS = term_slots(("height", "orientation"))   # r_g's r_hz and r_phi
+
+
 def goal_position(s: RobotState, goal_xy: np.ndarray) -> np.ndarray:
     """r_pg: horizontal distance to the goal."""
     return rbf(goal_xy, s.base_pos[:, :2], ALPHA_GOAL_POSITION)
@@ -438,4 +430,5 @@ def goal_tracking(s: RobotState, goal_xy: np.ndarray, height_target: float, spee
     velocity = goal_velocity(s, goal_xy, speed_cap, speed_power)
     total = 8.0 * goal_position(s, goal_xy) + 4.0 * (velocity / speed_cap ** speed_power if normalized else velocity) \
         + 4.0 * goal_heading(s, goal_xy)
-    return height(s, height_target) * orientation(s) * (total / 16.0 if normalized else total)
+    hz, phi = term_table(s, term_references(s.num, height_target=height_target), _UPRIGHT_SLOTS)
+    return hz * phi * (total / 16.0 if normalized else total)

@@ -189,7 +189,7 @@ def test_action_rate_term_scores_how_much_the_action_changed():
     task.reset([0])  # a new episode starts from the nominal pose's action
     rate = task.step(jump)[4]["reward_terms"]["action_rate"]
     assert rate[0] == pytest.approx(np.exp(-1.0 * 12 * 0.09)) and rate[1] == pytest.approx(1.0)
-    assert action_rate(jump, same).shape == (2,)
+    assert action_rate(task.sim.state, task.term_references(same)).shape == (2,)
 
 
 def test_previous_action_is_observed_last_when_asked():

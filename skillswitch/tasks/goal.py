@@ -58,6 +58,9 @@ SWITCH_PATTERNS = ("trot", "bound", "gallop")   # near, mid, far
 COMPONENTS = ("r_g", "r_e", "match_trot", "match_bound", "match_gallop", "match_stand", "fell")
 FALL_TILT_DEG = TaskConfig().fall_tilt_deg  # a fall means what it means in the single-skill tasks
 R_E_TERMS = ("orientation", "height", "torque", "joint_velocity", "body_contact", "foot_placement", "swing_stance")
+# the terms of `GoalTask.rest_terms`: r_e's and the foot-contact term, in the order r_e sums them in
+REST_TERMS = ("orientation", "height", "torque", "joint_velocity", "swing_stance", "body_contact", "foot_contact",
+              "foot_placement")
 
 
 def _is_rest_weights(x) -> bool:
@@ -257,7 +260,11 @@ class GoalTask:
         self.action_scale = np.tile(np.asarray(config.action_scale), 4)
         total = sum(config.rest_weights.values())
         self.rest_weights = {t: config.rest_weights[t] / total for t in R_E_TERMS}
-        self.rest_reward = rewards.WeightedSum(self.rest_weights, rewards.REST_TERM_NAMES)
+        self.rest_reward = rewards.WeightedSum(self.rest_weights, REST_TERMS)
+        self._rest_slots = rewards.term_slots(REST_TERMS)
+        # the gaits' variants of the terms (the feet under the trunk), at the config's references
+        self._rest_references = rewards.term_references(self.num, height_target=config.base_height_target,
+                                                        swing_height=config.foot_swing_height)
         self.goal_xy = np.zeros((self.num, 2))
         self.steps = np.zeros(self.num, dtype=np.int64)
         self.x1, self.x2 = config.x1, config.x2   # the thresholds training uses (the CMA-ES mean)
@@ -344,14 +351,12 @@ class GoalTask:
 
     # ---------------------------------------------------------------- stepping
     def rest_terms(self, s: RobotState) -> dict[str, np.ndarray]:
-        """r_e's terms by name (R_E_TERMS, and the foot-contact term), (N,) each."""
-        return dict(zip(rewards.REST_TERM_NAMES, self.rest_table(s)))
+        """r_e's terms by name (REST_TERMS: R_E_TERMS and the foot-contact term), (N,) each."""
+        return dict(zip(REST_TERMS, self.rest_table(s)))
 
     def rest_table(self, s: RobotState) -> np.ndarray:
-        """`rest_terms` as one (len(rewards.REST_TERM_NAMES), N) table, rows in that order."""
-        c = self.config
-        return rewards.rest_terms(s.gravity_base, s.base_pos, s.joint_torque, s.joint_vel, s.foot_pos, s.foot_vel,
-                                  s.foot_contact, s.body_contact, c.base_height_target, c.foot_swing_height)
+        """`rest_terms` as one (len(REST_TERMS), N) table, rows in that order."""
+        return rewards.term_table(s, self._rest_references, self._rest_slots)
 
     def components(self, s: RobotState, desired: dict[str, np.ndarray], fell: np.ndarray) -> dict[str, np.ndarray]:
         """The reward's components by name (COMPONENTS), (N,) each: r_g, r_e, the contact match
@@ -361,8 +366,8 @@ class GoalTask:
                                              c.normalized_goal_reward, c.goal_speed_power),
                "r_e": self.rest_reward(self.rest_table(s))}
         for name in SWITCH_PATTERNS:
-            out[f"match_{name}"] = rewards.reference_contact(s.foot_contact, desired[name])
-        out["match_stand"] = rewards.reference_contact(s.foot_contact, self._standing)
+            out[f"match_{name}"] = rewards.contact_match(s.foot_contact, desired[name], False)
+        out["match_stand"] = rewards.contact_match(s.foot_contact, self._standing, False)
         out["fell"] = fell.astype(float)
         return out
 

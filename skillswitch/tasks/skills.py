@@ -107,8 +107,10 @@ class SkillTask:
                        if config.push_force > 0 else None)
         self.desired_contact = np.zeros((self.num, 4), dtype=bool)
         self.reward = rewards.WeightedSum(config.weights, rewards.TERM_NAMES)
+        self._all_terms = rewards.term_slots(rewards.TERM_NAMES)
         # the yaw rate the yaw-rate term tracks: the turn command, else 0 (hold the heading)
         self._yaw_rate_target = self.yaw_rate_command if self.yaw_rate_command is not None else np.zeros(self.num)
+        self._zero_velocity = np.zeros(3)   # what the velocity term reads, unread, while it maximizes speed
         self._never = np.zeros(self.num, dtype=bool)
         self._never.setflags(write=False)
 
@@ -157,15 +159,20 @@ class SkillTask:
 
     def term_table(self, s: RobotState, actions: np.ndarray) -> np.ndarray:
         """`reward_terms` as one (len(TERM_NAMES), N) table, rows in TERM_NAMES' order."""
+        return rewards.term_table(s, self.term_references(actions), self._all_terms)
+
+    def term_references(self, actions: np.ndarray) -> rewards.TermReferences:
+        """What this task's terms compare state s with after `actions`: its Table 1 variants and references."""
         c = self.config
         gait = self.pattern is not None
-        tracked_velocity = s.lin_vel_heading if self.yaw_rate_command is not None else s.lin_vel_world
-        return rewards.skill_terms(
-            s.gravity_base, s.base_pos, s.base_rot, tracked_velocity, s.joint_torque, s.joint_vel, s.foot_pos,
-            s.foot_vel, s.foot_contact, s.body_contact, s.yaw_rate, actions, self.previous_action,
-            self.desired_contact if gait else None, None if gait else self.nominal_feet_base, self.target_velocity,
-            self._yaw_rate_target, c.base_height_target, c.foot_swing_height, c.speed_cap, c.velocity_alpha,
-            c.per_foot_contact_reward)
+        return rewards.TermReferences(
+            action=actions, previous_action=self.previous_action, desired_contact=self.desired_contact,
+            nominal_feet_base=self.nominal_feet_base,
+            target_velocity=self._zero_velocity if self.target_velocity is None else self.target_velocity,
+            yaw_rate_target=self._yaw_rate_target, height_target=c.base_height_target,
+            swing_height=c.foot_swing_height, speed_cap=c.speed_cap, velocity_alpha=c.velocity_alpha,
+            heading_frame=self.yaw_rate_command is not None, maximize_speed=self.target_velocity is None,
+            feet_under_trunk=gait, track_contact=gait, per_foot_contact=c.per_foot_contact_reward)
 
     def fallen(self, s: RobotState) -> np.ndarray:
         return is_fallen(s, self.cos_fall_tilt)
