@@ -37,7 +37,7 @@ demo: setup
 	if [ -f policies/multiskill/multiskill.json ]; then \
 	  $(BIN)/skillswitch eval multiskill --policy policies/multiskill --episodes 10 && \
 	  $(BIN)/skillswitch eval switching --policy policies --episodes 10 && \
-	  $(BIN)/skillswitch report all --policies policies --out report && \
+	  $(BIN)/skillswitch report --policies policies --out report && \
 	  echo "the report: report/index.html"; \
 	fi
 

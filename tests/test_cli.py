@@ -45,3 +45,31 @@ def test_unknown_task_is_one_error_line():
     out = run("bench", "env", "--task", "walk", "--seconds", "0.1")
     assert out.returncode == 2
     assert out.stderr.strip() == "skillswitch: error: unknown task 'walk'; valid tasks: recovery, trot, pace, bound, gallop, goal"
+
+
+def every_command():
+    from skillswitch.cli import build_parser
+    from skillswitch.cli.docs import commands
+
+    return list(commands(build_parser()))
+
+
+def test_every_command_has_help_and_every_option_a_help_text(capsys):
+    from skillswitch.cli import main
+    from skillswitch.cli.docs import arguments
+
+    for parser, help_text in every_command()[1:]:
+        assert help_text, parser.prog
+        assert all(a.help for a in arguments(parser)), parser.prog
+        with pytest.raises(SystemExit) as exit_:
+            main([*parser.prog.split()[1:], "--help"])
+        assert exit_.value.code == 0 and capsys.readouterr().out.startswith(f"usage: {parser.prog}")
+
+
+def test_docs_cli_md_is_the_parser_s_reference():
+    from pathlib import Path
+
+    from skillswitch.cli.docs import cli_reference
+
+    docs = Path(__file__).resolve().parents[1] / "docs" / "cli.md"
+    assert docs.read_text() == cli_reference(), "docs/cli.md is out of date: python -m skillswitch.cli.docs > docs/cli.md"

@@ -15,7 +15,7 @@ import pytest
 import yaml
 
 import skillswitch
-from skillswitch import jsonio
+from skillswitch import jsonio, runtime
 from skillswitch.cli import main
 from skillswitch.config import load_yaml
 from skillswitch.errors import SkillswitchError
@@ -61,10 +61,15 @@ def edited_policy(tmp_path, name, edit) -> str:
     (["eval", "trot", "--policy", "policies/trot", "--push", "5000"], "--push: must be a number in [0, 1000]"),
     (["eval", "trot", "--policy", "policies/trot", "--yaw-rate", "3"], "outside the turn commands"),
     (["eval", "trot", "--policy", "policies/trot", "--episodes", "0"], "--episodes: must be an integer >= 1"),
-    (["eval", "trot", "--policy", "policies/trot", "--x1", "1"], "--x1 applies to eval multiskill and eval switching"),
-    (["eval", "multiskill", "--policy", "policies/multiskill", "--yaw-rate", "1"], "--yaw-rate applies to single"),
+    (["eval", "trot", "--policy", "policies/trot", "--x1", "1"], "eval trot: error: unrecognized arguments: --x1 1"),
+    (["eval", "multiskill", "--policy", "policies/multiskill", "--yaw-rate", "1"],
+     "eval multiskill: error: unrecognized arguments: --yaw-rate 1"),
+    (["eval", "estimator", "--policy", "policies/estimator", "--push", "5"], "unrecognized arguments: --push 5"),
     (["eval", "multiskill", "--policy", "policies/multiskill", "--x2", "100"], "beyond the farthest goal"),
-    (["eval", "walk", "--policy", "policies/trot"], "unknown skill 'walk'"),
+    (["eval", "walk", "--policy", "policies/trot"], "argument POLICY: invalid choice: 'walk'"),
+    (["ship", "walk", "--run", "runs/x"], "argument KIND: invalid choice: 'walk'"),
+    (["eval", "trot", "--policy", "policies/trot", "--estimator", "policies/estimator"],
+     "--estimator applies with --velocity estimated only"),
     (["train", "trot", "--steps", "0"], "--steps: must be integer >= 1"),
 ])
 def test_bad_options_are_one_line_errors(capsys, monkeypatch, argv, says):
@@ -205,18 +210,18 @@ def shipped_copy(tmp_path) -> Path:
     return root
 
 
-def test_report_does_not_replace_an_expert_a_composite_depends_on(tmp_path, capsys):
-    from skillswitch.evaluate.report import skill_report
+def test_ship_does_not_replace_an_expert_a_composite_depends_on(tmp_path, capsys):
+    from skillswitch.ship import ship_policy
 
     shipped = shipped_copy(tmp_path)
     other = Path(edited_policy(tmp_path, "retrained", lambda a: a.update(b0=a["b0"] + 0.01)))
     before = (shipped / "trot" / "policy.npz").read_bytes()
-    err = one_line_error(capsys, ["report", "trot", "--run", str(other), "--out", str(shipped / "trot")])
+    err = one_line_error(capsys, ["ship", "trot", "--run", str(other), "--out", str(shipped / "trot")])
     assert "already holds another policy" in err and "multiskill depends on it" in err and "--force" in err
     assert (shipped / "trot" / "policy.npz").read_bytes() == before
     load_multiskill(shipped / "multiskill")   # still loads
     # the same policy again is no replacement
-    skill_report("trot", shipped / "trot", shipped / "trot", episodes=1, video_s=0.2)
+    ship_policy("trot", shipped / "trot", shipped / "trot", episodes=1, video_s=0.2)
 
 
 @pytest.mark.parametrize("edit", ["policy.json", "policy.npz"])
@@ -297,9 +302,35 @@ def test_render_modes_are_validated(monkeypatch):
         skillswitch.make("trot", render_mode="human")
 
 
-def test_rendering_finds_a_headless_backend_by_itself():
+PROCESS_SETTINGS = ("OPENBLAS_NUM_THREADS", "XLA_FLAGS", "MUJOCO_GL", "JAX_COMPILATION_CACHE_DIR")
+
+
+def test_importing_skillswitch_changes_nothing_in_the_process():
+    environment = {k: v for k, v in os.environ.items() if k not in (*PROCESS_SETTINGS, "DISPLAY", "WAYLAND_DISPLAY")}
+    code = ("import os, sys, skillswitch, skillswitch.cli; "
+            f"print([k for k in {PROCESS_SETTINGS!r} if k in os.environ], "
+            "[m for m in ('numpy', 'mujoco', 'jax') if m in sys.modules])")
+    out = subprocess.run([sys.executable, "-c", code], env=environment, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["[]", "[]"]
+
+
+def test_the_entry_points_settings_give_the_trainer_its_acting_device():
+    environment = {k: v for k, v in os.environ.items() if k not in PROCESS_SETTINGS}
+    code = ("from skillswitch import runtime; runtime.configure(); import os, jax; "
+            "print(len(jax.devices()), os.environ['OPENBLAS_NUM_THREADS'])")
+    out = subprocess.run([sys.executable, "-c", code], env=environment, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == [str(runtime.XLA_HOST_DEVICES), "1"]
+    import jax
+
+    assert len(jax.devices()) == runtime.XLA_HOST_DEVICES   # this process: tests/conftest.py configured it
+
+
+def test_rendering_finds_a_headless_backend_with_the_entry_points_settings():
     environment = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "DISPLAY", "WAYLAND_DISPLAY")}
-    code = ("import skillswitch; env = skillswitch.make('trot', render_mode='rgb_array'); env.reset(seed=0); "
+    code = ("from skillswitch import runtime; runtime.configure(); import skillswitch; "
+            "env = skillswitch.make('trot', render_mode='rgb_array'); env.reset(seed=0); "
             "frame = env.render(); print(frame.shape, int(frame.std() > 1))")
     out = subprocess.run([sys.executable, "-c", code], env=environment, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr

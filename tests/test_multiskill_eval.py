@@ -225,8 +225,8 @@ def test_report_multiskill_ships_a_folder(policies_dir, tmp_path):
         {"generation": g, "x1": 2.0, "x2": 5.0, "best_cost": -2.0, "generation_best_cost": -2.0, "candidates": candidates}
         for g in (1, 2)]}))
     out = policies_dir / "shipped"
-    code = ("import sys; from skillswitch.evaluate.multiskill import multiskill_report; "
-            "multiskill_report(sys.argv[1], sys.argv[2], episodes=1, showcase_s=1.0, video_size=(160, 120), episode_steps=20)")
+    code = ("import sys; from skillswitch.ship import ship_policy; ship_policy('multiskill', sys.argv[1], sys.argv[2], "
+            "episodes=1, showcase_s=1.0, video_size=(160, 120), episode_steps=20)")
     done = subprocess.run([sys.executable, "-c", code, str(run), str(out)], capture_output=True, text=True,
                           env={**os.environ, "MUJOCO_GL": "egl"}, timeout=300)
     assert done.returncode == 0, done.stderr
@@ -239,19 +239,20 @@ def test_report_multiskill_ships_a_folder(policies_dir, tmp_path):
     assert EVAL_KEYS <= set(json.loads((out / "eval.json").read_text()))
 
 
-def test_report_multiskill_cli_dispatches_to_the_multiskill_report(monkeypatch):
-    import skillswitch.evaluate.multiskill as multiskill
+def test_ship_multiskill_cli_dispatches_to_ship_policy(monkeypatch):
+    import skillswitch.ship as ship
 
     monkeypatch.setenv("MUJOCO_GL", "egl")  # the command sets it; keep it from outliving the test
     calls = []
-    monkeypatch.setattr(multiskill, "multiskill_report", lambda run, out, episodes, force: calls.append((run, out, episodes)) or {})
-    assert main(["report", "multiskill", "--run", "runs/ms", "--episodes", "3"]) == 0
-    assert calls == [("runs/ms", "policies/multiskill", 3)]
+    monkeypatch.setattr(ship, "ship_policy", lambda kind, run, out, episodes, force, showcase_s:
+                        calls.append((kind, run, out, episodes)) or {})
+    assert main(["ship", "multiskill", "--run", "runs/ms", "--episodes", "3"]) == 0
+    assert calls == [("multiskill", "runs/ms", "policies/multiskill", 3)]
 
 
-def test_report_multiskill_needs_a_multiskill_run(monkeypatch, tmp_path, capsys):
+def test_ship_multiskill_needs_a_multiskill_run(monkeypatch, tmp_path, capsys):
     monkeypatch.setenv("MUJOCO_GL", "egl")
-    assert main(["report", "multiskill", "--run", str(tmp_path), "--out", str(tmp_path / "out")]) == 2
+    assert main(["ship", "multiskill", "--run", str(tmp_path), "--out", str(tmp_path / "out")]) == 2
     assert "no multi-skill run" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
     assert main(["eval", "switching", "--policy", str(policies_dir), "--x1", "6"]) == 2   # x1 past the default x2

@@ -110,7 +110,7 @@ def test_ship_copies_a_finished_run_into_policies_each_policy_naming_the_run(fin
     (dest / "trot" / "stale.txt").write_text("from another run")
     (dest / "notes").mkdir()
     (dest / "notes" / "keep.txt").write_text("not a policy of the run")
-    assert main(["ship", "--run", str(out), "--to", str(dest)]) == 0
+    assert main(["ship", "pipeline", "--run", str(out), "--out", str(dest)]) == 0
     assert "wrote" in capsys.readouterr().out
     for name, metadata in [*((n, "policy.json") for n in EXPERTS), ("multiskill", "multiskill.json"),
                            ("estimator", "estimator.json")]:
@@ -133,7 +133,7 @@ def test_ship_copies_a_finished_run_into_policies_each_policy_naming_the_run(fin
     (half / "pipeline.json").write_text(json.dumps(cut))
     before = sorted(str(p) for p in dest.rglob("*"))
     for run, match in [(half, "is not finished: estimator \\(running\\)"), (tmp_path / "nowhere", "does not exist")]:
-        assert main(["ship", "--run", str(run), "--to", str(dest)]) == 2
+        assert main(["ship", "pipeline", "--run", str(run), "--out", str(dest)]) == 2
         err = capsys.readouterr().err
         assert re.search(match, err) and err.count("\n") == 1, err
     assert sorted(str(p) for p in dest.rglob("*")) == before

@@ -1,4 +1,4 @@
-"""`skillswitch report all`: the page builds from the shipped policies, and a real browser
+"""`skillswitch report`: the page builds from the shipped policies, and a real browser
 (Debian's chromium, headless) loads every image and video it shows and draws a page that is
 not blank."""
 import json
@@ -59,7 +59,7 @@ def sources(page: Path) -> _Sources:
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
     out = tmp_path_factory.mktemp("report")
-    done = subprocess.run([sys.executable, "-m", "skillswitch.cli", "report", "all", "--quick", "--quiet",
+    done = subprocess.run([sys.executable, "-m", "skillswitch.cli", "report", "--quick", "--quiet",
                            "--policies", str(SHIPPED), "--out", str(out)], capture_output=True, text=True,
                           env={**os.environ, "MUJOCO_GL": "egl"}, timeout=300)
     assert done.returncode == 0, done.stderr
@@ -132,14 +132,19 @@ def test_the_probe_sees_a_missing_image_and_a_missing_video(report, tmp_path):
     assert image["width"] == 0 and (video["error"] is not None or video["readyState"] == 0)
 
 
-def test_report_options_of_the_other_form_and_a_folder_without_policies_are_one_line_errors(tmp_path, capsys):
+def test_options_of_another_command_and_a_folder_without_policies_are_one_line_errors(tmp_path, capsys):
     from skillswitch.cli import main
 
-    for argv, message in ((["report", "all", "--run", "runs/x"], "--run applies to report SKILL only"),
-                          (["report", "trot", "--run", "runs/x", "--seed", "3"], "--seed applies to report all only"),
-                          (["report", "trot"], "report trot needs --run DIR"),
-                          (["report", "all", "--policies", str(tmp_path), "--quiet"], "must hold the five experts")):
-        assert main(argv) == 2
+    for argv, message in ((["report", "--run", "runs/x"], "skillswitch report: error: unrecognized arguments: --run"),
+                          (["ship", "trot", "--run", "runs/x", "--seed", "3"],
+                           "skillswitch ship trot: error: unrecognized arguments: --seed 3"),
+                          (["ship", "trot"], "the following arguments are required: --run"),
+                          (["report", "--policies", str(tmp_path), "--quiet"], "must hold the five experts")):
+        try:
+            code = main(argv)
+        except SystemExit as exit_:   # argparse's usage errors
+            code = exit_.code
+        assert code == 2
         err = capsys.readouterr().err.strip()
         assert message in err and "\n" not in err, err
     assert list(tmp_path.iterdir()) == []   # a refused folder gets nothing written into it

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import argparse
 
-from skillswitch.cli.common import paragraphs, print_result
+from skillswitch.cli.common import add_command, print_result
 
 
 def add_commands(sub) -> None:
@@ -11,18 +11,16 @@ def add_commands(sub) -> None:
     from skillswitch.learn.executors import EXECUTORS
     from skillswitch.pipeline import PipelineConfig
 
-    p = sub.add_parser(
-        "pipeline", help="retrain every policy from scratch: experts, composite with CMA-ES, estimator, reports",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        description=paragraphs(
-            "Stages: expert/recovery, expert/trot, expert/pace, expert/bound, expert/gallop (train + ship SKILL "
-            "into DIR/policies), multiskill (train-multiskill on DIR/policies + ship multiskill), estimator "
-            "(train-estimator on DIR/policies + ship estimator), report (report into DIR/report).",
-            "DIR/pipeline.json records the run: its commit, config hash, start, and per stage its status, config "
-            "hash, init_from, env steps, updates and wall-clock.  kill -9 at any moment and --resume continues: a "
-            "finished stage is never retrained; one whose recipe changed is retrained with everything downstream "
-            "(announced on one line; its old outputs are moved to DIR/superseded/).  `skillswitch ship pipeline --run DIR` "
-            "then ships the finished run into policies/."),
+    p = add_command(
+        sub, "pipeline", "retrain every policy from scratch: experts, composite with CMA-ES, estimator, reports",
+        "Stages: expert/recovery, expert/trot, expert/pace, expert/bound, expert/gallop (train + ship SKILL "
+        "into DIR/policies), multiskill (train-multiskill on DIR/policies + ship multiskill), estimator "
+        "(train-estimator on DIR/policies + ship estimator), report (report into DIR/report).",
+        "DIR/pipeline.json records the run: its commit, config hash, start, and per stage its status, config "
+        "hash, init_from, env steps, updates and wall-clock.  kill -9 at any moment and --resume continues: a "
+        "finished stage is never retrained; one whose recipe changed is retrained with everything downstream "
+        "(announced on one line; its old outputs are moved to DIR/superseded/).  `skillswitch ship pipeline --run DIR` "
+        "then ships the finished run into policies/.",
         epilog="config file keys (paths relative to the config file):\n" + describe(PipelineConfig))
     p.add_argument("--out", required=True, help="the run's directory, e.g. runs/pipeline")
     p.add_argument("--config", help="pipeline YAML (default: skillswitch/configs/pipeline.yaml's defaults, recipes in skillswitch/configs/)")

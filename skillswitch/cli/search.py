@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 from functools import partial
 
-from skillswitch.cli.common import config_option, integer, objective_option, paragraphs, print_result
+from skillswitch.cli.common import add_command, config_option, integer, objective_option, print_result
 from skillswitch.errors import SkillswitchError
 
 
@@ -18,17 +18,15 @@ def add_sweep_thresholds(sub) -> None:
     from skillswitch.learn.executors import EXECUTORS
     from skillswitch.tasks.objectives import OBJECTIVES
 
-    sweep = sub.add_parser(
-        "sweep-thresholds", help="the objective landscape of a composite over switch distances (x1, x2)",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        description=paragraphs(
-            "Every cell runs the same deterministic goal episodes (one seed: the same goals and starts) with the "
-            "composite's gating network told the cell's switch distances (it must observe them: "
-            "goal.observe_thresholds). Per cell: the objective's per-episode mean, its paired standard error against "
-            "the reference cell (the standard error of the per-episode difference), goal reach and fall rates, and "
-            "band_follow (per band, the fraction of its steps whose largest gating weight is the band's expert: "
-            "trot near, bound mid, gallop far).",
-            "objectives: " + "; ".join(f"{o.name}: {o.help}" for o in OBJECTIVES.values())))
+    sweep = add_command(
+        sub, "sweep-thresholds", "the objective landscape of a composite over switch distances (x1, x2)",
+        "Every cell runs the same deterministic goal episodes (one seed: the same goals and starts) with the "
+        "composite's gating network told the cell's switch distances (it must observe them: "
+        "goal.observe_thresholds). Per cell: the objective's per-episode mean, its paired standard error against "
+        "the reference cell (the standard error of the per-episode difference), goal reach and fall rates, and "
+        "band_follow (per band, the fraction of its steps whose largest gating weight is the band's expert: "
+        "trot near, bound mid, gallop far).",
+        "objectives: " + "; ".join(f"{o.name}: {o.help}" for o in OBJECTIVES.values()))
     sweep.add_argument("--policy", required=True, help="the composite's folder (gating.npz + multiskill.json)")
     sweep.add_argument("--x1", metavar="A:B:N", help="grid: N values of x1 from A to B m (inclusive)")
     sweep.add_argument("--x2", metavar="C:D:M", help="grid: M values of x2 from C to D m; cells with x1 >= x2 are left out")
@@ -83,19 +81,17 @@ def add_discover_thresholds(sub) -> None:
     from skillswitch.config import describe
     from skillswitch.learn.switch_config import SwitchSearchConfig
 
-    discover = sub.add_parser(
-        "discover-thresholds", help="CMA-ES over the switch distances of a trained composite, the policy fixed",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        description=paragraphs(
-            "For a composite whose gating network observes its switch distances: CMA-ES over (x1, x2), each "
-            "candidate scored by the composite told its thresholds on --eval-episodes episodes of the training task "
-            "that every candidate of a generation shares (switch.candidate_fitness rollout; with fixed_episodes: true "
-            "in --config, every generation the same episodes), on an objective of sweep-thresholds. The policy does "
-            "not change, so the fitness differences are the thresholds' alone. It stops after --generations, or "
-            "sooner once both thresholds' standard deviations are below --stop-std. "
-            "Writes OUT/cma_history.json after every generation (rerun the same command to continue) and "
-            "OUT/cma_es.png; `sweep-thresholds --policy` on a copy of the composite with the found thresholds, "
-            "or `eval multiskill --x1 --x2`, checks the result on other episodes."),
+    discover = add_command(
+        sub, "discover-thresholds", "CMA-ES over the switch distances of a trained composite, the policy fixed",
+        "For a composite whose gating network observes its switch distances: CMA-ES over (x1, x2), each "
+        "candidate scored by the composite told its thresholds on --eval-episodes episodes of the training task "
+        "that every candidate of a generation shares (switch.candidate_fitness rollout; with fixed_episodes: true "
+        "in --config, every generation the same episodes), on an objective of sweep-thresholds. The policy does "
+        "not change, so the fitness differences are the thresholds' alone. It stops after --generations, or "
+        "sooner once both thresholds' standard deviations are below --stop-std. "
+        "Writes OUT/cma_history.json after every generation (rerun the same command to continue) and "
+        "OUT/cma_es.png; `sweep-thresholds --policy` on a copy of the composite with the found thresholds, "
+        "or `eval multiskill --x1 --x2`, checks the result on other episodes.",
         epilog="config file keys (the switch section of a multi-skill run config):\n" + describe(SwitchSearchConfig))
     discover.add_argument("--policy", required=True, help="the composite's folder (gating.npz + multiskill.json)")
     discover.add_argument("--config", help="YAML of switch-search keys (population, sigma0, x0, bounds, seed, ...)")

@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from skillswitch.cli.common import (add_command, integer, json_option, number, paragraphs, print_result, quiet_option, size,
-                                    subcommands)
+from skillswitch.cli.common import (add_command, integer, json_option, number, paragraphs, print_result,
+                                    quiet_option, size, subcommands)
 from skillswitch.errors import SkillswitchError
 
 
@@ -65,21 +65,19 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 def add_energetics(sub) -> None:
     """`skillswitch energetics` and its options."""
-    energy = sub.add_parser(
-        "energetics", help="each gait's cost of transport against speed, and the composite's speed at its switches",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        description=paragraphs(
-            "Deterministic episodes of each gait expert (half calm, half under 50 N pushes), cut into 1 s windows: "
-            "per window the speed and the mechanical cost of transport (joint work / (m g path)); per 0.1 m/s bin the "
-            "median. Where two gaits' curves cross is where an energy-minimising animal would switch (Hoyt and Taylor "
-            "1981). With a composite in POLICY/multiskill, also its forward speed against the distance to the goal, "
-            "so its switch distances read as speeds."))
+    energy = add_command(
+        sub, "energetics", "each gait's cost of transport against speed, and the composite's speed at its switches",
+        "Deterministic episodes of each gait expert (half calm, half under 50 N pushes), cut into 1 s windows: "
+        "per window the speed and the mechanical cost of transport (joint work / (m g path)); per 0.1 m/s bin the "
+        "median. Where two gaits' curves cross is where an energy-minimising animal would switch (Hoyt and Taylor "
+        "1981). With a composite in POLICY/multiskill, also its forward speed against the distance to the goal, "
+        "so its switch distances read as speeds.")
     energy.add_argument("--policy", required=True, help="folder holding trot/, pace/, bound/, gallop/ (and multiskill/)")
     energy.add_argument("--episodes", type=integer(2), default=10, help="episodes per gait and for the composite (default: 10)")
     energy.add_argument("--seed", type=integer(0), default=1_000_000, help="episode seed (default: 1000000)")
     energy.add_argument("--out", default="energetics", help="folder for energetics.json and energetics.png (default: energetics)")
-    energy.add_argument("--json", action="store_true", help="print one JSON object")
-    energy.add_argument("--quiet", action="store_true", help="no progress bar")
+    json_option(energy)
+    quiet_option(energy)
     energy.set_defaults(func=_cmd_energetics)
 
 
@@ -110,19 +108,18 @@ def _cmd_energetics(args: argparse.Namespace) -> int:
 
 def add_play(sub) -> None:
     """`skillswitch play` and its options."""
-    play = sub.add_parser("play", help="steer the composite: move its goal with the arrow keys in the MuJoCo viewer, "
-                                       "or film a scripted session headless",
-                          formatter_class=argparse.RawDescriptionHelpFormatter,
-                          description=paragraphs(
-                              "One robot runs the composite towards a goal held a set distance away in a set compass "
-                              "direction (a red ball). Up / down: the goal 1 m further / nearer (0 to 15 m; the gait "
-                              "follows the distance band: trot near, bound in the middle, gallop far; at 0 m it "
-                              "stands); left / right: the direction 30 deg to the left / right.",
-                              "Without --record it opens the MuJoCo viewer (needs a display) and runs in real time "
-                              "until the window closes or --seconds pass. With --record FILE.mp4 it runs headless, "
-                              "pressing --script's keys."),
-                          epilog=paragraphs("script file: one press a line, 'TIME_S KEY' (KEY: up, down, left, right), "
-                                             "'#' starts a comment; e.g. '2.0 up' presses up at 2 s."))
+    play = add_command(
+        sub, "play", "steer the composite: move its goal with the arrow keys in the MuJoCo viewer, "
+        "or film a scripted session headless",
+        "One robot runs the composite towards a goal held a set distance away in a set compass "
+        "direction (a red ball). Up / down: the goal 1 m further / nearer (0 to 15 m; the gait "
+        "follows the distance band: trot near, bound in the middle, gallop far; at 0 m it "
+        "stands); left / right: the direction 30 deg to the left / right.",
+        "Without --record it opens the MuJoCo viewer (needs a display) and runs in real time "
+        "until the window closes or --seconds pass. With --record FILE.mp4 it runs headless, "
+        "pressing --script's keys.",
+        epilog=paragraphs("script file: one press a line, 'TIME_S KEY' (KEY: up, down, left, right), "
+        "'#' starts a comment; e.g. '2.0 up' presses up at 2 s."))
     play.add_argument("--policy", required=True, help="the composite's folder (gating.npz, multiskill.json), e.g. "
                                                       "policies/multiskill")
     play.add_argument("--script", help="key presses at given times (see below); in the viewer too, beside your own")
@@ -163,13 +160,13 @@ def add_export(sub) -> None:
     """`skillswitch export` and its options."""
     from skillswitch.policies.onnx_export import FORMATS
 
-    exp = sub.add_parser("export", help="write a saved expert, composite or velocity estimator as one ONNX graph",
-                         description=paragraphs(
-                             "An expert (policy.json): obs -> action, mean, log_std. A composite (multiskill.json): one "
-                             "graph of the gating network, the five experts and their MCP product: obs -> action, mean, "
-                             "log_std, weights. An estimator (estimator.json): x -> velocity. The model's metadata_props "
-                             "hold the observation layout, action scale, nominal pose, control rate and expert hashes "
-                             "(JSON values). Needs the onnx package (pip install 'skillswitch[export]')."))
+    exp = add_command(
+        sub, "export", "write a saved expert, composite or velocity estimator as one ONNX graph",
+        "An expert (policy.json): obs -> action, mean, log_std. A composite (multiskill.json): one "
+        "graph of the gating network, the five experts and their MCP product: obs -> action, mean, "
+        "log_std, weights. An estimator (estimator.json): x -> velocity. The model's metadata_props "
+        "hold the observation layout, action scale, nominal pose, control rate and expert hashes "
+        "(JSON values). Needs the onnx package (pip install 'skillswitch[export]').")
     exp.add_argument("--policy", required=True, help="the folder of the expert, composite or estimator")
     exp.add_argument("--format", choices=FORMATS, default="onnx", help="output format (default: onnx)")
     exp.add_argument("--out", metavar="FILE", help="output file (default: POLICY/policy.onnx, multiskill.onnx or "

@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from skillswitch.cli.common import RUNS, config_option, paragraphs, print_result
+from skillswitch.cli.common import RUNS, add_command, config_option, print_result
 from skillswitch.config import recipe
 from skillswitch.errors import SkillswitchError
 
@@ -49,19 +49,18 @@ def add_train(sub) -> None:
     from skillswitch.learn.train import TrainConfig
     from skillswitch.tasks.config import TaskConfig
 
-    train = sub.add_parser("train", help="train one single skill with SAC, or several at once in one process",
-                           formatter_class=argparse.RawDescriptionHelpFormatter,
-                           description=paragraphs(
-                               "Train SKILL with SAC. The run directory gets config.yaml, TensorBoard logs (tb/), "
-                               "metrics.jsonl, atomic checkpoints every epoch (checkpoint/) and the exported policy "
-                               "(policy.npz + policy.json).",
-                               "Several skills (e.g. `train recovery trot pace bound gallop --out DIR`) train in one "
-                               "process, an epoch of each in turn, each into DIR/SKILL with its own config, curves and "
-                               "checkpoints, from --config-dir/SKILL.yaml (default: the shipped recipes in skillswitch/configs/); "
-                               "--resume continues every run that has a checkpoint and starts the others."),
-                           epilog="config file sections and keys:\n train:\n" + describe(TrainConfig)
-                                  + "\n task:\n" + describe(TaskConfig)
-                                  + "\n sac:\n" + describe(SACConfig))
+    train = add_command(
+        sub, "train", "train one single skill with SAC, or several at once in one process",
+        "Train SKILL with SAC. The run directory gets config.yaml, TensorBoard logs (tb/), "
+        "metrics.jsonl, atomic checkpoints every epoch (checkpoint/) and the exported policy "
+        "(policy.npz + policy.json).",
+        "Several skills (e.g. `train recovery trot pace bound gallop --out DIR`) train in one "
+        "process, an epoch of each in turn, each into DIR/SKILL with its own config, curves and "
+        "checkpoints, from --config-dir/SKILL.yaml (default: the shipped recipes in skillswitch/configs/); "
+        "--resume continues every run that has a checkpoint and starts the others.",
+        epilog="config file sections and keys:\n train:\n" + describe(TrainConfig)
+               + "\n task:\n" + describe(TaskConfig)
+               + "\n sac:\n" + describe(SACConfig))
     train.add_argument("skill", nargs="+", help="recovery, trot, pace, bound or gallop; several: one run of each")
     train.add_argument("--config", help="YAML run config with sections train, task, sac (see skillswitch/configs/); one skill only")
     train.add_argument("--config-dir", metavar="DIR", help="several skills: the folder of their run configs, "
@@ -107,23 +106,21 @@ def add_train_multiskill(sub) -> None:
     from skillswitch.learn.train import TrainConfig
     from skillswitch.tasks.goal import GoalConfig
 
-    multi = sub.add_parser(
-        "train-multiskill", help="train the gating network over five frozen experts, with CMA-ES on the switch distances",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        description=paragraphs(
-            "SAC on the goal task trains the gating network of the composite policy (MCP over the five frozen experts "
-            "in --experts).  With switch.schedule after_training (skillswitch/configs/multiskill.yaml) every training episode "
-            "draws its own switch distances, and CMA-ES then searches (x1, x2) once on the trained composite, its "
-            "policy fixed, until switch.stop_std or switch.generations (resumable from cma_history.json).  With "
-            "during_training (the paper's), every switch.rl_iterations_per_generation epochs one CMA-ES generation scores candidate "
-            "switch distances (x1, x2) on switch.fitness (an objective of sweep-thresholds), either by branching the "
-            "learner, training it on replay batches relabelled for the candidate and evaluating the branch "
-            "(switch.candidate_fitness branch_and_train, the paper's) or, for a gating network that observes its "
-            "thresholds, by rolling out the current policy told the candidate's (rollout); training goes on with the "
-            "generation's thresholds.",
-            "The run directory gets config.yaml (with the experts' hashes), tb/, metrics.jsonl (including the expert "
-            "weights and the CMA-ES progress), checkpoint/, cma_history.json and the exported composite "
-            "(gating.npz + multiskill.json)."),
+    multi = add_command(
+        sub, "train-multiskill", "train the gating network over five frozen experts, with CMA-ES on the switch distances",
+        "SAC on the goal task trains the gating network of the composite policy (MCP over the five frozen experts "
+        "in --experts).  With switch.schedule after_training (skillswitch/configs/multiskill.yaml) every training episode "
+        "draws its own switch distances, and CMA-ES then searches (x1, x2) once on the trained composite, its "
+        "policy fixed, until switch.stop_std or switch.generations (resumable from cma_history.json).  With "
+        "during_training (the paper's), every switch.rl_iterations_per_generation epochs one CMA-ES generation scores candidate "
+        "switch distances (x1, x2) on switch.fitness (an objective of sweep-thresholds), either by branching the "
+        "learner, training it on replay batches relabelled for the candidate and evaluating the branch "
+        "(switch.candidate_fitness branch_and_train, the paper's) or, for a gating network that observes its "
+        "thresholds, by rolling out the current policy told the candidate's (rollout); training goes on with the "
+        "generation's thresholds.",
+        "The run directory gets config.yaml (with the experts' hashes), tb/, metrics.jsonl (including the expert "
+        "weights and the CMA-ES progress), checkpoint/, cma_history.json and the exported composite "
+        "(gating.npz + multiskill.json).",
         epilog="config file sections and keys:\n train:\n" + describe(TrainConfig)
                + "\n goal (x1, x2 start at switch.x0; clocks come from the experts):\n" + describe(GoalConfig)
                + "\n composite:\n" + describe(CompositeConfig)
@@ -169,17 +166,15 @@ def add_train_estimator(sub) -> None:
     from skillswitch.learn.estimator import EstimatorConfig
     from skillswitch.tasks.sensors import SensorConfig
 
-    est = sub.add_parser(
-        "train-estimator", help="collect (measured history, true velocity) pairs with the shipped policies and train "
-                                "the velocity estimator",
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        description=paragraphs(
-            "Runs every expert in POLICIES/<skill> in its own task and the composite in POLICIES/multiskill in goal "
-            "episodes (fallen starts, pushes, friction drawn per episode), observed through the sensor model, and "
-            "fits an MLP from the measured history (gravity, angular velocity and joint positions now and two steps "
-            "before, joint velocities: 66 values) to the trunk's linear velocity in the heading frame.",
-            "The run directory gets config.yaml, pairs/ (each source's pairs), tb/, metrics.jsonl, checkpoint/ (every "
-            "epoch) and the estimator (estimator.npz + estimator.json); `skillswitch ship estimator --run DIR` ships it."),
+    est = add_command(
+        sub, "train-estimator", "collect (measured history, true velocity) pairs with the shipped policies and train "
+        "the velocity estimator",
+        "Runs every expert in POLICIES/<skill> in its own task and the composite in POLICIES/multiskill in goal "
+        "episodes (fallen starts, pushes, friction drawn per episode), observed through the sensor model, and "
+        "fits an MLP from the measured history (gravity, angular velocity and joint positions now and two steps "
+        "before, joint velocities: 66 values) to the trunk's linear velocity in the heading frame.",
+        "The run directory gets config.yaml, pairs/ (each source's pairs), tb/, metrics.jsonl, checkpoint/ (every "
+        "epoch) and the estimator (estimator.npz + estimator.json); `skillswitch ship estimator --run DIR` ships it.",
         epilog="config file sections and keys:\n train:\n" + describe(EstimatorConfig)
                + "\n sensors (default: the 'default' noise of eval --sensor-noise):\n" + describe(SensorConfig))
     est.add_argument("--policies", help="folder holding the five experts and multiskill/ (e.g. policies); required "

@@ -16,20 +16,17 @@ into the paper's figures and a video (`skillswitch ship multiskill`, `skillswitc
 from __future__ import annotations
 
 import dataclasses
-import shutil
 from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
-from skillswitch import jsonio
 from skillswitch.errors import SkillswitchError
-from skillswitch.npzio import write_text_atomic
 from skillswitch.evaluate.gait_classifier import classify_gait
 from skillswitch.evaluate.rollout import DT
 from skillswitch.evaluate.transitions import robot_transitions, transition_statistics
-from skillswitch.policies.multiskill import MultiSkillPolicy, load_multiskill, save_multiskill, trained_goal_config
+from skillswitch.policies.multiskill import MultiSkillPolicy, trained_goal_config
 from skillswitch.tasks.falls import ON_FEET_HOLD_STEPS, RECOVERY_DEADLINE_S, FallCounter, on_its_feet
 from skillswitch.tasks.goal import BANDS, EXPERTS, GOAL_REACHED_M, SWITCH_PATTERNS, GoalConfig, GoalTask, band_index
 from skillswitch.tasks.objectives import EpisodeTotals

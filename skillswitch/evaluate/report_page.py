@@ -1,4 +1,4 @@
-"""`skillswitch report all`: the paper's evaluation as one self-contained HTML page.
+"""`skillswitch report`: the paper's evaluation as one self-contained HTML page.
 
 From a folder of shipped policies (`policies/`: the five experts and
 `multiskill/`) it writes `OUT/index.html` with every figure and video beside it
@@ -6,7 +6,7 @@ From a folder of shipped policies (`policies/`: the five experts and
 with every number it measured:
 
   * each expert: the shipped `eval.json` and `robustness.json` (seed 1000000,
-    as `skillswitch report SKILL` wrote them) next to a re-evaluation now on
+    as `skillswitch ship SKILL` wrote them) next to a re-evaluation now on
     the report's seed, and its shipped footfalls, learning curve and video;
   * the composite and the rule-switched baseline (`policies.multiskill.
     switching_policy`, trot / bound / gallop at 2 / 5 m) evaluated now on the
@@ -272,8 +272,8 @@ def render_page(report: dict, out: Path) -> str:
                      "showcase, to check that the page is whole. Its numbers mean little.</p>")
     parts.append(
         f"<p class='note'>Where the numbers come from: <b>shipped</b> numbers are read from the policies' own "
-        f"<code>eval.json</code> / <code>robustness.json</code> (seed 1000000, written by <code>skillswitch report "
-        f"SKILL</code> and <code>report multiskill</code>); <b>measured now</b> numbers come from this build, on seed "
+        f"<code>eval.json</code> / <code>robustness.json</code> (seed 1000000, written by <code>skillswitch ship "
+        f"SKILL</code> and <code>ship multiskill</code>); <b>measured now</b> numbers come from this build, on seed "
         f"{st['seed']} (the goals-ahead batch on {st['seed'] + 1}), which no training run and no shipped evaluation "
         f"used: {st['episodes']} episodes per batch of {st['episode_s']:g} s for the composite and the baseline, "
         f"{st['expert_episodes']} per expert. Experts' footfall diagrams, learning curves and videos are the shipped "
