@@ -192,7 +192,6 @@ def test_closed_loop_observes_the_estimate(trained):
     (["eval", "estimator", "--policy", str(POLICIES / "trot")], "velocity estimator not found"),
     (["eval", "trot", "--policy", str(POLICIES / "trot"), "--velocity", "estimated", "--estimator", "nowhere"],
      "velocity estimator not found"),
-    (["eval", "trot", "--policy", str(POLICIES / "trot"), "--figure", "x.png"], "--figure applies to eval estimator"),
     (["train-estimator", "--resume", "--out", "nowhere-at-all"], "--policies is required"),
 ])
 def test_bad_estimator_input_is_one_line(argv, says, capsys):

@@ -165,8 +165,6 @@ def test_eval_rejects_missing_corrupt_and_foreign_policies(tmp_path, tiny_config
 
 @pytest.mark.parametrize("skill", ["recovery", "trot", "pace", "bound", "gallop"])
 def test_shipped_configs_load(skill):
-    from pathlib import Path
-
     path = recipe(skill)
     config = run_config(skill, path)
     assert config.task.name == skill and config.train.epoch_steps == 5000
@@ -281,8 +279,6 @@ def test_init_from_a_run_config_trains_the_first_stage_then_this_one_and_resumes
 
 
 def test_a_config_extends_its_base_and_states_only_what_it_changes(tmp_path):
-    from pathlib import Path
-
     (tmp_path / "base.yaml").write_text(yaml.safe_dump({**TINY, "task": {"velocity_alpha": -8.0,
                                                                         "weights": {"velocity": 0.3}}}))
     (tmp_path / "child.yaml").write_text("extends: base.yaml\ntrain:\n  steps: 1200\ntask:\n  weights:\n"
