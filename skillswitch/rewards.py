@@ -1,9 +1,10 @@
 """Reward terms of the paper's Table 1, the weights of Table 2, and the goal-tracking terms.
 
 A Table 1 term is one compiled (numba) function of two named records, the
-robots' `RobotState` s and the task's `TermReferences` r, that returns one
-value per robot, shape (N,); `reward_term` registers it under its name, and
-TERM_NAMES (Table 2's columns) is the order of registration.  Continuous terms
+robots' state s (a `RobotState`, or its `TermState` fields) and the task's
+`TermReferences` r, that returns one value per robot, shape (N,);
+`reward_term` registers it under its name, and TERM_NAMES (Table 2's columns)
+is the order of registration.  Continuous terms
 use the RBF kernel phi(x, xhat, alpha) = exp(alpha * |xhat - x|^2) with Table
 1's (negative) alpha: 1 at the reference, falling off with the squared error
 summed over the quantity's components.  A task evaluates the terms it names in
@@ -12,15 +13,20 @@ one by name.  Table 2's rows are weights by term name (`weights_by_name`).
 """
 from __future__ import annotations
 
+import functools
 import math
-from typing import NamedTuple
+import operator
+from collections import namedtuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from numba import njit
 
 from skillswitch.errors import SkillswitchError
 from skillswitch.robot.constants import NUM_JOINTS
-from skillswitch.sim.physics import RobotState
+
+if TYPE_CHECKING:  # rewards need numpy and numba only; the state comes from skillswitch.sim
+    from skillswitch.sim.physics import RobotState
 
 # Table 1 shape parameters.
 ALPHA_ORIENTATION = -2.35
@@ -42,13 +48,23 @@ UPRIGHT_GRAVITY = np.array([0.0, 0.0, -1.0])
 _UPRIGHT_ROW = UPRIGHT_GRAVITY.reshape(1, 3)   # `_squared_distance`'s one-row reference
 
 
+# The RobotState fields a term may read, the only ones a task's table hands numba: a compiled
+# call's cost grows with its count of arrays.
+TermState = namedtuple("TermState", ("gravity_base", "base_pos", "base_rot", "lin_vel_world", "lin_vel_heading",
+                                     "joint_torque", "joint_vel", "foot_pos", "foot_vel", "foot_contact",
+                                     "body_contact", "yaw_rate"))
+_term_state = operator.attrgetter(*TermState._fields)   # RobotState -> TermState's fields, one plain tuple
+
+
 class TermReferences(NamedTuple):
     """What a task gives its terms besides the state: the step's action, the references the state is
     compared with, and which of a term's Table 1 variants the task uses."""
 
+    # the fields that change every step (`at_step`)
     action: np.ndarray             # (N, 12) the action of this step
     previous_action: np.ndarray    # (N, 12) the action of the step before
     desired_contact: np.ndarray    # (N, 4) bool: the gait pattern's feet down
+    # the task's
     nominal_feet_base: np.ndarray  # (4, 3) the feet in the base frame in the nominal pose
     target_velocity: np.ndarray    # (3,) m/s
     yaw_rate_target: np.ndarray    # (N,) rad/s
@@ -62,6 +78,10 @@ class TermReferences(NamedTuple):
     track_contact: bool            # false (recovery): no contact pattern, the reference-contact term is 0
     per_foot_contact: bool         # reference contact as the fraction of matching feet, not all four
 
+    def at_step(self, action, previous_action, desired_contact) -> TermReferences:
+        """These references with this step's action, the one before it and the contact pattern."""
+        return self._make((action, previous_action, desired_contact) + self[3:])
+
 
 def term_references(num: int, **given) -> TermReferences:
     """TermReferences of `num` robots: those `given` by name, the others those of a robot that holds
@@ -69,7 +89,8 @@ def term_references(num: int, **given) -> TermReferences:
     A length not given is NaN, so that a term that reads it says so."""
     unknown = sorted(set(given) - set(TermReferences._fields))
     if unknown:
-        raise SkillswitchError(f"unknown term reference(s) {', '.join(unknown)}; valid: {', '.join(TermReferences._fields)}")
+        raise SkillswitchError(f"unknown term reference(s) {', '.join(unknown)}; "
+                               f"valid: {', '.join(TermReferences._fields)}")
     still = TermReferences(
         action=np.zeros((num, NUM_JOINTS)), previous_action=np.zeros((num, NUM_JOINTS)),
         desired_contact=np.zeros((num, 4), dtype=bool), nominal_feet_base=np.zeros((4, 3)),
@@ -102,6 +123,7 @@ TERMS: dict = {}   # term name -> its compiled function, in Table 2's column ord
 def reward_term(formula):
     """Decorator: compile `formula(s: RobotState, r: TermReferences) -> (N,)` and make it the reward
     term named after it; Table 2's rows weight it by that name."""
+    # inlined into the table: a compiled call passes its records field by field, which costs a term more than its floats
     term = njit(cache=True, inline="always")(formula)
     TERMS[formula.__name__] = term
     return term
@@ -305,8 +327,8 @@ TERM_NAMES = tuple(TERMS)   # Table 2's columns
 # ---------------------------------------------------------------- a task's terms in one call
 def _fill_rows(terms: tuple):
     """A compiled fill(out, slots, s, r, k) that writes the value of terms[j] into row slots[k + j] of
-    out, skipping those whose slot is -1: the terms called one after another, which numba compiles
-    into its caller as direct calls (a loop over a tuple of functions would call through pointers)."""
+    out, skipping those whose slot is -1: the terms one after another, inlined into the caller (numba
+    types a loop over a tuple of functions as calls through pointers, an experimental feature)."""
     if not terms:
         return njit(inline="always")(lambda out, slots, s, r, k: None)
     first, rest = terms[0], _fill_rows(terms[1:])
@@ -324,29 +346,37 @@ _FILL_ROWS = _fill_rows(tuple(TERMS.values()))
 
 @njit(cache=True)
 def _term_table(slots, state_fields, reference_fields):
-    """The table of `term_table`, from the fields of the state and of the references as plain tuples:
-    numba types a named tuple argument field by field in Python, a plain tuple in C."""
-    s = RobotState(*state_fields)
+    """The table of `term_table`, from the fields of the state (TermState's) and of the references as
+    plain tuples: numba types a named tuple argument field by field in Python, a plain tuple in C."""
+    s = TermState(*state_fields)
     r = TermReferences(*reference_fields)
-    out = np.empty((np.count_nonzero(slots >= 0), s.base_pos.shape[0]))
+    rows = 0
+    for k in range(slots.shape[0]):
+        rows += slots[k] >= 0
+    out = np.empty((rows, s.base_pos.shape[0]))
     _FILL_ROWS(out, slots, s, r, 0)
     return out
+
+
+def _check_term_names(names, what: str) -> None:
+    unknown = sorted(set(names) - set(TERM_NAMES))
+    if unknown:
+        raise SkillswitchError(f"{what} unknown reward term(s) {', '.join(map(repr, unknown))}; "
+                               f"valid terms: {', '.join(TERM_NAMES)}")
 
 
 def term_slots(names) -> np.ndarray:
     """Which terms a table holds, and in which rows: for each of TERM_NAMES, its row among `names`
     (-1: not evaluated).  Built once per task."""
     names = tuple(names)
-    unknown = sorted(set(names) - set(TERM_NAMES))
-    if unknown:
-        raise SkillswitchError(f"unknown reward term(s) {', '.join(map(repr, unknown))}; valid terms: {', '.join(TERM_NAMES)}")
+    _check_term_names(names, "a table of")
     return np.array([names.index(name) if name in names else -1 for name in TERM_NAMES])
 
 
 def term_table(s: RobotState, r: TermReferences, slots: np.ndarray) -> np.ndarray:
     """The unweighted terms that `slots` (`term_slots(names)`) names, of state s under references r, in
     one compiled call of the terms: (len(names), N), rows in names' order."""
-    return _term_table(slots, tuple(s), tuple(r))
+    return _term_table(slots, _term_state(s), tuple(r))
 
 
 def term_values(s: RobotState, r: TermReferences, names=TERM_NAMES) -> dict[str, np.ndarray]:
@@ -358,10 +388,7 @@ def term_values(s: RobotState, r: TermReferences, names=TERM_NAMES) -> dict[str,
 # ---------------------------------------------------------------- Table 2
 def weights_by_name(**weights: float) -> dict[str, float]:
     """A weight row by term name: every term of TERM_NAMES, 0 where not `weights`."""
-    unknown = sorted(set(weights) - set(TERM_NAMES))
-    if unknown:
-        raise SkillswitchError(f"weights for unknown reward term(s) {', '.join(map(repr, unknown))}; "
-                               f"valid terms: {', '.join(TERM_NAMES)}")
+    _check_term_names(weights, "weights for")
     return {name: weights.get(name, 0.0) for name in TERM_NAMES}
 
 
@@ -389,6 +416,12 @@ class WeightedSum:
 
 # ---------------------------------------------------------------- goal tracking
 _UPRIGHT_SLOTS = term_slots(("height", "orientation"))   # r_g's r_hz and r_phi
+
+
+@functools.lru_cache(maxsize=16)
+def _upright_references(num: int, height_target: float) -> TermReferences:
+    """r_hz's references, built once per batch size and height (no term writes its references)."""
+    return term_references(num, height_target=height_target)
 
 
 def goal_position(s: RobotState, goal_xy: np.ndarray) -> np.ndarray:
@@ -430,5 +463,5 @@ def goal_tracking(s: RobotState, goal_xy: np.ndarray, height_target: float, spee
     velocity = goal_velocity(s, goal_xy, speed_cap, speed_power)
     total = 8.0 * goal_position(s, goal_xy) + 4.0 * (velocity / speed_cap ** speed_power if normalized else velocity) \
         + 4.0 * goal_heading(s, goal_xy)
-    hz, phi = term_table(s, term_references(s.num, height_target=height_target), _UPRIGHT_SLOTS)
+    hz, phi = term_table(s, _upright_references(s.num, float(height_target)), _UPRIGHT_SLOTS)
     return hz * phi * (total / 16.0 if normalized else total)

@@ -215,14 +215,16 @@ def test_every_variant_of_the_term_table_is_the_closed_form_of_each_term():
         assert_terms_match(R.term_values(s, r), s, r, context)
         assert_terms_match({name: R.TERMS[name](s, r) for name in R.TERM_NAMES}, s, r, context + " by name")
     some = ("swing_stance", "height")   # a table of some terms, in the order asked
-    np.testing.assert_array_equal(R.term_table(s, gait, R.term_slots(some)), [R.swing_stance(s, gait), R.height(s, gait)])
+    np.testing.assert_array_equal(R.term_table(s, gait, R.term_slots(some)),
+                                  [R.swing_stance(s, gait), R.height(s, gait)])
     with pytest.raises(SkillswitchError, match="unknown reward term.*'hieght'"):
         R.term_slots(("hieght",))
     with pytest.raises(SkillswitchError, match="unknown term reference.*height"):
         R.term_references(3, height=0.25)
 
 
-@pytest.mark.parametrize("name, over", [("recovery", {}), ("trot", {}), ("gallop", {}), ("bound", {"per_foot_contact_reward": True}),
+@pytest.mark.parametrize("name, over", [("recovery", {}), ("trot", {}), ("gallop", {}),
+                                        ("bound", {"per_foot_contact_reward": True}),
                                         ("pace", {"yaw_rate_command_range": (-1.0, 1.0)})])
 def test_a_rollouts_rewards_are_the_closed_form_terms_weighted_by_table_2(name, over):
     """What the shipped policies were trained with: every step's terms, on the state the step returned."""

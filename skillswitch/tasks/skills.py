@@ -92,8 +92,6 @@ class SkillTask:
         self.pattern = pattern(config.gait, config.gait_duty) if config.gait else None
         self.clock = PhaseClock(self.num, config.gait_period, DT) if self.pattern else None
         self.action_scale = np.tile(np.asarray(config.action_scale), 4)
-        self.target_velocity = None
-        self.set_speed_target(None)
         self.nominal_feet_base = self._nominal_feet_base()
         self.cos_fall_tilt = np.cos(np.deg2rad(config.fall_tilt_deg))
         self.yaw_rate_command = np.zeros(self.num) if config.yaw_rate_command_range is not None else None
@@ -110,14 +108,27 @@ class SkillTask:
         self._all_terms = rewards.term_slots(rewards.TERM_NAMES)
         # the yaw rate the yaw-rate term tracks: the turn command, else 0 (hold the heading)
         self._yaw_rate_target = self.yaw_rate_command if self.yaw_rate_command is not None else np.zeros(self.num)
-        self._zero_velocity = np.zeros(3)   # what the velocity term reads, unread, while it maximizes speed
+        self.target_velocity = None
+        self.references = None   # the terms' rewards.TermReferences, less the step's (`term_references`)
+        self.set_speed_target(None)
         self._never = np.zeros(self.num, dtype=bool)
         self._never.setflags(write=False)
 
     def set_speed_target(self, speed: float | None) -> None:
         """The forward speed the velocity term tracks from now on (None: the config's target_speed)."""
-        speed = self.config.target_speed if speed is None else speed
+        c = self.config
+        speed = c.target_speed if speed is None else speed
         self.target_velocity = None if speed is None else np.array([speed, 0.0, 0.0])
+        gait = self.pattern is not None
+        self.references = rewards.TermReferences(
+            action=self.previous_action, previous_action=self.previous_action, desired_contact=self.desired_contact,
+            nominal_feet_base=self.nominal_feet_base,
+            # read only while tracking a speed: zeros while maximizing it
+            target_velocity=np.zeros(3) if self.target_velocity is None else self.target_velocity,
+            yaw_rate_target=self._yaw_rate_target, height_target=c.base_height_target,
+            swing_height=c.foot_swing_height, speed_cap=c.speed_cap, velocity_alpha=c.velocity_alpha,
+            heading_frame=self.yaw_rate_command is not None, maximize_speed=self.target_velocity is None,
+            feet_under_trunk=gait, track_contact=gait, per_foot_contact=c.per_foot_contact_reward)
 
     def _nominal_feet_base(self) -> np.ndarray:
         s = self.sim.state  # robots start standing in the nominal pose
@@ -162,17 +173,8 @@ class SkillTask:
         return rewards.term_table(s, self.term_references(actions), self._all_terms)
 
     def term_references(self, actions: np.ndarray) -> rewards.TermReferences:
-        """What this task's terms compare state s with after `actions`: its Table 1 variants and references."""
-        c = self.config
-        gait = self.pattern is not None
-        return rewards.TermReferences(
-            action=actions, previous_action=self.previous_action, desired_contact=self.desired_contact,
-            nominal_feet_base=self.nominal_feet_base,
-            target_velocity=self._zero_velocity if self.target_velocity is None else self.target_velocity,
-            yaw_rate_target=self._yaw_rate_target, height_target=c.base_height_target,
-            swing_height=c.foot_swing_height, speed_cap=c.speed_cap, velocity_alpha=c.velocity_alpha,
-            heading_frame=self.yaw_rate_command is not None, maximize_speed=self.target_velocity is None,
-            feet_under_trunk=gait, track_contact=gait, per_foot_contact=c.per_foot_contact_reward)
+        """What this task's terms compare the state after `actions` with: its Table 1 variants and references."""
+        return self.references.at_step(actions, self.previous_action, self.desired_contact)
 
     def fallen(self, s: RobotState) -> np.ndarray:
         return is_fallen(s, self.cos_fall_tilt)
