@@ -1,7 +1,7 @@
 """`skillswitch train-multiskill`: SAC on the gating network over five frozen experts, with
 CMA-ES moving the gait switch distances (x1, x2) as training goes.
 
-The same training loop as the single skills (`train.run_training`) with a
+The same training loop as the single skills (`loop.training_epochs`) with a
 `MultiSkillTrainee`:
   - the task is the goal task (`tasks.goal.GoalTask`), its phase clocks those the
     experts were trained with;
@@ -214,7 +214,7 @@ class MultiSkillTrainee:
         return state.replace(actor_params=actor_params)
 
     def epoch_start(self, env_steps: int) -> None:
-        # every epoch starts fresh episodes (`run_training`), so no segment outlives one:
+        # every epoch starts fresh episodes (`loop.training_epochs`), so no segment outlives one:
         # nothing to checkpoint, and --resume continues exactly
         self.explore_expert[:] = -1
         self.explore_left[:] = 0
