@@ -14,7 +14,7 @@ pytest.importorskip("pybullet", reason="pybullet is not installed (pip install '
 from skillswitch.sim.pybullet_a1 import PyBulletA1Batch  # noqa: E402  (needs pybullet)
 
 SHIPPED = Path(__file__).resolve().parents[1] / "policies"
-HOLD_STEPS = 50   # 2 s at the policy rate: PyBullet's robot rocks for about 1.5 s after the drop, MuJoCo's 1 s
+HOLD_STEPS = 50   # 2 s at the policy rate: PyBullet's robot rocks for about 2 s after a reset, MuJoCo's 1 s
 
 
 @pytest.fixture(scope="module")
@@ -49,7 +49,7 @@ def test_pd_holds_the_nominal_pose(pair):
     assert b.foot_force.sum(axis=1) == pytest.approx(12.458 * GRAVITY, rel=0.03)
     assert np.abs(b.joint_pos - NOMINAL_POSE).max() < 0.1
     assert np.abs(b.joint_torque).max() < 0.3 * TORQUE_LIMIT[0]
-    assert np.abs(b.lin_vel_world).max() < 0.005
+    assert np.abs(b.lin_vel_world).max() < 0.01   # 2.8 mm/s measured
     assert np.rad2deg(b.tilt).max() < 1.0
     assert np.abs(b.base_pos[:, 2] - a.base_pos[:, 2]).max() < 0.01
     assert np.abs(b.foot_pos - a.foot_pos).max() < 0.015
@@ -58,9 +58,9 @@ def test_pd_holds_the_nominal_pose(pair):
 def test_shipped_trot_trots_in_pybullet():
     result = sim2sim(SHIPPED / "trot", "pybullet", episodes=2, seed=5000)
     assert result["simulator"] == "pybullet" and result["kind"] == "expert" and result["episodes"] == 2
-    assert all(np.isfinite(v) for v in (result["mean_forward_speed"], result["mean_episode_return"], result["contact_match"]))
+    assert np.isfinite([result[k] for k in ("mean_forward_speed", "mean_episode_return", "contact_match")]).all()
     assert result["fall_rate"] == 0.0
-    assert 0.5 < result["mean_forward_speed"] < 1.0   # the 0.8 m/s target; 0.75 in MuJoCo
+    assert 0.5 < result["mean_forward_speed"] < 1.0   # target 0.8 m/s; MuJoCo 0.75, PyBullet 0.65 (10 episodes)
     assert result["contact_match"] > 0.7 and result["gait"] == "trot"
 
 

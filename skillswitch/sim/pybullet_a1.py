@@ -10,9 +10,10 @@ with TORQUE_CONTROL, and a `RobotState` in the same frames and conventions as
 contact and integration) is PyBullet's and the URDF's; docs/sim2sim.md lists how
 they differ from ours.
 
-One DIRECT physics client per robot, each with its own floor (whose friction is the
-robot's): measured 3.4 ms per robot and policy step against 7.2 ms for ten robots spaced
-apart in one client (docs/sim2sim.md), and no offsets in the positions.
+One DIRECT physics client per robot, each with its own floor (whose friction is then the
+robot's) and its robot at the origin: ten robots spaced apart in one client measured no
+faster per robot (1.8 ms per robot and policy step either way, docs/sim2sim.md) and would
+need offsets in every position.
 """
 from __future__ import annotations
 
