@@ -197,8 +197,8 @@ def test_rest_weights_are_configurable_by_name():
     task = GoalTask(goal_config(rest_weights=only_height), num=2, seed=0)
     task.reset()
     _, _, _, _, info = task.step(np.zeros((2, 12)))
-    np.testing.assert_allclose(info["components"]["r_e"],
-                               rewards.height(task.sim.state, rewards.term_references(2, height_target=0.25)))
+    references = rewards.term_references(2, height_target=task.config.base_height_target)
+    np.testing.assert_allclose(info["components"]["r_e"], rewards.height(task.sim.state, references))
     with pytest.raises(SkillswitchError, match="rest_weights"):
         goal_config(rest_weights={"height": 1.0})
 

@@ -45,29 +45,29 @@ def test_rbf_is_one_at_reference_and_sums_squared_errors():
     assert R.rbf(np.array([0.3]), 0.1, -2.0)[0] == pytest.approx(math.exp(-2.0 * 0.04))
 
 
-def refs(num: int = 1, **given) -> R.TermReferences:
+def references(num: int = 1, **given) -> R.TermReferences:
     return R.term_references(num, height_target=0.25, swing_height=0.08, speed_cap=4.0, **given)
 
 
 def test_orientation():
-    assert R.orientation(state(), refs())[0] == 1.0
+    assert R.orientation(state(), references())[0] == 1.0
     g = np.array([[math.sin(0.3), 0.0, -math.cos(0.3)]])  # pitched by 0.3 rad
     expected = math.exp(-2.35 * (math.sin(0.3) ** 2 + (1 - math.cos(0.3)) ** 2))
-    assert R.orientation(state(gravity_base=g), refs())[0] == pytest.approx(expected)
+    assert R.orientation(state(gravity_base=g), references())[0] == pytest.approx(expected)
 
 
 def test_height():
-    assert R.height(state(), refs())[0] == 1.0
-    assert R.height(state(base_pos=[[0, 0, 0.2]]), refs())[0] == pytest.approx(math.exp(-51.16 * 0.05 ** 2))
+    assert R.height(state(), references())[0] == 1.0
+    assert R.height(state(base_pos=[[0, 0, 0.2]]), references())[0] == pytest.approx(math.exp(-51.16 * 0.05 ** 2))
 
 
 def test_velocity_tracking_and_gallop_case():
     s = state(lin_vel_world=[[0.5, 0.1, 0.0]])
     target = np.array([0.8, 0.0, 0.0])
-    assert R.velocity(s, refs(target_velocity=target))[0] == pytest.approx(math.exp(-18.42 * (0.3 ** 2 + 0.1 ** 2)))
+    assert R.velocity(s, references(target_velocity=target))[0] == pytest.approx(math.exp(-18.42 * (0.3 ** 2 + 0.1 ** 2)))
     turning = state(lin_vel_heading=[[0.8, 0.0, 0.0]], lin_vel_world=[[0.0, 0.8, 0.0]])   # the heading frame's, if asked
-    assert R.velocity(turning, refs(target_velocity=target, heading_frame=True))[0] == 1.0
-    gallop = refs(maximize_speed=True)
+    assert R.velocity(turning, references(target_velocity=target, heading_frame=True))[0] == 1.0
+    gallop = references(maximize_speed=True)
     assert R.velocity(state(lin_vel_world=[[3.0, 1.0, 0.0]]), gallop)[0] == pytest.approx(9.0)
     assert R.velocity(state(lin_vel_world=[[6.0, 0.0, 0.0]]), gallop)[0] == pytest.approx(16.0)
     assert R.velocity(state(lin_vel_world=[[-2.0, 0.0, 0.0]]), gallop)[0] == 0.0
@@ -76,29 +76,29 @@ def test_velocity_tracking_and_gallop_case():
 def test_torque_and_joint_velocity():
     tau = np.zeros((1, 12))
     tau[0, [2, 5]] = (5.0, -3.0)
-    assert R.torque(state(joint_torque=tau), refs())[0] == pytest.approx(math.exp(-0.004 * 34.0))
+    assert R.torque(state(joint_torque=tau), references())[0] == pytest.approx(math.exp(-0.004 * 34.0))
     qd = np.full((1, 12), 2.0)
-    assert R.joint_velocity(state(joint_vel=qd), refs())[0] == pytest.approx(math.exp(-0.032 * 48.0))
+    assert R.joint_velocity(state(joint_vel=qd), references())[0] == pytest.approx(math.exp(-0.032 * 48.0))
 
 
 def test_body_and_foot_contact():
-    assert R.body_contact(state(), refs())[0] == 1.0
-    assert R.body_contact(state(body_contact=[True]), refs())[0] == 0.0
-    assert R.foot_contact(state(), refs())[0] == 1.0
-    assert R.foot_contact(state(foot_contact=[[False, False, True, False]]), refs())[0] == 1.0
-    assert R.foot_contact(state(foot_contact=np.zeros((1, 4), bool)), refs())[0] == 0.0
+    assert R.body_contact(state(), references())[0] == 1.0
+    assert R.body_contact(state(body_contact=[True]), references())[0] == 0.0
+    assert R.foot_contact(state(), references())[0] == 1.0
+    assert R.foot_contact(state(foot_contact=[[False, False, True, False]]), references())[0] == 1.0
+    assert R.foot_contact(state(foot_contact=np.zeros((1, 4), bool)), references())[0] == 0.0
 
 
 def test_foot_placement_of_the_gaits_uses_the_floor_plane():
-    assert R.foot_placement(state(), refs())[0] == pytest.approx(1.0)
+    assert R.foot_placement(state(), references())[0] == pytest.approx(1.0)
     shifted = state(base_pos=[[0.1, 0.0, 0.25]])
-    assert R.foot_placement(shifted, refs())[0] == pytest.approx(math.exp(-51.16 * 0.01))
+    assert R.foot_placement(shifted, references())[0] == pytest.approx(math.exp(-51.16 * 0.01))
 
 
 def test_foot_placement_of_recovery_is_in_the_base_frame():
     s = state()
     nominal = s.foot_pos[0] - s.base_pos[0]
-    recovery = refs(nominal_feet_base=nominal, feet_under_trunk=False)
+    recovery = references(nominal_feet_base=nominal, feet_under_trunk=False)
     assert R.foot_placement(s, recovery)[0] == pytest.approx(1.0)
     # rotate the whole robot by 90 deg yaw: feet in the base frame do not change
     rot = yawed(math.pi / 2)
@@ -112,17 +112,17 @@ def test_foot_placement_of_recovery_is_in_the_base_frame():
 def test_swing_and_stance():
     feet = state().foot_pos.copy()
     vel = np.zeros((1, 4, 3))
-    assert R.swing_stance(state(), refs())[0] == 1.0  # feet at rest: any height is fine
+    assert R.swing_stance(state(), references())[0] == 1.0  # feet at rest: any height is fine
     feet[0, 0, 2] = 0.08
     vel[0, 0] = (1.0, 0.0, 0.3)  # a swinging foot at the swing height
-    assert R.swing_stance(state(foot_pos=feet, foot_vel=vel), refs())[0] == pytest.approx(1.0)
+    assert R.swing_stance(state(foot_pos=feet, foot_vel=vel), references())[0] == pytest.approx(1.0)
     vel[0, 1] = (0.3, 0.4, 0.0)  # a stance foot slipping at 0.5 m/s, 6 cm below the swing height
-    assert R.swing_stance(state(foot_pos=feet, foot_vel=vel), refs())[0] == pytest.approx(math.exp(-460.5 * (0.5 * 0.06) ** 2))
+    assert R.swing_stance(state(foot_pos=feet, foot_vel=vel), references())[0] == pytest.approx(math.exp(-460.5 * (0.5 * 0.06) ** 2))
 
 
 def test_yaw_rate():
-    assert R.yaw_rate(state(yaw_rate=[0.5]), refs())[0] == pytest.approx(math.exp(-7.47 * 0.25))
-    assert R.yaw_rate(state(yaw_rate=[0.5]), refs(yaw_rate_target=np.array([0.5])))[0] == 1.0
+    assert R.yaw_rate(state(yaw_rate=[0.5]), references())[0] == pytest.approx(math.exp(-7.47 * 0.25))
+    assert R.yaw_rate(state(yaw_rate=[0.5]), references(yaw_rate_target=np.array([0.5])))[0] == 1.0
 
 
 def test_reference_contact():
@@ -131,8 +131,8 @@ def test_reference_contact():
     np.testing.assert_array_equal(R.contact_match(contact, desired, False), [1.0, 0.0])
     np.testing.assert_array_equal(R.contact_match(contact, desired, True), [1.0, 0.75])
     s = random_state(2)._replace(foot_contact=contact)
-    np.testing.assert_array_equal(R.reference_contact(s, refs(2, desired_contact=desired, track_contact=True)), [1.0, 0.0])
-    np.testing.assert_array_equal(R.reference_contact(s, refs(2, desired_contact=desired)), [0.0, 0.0])  # recovery's
+    np.testing.assert_array_equal(R.reference_contact(s, references(2, desired_contact=desired, track_contact=True)), [1.0, 0.0])
+    np.testing.assert_array_equal(R.reference_contact(s, references(2, desired_contact=desired)), [0.0, 0.0])  # recovery's
 
 
 def test_weight_rows_are_table_2():
@@ -204,9 +204,9 @@ def assert_terms_match(table_by_name: dict, s: RobotState, r: R.TermReferences, 
 
 def test_every_variant_of_the_term_table_is_the_closed_form_of_each_term():
     s, rng = random_state(), np.random.default_rng(1)
-    gait = refs(3, action=rng.uniform(-1, 1, (3, 12)), previous_action=rng.uniform(-1, 1, (3, 12)),
-                desired_contact=rng.uniform(size=(3, 4)) > 0.5, target_velocity=np.array([0.8, 0.0, 0.0]),
-                yaw_rate_target=rng.normal(size=3), velocity_alpha=-5.0, track_contact=True)
+    gait = references(3, action=rng.uniform(-1, 1, (3, 12)), previous_action=rng.uniform(-1, 1, (3, 12)),
+                      desired_contact=rng.uniform(size=(3, 4)) > 0.5, target_velocity=np.array([0.8, 0.0, 0.0]),
+                      yaw_rate_target=rng.normal(size=3), velocity_alpha=-5.0, track_contact=True)
     variants = {"gait": gait, "per foot": gait._replace(per_foot_contact=True),
                 "turning": gait._replace(heading_frame=True), "gallop": gait._replace(maximize_speed=True),
                 "recovery": gait._replace(track_contact=False, feet_under_trunk=False,
@@ -237,6 +237,8 @@ def test_a_rollouts_rewards_are_the_closed_form_terms_weighted_by_table_2(name, 
     for step in range(4):
         actions = rng.uniform(-1, 1, (3, 12))
         r = task.term_references(actions)   # the previous action and contact pattern of this step
+        assert (r.track_contact, r.feet_under_trunk, r.maximize_speed, r.heading_frame, r.per_foot_contact) == (
+            name != "recovery", name != "recovery", name == "gallop", name == "pace", name == "bound")
         _, reward, _, _, info = task.step(actions)
         s = task.sim.state
         assert_terms_match(info["reward_terms"], s, r, f"{name} step {step}")

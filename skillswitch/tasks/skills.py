@@ -108,14 +108,13 @@ class SkillTask:
         self._all_terms = rewards.term_slots(rewards.TERM_NAMES)
         # the yaw rate the yaw-rate term tracks: the turn command, else 0 (hold the heading)
         self._yaw_rate_target = self.yaw_rate_command if self.yaw_rate_command is not None else np.zeros(self.num)
-        self.target_velocity = None
-        self.references = None   # the terms' rewards.TermReferences, less the step's (`term_references`)
-        self.set_speed_target(None)
+        self.set_speed_target(None)   # target_velocity, and the terms' references but the step's (`references`)
         self._never = np.zeros(self.num, dtype=bool)
         self._never.setflags(write=False)
 
     def set_speed_target(self, speed: float | None) -> None:
-        """The forward speed the velocity term tracks from now on (None: the config's target_speed)."""
+        """The forward speed the velocity term tracks from now on (None: the config's target_speed), and
+        `references`, the terms' rewards.TermReferences at it (`term_references` adds the step's)."""
         c = self.config
         speed = c.target_speed if speed is None else speed
         self.target_velocity = None if speed is None else np.array([speed, 0.0, 0.0])
