@@ -177,8 +177,8 @@ def _expert_episode_media(policy, skill: str, out: Path, seconds: float) -> None
 def _ship_multiskill(run: Path, out: Path, episodes: int, force: bool, showcase_s: float = 20.0,
                      video_size: tuple[int, int] = (640, 480), episode_steps: int | None = None) -> dict:
     from skillswitch.evaluate.figures import footfall_diagram, learning_curve, plot_history
-    from skillswitch.evaluate.multiskill import (evaluate_multiskill, showcase_figure, showcase_run, showcase_video,
-                                                 weight_bars_figure)
+    from skillswitch.evaluate.multiskill import evaluate_multiskill
+    from skillswitch.evaluate.showcase import showcase_figure, showcase_run, showcase_video, weight_bars_figure
     from skillswitch.learn.switching import HISTORY_FILE
     from skillswitch.policies.multiskill import load_multiskill, save_multiskill
 

@@ -10,8 +10,8 @@ from conftest import write_random_experts
 
 from skillswitch.cli import main
 from skillswitch.errors import SkillswitchError
-from skillswitch.evaluate.multiskill import (BANDS, CONTEXTS, evaluate_multiskill, evaluation_goal_config, robot_falls,
-                                             showcase_run)
+from skillswitch.evaluate.multiskill import BANDS, CONTEXTS, evaluate_multiskill, evaluation_goal_config, robot_falls
+from skillswitch.evaluate.showcase import showcase_run
 from skillswitch.evaluate.rollout import DT
 from skillswitch.policies.composite import gating_inputs
 from skillswitch.policies.multiskill import load_multiskill, save_multiskill, switching_policy

@@ -130,7 +130,7 @@ def energetics_figure(result: dict, windows: dict[str, tuple[np.ndarray, np.ndar
     """Left: every window's (speed, CoT) per gait and the binned medians; right: the composite's
     speed against distance to the goal with its switch distances."""
     from skillswitch.evaluate.figures import _pyplot, save_figure
-    from skillswitch.evaluate.multiskill import EXPERT_COLORS
+    from skillswitch.evaluate.showcase import EXPERT_COLORS
 
     plt = _pyplot()
     panels = 2 if "composite" in result else 1

@@ -87,7 +87,7 @@ def estimator_figure(estimator: VelocityEstimator, policies: str | Path, png, se
     """Estimate, odometry and truth of each velocity axis over the composite's showcase run (a goal
     jumping away, so it trots, bounds and gallops, and a push that knocks it over)."""
     from skillswitch.evaluate.figures import _pyplot, save_figure
-    from skillswitch.evaluate.multiskill import _shade_down, showcase_run
+    from skillswitch.evaluate.showcase import _shade_down, showcase_run
     from skillswitch.policies.multiskill import load_multiskill
 
     rec = _Recorder(estimator, sensors or SensorConfig(), seed)

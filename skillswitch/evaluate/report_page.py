@@ -90,7 +90,7 @@ def _showcase_files(policy, folder: Path, title: str, settings: ReportSettings, 
     """The showcase run of `policy` as folder/showcase.png, video.mp4 (and weight_bars.png,
     footfalls.png with `bars`); returns its gait changes."""
     from skillswitch.evaluate.figures import footfall_diagram
-    from skillswitch.evaluate.multiskill import showcase_figure, showcase_run, showcase_video, weight_bars_figure
+    from skillswitch.evaluate.showcase import showcase_figure, showcase_run, showcase_video, weight_bars_figure
 
     stage(f"{title}: showcase")
     folder.mkdir(parents=True, exist_ok=True)
