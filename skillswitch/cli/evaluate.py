@@ -25,6 +25,31 @@ def add_commands(sub) -> None:
     add_eval_multiskill(kinds)
     add_eval_switching(kinds)
     add_eval_estimator(kinds)
+    add_sim2sim(sub)
+
+
+def add_sim2sim(sub) -> None:
+    """`skillswitch sim2sim`: a shipped policy in a second simulator."""
+    from skillswitch.evaluate.sim2sim import SIMULATORS
+
+    p = add_command(sub, "sim2sim", "evaluate a shipped expert or the composite in a second simulator",
+                    "A shipped policy in its own task, seeds and metrics (those of eval), with the physics "
+                    "swapped: pybullet steps pybullet_data's A1 (a model this project did not write) at 1 kHz "
+                    "through our PD at our gains, 40 physics steps per policy step; mujoco is our own eval, "
+                    "the baseline.  Needs the sim2sim extra (pybullet).  docs/sim2sim.md lists what differs "
+                    "between the two models and simulators.")
+    p.add_argument("--policy", required=True, help="an expert's folder (policies/trot) or the composite's "
+                                                   "(policies/multiskill)")
+    p.add_argument("--simulator", choices=SIMULATORS, default="pybullet", help="the physics (default: pybullet)")
+    _episode_options(p, "; goals for the composite")
+    json_option(p)
+    p.set_defaults(func=_cmd_sim2sim)
+
+
+def _cmd_sim2sim(args: argparse.Namespace) -> int:
+    from skillswitch.evaluate.sim2sim import sim2sim
+
+    return print_result(sim2sim(args.policy, args.simulator, episodes=args.episodes, seed=args.seed), args.json)
 
 
 # ---------------------------------------------------------------- options several forms share

@@ -10,9 +10,34 @@ from skillswitch.errors import SkillswitchError
 
 
 def add_commands(sub) -> None:
+    add_recipes(sub)
     add_train(sub)
     add_train_multiskill(sub)
     add_train_estimator(sub)
+
+
+def add_recipes(sub) -> None:
+    """`skillswitch recipes [NAME]`: where the installed recipes are."""
+    p = add_command(sub, "recipes", "print where the installed recipes are: the folder, or one recipe's file",
+                    "The recipes (run configs) that install with the package: every shipped policy's, the "
+                    "composite's and the pipeline's.  With NAME, the path of that recipe, to pass to --config "
+                    "or to copy and edit; without it, the folder, then each recipe's name.")
+    p.add_argument("name", nargs="?", metavar="NAME", help="a recipe's name, e.g. trot, trot-stage1, multiskill, "
+                                                           "pipeline (default: list them all)")
+    p.set_defaults(func=_cmd_recipes)
+
+
+def _cmd_recipes(args: argparse.Namespace) -> int:
+    from skillswitch.config import RECIPES
+
+    names = sorted(path.stem for path in RECIPES.glob("*.yaml"))
+    if args.name is None:
+        print("\n".join((str(RECIPES), *names)))
+    elif args.name not in names:
+        raise SkillswitchError(f"no recipe {args.name!r}; installed: {', '.join(names)}")
+    else:
+        print(recipe(args.name))
+    return 0
 
 
 def training_summary(out: str | Path, summary: dict) -> dict:
