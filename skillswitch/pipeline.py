@@ -33,6 +33,7 @@ import hashlib
 import json
 import os
 import shutil
+import statistics
 import subprocess
 import time
 from dataclasses import dataclass
@@ -40,6 +41,7 @@ from pathlib import Path
 from typing import Any
 
 from skillswitch import jsonio
+from skillswitch.bench.calibration import REFERENCE_POLICY_STEPS_PER_S, machine_calibration, scaled_to_reference
 from skillswitch.config import RECIPES, boolean, build, field, integer, load_yaml, positive, to_dict
 from skillswitch.errors import SkillswitchError
 from skillswitch.learn.executors import EXECUTORS, executor_options, make_executor
@@ -84,6 +86,8 @@ class PipelineConfig:
                                "true/false")
     workers: int = field(2, "parallel expert workers with --executor process or a local Ray", integer(1),
                          "integer >= 1")
+    calibration_seconds: float = field(1.0, "time of each of the machine calibration's two measurements, s (at a "
+                                       "session's start and end; skillswitch.bench.calibration)", positive, "> 0")
 
 
 def pipeline_config(path: str | os.PathLike | None) -> tuple[PipelineConfig, Path]:
@@ -337,6 +341,12 @@ class Pipeline:
         self._wall_before = float(self.saved["total_wall_clock_s"]) if self.saved else 0.0
         self.started = self.saved["started"] if self.saved else \
             datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+        self.calibration = list(self.saved.get("calibration", [])) if self.saved else []
+        self._session_calibration = len(self.calibration)   # where this session's own measurements begin
+
+    def calibrate(self, when: str) -> None:
+        """The machine's rates now (`when`: this session's start or end); a resumed run keeps every session's."""
+        self.calibration.append({"when": when, **machine_calibration(self.config.calibration_seconds)})
 
     # ------------------------------------------------------------ changed recipes
     def retire_changed(self) -> list[str]:
@@ -374,9 +384,27 @@ class Pipeline:
         record = {"run": self.root.name, "commit": self.commit, "config_sha256": self.config_sha,
                   "started": self.started, "stages": stages,
                   "total_wall_clock_s": self._wall_before + time.monotonic() - self._session_start}
+        if self.calibration[self._session_calibration:]:
+            self._add_reference_times(record)
         self.root.mkdir(parents=True, exist_ok=True)
         write_text_atomic(self.root / RECORD, jsonio.dumps(record, indent=1) + "\n")
         return record
+
+    def _add_reference_times(self, record: dict) -> None:
+        """Every time in `record` also as the reference machine's (`bench.calibration`): what this session
+        ran, scaled by this session's measured speed; a stage an earlier session finished keeps the time
+        that session gave it."""
+        rate = statistics.mean(c["mj_step_policy_steps_per_s"] for c in self.calibration[self._session_calibration:])
+        earlier = {row["name"]: row for row in (self.saved or {}).get("stages", [])}
+        for row in record["stages"]:
+            old = earlier.get(row["name"], {})
+            same = old.get("wall_clock_s") == row["wall_clock_s"] and "reference_wall_clock_s" in old
+            row["reference_wall_clock_s"] = old["reference_wall_clock_s"] if same else \
+                round(scaled_to_reference(row["wall_clock_s"], rate), 1)
+        before = (self.saved or {}).get("total_reference_wall_clock_s", scaled_to_reference(self._wall_before, rate))
+        record.update(calibration=self.calibration, reference_policy_steps_per_s=REFERENCE_POLICY_STEPS_PER_S,
+                      total_reference_wall_clock_s=round(before + scaled_to_reference(
+                          record["total_wall_clock_s"] - self._wall_before, rate), 1))
 
     def _first_stage_row(self, stage: Stage, row: dict) -> dict:
         """The first stage of a staged expert recipe (trained in the expert's init-run/), taken out of `row`."""
@@ -417,6 +445,7 @@ class Pipeline:
         wanted = self.stages if stop_after is None else self.stages[:names.index(stop_after) + 1]
 
         self.retire_changed()
+        self.calibrate("start")
         self.write_record()
         bar = tqdm(total=self.total_steps(), unit="step", desc="pipeline", position=0, dynamic_ncols=True,
                    disable=not self.progress_bar)
@@ -454,6 +483,7 @@ class Pipeline:
                           on_epoch=on_epoch)
         finally:
             bar.close()
+        self.calibrate("end")
         return self.write_record()
 
 

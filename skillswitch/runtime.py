@@ -11,8 +11,11 @@ import ctypes.util
 import os
 import sys
 
-# the acting device of `learn.train.Learner`: see `_add_acting_device`
+# the acting device of `learn.loop.Learner`: see `_add_acting_device`
 XLA_HOST_DEVICES = 2
+# what `configure` sets that a worker process on another machine needs too (not the cache's folder nor
+# the GL backend: both are that machine's own)
+WORKER_VARIABLES = ("OPENBLAS_NUM_THREADS", "XLA_FLAGS", "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS")
 
 
 def configure() -> None:
@@ -21,6 +24,12 @@ def configure() -> None:
     _choose_headless_gl()
     _enable_compilation_cache()
     _add_acting_device()
+
+
+def worker_environment() -> dict[str, str]:
+    """The WORKER_VARIABLES `configure` gives this process, for a remote worker's environment."""
+    configure()
+    return {name: os.environ[name] for name in WORKER_VARIABLES if name in os.environ}
 
 
 def _one_blas_thread() -> None:
@@ -63,7 +72,7 @@ def _enable_compilation_cache() -> None:
 def _add_acting_device() -> None:
     """Two XLA CPU devices instead of one: XLA runs one device's computations in order, so a behaviour
     policy on the second device acts while the first is still computing the learner's updates
-    (`learn.train.Learner`).  With JAX imported first there is one device and acting waits its turn."""
+    (`learn.loop.Learner`).  With JAX imported first there is one device and acting waits its turn."""
     flags = os.environ.get("XLA_FLAGS", "")
     if "jax" not in sys.modules and "xla_force_host_platform_device_count" not in flags:
         os.environ["XLA_FLAGS"] = (flags + f" --xla_force_host_platform_device_count={XLA_HOST_DEVICES}").strip()

@@ -20,10 +20,13 @@ stage with it.  `ship_pipeline_run(run, dest)` then copies the policies of a fin
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import shutil
 from pathlib import Path
+
+import yaml
 
 from skillswitch import jsonio
 from skillswitch.errors import SkillswitchError
@@ -228,20 +231,37 @@ def _shipped_stage(name: str) -> str:
     return name if name in ("multiskill", "estimator") else f"expert/{name}"
 
 
-def _stamped(folder: Path, metadata: str, stamp: dict, experts: dict[str, tuple[Path, Path]] | None = None) -> None:
-    """Write `stamp` into `folder`/`metadata` as its `pipeline` entry.  For the composite, `experts`
-    maps each expert to (its folder in the run, its stamped copy): the composite must name exactly
-    the run's experts, and its hashes then follow the stamped copies (only the stamp differs)."""
-    from skillswitch.policies.saved import policy_files_sha256
+def _file_hashes(folder: Path, names) -> dict[str, str]:
+    return {name: hashlib.sha256((folder / name).read_bytes()).hexdigest() for name in names}
 
+
+def _repinned(stored: dict[str, str], name: str, shipped: dict[str, tuple[Path, Path]], where: Path) -> dict[str, str]:
+    """`stored` (file -> sha256 of the run's policy `name`) as the hashes of that policy's stamped copy;
+    `shipped` maps each policy stamped so far to (its folder in the run, its stamped copy)."""
+    if name not in shipped or _file_hashes(shipped[name][0], stored) != stored:
+        raise SkillswitchError(f"{where}: {name!r} is not the run's {name} it was built on")
+    return _file_hashes(shipped[name][1], stored)
+
+
+def _stamped(folder: Path, metadata: str, stamp: dict, shipped: dict[str, tuple[Path, Path]]) -> None:
+    """Write `stamp` into `folder`/`metadata` as its `pipeline` entry.  Every hash the policy's files
+    keep of another policy of the run (a composite's experts, in multiskill.json and its training
+    config.yaml; the estimator's training policies) then follows that policy's stamped copy, as
+    `shipped` (see `_repinned`) has it: only the stamp differs, and the hash must say so."""
     path = folder / metadata
     meta = json.loads(path.read_text())
     meta["pipeline"] = stamp
-    for name, ref in (meta["experts"].items() if experts is not None else ()):
-        if name not in experts or ref["sha256"] != policy_files_sha256(experts[name][0]):
-            raise SkillswitchError(f"{path}: expert {name!r} is not the run's {name} it was trained on")
-        ref["path"], ref["sha256"] = f"../{name}", policy_files_sha256(experts[name][1])
+    for name, ref in meta.get("experts", {}).items():   # multiskill.json
+        ref["path"], ref["sha256"] = f"../{name}", _repinned(ref["sha256"], name, shipped, path)
+    for name, ref in meta.get("data", {}).get("policies", {}).items():   # estimator.json
+        ref["sha256"] = _repinned(ref["sha256"], name, shipped, path)
     write_text_atomic(path, json.dumps(meta, indent=2))
+    config = folder / "config.yaml"
+    saved = yaml.safe_load(config.read_text()) if metadata == "multiskill.json" else None
+    if saved is not None and "expert_sha256" in saved:
+        saved["expert_sha256"] = {name: _repinned(digests, name, shipped, config)
+                                  for name, digests in saved["expert_sha256"].items()}
+        write_text_atomic(config, yaml.safe_dump(saved, sort_keys=False))
 
 
 def _finished_run_policies(run: Path) -> tuple[dict, list[tuple[Path, str, str]]]:
@@ -267,8 +287,8 @@ def _finished_run_policies(run: Path) -> tuple[dict, list[tuple[Path, str, str]]
             raise SkillswitchError(f"{folder} is not a policy of a stage of {run} (stage {stage!r}, metadata files "
                                    f"{metadata})")
         policies.append((folder, stage, metadata[0]))
-    # the composite last: its hashes are those of the stamped experts
-    policies.sort(key=lambda p: p[2] == "multiskill.json")
+    # the experts first, then the composite, then the estimator: each keeps hashes of those before it
+    policies.sort(key=lambda p: POLICY_METADATA.index(p[2]))
     return record, policies
 
 
@@ -284,8 +304,7 @@ def ship_pipeline_run(run: str | os.PathLike, dest: str | os.PathLike = "policie
     record, policies = _finished_run_policies(run)
     rows = {row["name"]: row for row in record["stages"]}
     staged = {folder.name: dest / f".{folder.name}.shipping" for folder, _, _ in policies}
-    experts = {folder.name: (folder, staged[folder.name]) for folder, _, metadata in policies
-               if metadata == "policy.json"}
+    shipped: dict[str, tuple[Path, Path]] = {}
     dest.mkdir(parents=True, exist_ok=True)
     try:
         for folder, stage, metadata in policies:
@@ -294,7 +313,8 @@ def ship_pipeline_run(run: str | os.PathLike, dest: str | os.PathLike = "policie
             shutil.copytree(folder, staged[folder.name])
             stamp = {"run": record["run"], "commit": record.get("commit"), "stage": stage,
                      "stage_config_sha256": rows[stage].get("config_sha256")}
-            _stamped(staged[folder.name], metadata, stamp, experts if metadata == "multiskill.json" else None)
+            _stamped(staged[folder.name], metadata, stamp, shipped)
+            shipped[folder.name] = (folder, staged[folder.name])
     except BaseException:
         for path in staged.values():
             shutil.rmtree(path, ignore_errors=True)

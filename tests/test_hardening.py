@@ -327,6 +327,15 @@ def test_the_entry_points_settings_give_the_trainer_its_acting_device():
     assert len(jax.devices()) == runtime.XLA_HOST_DEVICES   # this process: tests/conftest.py configured it
 
 
+def test_a_remote_worker_gets_the_settings_but_not_this_machines_folders():
+    environment = {k: v for k, v in os.environ.items() if k not in PROCESS_SETTINGS}
+    code = "import json; from skillswitch import runtime; print(json.dumps(runtime.worker_environment()))"
+    out = subprocess.run([sys.executable, "-c", code], env=environment, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout) == {"OPENBLAS_NUM_THREADS": "1", "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0",
+                                      "XLA_FLAGS": f"--xla_force_host_platform_device_count={runtime.XLA_HOST_DEVICES}"}
+
+
 def test_rendering_finds_a_headless_backend_with_the_entry_points_settings():
     environment = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "DISPLAY", "WAYLAND_DISPLAY")}
     code = ("from skillswitch import runtime; runtime.configure(); import skillswitch; "

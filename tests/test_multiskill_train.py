@@ -430,7 +430,10 @@ def test_a_search_after_training_runs_on_the_trained_policy_fixed_and_ships_its_
     settings = {**TINY, "goal": {**TINY["goal"], "observe_thresholds": True},
                 "switch": {**TINY["switch"], "candidate_fitness": "rollout", "fitness": "energy",
                            "schedule": "after_training", "train_uniform_fraction": 1.0, "fixed_episodes": True,
-                           "generations": 40, "stop_std": 0.3, "sigma0": 0.5, "min_gap": 0.5}}
+                           "generations": 40, "stop_std": 0.3, "sigma0": 0.5, "min_gap": 0.5,
+                           # random experts' energy slopes to the far bound of [0.5, 12]: a box the search
+                           # can settle in within the budget, with cma 4.4-4.6 alike
+                           "search_bounds": [0.5, 6.0]}}
     config = tmp_path / "after.yaml"
     config.write_text(yaml.safe_dump(settings))
     run = tmp_path / "run"

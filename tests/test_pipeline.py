@@ -1,4 +1,5 @@
 """`skillswitch pipeline` end to end on tiny recipes: record, resume, a changed recipe, kill -9, errors."""
+import hashlib
 import json
 import os
 import re
@@ -10,9 +11,12 @@ import time
 import pytest
 import yaml
 
+from skillswitch import jsonio
 from skillswitch.cli import main
 from skillswitch.errors import SkillswitchError
+from skillswitch.evaluate.rollout import evaluate, evaluation_config
 from skillswitch.pipeline import Pipeline, run_pipeline
+from skillswitch.policies.saved import load_policy, policy_files_sha256
 from skillswitch.tasks.goal import EXPERTS
 
 EXPERT = {"train": {"steps": 200, "epoch_steps": 100, "warmup_steps": 100, "num_envs": 2, "updates_per_call": 10},
@@ -43,7 +47,7 @@ def write_recipes(folder):
     (folder / "estimator.yaml").write_text(yaml.safe_dump(ESTIMATOR))
     config = folder / "pipeline.yaml"
     config.write_text(yaml.safe_dump({"estimator": "estimator.yaml", "report_episodes": 1, "video_seconds": 0.2,
-                                      "showcase_seconds": 1.0, "report_quick": True,
+                                      "showcase_seconds": 1.0, "report_quick": True, "calibration_seconds": 0.2,
                                       "landscape_episodes": 2}))
     return config
 
@@ -75,11 +79,20 @@ def test_one_command_trains_and_ships_every_policy_and_records_each_stage(finish
     assert (rows["expert/gallop/stage1"]["env_steps"], rows["expert/gallop"]["env_steps"]) == (200, 100)
     assert rows["multiskill"]["env_steps"] == 160 and rows["multiskill"]["updates"] > 0
     assert all(s["wall_clock_s"] > 0 for s in record["stages"])
+    # the machine measured at the session's start and end; every time also as the reference machine's
+    calibration = record["calibration"]
+    assert [c["when"] for c in calibration] == ["start", "end"]
+    assert all(c["mj_step_policy_steps_per_s"] > 100 and c["fp32_matmul_gflops"] > 1 for c in calibration)
+    rate = sum(c["mj_step_policy_steps_per_s"] for c in calibration) / 2
+    for row in record["stages"]:
+        assert row["reference_wall_clock_s"] == round(row["wall_clock_s"] * rate / 1500, 1)
     assert record["total_wall_clock_s"] >= sum(s["wall_clock_s"] for s in record["stages"]) * 0.99
     shipped = out / "policies"
-    for name in EXPERTS:
+    for name in EXPERTS:   # each eval.json is the shipped policy's deterministic evaluation, rerun here
         ev = json.loads((shipped / name / "eval.json").read_text())
-        assert ev["episodes"] == 1 and 0.0 <= ev["fall_rate"] <= 1.0
+        policy = load_policy(shipped / name)
+        again = evaluate(evaluation_config(policy, name), policy.act, episodes=ev["episodes"], seed=ev["seed"])
+        assert ev["episodes"] == 1 and {k: v for k, v in ev.items() if k != "policy"} == json.loads(jsonio.dumps(again))
     composite = json.loads((shipped / "multiskill" / "multiskill.json").read_text())
     assert composite["objective"] == "r_task" and composite["cma_generations"] == 2
     # searched after training, the policy fixed: its landscape ships beside it, on its own objective
@@ -125,6 +138,13 @@ def test_ship_copies_a_finished_run_into_policies_each_policy_naming_the_run(fin
     assert not [p.name for p in dest.iterdir() if p.name.startswith(".")]
     composite = load_multiskill(dest / "multiskill")   # its expert hashes follow the stamped experts
     assert {n: e.path.resolve() for n, e in composite.experts.items()} == {n: (dest / n).resolve() for n in EXPERTS}
+    # so do the hashes the composite's training config and the estimator keep of the policies they were built on
+    trained_on = yaml.safe_load((dest / "multiskill" / "config.yaml").read_text())["expert_sha256"]
+    assert trained_on == {n: policy_files_sha256(dest / n) for n in EXPERTS}
+    data = json.loads((dest / "estimator" / "estimator.json").read_text())["data"]["policies"]
+    assert {n: ref["sha256"] for n, ref in data.items() if n in EXPERTS} == trained_on
+    assert data["multiskill"]["sha256"] == {f: hashlib.sha256((dest / "multiskill" / f).read_bytes()).hexdigest()
+                                            for f in ("gating.npz", "multiskill.json")}
     # an unfinished run, or none, ships nothing
     half = tmp_path / "half"
     shutil.copytree(out, half, ignore=shutil.ignore_patterns("experts", "superseded", "report", "stages"))
@@ -143,7 +163,9 @@ def test_resume_retrains_a_changed_recipe_and_what_is_built_on_it_only(finished,
     root, config, out, record = finished
     before = stage_rows(record)
     again = run_pipeline(out, config, resume=True, progress_bar=False)   # nothing changed: nothing runs
-    assert stage_rows(again) == before
+    assert stage_rows(again) == before   # each stage's reference time too: the session that ran it gave it
+    assert [c["when"] for c in again["calibration"]] == ["start", "end"] * 2
+    assert again["total_reference_wall_clock_s"] > record["total_reference_wall_clock_s"]
     pace = yaml.safe_load((root / "configs" / "pace.yaml").read_text())
     pace["train"]["steps"] = 300
     (root / "configs" / "pace.yaml").write_text(yaml.safe_dump(pace))

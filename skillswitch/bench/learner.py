@@ -5,6 +5,11 @@ random transitions. Their timing windows are interleaved over the repeats, so
 load from other processes hits them alike, and the medians are reported.
 SB3 samples its minibatches inside `train`; ours are sampled beforehand, as a
 trainer can do while the previous `update_many` call runs.
+
+A ratio to a peer says nothing of how close ours is to what this CPU can do, so
+each round also measures the roofline: XLA's own count of one update's FLOPs,
+hence the achieved GFLOP/s, against the fp32 and bf16 matmul rates of the
+update's shapes (batch x 256 by 256 x 256) measured in the same round.
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ from skillswitch.tasks.layout import skill_layout
 OBS_DIM = skill_layout(periodic=True).dim  # a gait's observation
 ACT_DIM = 12  # one target per joint
 BATCH = 128
+HIDDEN = 256   # both layers of every network
 FILL = 20_000  # random transitions in each replay buffer
 
 
@@ -39,7 +45,16 @@ def _random_transitions(rng: np.random.Generator, n: int) -> dict[str, np.ndarra
             "terminated": rng.random(n) < 0.01}
 
 
-def _ours(updates_per_call: int, seed: int) -> Callable[[], int]:
+def update_flops(state, batches) -> float:
+    """FLOPs of one SAC update, as XLA counts them in the compiled update (the scan of
+    `update_many` counts its body once, so one update is what a compiled call reports)."""
+    from skillswitch.learn import sac
+
+    cost = sac._update_many.lower(state, sac.Batch(*(batches[n] for n in sac.Batch._fields))).compile().cost_analysis()
+    return float((cost[0] if isinstance(cost, list) else cost)["flops"])
+
+
+def _ours(updates_per_call: int, seed: int) -> tuple[Callable[[], int], float]:
     import jax
 
     from skillswitch.learn import sac
@@ -52,6 +67,7 @@ def _ours(updates_per_call: int, seed: int) -> Callable[[], int]:
     stacks = [jax.device_put(buffer.sample(rng, BATCH, updates_per_call)) for _ in range(4)]
     config = sac.SACConfig(batch_size=BATCH)
     holder = {"state": sac.init(jax.random.PRNGKey(seed), OBS_DIM, ACT_DIM, config), "calls": 0}
+    flops = update_flops(holder["state"], stacks[0])
 
     def run_chunk() -> int:
         batches = stacks[holder["calls"] % len(stacks)]
@@ -62,7 +78,7 @@ def _ours(updates_per_call: int, seed: int) -> Callable[[], int]:
         return updates_per_call
 
     run_chunk()  # compile
-    return run_chunk
+    return run_chunk, flops
 
 
 def _dummy_env():
@@ -90,7 +106,7 @@ def _sb3(gradient_steps: int, seed: int, thread_counts: list[int]) -> dict[int, 
     from stable_baselines3.common.logger import configure
 
     model = SAC("MlpPolicy", _dummy_env(), batch_size=BATCH, buffer_size=FILL, learning_starts=0,
-                policy_kwargs={"net_arch": [256, 256]}, device="cpu", seed=seed)
+                policy_kwargs={"net_arch": [HIDDEN, HIDDEN]}, device="cpu", seed=seed)
     model.set_logger(configure(folder=None, format_strings=[]))
     buffer = model.replay_buffer
     # SB3 keeps arrays shaped (size, n_envs, ...); fill them in place.
@@ -115,31 +131,45 @@ def _sb3(gradient_steps: int, seed: int, thread_counts: list[int]) -> dict[int, 
 
 
 def bench_learner(seconds: float = 3.0, repeats: int = 3, updates_per_call: int = 50) -> dict:
-    """Median SAC updates/s of ours and of SB3, and their ratio.
+    """SAC updates/s of ours and of SB3 in `repeats` interleaved rounds, the median of the rounds'
+    ratios, and the roofline (see the module's text).
 
-    Each repeat times every learner for `seconds`, one after the other. SB3 is
-    timed with torch on all cores and on one: when another process holds a
-    core, torch's OpenMP threads wait on each other and the all-core rate
-    collapses (~2 updates/s seen here), so SB3's rate is the better of the two
-    and the ratio is against it.
+    SB3 is timed with torch on all cores and on one: when another process holds a core, torch's
+    OpenMP threads wait on each other and the all-core rate collapses (~2 updates/s seen here), so
+    SB3's rate in a round is the better of the two and the ratio is against it.
     """
+    from skillswitch.bench.calibration import matmul_gflops
+
     cores = os.cpu_count() or 1
     thread_counts = sorted({1, cores})
-    learners = {"ours": _ours(updates_per_call, seed=0)}
+    ours, flops = _ours(updates_per_call, seed=0)
+    learners = {"ours": ours}
     # SB3 runs 10 steps per call: a window overshoots `seconds` by at most one call.
     for threads, run_chunk in _sb3(10, seed=0, thread_counts=thread_counts).items():
         learners[f"sb3_{threads}_threads"] = run_chunk
-    rates: dict[str, list[float]] = {name: [] for name in learners}
+    peaks = {"float32": lambda: matmul_gflops(BATCH, HIDDEN, "float32", seconds / 3),
+             "bfloat16": lambda: matmul_gflops(BATCH, HIDDEN, "bfloat16", seconds / 3)}
+    rates: dict[str, list[float]] = {name: [] for name in (*learners, *peaks)}
     for _ in range(repeats):
         for name, run_chunk in learners.items():
             rates[name].append(_rate(run_chunk, seconds))
-    median = {name: statistics.median(values) for name, values in rates.items()}
-    sb3 = max(median[f"sb3_{t}_threads"] for t in thread_counts)
-    result = {"ratio": median["ours"] / sb3, "ours": {"updates_per_s": median["ours"]},
-              "sb3": {"updates_per_s": sb3, **{f"updates_per_s_{t}_threads": median[f"sb3_{t}_threads"]
-                                               for t in thread_counts}}}
+        for dtype, measure in peaks.items():
+            rates[dtype].append(measure())
+    sb3 = [max(rates[f"sb3_{t}_threads"][i] for t in thread_counts) for i in range(repeats)]
+    achieved = [r * flops / 1e9 for r in rates["ours"]]
+    median = statistics.median
+    result = {
+        "ratio": median(o / p for o, p in zip(rates["ours"], sb3)),
+        "ratio_per_round": [o / p for o, p in zip(rates["ours"], sb3)],
+        "ours": {"updates_per_s": median(rates["ours"]), "gflop_per_update": flops / 1e9,
+                 "achieved_gflops": median(achieved)},
+        "sb3": {"updates_per_s": median(sb3), **{f"updates_per_s_{t}_threads": median(rates[f"sb3_{t}_threads"])
+                                                 for t in thread_counts}},
+        "roofline": {"fp32_matmul_gflops": median(rates["float32"]), "bf16_matmul_gflops": median(rates["bfloat16"]),
+                     "matmul_shape": [BATCH, HIDDEN, HIDDEN],
+                     "fraction_of_peak": median(a / p for a, p in zip(achieved, rates["float32"]))}}
     # Other processes skew every number here: say how busy the machine was.
-    result.update(updates_per_call=updates_per_call, batch_size=BATCH, hidden=[256, 256], obs_dim=OBS_DIM,
+    result.update(updates_per_call=updates_per_call, batch_size=BATCH, hidden=[HIDDEN, HIDDEN], obs_dim=OBS_DIM,
                   act_dim=ACT_DIM, repeats=repeats, seconds_per_measurement=seconds, cpu_count=cores,
                   load_avg_1min=os.getloadavg()[0])
     return result

@@ -17,7 +17,9 @@ def add_commands(sub) -> None:
         "into DIR/policies), multiskill (train-multiskill on DIR/policies + ship multiskill), estimator "
         "(train-estimator on DIR/policies + ship estimator), report (report into DIR/report).",
         "DIR/pipeline.json records the run: its commit, config hash, start, and per stage its status, config "
-        "hash, init_from, env steps, updates and wall-clock.  kill -9 at any moment and --resume continues: a "
+        "hash, init_from, env steps, updates and wall-clock, and the machine's speed at each session's start and "
+        "end (raw mj_step policy steps/s, fp32 matmul GFLOP/s), by which every time is also given as a reference "
+        "machine's of 1,500 raw policy steps/s (reference_wall_clock_s).  kill -9 at any moment and --resume continues: a "
         "finished stage is never retrained; one whose recipe changed is retrained with everything downstream "
         "(announced on one line; its old outputs are moved to DIR/superseded/).  `skillswitch ship pipeline --run DIR` "
         "then ships the finished run into policies/.",

@@ -15,6 +15,7 @@ import uuid
 from collections.abc import Callable, Sequence
 from typing import Any
 
+from skillswitch import runtime
 from skillswitch.errors import SkillswitchError
 
 EXECUTORS = ("serial", "process", "ray")
@@ -113,10 +114,12 @@ class RayExecutor(Executor):
         self._ray = ray
         self._started = False
         if not ray.is_initialized():
+            # a worker on another machine imports skillswitch without an entry point: it gets the settings
+            runtime_env = {"env_vars": runtime.worker_environment()}
             if ray_address:
-                ray.init(address=ray_address)  # a cluster's resources are its own: no num_cpus
+                ray.init(address=ray_address, runtime_env=runtime_env)  # a cluster's resources are its own
             else:
-                ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
+                ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False, runtime_env=runtime_env)
                 self._started = True
         self._remote = ray.remote(num_cpus=num_cpus_per_task)(_call)
 
