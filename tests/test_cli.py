@@ -36,9 +36,16 @@ def test_bench_env_cli_json(capsys):
 def test_bench_learner_ratio_is_ours_against_sb3():
     from skillswitch.bench.learner import bench_learner
 
-    result = bench_learner(seconds=0.05, repeats=1)
-    assert result["ratio"] == result["ours"]["updates_per_s"] / result["sb3"]["updates_per_s"] > 0
-    assert result["sb3"]["updates_per_s"] == max(v for k, v in result["sb3"].items() if k.endswith("_threads"))
+    result = bench_learner(seconds=0.05, repeats=3)
+    rounds = result["ratio_per_round"]
+    assert len(rounds) == 3 and result["ratio"] == sorted(rounds)[1] > 0   # the median round's
+    assert result["sb3"]["updates_per_s"] <= max(v for k, v in result["sb3"].items() if k.endswith("_threads"))
+    # the roofline: XLA's count of one update (256x256 actor and twin critics at batch 128: ~0.3 GFLOP by
+    # hand, 6 x batch x fan-in x fan-out per trained layer), achieved against the same run's matmul peak
+    ours, roofline = result["ours"], result["roofline"]
+    assert 0.25 < ours["gflop_per_update"] < 0.35
+    assert roofline["matmul_shape"] == [128, 256, 256] and roofline["fp32_matmul_gflops"] > 1
+    assert roofline["bf16_matmul_gflops"] > 1 and 0 < roofline["fraction_of_peak"] < 2
 
 
 def test_unknown_task_is_one_error_line():
