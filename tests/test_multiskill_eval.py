@@ -10,7 +10,8 @@ from conftest import write_random_experts
 
 from skillswitch.cli import main
 from skillswitch.errors import SkillswitchError
-from skillswitch.evaluate.multiskill import BANDS, CONTEXTS, evaluate_multiskill, evaluation_goal_config, robot_falls
+from skillswitch.evaluate.multiskill import (BANDS, BEARING_EDGES_DEG, CONTEXTS, DISTANCE_EDGES_M, evaluate_multiskill,
+                                             evaluation_goal_config, robot_falls)
 from skillswitch.evaluate.showcase import showcase_run
 from skillswitch.evaluate.rollout import DT
 from skillswitch.policies.composite import gating_inputs
@@ -19,7 +20,7 @@ from skillswitch.policies.saved import load_policy
 from skillswitch.tasks.goal import EXPERTS, GOAL_OBS, GOAL_REACHED_M, GoalConfig, GoalTask, band_index
 
 EVAL_KEYS = {"episodes", "seed", "push_n", "goal_reach_rate", "goal_reach_rate_front", "mean_time_to_goal_s",
-             "fall_rate", "recovered_falls", "x1", "x2", "bands", "objectives"}
+             "fall_rate", "recovered_falls", "x1", "x2", "bands", "by_bearing", "objectives"}
 
 
 def save_experts(root, scale=0.3, seed=0):
@@ -137,6 +138,39 @@ def test_a_standing_composite_spends_every_step_in_the_band_of_its_goals_distanc
         name: steps * int((band[~at_goal] == k).sum()) for k, name in enumerate(BANDS)}
     assert result["goal_reach_rate"] == at_goal.mean() and result["mean_time_to_goal_s"] == pytest.approx(DT)
     assert (result["fall_rate"], result["falls"], result["recovered_falls"]) == (0.0, 0, None)
+
+
+def test_by_bearing_puts_each_goal_in_its_cell_with_its_own_reach(tmp_path):
+    """A standing robot reaches exactly the goals drawn within 0.5 m (seed 17: three, all at 45-90 deg), so
+    each cell's episodes and reach follow from the goals the task drew, counted here cell by cell."""
+    experts = save_experts(tmp_path, scale=0.0)
+    save_multiskill(tmp_path / "multiskill", gating_weights(np.random.default_rng(1)), experts,
+                    {"weighting": "product", "x1": 2.0, "x2": 5.0})   # goals over the whole 15 m
+    policy = load_multiskill(tmp_path / "multiskill")
+    episodes, steps, seed = 36, 3, 17
+    result = evaluate_multiskill(policy, episodes=episodes, seed=seed, episode_steps=steps)
+    task = GoalTask(evaluation_goal_config(policy, episode_steps=steps), num=episodes, seed=seed)
+    task.reset()
+    offset = task.goal_xy - task.sim.state.base_pos[:, :2]
+    distance, bearing = task.drawn_goal_distance, task.drawn_goal_bearing_deg
+    np.testing.assert_allclose(distance, np.linalg.norm(offset, axis=1))
+    np.testing.assert_allclose(bearing, np.rad2deg(np.arctan2(offset[:, 1], offset[:, 0])))
+    assert (bearing < 0).any() and (bearing > 0).any()
+    reached = distance < GOAL_REACHED_M
+    assert reached.sum() == 3
+    cells = result["by_bearing"]
+    assert len(cells) == 12 and sum(c["episodes"] for c in cells) == episodes
+    for c in cells:
+        (b_lo, b_hi), (d_lo, d_hi) = c["bearing_deg"], c["distance_m"]
+        assert (b_lo, b_hi) in zip(BEARING_EDGES_DEG, BEARING_EDGES_DEG[1:])
+        assert (d_lo, d_hi) in zip(DISTANCE_EDGES_M, DISTANCE_EDGES_M[1:])
+        inside = [n for n in range(episodes) if b_lo <= abs(bearing[n]) < b_hi and d_lo <= distance[n] < d_hi]
+        assert c["episodes"] == len(inside) > 0, c
+        assert c["reach"] == pytest.approx(np.mean(reached[inside])), c
+        assert c["mean_time_s"] == (pytest.approx(DT) if reached[inside].any() else None), c
+        assert c["falls"] == 0.0
+    near_side = next(c for c in cells if c["bearing_deg"] == [45.0, 90.0] and c["distance_m"] == [0.0, 5.0])
+    assert near_side["reach"] == pytest.approx(3 / near_side["episodes"]) and near_side["reach"] < 1.0
 
 
 @pytest.mark.parametrize("favourite", ["gallop", "recovery"])

@@ -136,7 +136,9 @@ GOAL_EPISODES = "Episodes start standing with goals from the training distributi
                 "recovered_falls (upright again within 3 s); goal_reach_rate_front from a second batch with goals " \
                 "within 45 deg of the initial heading; and per band (near: d < x1, mid: x1..x2, far: >= x2; " \
                 "upright steps only) the fraction of steps each expert has the largest gating weight, the mean " \
-                "weights and the gait the footfalls show."
+                "weights and the gait the footfalls show; by_bearing: per cell of the goal's bearing off the initial " \
+                "heading (|deg| 0-45, 45-90, 90-135, 135-180) and distance (0-5, 5-10, 10-15 m) the episodes, reach, " \
+                "mean_time_s (over the reached) and falls (fraction with a fall)."
 
 
 def add_eval_multiskill(kinds) -> None:
@@ -185,7 +187,7 @@ def _goal_options(parser: argparse.ArgumentParser) -> None:
 
 
 def _cmd_eval_goal(args: argparse.Namespace) -> int:
-    from skillswitch.evaluate.multiskill import evaluate_multiskill, format_bands
+    from skillswitch.evaluate.multiskill import evaluate_multiskill, format_bands, format_by_bearing
     from skillswitch.evaluate.transitions import format_transitions
     from skillswitch.policies.multiskill import load_multiskill, switching_policy
 
@@ -205,8 +207,9 @@ def _cmd_eval_goal(args: argparse.Namespace) -> int:
         result["band_experts"] = dict(zip(BANDS, policy.bands))
     if args.json:
         return print_result(result, True)
-    print_result({k: v for k, v in result.items() if k not in ("bands", "transitions")}, False)
+    print_result({k: v for k, v in result.items() if k not in ("bands", "transitions", "by_bearing")}, False)
     print(format_bands(result["bands"]))
+    print(format_by_bearing(result["by_bearing"]))
     print(format_transitions(result["transitions"]))
     return 0
 

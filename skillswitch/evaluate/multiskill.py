@@ -54,6 +54,9 @@ class GoalRollout:
     fallen: np.ndarray          # GoalTask.fallen: the trunk, a hip or a thigh on the floor, or tilted past 60 deg
     goal_xy: np.ndarray         # (T, N, 2)
     qpos: np.ndarray | None     # (T, N, nq) when recorded, for video
+    # (N,) each episode's goal as the task drew it at reset (GoalTask.drawn_goal_*)
+    goal_distance: np.ndarray   # m from the start
+    goal_bearing_deg: np.ndarray  # off the initial heading
 
 
 StepHook = Callable[[GoalTask, int], None]
@@ -100,10 +103,11 @@ def run_goal_episodes(policy: MultiSkillPolicy, task: GoalTask, steps: int, befo
         if on_step is not None:
             on_step(step)
 
+    drawn = {"goal_distance": task.drawn_goal_distance.copy(), "goal_bearing_deg": task.drawn_goal_bearing_deg.copy()}
     run(task, act, steps, on_step=record, before_step=before_step)
     out = {k: np.array(v) for k, v in rec.items()}
     out["qpos"] = out["qpos"] if record_qpos else None
-    return GoalRollout(**out)
+    return GoalRollout(**out, **drawn)
 
 
 # ---------------------------------------------------------------------- falls and contexts
@@ -219,6 +223,34 @@ def goal_reach(r: GoalRollout) -> tuple[np.ndarray, np.ndarray]:
     return reached, np.where(reached, (hit.argmax(axis=0) + 1) * DT, np.nan)
 
 
+def mean_time_to_goal(reached: np.ndarray, time_to_goal: np.ndarray) -> float | None:
+    """The mean time to goal (s) over the episodes that reached it; None if none did."""
+    return float(time_to_goal[reached].mean()) if reached.any() else None
+
+
+BEARING_EDGES_DEG = (0.0, 45.0, 90.0, 135.0, 180.0)   # |bearing| off the initial heading
+DISTANCE_EDGES_M = (0.0, 5.0, 10.0, 15.0)
+
+
+def goals_by_bearing(r: GoalRollout, reached: np.ndarray, time_to_goal: np.ndarray, fell: np.ndarray) -> list[dict]:
+    """Per cell of |bearing| bin x distance band of the episodes' drawn goals (BEARING_EDGES_DEG x
+    DISTANCE_EDGES_M, bearing-major): its episodes, the fraction that reached the goal, their mean
+    time to goal, and the fraction with a fall (`reached`, `time_to_goal`: `goal_reach`'s; `fell`:
+    (N,) whether each episode had a fall).  A farther goal than the last edge counts in the last band."""
+    bearing_bin = np.digitize(np.abs(r.goal_bearing_deg), BEARING_EDGES_DEG[1:-1])
+    distance_bin = np.digitize(r.goal_distance, DISTANCE_EDGES_M[1:-1])
+    cells = []
+    for b in range(len(BEARING_EDGES_DEG) - 1):
+        for d in range(len(DISTANCE_EDGES_M) - 1):
+            cell = (bearing_bin == b) & (distance_bin == d)
+            episodes = int(cell.sum())
+            cells.append({"bearing_deg": list(BEARING_EDGES_DEG[b:b + 2]), "distance_m": list(DISTANCE_EDGES_M[d:d + 2]),
+                          "episodes": episodes, "reach": float(reached[cell].mean()) if episodes else None,
+                          "mean_time_s": mean_time_to_goal(reached[cell], time_to_goal[cell]),
+                          "falls": float(fell[cell].mean()) if episodes else None})
+    return cells
+
+
 def evaluate_multiskill(policy: MultiSkillPolicy, episodes: int = 20, seed: int = 1_000_000, push: float = 0.0,
                         friction: float = 1.0, episode_steps: int | None = None,
                         thresholds: tuple[float | None, float | None] = (None, None), wrap: Wrap | None = None) -> dict:
@@ -248,6 +280,7 @@ def evaluate_multiskill(policy: MultiSkillPolicy, episodes: int = 20, seed: int 
     front, _ = goal_batch(policy, dataclasses.replace(config, goal_angle_max_deg=FRONT_ANGLE_DEG), episodes, seed + 1, wrap)
     context, falls = step_contexts(rollout, config.x1, config.x2)
     reached, time_to_goal = goal_reach(rollout)
+    fell = np.array([len(robot) > 0 for robot in falls])
     told = [f.recovered for robot in falls for f in robot if f.recovered is not None]
     return {
         "episodes": episodes,
@@ -259,15 +292,27 @@ def evaluate_multiskill(policy: MultiSkillPolicy, episodes: int = 20, seed: int 
         "x2": config.x2,
         "goal_reach_rate": float(reached.mean()),
         "goal_reach_rate_front": float(goal_reach(front)[0].mean()),
-        "mean_time_to_goal_s": float(np.nanmean(time_to_goal)) if reached.any() else None,
-        "fall_rate": float(np.mean([len(robot) > 0 for robot in falls])),
+        "mean_time_to_goal_s": mean_time_to_goal(reached, time_to_goal),
+        "fall_rate": float(fell.mean()),
         "falls": sum(len(robot) for robot in falls),
         "recovered_falls": float(np.mean(told)) if told else None,
         "bands": band_statistics(rollout, context),
+        "by_bearing": goals_by_bearing(rollout, reached, time_to_goal, fell),
         "transitions": rollout_transitions(rollout, falls),
         # per-episode means of every objective (tasks.objectives), on the first batch
         "objectives": {name: float(v.mean()) for name, v in objectives.items()},
     }
+
+
+def format_by_bearing(cells: list[dict]) -> str:
+    """The `by_bearing` of an evaluation as a table: one row per cell."""
+    lines = ["per goal bearing (|deg| off the initial heading) and distance: episodes, reach, mean time to goal, falls",
+             f"{'bearing':>9} {'distance':>8} {'episodes':>8} {'reach':>6} {'time_s':>6} {'falls':>6}"]
+    for c in cells:
+        number = ["-" if v is None else f"{v:.2f}" for v in (c["reach"], c["mean_time_s"], c["falls"])]
+        lines.append(f"{'%g-%g' % tuple(c['bearing_deg']):>9} {'%g-%g' % tuple(c['distance_m']):>8} {c['episodes']:>8} "
+                     + " ".join(f"{v:>6}" for v in number))
+    return "\n".join(lines)
 
 
 def format_bands(bands: dict) -> str:

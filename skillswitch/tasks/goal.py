@@ -266,6 +266,10 @@ class GoalTask:
         self._rest_references = rewards.term_references(self.num, height_target=config.base_height_target,
                                                         swing_height=config.foot_swing_height)
         self.goal_xy = np.zeros((self.num, 2))
+        # (N,) each episode's goal as `reset` drew it: m from the start, deg off the world x axis
+        # (the heading of a standing start); `set_goal` leaves them
+        self.drawn_goal_distance = np.zeros(self.num)
+        self.drawn_goal_bearing_deg = np.zeros(self.num)
         self.steps = np.zeros(self.num, dtype=np.int64)
         self.x1, self.x2 = config.x1, config.x2   # the thresholds training uses (the CMA-ES mean)
         self.robot_thresholds = np.tile((config.x1, config.x2), (self.num, 1))   # (N, 2): each robot's episode's
@@ -331,9 +335,11 @@ class GoalTask:
         if (~fallen).any():
             self.sim.reset_standing(idx[~fallen], self.rng, joint_noise=c.reset_joint_noise)
         d = self.rng.uniform(0.0, c.goal_distance_max, size=len(idx))
-        theta = np.deg2rad(self.rng.uniform(-c.goal_angle_max_deg, c.goal_angle_max_deg, size=len(idx)))
+        theta_deg = self.rng.uniform(-c.goal_angle_max_deg, c.goal_angle_max_deg, size=len(idx))
+        theta = np.deg2rad(theta_deg)
         start = self.sim.state.base_pos[idx, :2]
         self.goal_xy[idx] = start + d[:, None] * np.stack((np.cos(theta), np.sin(theta)), axis=1)
+        self.drawn_goal_distance[idx], self.drawn_goal_bearing_deg[idx] = d, theta_deg
         for clock in self.clocks.values():
             clock.reset(idx, self.rng.uniform(size=len(idx)))
         if self.threshold_sampler is not None:
