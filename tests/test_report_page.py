@@ -98,6 +98,8 @@ def test_report_links_only_files_it_wrote_and_says_where_numbers_come_from(repor
     result = json.loads((report / "report.json").read_text())
     for key in ("composite", "baseline"):
         assert {"count", "falls_within_2s", "peak_jerk_mean", "speed_drop_mean"} <= set(result[key]["transitions"])
+        assert sum(c["episodes"] for c in result[key]["by_bearing"]) == result[key]["episodes"]
+    assert "goals_by_bearing.png" in media.images   # the two polar maps, composite | baseline
 
 
 @pytest.mark.skipif(BROWSER is None, reason=NO_BROWSER)

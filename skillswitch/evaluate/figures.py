@@ -184,3 +184,37 @@ def plot_history(history_json: str | os.PathLike | Mapping[str, Any], png: str |
         ax.set_xlabel("generation")
         ax.grid(alpha=0.3)
     return save_figure(fig, png)
+
+
+def bearing_map(by_bearing: Mapping[str, list[dict]], png: str | os.PathLike) -> Path:
+    """One polar heat map per title of `by_bearing` (an evaluation's `by_bearing` cells), side by
+    side: the goal's |bearing| off the initial heading round the half disc (ahead up, behind down),
+    its distance outwards, each cell coloured by its reach and annotated with it and its episodes
+    (grey: no episode)."""
+    plt = _pyplot()
+    colours = plt.get_cmap("viridis")
+    fig = plt.figure(figsize=(3.4 * len(by_bearing) + 0.8, 5.2))
+    grid = fig.add_gridspec(1, len(by_bearing) + 1, width_ratios=[1.0] * len(by_bearing) + [0.06])
+    for k, (title, cells) in enumerate(by_bearing.items()):
+        ax = fig.add_subplot(grid[0, k], projection="polar")
+        ax.set_rorigin(-3.0)   # a hole in the middle, so the nearest ring has room for its labels
+        ax.set_theta_zero_location("N")
+        ax.set_theta_direction(-1)
+        ax.set_thetamin(0)
+        ax.set_thetamax(180)
+        for c in cells:
+            (b_lo, b_hi), (d_lo, d_hi) = np.deg2rad(c["bearing_deg"]), c["distance_m"]
+            reach = c["reach"]
+            ax.bar((b_lo + b_hi) / 2, d_hi - d_lo, width=b_hi - b_lo, bottom=d_lo, edgecolor="white",
+                   color="0.85" if reach is None else colours(reach))
+            label = f"{'-' if reach is None else f'{reach:.2f}'}\nn={c['episodes']}"
+            ax.text((b_lo + b_hi) / 2, (d_lo + d_hi) / 2, label, ha="center", va="center", fontsize=7,
+                    color="black" if reach is None or reach > 0.5 else "white")
+        ax.set_xticks(np.deg2rad([0, 45, 90, 135, 180]))
+        ax.set_yticks(sorted({d for c in cells for d in c["distance_m"]}))
+        ax.tick_params(labelsize=7)
+        ax.set_title(title, pad=18)
+    fig.colorbar(plt.cm.ScalarMappable(cmap=colours, norm=plt.Normalize(0, 1)), cax=fig.add_subplot(grid[0, -1]),
+                 label="reach (fraction of the cell's episodes)")
+    fig.suptitle("goals by |bearing| off the initial heading (deg) and distance (m)", fontsize=10)
+    return save_figure(fig, png)

@@ -10,7 +10,8 @@ with every number it measured:
     the report's seed, and its shipped footfalls, learning curve and video;
   * the composite and the rule-switched baseline (`policies.multiskill.
     switching_policy`, trot / bound / gallop at 2 / 5 m) evaluated now on the
-    same unseen episodes, side by side, transitions included; and each one's
+    same unseen episodes, side by side, transitions included, and their reach by goal
+    bearing and distance as two polar maps; and each one's
     20 s showcase run (speed, weights, distance bands, roll and pitch, falls
     shaded, gait changes marked) with its video; the composite's weight bars,
     CMA-ES curves and learning curve.
@@ -36,6 +37,7 @@ from skillswitch.tasks.goal import BANDS, EXPERTS, SWITCH_PATTERNS
 
 UNSEEN_SEED = 3_000_000
 EXPERT_MEDIA = ("footfalls.png", "learning_curve.png", "video.mp4")
+BEARING_MAP = "goals_by_bearing.png"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -111,7 +113,7 @@ def build_report(policies: str | Path, out: str | Path, settings: ReportSettings
     """Write out/index.html and out/report.json (see the module); returns a short summary."""
     from tqdm import tqdm
 
-    from skillswitch.evaluate.figures import plot_history
+    from skillswitch.evaluate.figures import bearing_map, plot_history
     from skillswitch.evaluate.multiskill import evaluate_multiskill
     from skillswitch.learn.switching import HISTORY_FILE
     from skillswitch.policies.multiskill import load_multiskill, switching_policy
@@ -146,6 +148,7 @@ def build_report(policies: str | Path, out: str | Path, settings: ReportSettings
     showcases = {"composite": _showcase_files(composite, out / "multiskill", "composite", settings, stage, bars=True),
                  "baseline": _showcase_files(baseline, out / "baseline", "baseline", settings, stage, bars=False)}
     stage("page")
+    bearing_map({key: results[key]["by_bearing"] for key in results}, out / BEARING_MAP)
     shipped = policies / "multiskill"
     if (shipped / HISTORY_FILE).is_file():
         plot_history(shipped / HISTORY_FILE, out / "multiskill" / "cma_es.png")
@@ -247,6 +250,15 @@ def _comparison_rows(report: dict) -> list[list]:
     return out
 
 
+def _bearing_section(report: dict) -> list[str]:
+    """The composite's and the baseline's reach by goal bearing and distance: the polar maps."""
+    return ["<h3>Goals by bearing and distance</h3>",
+            "<p>The same first batch cut by where its goals lie: |bearing| off the robot's initial heading in four "
+            "45 deg wedges (ahead at the top, behind at the bottom; left and right together) and distance in three "
+            "5 m rings. Colour and number: the fraction of the cell's episodes that reached the goal; n: its "
+            "episodes.</p>", _media(BEARING_MAP, "reach by goal bearing and distance, composite and baseline")]
+
+
 def _pairs(r: dict) -> str:
     return ", ".join(f"{k} {v}" for k, v in r["transitions"]["pairs"].items()) or "none"
 
@@ -293,7 +305,8 @@ def render_page(report: dict, out: Path) -> str:
               f"+-{c['transitions']['window_s']:.2f} s around it: peak trunk acceleration and jerk (finite differences "
               "of the trunk's linear velocity at the 25 Hz control rate), the drop in forward speed (mean before, "
               "lowest after), the roll and pitch range, and whether a fall begins within 2 s. Both columns come from "
-              "one function on the first batch (see docs/design.md).</p>"]
+              "one function on the first batch (see docs/design.md).</p>",
+              *_bearing_section(report)]
     # showcase
     show = report["showcase"]
     parts += [f"<h2>The {st['showcase_s']:g} s showcase</h2>",
