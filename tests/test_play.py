@@ -46,6 +46,17 @@ def test_a_script_is_timed_presses_and_a_bad_line_names_its_place(tmp_path):
         read_script(tmp_path / "missing.txt")
 
 
+def test_the_shipped_script_puts_goals_beside_and_behind_and_ends_standing():
+    presses = read_script(Path(__file__).resolve().parents[1] / "docs" / "play_script.txt")
+    carrot = Carrot(direction=0.0)
+    directions = []
+    for _, key in presses:
+        carrot.press(key)
+        directions.append(math.degrees(carrot.direction))
+    assert carrot.distance == 0.0
+    assert max(directions) - min(directions) >= 180.0 - 1e-9   # a goal opposite an earlier one
+
+
 def test_a_scripted_session_steers_the_goal_as_pressed():
     policy = load_multiskill(SHIPPED / "multiskill")
     log = play(policy, [(0.2, "up"), (0.4, "up"), (0.6, "left")], seconds=1.0, progress_bar=False)
