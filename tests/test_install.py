@@ -49,9 +49,15 @@ def installed(tmp_path_factory):
     return venv / "bin" / "skillswitch", elsewhere, wheel
 
 
+def _environment(cwd: Path) -> dict[str, str]:
+    """This environment, without the checkout on the path; the installed copy's numba kernels cached
+    beside `cwd`, so that they compile once for every command of the module, not once in each."""
+    return {**os.environ, "PYTHONPATH": "", "NUMBA_CACHE_DIR": str(cwd.parent / "numba")}
+
+
 def _run(script: Path, cwd: Path, *args: str, timeout: float = 300) -> subprocess.CompletedProcess:
     return subprocess.run([str(script), *args], cwd=cwd, capture_output=True, text=True, timeout=timeout,
-                          env={**os.environ, "PYTHONPATH": ""})
+                          env=_environment(cwd))
 
 
 def test_the_wheel_holds_every_recipe(installed):
@@ -85,7 +91,7 @@ def test_the_pipeline_starts_from_any_directory_on_the_installed_recipes(install
     out = elsewhere / "pipeline"
     process = subprocess.Popen([str(script), "pipeline", "--out", str(out), "--stop-after", "expert/recovery",
                                 "--quiet"], cwd=elsewhere, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                               env={**os.environ, "PYTHONPATH": ""}, start_new_session=True)
+                               env=_environment(elsewhere), start_new_session=True)
     metrics = out / "experts" / "recovery" / "metrics.jsonl"
     try:
         deadline = time.monotonic() + 240
