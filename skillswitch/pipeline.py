@@ -14,12 +14,16 @@ Stages, in order (`PipelineConfig` names each one's recipe):
 Every stage ships with `skillswitch.ship.ship_policy`, and `ship pipeline`
 (`skillswitch.ship.ship_pipeline_run`) copies a finished run into policies/.
 
-Each stage owns a record, DIR/stages/<name>.json (status, fingerprint, env
-steps, updates, wall-clock), which the process running it rewrites after every
-epoch, so the records survive kill -9; DIR/pipeline.json gathers them.  A
+Each stage owns a record, DIR/stages/<name>.json (`skillswitch.pipeline_stages`:
+status, fingerprint, env steps, updates, wall-clock), which the process running
+it rewrites after every epoch, so the records survive kill -9; DIR/pipeline.json
+gathers them, with each stage's seed.  A run given a seed (`--seed S`) trains
+every stage with its own seed derived from S and the stage's name
+(`pipeline_stages.stage_seed`; the composite's CMA-ES seed too); without one,
+each stage takes its recipe's seed.  A
 stage's fingerprint (`config_sha256`) hashes its recipe, resolved (`extends`
 and a staged recipe's first stage read in), with the fingerprints of the stages
-it is built on: `--resume` skips a finished stage whose fingerprint is
+it is built on (and, in a run given a seed, its seeds): `--resume` skips a finished stage whose fingerprint is
 unchanged, continues an unfinished one from its checkpoints, and retrains a
 changed one with everything downstream of it (the old outputs are moved to
 DIR/superseded/, never deleted).  The experts are independent: with
@@ -28,6 +32,7 @@ cluster given; the run directory must be on a file system the workers share).
 """
 from __future__ import annotations
 
+import dataclasses
 import datetime
 import hashlib
 import json
@@ -46,10 +51,11 @@ from skillswitch.config import RECIPES, boolean, build, field, integer, load_yam
 from skillswitch.errors import SkillswitchError
 from skillswitch.learn.executors import EXECUTORS, executor_options, make_executor
 from skillswitch.npzio import write_text_atomic
+from skillswitch.pipeline_stages import (CMA_SEED_NAME, Stage, StageRecord, last_metrics, read_stage_record, run_stage,
+                                         stage_record_path, stage_seed)
 from skillswitch.tasks.goal import EXPERTS
 
 RECORD = "pipeline.json"
-STAGE_STATUSES = ("pending", "running", "done")
 
 
 def _is_expert_recipes(x) -> bool:
@@ -98,17 +104,9 @@ def pipeline_config(path: str | os.PathLike | None) -> tuple[PipelineConfig, Pat
 
 
 # ---------------------------------------------------------------- stages
-@dataclass(frozen=True)
-class Stage:
-    name: str
-    kind: str                      # expert, multiskill, estimator, report
-    recipe: str | None             # its run config file (None: defaults)
-    after: tuple[str, ...]         # the stages it is built on
-    skill: str | None = None
-
-
-def plan(config: PipelineConfig, base: Path) -> list[Stage]:
-    """The stages in the order they run."""
+def plan(config: PipelineConfig, base: Path, seed: int | None = None) -> list[Stage]:
+    """The stages in the order they run, each with its seeds: derived from `seed` (`stage_seed`) or,
+    with None, its recipe's."""
     experts = tuple(f"expert/{name}" for name in EXPERTS)
     stages = [Stage(f"expert/{name}", "expert", str(base / config.experts[name]), (), name) for name in EXPERTS]
     stages.append(Stage("multiskill", "multiskill", str(base / config.composite), experts))
@@ -116,7 +114,30 @@ def plan(config: PipelineConfig, base: Path) -> list[Stage]:
                         (*experts, "multiskill")))
     if config.report_page:
         stages.append(Stage("report", "report", None, (*experts, "multiskill", "estimator")))
-    return stages
+    return [dataclasses.replace(s, **(_recipe_seeds(s) if seed is None else _derived_seeds(s, seed))) for s in stages]
+
+
+def _derived_seeds(stage: Stage, seed: int) -> dict:
+    """A stage's seeds in a run given `--seed seed` (a staged expert's first stage takes the expert's)."""
+    if stage.kind == "report":
+        return {}
+    return {"seed": stage_seed(seed, stage.name),
+            "cma_seed": stage_seed(seed, CMA_SEED_NAME) if stage.kind == "multiskill" else None}
+
+
+def _recipe_seeds(stage: Stage) -> dict:
+    """The seeds a stage's recipe sets, its config's defaults where it sets none."""
+    from skillswitch.learn.estimator import EstimatorConfig
+    from skillswitch.learn.switch_config import SwitchSearchConfig
+    from skillswitch.learn.train import TrainConfig
+
+    if stage.kind == "report":
+        return {}
+    recipe = _resolved_recipe(stage.recipe)
+    default = EstimatorConfig().seed if stage.kind == "estimator" else TrainConfig().seed
+    return {"seed": (recipe.get("train") or {}).get("seed", default),
+            "cma_seed": (recipe.get("switch") or {}).get("seed", SwitchSearchConfig().seed)
+            if stage.kind == "multiskill" else None}
 
 
 def _resolved_recipe(path: str | None) -> dict:
@@ -134,154 +155,22 @@ def _sha256(obj: Any) -> str:
     return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()
 
 
-def fingerprints(stages: list[Stage], config: PipelineConfig) -> dict[str, str]:
+def fingerprints(stages: list[Stage], config: PipelineConfig, seed: int | None = None) -> dict[str, str]:
     """Each stage's config_sha256: its kind, its resolved recipe, the settings it reads from the
-    pipeline config, and the fingerprints of the stages it is built on."""
+    pipeline config, the fingerprints of the stages it is built on and, in a run given `seed`, its
+    seeds (without one they are the recipe's, already hashed: a run without --seed keeps the
+    fingerprints it had before seeds could be given)."""
     settings = {"expert": ("report_episodes", "video_seconds"),
                 "multiskill": ("report_episodes", "showcase_seconds", "landscape_episodes", "landscape_seed"),
                 "estimator": ("estimator_pairs", "report_episodes"), "report": ("report_quick",)}
     out: dict[str, str] = {}
     for s in stages:
-        out[s.name] = _sha256({"kind": s.kind, "skill": s.skill, "recipe": _resolved_recipe(s.recipe),
-                               "settings": {k: getattr(config, k) for k in settings[s.kind]},
-                               "after": [out[a] for a in s.after]})
+        hashed = {"kind": s.kind, "skill": s.skill, "recipe": _resolved_recipe(s.recipe),
+                  "settings": {k: getattr(config, k) for k in settings[s.kind]}, "after": [out[a] for a in s.after]}
+        if seed is not None:
+            hashed["seeds"] = {"seed": s.seed, "cma_seed": s.cma_seed}
+        out[s.name] = _sha256(hashed)
     return out
-
-
-def stage_record_path(root: Path, stage: Stage) -> Path:
-    return root / "stages" / f"{stage.name.replace('/', '-')}.json"
-
-
-class StageRecord:
-    """DIR/stages/<name>.json: what one stage has done, rewritten atomically by whoever runs it."""
-
-    def __init__(self, root: Path, stage: Stage, sha: str):
-        self.path = stage_record_path(root, stage)
-        self.stage, self.sha = stage, sha
-        saved = read_stage_record(self.path)
-        self.data = saved if saved and saved.get("config_sha256") == sha else {
-            "name": stage.name, "status": "pending", "config_sha256": sha, "init_from": None,
-            "env_steps": 0, "updates": 0, "wall_clock_s": 0.0}
-        self._session_start, self._wall_before = time.monotonic(), float(self.data["wall_clock_s"])
-
-    def update(self, **values) -> None:
-        self.data.update(values, wall_clock_s=self._wall_before + time.monotonic() - self._session_start,
-                         pid=os.getpid())   # which process ran it last (a worker's, with an executor)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        write_text_atomic(self.path, jsonio.dumps(self.data, indent=1) + "\n")
-
-
-def read_stage_record(path: Path) -> dict | None:
-    if not path.is_file():
-        return None
-    try:
-        data = json.loads(path.read_text())
-    except ValueError:
-        raise SkillswitchError(f"{path} is not a stage record (corrupt JSON); move it away to rerun that stage") from None
-    if not isinstance(data, dict) or data.get("status") not in STAGE_STATUSES:
-        raise SkillswitchError(f"{path} is not a stage record; move it away to rerun that stage")
-    return data
-
-
-def _last_metrics(run: Path) -> dict:
-    """The last line of a run's metrics.jsonl ({} if none yet)."""
-    path = run / "metrics.jsonl"
-    if not path.is_file():
-        return {}
-    with open(path, "rb") as f:
-        f.seek(max(0, f.seek(0, os.SEEK_END) - 65536))
-        lines = f.read().decode(errors="replace").strip().splitlines()
-    for line in reversed(lines):
-        try:
-            return json.loads(line)
-        except ValueError:
-            continue    # a line cut by kill -9
-    return {}
-
-
-def _training_counts(run: Path) -> dict:
-    """env_steps and updates of a run, its staged first stage's included."""
-    counts = {"env_steps": 0, "updates": 0}
-    for folder in (run / "init-run", run):
-        m = _last_metrics(folder)
-        counts["env_steps"] += int(m.get("env_steps", 0))
-        counts["updates"] += int(m.get("train/updates", 0))
-    return counts
-
-
-# ---------------------------------------------------------------- running one stage
-def _drive(epochs, record: StageRecord, run: Path, on_epoch=None) -> dict:
-    """Run a training generator to its end, recording after every epoch."""
-    from skillswitch.learn.train import run_epochs
-
-    def recorded(summary: dict) -> None:
-        counts = _training_counts(run)
-        record.update(**counts)
-        if on_epoch is not None:
-            on_epoch(record.stage.name, counts["env_steps"])
-
-    return run_epochs(epochs, recorded)
-
-
-def run_stage(stage: Stage, sha: str, root: str, config: PipelineConfig, executor: str | None, ray_address: str,
-              position: int = 1, progress_bar: bool = True, on_epoch=None) -> dict:
-    """Run (or continue) one stage to its end; returns its record.  Module-level and plain-argument,
-    so that a worker process or a Ray task can run it."""
-    from skillswitch.ship import ship_policy
-
-    root = Path(root)
-    record = StageRecord(root, stage, sha)
-    if record.data["status"] == "done":
-        return record.data
-    record.update(status="running")
-    policies = root / "policies"
-    if stage.kind == "expert":
-        from skillswitch.learn.train import INIT_RUN, has_checkpoint, is_run_config, run_config, skill_epochs
-
-        run = root / "experts" / stage.skill
-        recipe = run_config(stage.skill, stage.recipe)
-        staged = is_run_config(recipe.train.init_from)
-        resume = has_checkpoint(run) or (staged and has_checkpoint(run / INIT_RUN))
-        if staged:
-            record.data["init_from"] = f"{stage.name}/stage1"
-        _drive(skill_epochs(recipe, run, resume=resume, progress_bar=progress_bar, position=position),
-               record, run, on_epoch)
-        ship_policy(stage.skill, run, policies / stage.skill, episodes=config.report_episodes, force=True,
-                    video_s=config.video_seconds)
-    elif stage.kind == "multiskill":
-        from skillswitch.learn.multiskill import multiskill_epochs, multiskill_run_config
-        from skillswitch.learn.train import has_checkpoint
-
-        run = root / "multiskill"
-        recipe = multiskill_run_config(str(policies), stage.recipe, executor=executor,
-                                       ray_address=ray_address or None)
-        _drive(multiskill_epochs(recipe, run, resume=has_checkpoint(run), progress_bar=progress_bar,
-                                 position=position), record, run, on_epoch)
-        ship_policy("multiskill", run, policies / "multiskill", episodes=config.report_episodes, force=True,
-                    showcase_s=config.showcase_seconds)
-        if config.landscape_episodes:
-            from skillswitch.evaluate.sweep import ship_landscape
-
-            kind = "process" if config.workers > 1 else "serial"
-            with make_executor(kind, **executor_options(kind, config.workers)) as pool:
-                ship_landscape(policies / "multiskill", config.landscape_episodes, config.landscape_seed, pool,
-                               in_flight=config.workers, progress_bar=progress_bar)
-    elif stage.kind == "estimator":
-        from skillswitch.learn.estimator import estimator_run_config, train_estimator
-
-        run = root / "estimator"
-        recipe = estimator_run_config(str(policies), stage.recipe, pairs=config.estimator_pairs)
-        train_estimator(recipe, run, resume=(run / "config.yaml").is_file(), progress_bar=progress_bar)
-        ship_policy("estimator", run, policies / "estimator", episodes=config.report_episodes, force=True,
-                    experts=policies)
-    else:
-        from skillswitch.evaluate.report_page import QUICK, ReportSettings, build_report
-
-        build_report(policies, root / "report", QUICK if config.report_quick else ReportSettings(),
-                     progress_bar=progress_bar)
-    record.update(status="done")
-    return record.data
-
 
 # ---------------------------------------------------------------- the whole run
 def _commit() -> str | None:
@@ -320,13 +209,14 @@ class Pipeline:
     """The run in DIR: its plan, fingerprints and record (`pipeline.json`)."""
 
     def __init__(self, out: str | os.PathLike, config_path: str | os.PathLike | None = None, resume: bool = False,
-                 executor: str | None = None, ray_address: str = "", progress_bar: bool = True):
+                 executor: str | None = None, ray_address: str = "", progress_bar: bool = True,
+                 seed: int | None = None):
         if executor is not None and executor not in EXECUTORS:
             raise SkillswitchError(f"unknown executor {executor!r}; valid executors: {', '.join(EXECUTORS)}")
+        if seed is not None and not (isinstance(seed, int) and seed >= 0):
+            raise SkillswitchError(f"the pipeline's seed must be an integer >= 0, got {seed!r}")
         self.root = Path(out)
         self.config, base = pipeline_config(config_path)
-        self.stages = plan(self.config, base)
-        self.shas = fingerprints(self.stages, self.config)
         self.executor, self.ray_address, self.progress_bar = executor, ray_address, progress_bar
         record = self.root / RECORD
         if record.exists() and not resume:
@@ -335,6 +225,16 @@ class Pipeline:
         if resume and not record.is_file():
             raise SkillswitchError(f"nothing to resume: {record} does not exist")
         self.saved = read_record(self.root) if resume else None
+        if self.saved is not None:   # a run has one seed: a resumed run keeps the one it started with
+            started_with = self.saved.get("seed")
+            if seed is not None and seed != started_with:
+                raise SkillswitchError(f"{self.root} was started with " + ("no --seed" if started_with is None else
+                                       f"--seed {started_with}") + f", not --seed {seed}: a run has one seed; "
+                                       "resume it without --seed, or start another --out")
+            seed = started_with
+        self.seed = seed
+        self.stages = plan(self.config, base, seed)
+        self.shas = fingerprints(self.stages, self.config, seed)
         self.config_sha = _sha256({"config": to_dict(self.config), "stages": self.shas})
         self.commit = _commit()
         self._session_start = time.monotonic()
@@ -378,10 +278,13 @@ class Pipeline:
             data = StageRecord(self.root, stage, self.shas[stage.name]).data
             row = {k: data[k] for k in ("name", "status", "config_sha256", "init_from", "env_steps", "updates",
                                          "wall_clock_s")}
+            row["seed"] = stage.seed
+            if stage.kind == "multiskill":
+                row["cma_seed"] = stage.cma_seed
             if data["init_from"] is not None:   # a staged recipe: its first stage is a row of its own
                 stages.append(self._first_stage_row(stage, row))
             stages.append(row)
-        record = {"run": self.root.name, "commit": self.commit, "config_sha256": self.config_sha,
+        record = {"run": self.root.name, "commit": self.commit, "config_sha256": self.config_sha, "seed": self.seed,
                   "started": self.started, "stages": stages,
                   "total_wall_clock_s": self._wall_before + time.monotonic() - self._session_start}
         if self.calibration[self._session_calibration:]:
@@ -409,14 +312,16 @@ class Pipeline:
     def _first_stage_row(self, stage: Stage, row: dict) -> dict:
         """The first stage of a staged expert recipe (trained in the expert's init-run/), taken out of `row`."""
         first = self.root / "experts" / stage.skill / "init-run"
-        m = _last_metrics(first)
+        m = last_metrics(first)
         steps, updates, wall = int(m.get("env_steps", 0)), int(m.get("train/updates", 0)), float(m.get("wall_s", 0.0))
-        second_started = bool(_last_metrics(first.parent))
+        second_started = bool(last_metrics(first.parent))
         row.update(env_steps=row["env_steps"] - steps, updates=row["updates"] - updates,
                    wall_clock_s=max(0.0, row["wall_clock_s"] - wall) if second_started else 0.0)
+        recipe = _resolved_recipe(stage.recipe)["train"]["init_from"]   # trained with the expert's seed
         return {"name": row["init_from"], "status": "done" if second_started else row["status"],
-                "config_sha256": _sha256(_resolved_recipe(stage.recipe)["train"]["init_from"]), "init_from": None,
-                "env_steps": steps, "updates": updates, "wall_clock_s": wall if second_started else row["wall_clock_s"]}
+                "config_sha256": _sha256(recipe if self.seed is None else {"recipe": recipe, "seed": stage.seed}),
+                "init_from": None, "env_steps": steps, "updates": updates,
+                "wall_clock_s": wall if second_started else row["wall_clock_s"], "seed": stage.seed}
 
     def total_steps(self) -> int:
         """Env steps of every training stage's recipe (the run's progress bar counts these)."""
@@ -489,10 +394,11 @@ class Pipeline:
 
 def run_pipeline(out: str | os.PathLike, config_path: str | os.PathLike | None = None, resume: bool = False,
                  executor: str | None = None, ray_address: str = "", progress_bar: bool = True,
-                 stop_after: str | None = None) -> dict:
-    """Every stage (up to `stop_after`) to its end; returns the record (`pipeline.json`)."""
-    return Pipeline(out, config_path, resume, executor, ray_address, progress_bar).run(stop_after)
+                 stop_after: str | None = None, seed: int | None = None) -> dict:
+    """Every stage (up to `stop_after`) to its end, its seeds derived from `seed` (None: the recipes'
+    seeds, or a resumed run's own); returns the record (`pipeline.json`)."""
+    return Pipeline(out, config_path, resume, executor, ray_address, progress_bar, seed).run(stop_after)
 
 
 __all__ = ["Pipeline", "PipelineConfig", "Stage", "fingerprints", "pipeline_config", "plan", "read_record",
-           "run_pipeline", "run_stage"]
+           "run_pipeline", "run_stage", "stage_seed"]

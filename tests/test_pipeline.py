@@ -15,7 +15,7 @@ from skillswitch import jsonio
 from skillswitch.cli import main
 from skillswitch.errors import SkillswitchError
 from skillswitch.evaluate.rollout import evaluate, evaluation_config
-from skillswitch.pipeline import Pipeline, run_pipeline
+from skillswitch.pipeline import Pipeline, run_pipeline, stage_seed
 from skillswitch.policies.saved import load_policy, policy_files_sha256
 from skillswitch.tasks.goal import EXPERTS
 
@@ -39,6 +39,7 @@ def write_recipes(folder):
     folder.mkdir(parents=True, exist_ok=True)
     for name in EXPERTS:
         (folder / f"{name}.yaml").write_text(yaml.safe_dump(EXPERT))
+    (folder / "pace.yaml").write_text(yaml.safe_dump({**EXPERT, "train": {**EXPERT["train"], "seed": 3}}))
     (folder / "gallop.yaml").write_text(yaml.safe_dump(
         {**EXPERT, "train": {**EXPERT["train"], "steps": 100, "warmup_steps": 0,
                              "init_from": str(folder / "gallop-stage1.yaml")}}))
@@ -70,6 +71,11 @@ def test_one_command_trains_and_ships_every_policy_and_records_each_stage(finish
     rows = stage_rows(record)
     assert list(rows) == RUN_STAGES and all(s["status"] == "done" for s in record["stages"])
     assert record["run"] == "run" and len(record["config_sha256"]) == 64 and record["started"]
+    # no --seed: every stage trains with its recipe's seed (the config's default where it sets none)
+    assert record["seed"] is None and rows["report"]["seed"] is None and rows["multiskill"]["cma_seed"] == 0
+    assert {n: r["seed"] for n, r in rows.items() if n != "report"} == {n: 3 if n == "expert/pace" else 0
+                                                                        for n in RUN_STAGES[:-1]}
+    assert yaml.safe_load((out / "experts" / "pace" / "config.yaml").read_text())["train"]["seed"] == 3
     assert json.loads((out / "pipeline.json").read_text()) == record
     for name in EXPERTS[:-1]:
         assert rows[f"expert/{name}"]["env_steps"] == 200 and rows[f"expert/{name}"]["updates"] == 100
@@ -180,6 +186,48 @@ def test_resume_retrains_a_changed_recipe_and_what_is_built_on_it_only(finished,
     assert after["multiskill"]["config_sha256"] != before["multiskill"]["config_sha256"]
     superseded = sorted(p.name for p in (out / "superseded").iterdir())
     assert [p.split("-")[0] for p in superseded] == ["estimator", "expert", "multiskill", "report"]
+
+
+def test_a_run_seed_derives_each_stages_seeds_and_a_run_keeps_its_seed(tmp_path, capsys):
+    import numpy as np
+
+    config = write_recipes(tmp_path / "configs")
+    weights = {}
+    for seed in (7, 8):
+        record = run_pipeline(tmp_path / f"seed{seed}", config, progress_bar=False, stop_after="expert/recovery",
+                              seed=seed)
+        with np.load(tmp_path / f"seed{seed}" / "policies" / "recovery" / "policy.npz") as policy:
+            weights[seed] = {k: policy[k] for k in policy.files}
+    rows = stage_rows(record)   # seed 8's
+    assert record["seed"] == 8 and rows["report"]["seed"] is None
+    assert {n: r["seed"] for n, r in rows.items() if n != "report"} == {n: stage_seed(8, n) for n in rows if n != "report"}
+    assert rows["multiskill"]["cma_seed"] == stage_seed(8, "multiskill/cma-es") != rows["multiskill"]["seed"]
+    assert len({r["seed"] for r in rows.values()}) == len(rows)   # a seed of its own for every stage
+    assert stage_seed(7, "expert/recovery") == 368252650   # the derivation is fixed: a seed names one run
+    ran = yaml.safe_load((tmp_path / "seed8" / "experts" / "recovery" / "config.yaml").read_text())
+    assert ran["train"]["seed"] == stage_seed(8, "expert/recovery")
+    assert weights[7].keys() == weights[8].keys()
+    assert not all(np.array_equal(weights[7][k], weights[8][k]) for k in weights[7])
+    # a run has one seed: --resume takes it, another one is refused
+    resumed = Pipeline(tmp_path / "seed8", config, resume=True)
+    assert resumed.seed == 8 and resumed.shas == {r["name"]: r["config_sha256"] for r in record["stages"]}
+    unseeded = tmp_path / "unseeded"   # a run started without --seed
+    unseeded.mkdir()
+    (unseeded / "pipeline.json").write_text(json.dumps({**record, "seed": None}))
+    for out, seed, started in [(tmp_path / "seed8", "9", "--seed 8"), (unseeded, "8", "no --seed")]:
+        assert main(["pipeline", "--out", str(out), "--config", str(config), "--resume", "--seed", seed, "--quiet"]) == 2
+        err = capsys.readouterr().err
+        assert f"was started with {started}, not --seed {seed}: a run has one seed" in err and err.count("\n") == 1, err
+
+
+def test_the_help_documents_the_seed(capsys):
+    with pytest.raises(SystemExit):
+        main(["pipeline", "--help"])
+    assert "--seed S" in capsys.readouterr().out
+    with pytest.raises(SystemExit, match="2"):
+        main(["pipeline", "--out", "unused", "--seed", "-1"])
+    err = capsys.readouterr().err
+    assert "--seed" in err and err.count("\n") == 1, err
 
 
 def test_kill_9_in_a_stage_then_resume_finishes_it_without_redoing_steps(tmp_path):

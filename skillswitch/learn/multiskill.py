@@ -102,8 +102,9 @@ class MultiSkillRunConfig:
 
 def multiskill_run_config(experts: str | os.PathLike, path: str | os.PathLike | None = None,
                           steps: int | None = None, seed: int | None = None, executor: str | None = None,
-                          ray_address: str | None = None) -> MultiSkillRunConfig:
-    """Defaults, then the YAML at `path` (sections train, goal, sac, composite, switch), then the flags."""
+                          ray_address: str | None = None, cma_seed: int | None = None) -> MultiSkillRunConfig:
+    """Defaults, then the YAML at `path` (sections train, goal, sac, composite, switch), then the flags
+    (`cma_seed`: switch.seed, the CMA-ES search's)."""
     from skillswitch.learn.sac_config import SACConfig
 
     data = load_run_file(path, SECTIONS, keys=("experts", "expert_sha256"), steps=steps, seed=seed)
@@ -119,6 +120,8 @@ def multiskill_run_config(experts: str | os.PathLike, path: str | os.PathLike | 
         switch_values["executor"] = executor
     if ray_address is not None:
         switch_values["ray_address"] = ray_address
+    if cma_seed is not None:
+        switch_values["seed"] = cma_seed
     switch = build(SwitchSearchConfig, switch_values)
     start = {"x1": switch.x0[0], "x2": switch.x0[1]}
     if any(goal_values.get(k, v) != v for k, v in start.items()):
