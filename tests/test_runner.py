@@ -41,3 +41,23 @@ def test_stop_when_done_and_before_step_see_what_the_policy_sees():
 
     run(goal, lambda o, t: seen.append(o.copy()) or np.zeros((2, 12)), 2, before_step=move_goals)
     np.testing.assert_allclose(np.hypot(*seen[0][:, 21:23].T) * 15.0, 3.0, rtol=1e-5)   # the moved goal
+
+
+def test_a_rollout_runs_on_one_blas_thread_even_in_a_process_that_did_not_ask_for_it():
+    """A library call without the entry point's settings (numpy's BLAS on every core) steps the
+    policy on one BLAS thread, as the CLI does, and gives the process its threads back after."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import numpy as np; from threadpoolctl import threadpool_info as info; "
+            "from skillswitch.tasks import SkillTask, task_config; from skillswitch.tasks.runner import run; "
+            "blas = lambda: max(p['num_threads'] for p in info() if p['user_api'] == 'blas'); "
+            "task = SkillTask(task_config('trot'), num=1, seed=0); seen = []; "
+            "run(task, lambda o, t: seen.append(blas()) or np.zeros((1, 12), np.float32), 2); "
+            "print(blas(), seen)")
+    environment = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    environment["OPENBLAS_NUM_THREADS"] = "2"
+    out = subprocess.run([sys.executable, "-c", code], env=environment, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split(maxsplit=1) == ["2", "[1, 1]\n"]

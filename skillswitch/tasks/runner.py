@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from skillswitch.sim.physics import RobotState
 
@@ -54,6 +55,15 @@ def run(task, act: Act, steps: int, obs: np.ndarray | None = None, on_step: Call
     autoreset: robots whose episode ended start a new one at once (their `next_obs` in
         `on_step` is still the final one).
     stop_when_done: return once every robot's episode has ended (for a single-robot episode)."""
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _run(task, act, steps, obs, on_step, before_step, autoreset, stop_when_done)
+
+
+def _run(task, act: Act, steps: int, obs: np.ndarray | None, on_step, before_step, autoreset: bool,
+         stop_when_done: bool) -> np.ndarray:
+    """`run`'s loop, with one BLAS thread: a policy's products are small, and a pool of BLAS threads
+    both slows them beside MuJoCo's stepping threads and changes their sums' order, so that a library
+    call and the CLI (whose entry point sets one thread for the process) would give different rollouts."""
     obs = task.observe(task.sim.state) if obs is None else obs
     for t in range(steps):
         if before_step is not None:
