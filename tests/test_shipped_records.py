@@ -168,7 +168,12 @@ def test_the_estimators_eval_json_is_what_it_does():
     shipped = read_json(ESTIMATOR / "eval.json")
     again = evaluate_estimator(load_estimator(ESTIMATOR), SHIPPED, episodes=shipped["episodes"], seed=shipped["seed"],
                                sensors=SensorConfig(**shipped["sensors"]))
-    assert again["gaits"] == shipped["gaits"]
+    # the experts' rows bit for bit; the composite's to 2%: its larger products' sums are ordered
+    # by the machine's BLAS, and 5,000 steps of a trajectory amplify the last bits (as below)
+    experts = [g for g in shipped["gaits"] if g != "multiskill"]
+    assert {g: again["gaits"][g] for g in experts} == {g: shipped["gaits"][g] for g in experts}
+    for key, value in shipped["gaits"]["multiskill"].items():
+        assert again["gaits"]["multiskill"][key] == pytest.approx(value, rel=0.02), key
     for gait, errors in shipped["gaits"].items():   # the claim it ships with: it beats leg odometry
         assert (np.array(errors["rmse"]) < 0.5 * np.array(errors["odometry_rmse"])).all(), gait
 
