@@ -24,7 +24,7 @@ test: setup
 	  || { apt-get update -q > /dev/null 2>&1 && apt-get install -y -q xvfb > /dev/null 2>&1; } || true
 	command -v chromium > /dev/null || apt-get install -y -q chromium > /dev/null 2>&1 \
 	  || { apt-get update -q > /dev/null 2>&1 && apt-get install -y -q chromium > /dev/null 2>&1; } || true
-	$(BIN)/python -m pytest -n 2 --dist worksteal
+	$(BIN)/python -m pytest -n 2 --dist worksteal --durations=25
 
 # The robot's facts, the env benchmark, every shipped expert, the composite and the rule-switched
 # baseline evaluated on unseen seeds, then the paper's evaluation as one page, report/index.html.
