@@ -12,7 +12,7 @@ setup: $(STAMP)
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[dev,export,sim2sim]'
+	$(BIN)/pip install --quiet -e '.[dev,export,sim2sim,study]'
 	touch $(STAMP)
 
 # Debian's xvfb gives the viewer test a display, and Debian's chromium opens the report page in a

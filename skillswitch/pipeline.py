@@ -155,6 +155,17 @@ def _sha256(obj: Any) -> str:
     return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()
 
 
+def stages_up_to(stages: list[Stage], stop_after: str | None) -> list[Stage]:
+    """The stages a run with `--stop-after stop_after` runs: up to and including that stage (a stage's
+    name, or "experts"), all with None."""
+    names = [s.name for s in stages]
+    if stop_after == "experts":
+        stop_after = names[len(EXPERTS) - 1]
+    if stop_after is not None and stop_after not in names:
+        raise SkillswitchError(f"unknown stage {stop_after!r}; valid: experts, {', '.join(names)}")
+    return stages if stop_after is None else stages[:names.index(stop_after) + 1]
+
+
 def fingerprints(stages: list[Stage], config: PipelineConfig, seed: int | None = None) -> dict[str, str]:
     """Each stage's config_sha256: its kind, its resolved recipe, the settings it reads from the
     pipeline config, the fingerprints of the stages it is built on and, in a run given `seed`, its
@@ -171,6 +182,14 @@ def fingerprints(stages: list[Stage], config: PipelineConfig, seed: int | None =
             hashed["seeds"] = {"seed": s.seed, "cma_seed": s.cma_seed}
         out[s.name] = _sha256(hashed)
     return out
+
+
+def recipe_sha256(config_path: str | os.PathLike | None) -> str:
+    """The hash of a pipeline config and every recipe it names, resolved: a run's config_sha256 without
+    --seed.  A seed study compares it: the study is of one recipe, its runs differ in their seed only."""
+    config, base = pipeline_config(config_path)
+    return _sha256({"config": to_dict(config), "stages": fingerprints(plan(config, base), config)})
+
 
 # ---------------------------------------------------------------- the whole run
 def _commit() -> str | None:
@@ -342,13 +361,7 @@ class Pipeline:
         """Every stage (or those up to and including `stop_after`: a stage's name, or "experts") to its end."""
         from tqdm import tqdm
 
-        names = [s.name for s in self.stages]
-        if stop_after == "experts":
-            stop_after = names[len(EXPERTS) - 1]
-        if stop_after is not None and stop_after not in names:
-            raise SkillswitchError(f"unknown stage {stop_after!r}; valid: experts, {', '.join(names)}")
-        wanted = self.stages if stop_after is None else self.stages[:names.index(stop_after) + 1]
-
+        wanted = stages_up_to(self.stages, stop_after)
         self.retire_changed()
         self.calibrate("start")
         self.write_record()
@@ -401,4 +414,4 @@ def run_pipeline(out: str | os.PathLike, config_path: str | os.PathLike | None =
 
 
 __all__ = ["Pipeline", "PipelineConfig", "Stage", "fingerprints", "pipeline_config", "plan", "read_record",
-           "run_pipeline", "run_stage", "stage_seed"]
+           "recipe_sha256", "run_pipeline", "run_stage", "stage_seed", "stages_up_to"]

@@ -141,7 +141,9 @@ def test_options_of_another_command_and_a_folder_without_policies_are_one_line_e
                           (["ship", "trot", "--run", "runs/x", "--seed", "3"],
                            "skillswitch ship trot: error: unrecognized arguments: --seed 3"),
                           (["ship", "trot"], "the following arguments are required: --run"),
-                          (["report", "--policies", str(tmp_path), "--quiet"], "must hold the five experts")):
+                          (["report", "--policies", str(tmp_path), "--quiet"], "must hold the five experts"),
+                          (["report", "--policies", str(SHIPPED), "--study", str(tmp_path), "--out",
+                            str(tmp_path / "page"), "--quiet"], "study-summary.json is missing or corrupt")):
         try:
             code = main(argv)
         except SystemExit as exit_:   # argparse's usage errors

@@ -230,14 +230,14 @@ def test_serial_process_and_ray_give_identical_fitness():
     for kind, options in (("serial", {}), ("process", {"max_workers": 2}), ("ray", {"num_cpus": 2})):
         with make_executor(kind, **options) as executor:
             results[kind] = search.evaluate(SyntheticBowlFitness(noise=1.0), candidates, executor)
-            if kind == "ray":
-                # Plain map without a shared object, too.
-                assert executor.map(pow, [(2, 3), (3, 2)]) == [8, 9]
+            # on_result sees each value with its place, in this process, as its call ends
+            seen = {}
+            assert executor.map(pow, [(2, 3), (3, 2)], on_result=seen.__setitem__) == [8, 9] and seen == {0: 8, 1: 9}
     assert not ray.is_initialized()  # the executor shut down the Ray it started
     assert results["serial"] == results["process"] == results["ray"]
     assert len(set(results["serial"])) == len(candidates)
     with make_executor("process", max_workers=1) as executor:
-        assert executor.map(pow, [(2, 3), (3, 2)]) == [8, 9]
+        assert executor.map(pow, [(2, 3), (3, 2)]) == [8, 9]   # plain map without a shared object, too
 
 
 def test_branch_and_train_fitness_is_the_same_in_a_worker_process():

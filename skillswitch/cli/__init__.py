@@ -1,6 +1,6 @@
 """`skillswitch ...`: the command line.
 
-One module per command group (`train`, `evaluate`, `ship` with `report`, `search`, `pipeline`, `tools`),
+One module per command group (`train`, `evaluate`, `ship` with `report`, `search`, `pipeline`, `study`, `tools`),
 each with `add_commands(sub)` and its commands' functions; this package only wires them.  `main` makes
 the process-wide settings first (`skillswitch.runtime.configure`): building the parser imports the
 configs, and with them numpy and MuJoCo.  Errors a user can cause (bad names, keys, values, files) are
@@ -14,7 +14,7 @@ import sys
 from skillswitch import runtime
 from skillswitch.cli.common import Parser
 
-COMMAND_GROUPS = ("tools", "train", "evaluate", "ship", "search", "pipeline")
+COMMAND_GROUPS = ("tools", "train", "evaluate", "ship", "search", "pipeline", "study")
 
 
 def build_parser() -> argparse.ArgumentParser:

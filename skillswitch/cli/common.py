@@ -39,9 +39,9 @@ def add_command(sub, name: str, help: str, *texts: str, epilog: str | None = Non
                           formatter_class=argparse.RawDescriptionHelpFormatter)
 
 
-def subcommands(parser: argparse.ArgumentParser, dest: str, metavar: str):
-    """The subcommands of `parser`, their name in `args.<dest>`."""
-    return parser.add_subparsers(dest=dest, required=True, metavar=metavar, parser_class=Parser)
+def subcommands(parser: argparse.ArgumentParser, dest: str, metavar: str, required: bool = True):
+    """The subcommands of `parser`, their name in `args.<dest>` (`required`: `parser` does nothing alone)."""
+    return parser.add_subparsers(dest=dest, required=required, metavar=metavar, parser_class=Parser)
 
 
 def integer(minimum: int):

@@ -113,6 +113,8 @@ def add_report(sub) -> None:
                           "shipped numbers only)")
     rep.add_argument("--quick", action="store_true", help="2 episodes of 2 s, a 2 s showcase, 160x120 videos; checks "
                                                           "the page is whole in seconds (the page says so)")
+    rep.add_argument("--study", metavar="DIR", help="add a seed study's statistics (DIR/study-summary.json, from "
+                                                   "`study summary DIR`; default: --policies' own, if it holds one)")
     quiet_option(rep)
     rep.set_defaults(func=_cmd_report)
 
@@ -126,5 +128,5 @@ def _cmd_report(args: argparse.Namespace) -> int:
     overrides = {k: v for k, v in (("episodes", args.episodes), ("seed", args.seed),
                                    ("expert_episodes", args.expert_episodes)) if v is not None}
     result = build_report(args.policies, args.out, dataclasses.replace(settings, **overrides),
-                          progress_bar=not args.quiet)
+                          progress_bar=not args.quiet, study=args.study)
     return print_result(result, True)

@@ -14,7 +14,9 @@ with every number it measured:
     bearing and distance as two polar maps; and each one's
     20 s showcase run (speed, weights, distance bands, roll and pitch, falls
     shaded, gait changes marked) with its video; the composite's weight bars,
-    CMA-ES curves and learning curve.
+    CMA-ES curves and learning curve;
+  * with a seed study's summary (`study summary`'s study-summary.json, given or
+    found in the policies' folder): its statistics over seeds, bars and figure.
 
 The report's seed (UNSEEN_SEED, and + 1 for the goals-ahead batch) is used by
 no training run, by no shipped eval.json (1000000) and by none of the
@@ -108,9 +110,25 @@ def _showcase_files(policy, folder: Path, title: str, settings: ReportSettings, 
             "seconds": settings.showcase_s}
 
 
+def _study_summary(policies: Path, study: Path | None, out: Path) -> dict | None:
+    """The seed study's summary from `study` (a study's folder) or, without one, the policies' folder
+    (None if it has none); its figure copied beside the page."""
+    from skillswitch.evaluate.study_summary import FIGURE, SUMMARY
+
+    folder = policies if study is None else Path(study)
+    summary = _read_json(folder / SUMMARY)
+    if summary is None and study is not None:
+        raise SkillswitchError(f"{folder / SUMMARY} is missing or corrupt: run `skillswitch study summary {folder}`")
+    if summary is not None and (folder / FIGURE).is_file():
+        out.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(folder / FIGURE, out / FIGURE)
+    return summary
+
+
 def build_report(policies: str | Path, out: str | Path, settings: ReportSettings = ReportSettings(),
-                 progress_bar: bool = True) -> dict:
-    """Write out/index.html and out/report.json (see the module); returns a short summary."""
+                 progress_bar: bool = True, study: str | Path | None = None) -> dict:
+    """Write out/index.html and out/report.json (see the module; `study`: a seed study's folder);
+    returns a short summary."""
     from tqdm import tqdm
 
     from skillswitch.evaluate.figures import bearing_map, plot_history
@@ -124,6 +142,7 @@ def build_report(policies: str | Path, out: str | Path, settings: ReportSettings
     if missing or not (policies / "multiskill" / "multiskill.json").is_file():
         raise SkillswitchError(f"{policies} must hold the five experts and multiskill/ "
                                f"({', '.join(missing or ['multiskill'])} missing)")
+    study_summary = _study_summary(policies, study, out)   # a bad --study is refused before anything is written
     composite = load_multiskill(policies / "multiskill")
     baseline = switching_policy(policies)
     out.mkdir(parents=True, exist_ok=True)
@@ -158,7 +177,7 @@ def build_report(policies: str | Path, out: str | Path, settings: ReportSettings
               "experts": experts, "composite": results["composite"], "baseline": results["baseline"],
               "baseline_bands": dict(zip(BANDS, baseline.bands)),
               "composite_shipped": _read_json(shipped / "eval.json"), "showcase": showcases,
-              "wall_s": time.monotonic() - start}
+              "study": study_summary, "wall_s": time.monotonic() - start}
     write_text_atomic(out / "report.json", jsonio.dumps(report, indent=2) + "\n")
     write_text_atomic(out / "index.html", render_page(report, out))
     bar.update()
@@ -259,6 +278,23 @@ def _bearing_section(report: dict) -> list[str]:
             "episodes.</p>", _media(BEARING_MAP, "reach by goal bearing and distance, composite and baseline")]
 
 
+def _study_section(summary: dict) -> list[str]:
+    """A seed study's summary: each metric over the seeds, each bar's passes, the figure."""
+    from skillswitch.evaluate.study_summary import FIGURE
+
+    seeds = summary["seeds"]
+    metrics = [[name, m["mean"], m["iqm"], "-" if m["ci95"] is None else f"[{m['ci95'][0]:.3f}, {m['ci95'][1]:.3f}]",
+                " ".join(_number(v, 3) for v in m["per_seed"])] for name, m in summary["metrics"].items()]
+    bars = [[name, f"{sum(passed)} / {len(passed)}", ", ".join(map(str, summary["bars_failed_on"][name])) or "-"]
+            for name, passed in summary["bars"].items()]
+    return [f"<h2>Across training seeds ({len(seeds)}: {', '.join(map(str, seeds))})</h2>",
+            "<p>From <code>skillswitch study summary</code>: every finished seed's pipeline evaluated on seeds no "
+            "training used; ci95 is the mean's 95% stratified-bootstrap interval over the seeds"
+            + (" (one seed: no interval)" if len(seeds) == 1 else "") + ".</p>",
+            _table(["bar", "seeds passing", "fails on seeds"], bars),
+            _table(["metric", "mean", "IQM", "ci95", "per seed"], metrics), _media(FIGURE, "the study's metrics")]
+
+
 def _pairs(r: dict) -> str:
     return ", ".join(f"{k} {v}" for k, v in r["transitions"]["pairs"].items()) or "none"
 
@@ -307,6 +343,8 @@ def render_page(report: dict, out: Path) -> str:
               "lowest after), the roll and pitch range, and whether a fall begins within 2 s. Both columns come from "
               "one function on the first batch (see docs/design.md).</p>",
               *_bearing_section(report)]
+    if report.get("study"):
+        parts += _study_section(report["study"])
     # showcase
     show = report["showcase"]
     parts += [f"<h2>The {st['showcase_s']:g} s showcase</h2>",

@@ -2,7 +2,8 @@
 
 Every executor maps a module-level function over argument tuples in order, with
 one `shared` object sent to the workers once per map; the values do not depend
-on which executor ran them (each candidate carries its own seed).
+on which executor ran them (each candidate carries its own seed).  `on_result`
+sees each value as soon as it is there (a seed study records each finished seed).
 """
 from __future__ import annotations
 
@@ -22,17 +23,19 @@ EXECUTORS = ("serial", "process", "ray")
 
 
 class Executor:
-    """`map(fn, list_of_args, shared=None) -> [fn(*args) ...]` in order; `close()` when done.
+    """`map(fn, list_of_args, shared=None, on_result=None) -> [fn(*args) ...]` in order; `close()` when done.
 
     With `shared`, each call is `fn(*args, shared)`, and `shared` travels to
     the workers once per `map`, not once per call. `fn` and the arguments must
     pickle for "process" (plain pickle: module-level functions, no lambdas) and
-    "ray" (cloudpickle).
+    "ray" (cloudpickle).  `on_result(i, value)` is called in this process as each
+    call ends (in the order they end), with `i` its place in `list_of_args`.
     """
 
     kind = ""
 
-    def map(self, fn: Callable, list_of_args: Sequence[Sequence[Any]], shared: Any = None) -> list:
+    def map(self, fn: Callable, list_of_args: Sequence[Sequence[Any]], shared: Any = None,
+            on_result: Callable[[int, Any], None] | None = None) -> list:
         raise NotImplementedError
 
     def close(self) -> None:
@@ -52,8 +55,13 @@ def _call(fn, args, has_shared, shared):
 class SerialExecutor(Executor):
     kind = "serial"
 
-    def map(self, fn, list_of_args, shared=None):
-        return [_call(fn, tuple(args), shared is not None, shared) for args in list_of_args]
+    def map(self, fn, list_of_args, shared=None, on_result=None):
+        results = []
+        for i, args in enumerate(list_of_args):
+            results.append(_call(fn, tuple(args), shared is not None, shared))
+            if on_result is not None:
+                on_result(i, results[-1])
+        return results
 
 
 _worker_shared: tuple[str, Any] = ("", None)  # a process worker's cached shared object: (file, value)
@@ -80,7 +88,7 @@ class ProcessExecutor(Executor):
         self._pool = concurrent.futures.ProcessPoolExecutor(
             max_workers=max_workers, mp_context=multiprocessing.get_context("spawn"))
 
-    def map(self, fn, list_of_args, shared=None):
+    def map(self, fn, list_of_args, shared=None, on_result=None):
         path = None
         try:
             if shared is not None:
@@ -88,6 +96,9 @@ class ProcessExecutor(Executor):
                 with os.fdopen(fd, "wb") as f:
                     pickle.dump(shared, f, protocol=pickle.HIGHEST_PROTOCOL)
             futures = [self._pool.submit(_process_call, fn, tuple(args), path) for args in list_of_args]
+            if on_result is not None:
+                for future in concurrent.futures.as_completed(futures):
+                    on_result(futures.index(future), future.result())
             return [f.result() for f in futures]
         finally:
             if path is not None:
@@ -123,11 +134,16 @@ class RayExecutor(Executor):
                 self._started = True
         self._remote = ray.remote(num_cpus=num_cpus_per_task)(_call)
 
-    def map(self, fn, list_of_args, shared=None):
+    def map(self, fn, list_of_args, shared=None, on_result=None):
         # A top-level ObjectRef argument reaches the task as its value.
         ref = None if shared is None else self._ray.put(shared)
-        return self._ray.get([self._remote.remote(fn, tuple(args), shared is not None, ref)
-                              for args in list_of_args])
+        refs = [self._remote.remote(fn, tuple(args), shared is not None, ref) for args in list_of_args]
+        if on_result is not None:
+            pending = list(refs)
+            while pending:
+                done, pending = self._ray.wait(pending, num_returns=1)
+                on_result(refs.index(done[0]), self._ray.get(done[0]))
+        return self._ray.get(refs)
 
     def close(self):
         if self._started and self._ray.is_initialized():
