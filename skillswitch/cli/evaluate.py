@@ -4,7 +4,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from skillswitch.cli.common import add_command, config_option, integer, json_option, number, print_result, subcommands
+from skillswitch.cli.common import (add_command, config_option, integer, json_option, number, print_result, quiet_option,
+                                    subcommands)
 from skillswitch.errors import SkillswitchError
 
 ROLLOUTS = "Deterministic (mean-action) rollouts of a saved policy on seeds training never uses, all episodes as " \
@@ -26,6 +27,53 @@ def add_commands(sub) -> None:
     add_eval_switching(kinds)
     add_eval_estimator(kinds)
     add_sim2sim(sub)
+    add_robustness(sub)
+
+
+def add_robustness(sub) -> None:
+    """`skillswitch robustness`: the policies under each deployment condition alone, then all together."""
+    from skillswitch.evaluate.robustness import DEFAULT_SEED
+
+    p = add_command(sub, "robustness", "evaluate shipped policies under each deployment condition alone and all "
+                                       "together",
+                    "One row per condition at a stated magnitude: latency 20 ms, the action one policy step late, "
+                    "kp x0.8, torque limit x0.7, joint damping +0.5, armature +0.01, trunk CoM 3 cm off, link masses "
+                    "x1.1, contact solref 0.04 s, floor friction 0.4, the estimated velocity with the default sensor "
+                    "noise (when an estimator lies beside the policies), then all together (--perturb deploy with "
+                    "the estimated velocity).  Every row runs the same deterministic episodes.  Per expert: falls, "
+                    "contact match and forward speed (recovery: get-up success); the composite: goal reach, goals "
+                    "ahead reached and episodes with a fall.")
+    p.add_argument("--policy", required=True, help="an expert's folder (policies/trot), the composite's "
+                                                   "(policies/multiskill) or a folder of them (policies)")
+    p.add_argument("--episodes", type=integer(1), default=10,
+                   help="episodes of 10 s per policy and condition (default: 10; two batches for the composite)")
+    p.add_argument("--seed", type=integer(0), default=DEFAULT_SEED,
+                   help=f"evaluation seed (default: {DEFAULT_SEED}, unused by training and the other evaluations)")
+    p.add_argument("--out", metavar="JSON", help="also write the result there (the report page shows "
+                                                "POLICIES/deployment.json)")
+    p.add_argument("--figure", metavar="PNG", help="also plot falls and contact match (goal reach for the composite) "
+                                                  "per condition")
+    quiet_option(p)
+    json_option(p)
+    p.set_defaults(func=_cmd_robustness)
+
+
+def _cmd_robustness(args: argparse.Namespace) -> int:
+    from skillswitch import jsonio
+    from skillswitch.evaluate.robustness import format_robustness, robustness
+    from skillswitch.npzio import write_text_atomic
+
+    result = robustness(args.policy, episodes=args.episodes, seed=args.seed, progress_bar=not args.quiet)
+    if args.out:
+        write_text_atomic(Path(args.out), jsonio.dumps(result, indent=2) + "\n")
+    if args.figure:
+        from skillswitch.evaluate.figures import robustness_figure
+
+        robustness_figure(result, args.figure)
+    if args.json:
+        return print_result(result, True)
+    print(format_robustness(result))
+    return 0
 
 
 def add_sim2sim(sub) -> None:
@@ -102,6 +150,37 @@ def _sensing_result(args: argparse.Namespace) -> dict:
     return {"sensor_noise": args.sensor_noise or "none", "velocity": args.velocity or "true"}
 
 
+def _deployment_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--perturb", metavar="PRESET|FILE",
+                        help="deployment conditions drawn per episode (docs/design.md): none (the nominal model, the "
+                             "default), deploy (latency, delay and every model randomization at the recipes' ranges) "
+                             "or a YAML file of DeploymentConfig fields")
+    parser.add_argument("--latency-ms", metavar="A:B",
+                        help="action latency drawn per episode from [A, B] ms (0 to 39; the new joint targets reach "
+                             "the PD that far into the 40 ms policy step), replacing --perturb's")
+
+
+def _deployment(args: argparse.Namespace):
+    """The DeploymentConfig of --perturb and --latency-ms."""
+    import dataclasses
+
+    from skillswitch.tasks.deployment import deployment_config, latency_range
+
+    config = deployment_config(args.perturb or "none")
+    if args.latency_ms is not None:
+        config = dataclasses.replace(config, latency_ms=latency_range(args.latency_ms))
+    return config
+
+
+def _deployment_result(args: argparse.Namespace, config) -> dict:
+    """What the result says of the deployment conditions (nothing for the nominal model: the output is as before)."""
+    from skillswitch.tasks.deployment import NOMINAL, deployment_changes
+
+    if config == NOMINAL:
+        return {}
+    return {"perturb": args.perturb or "none", "deployment": deployment_changes(config)}
+
+
 # ---------------------------------------------------------------- eval SKILL
 def add_eval_skill(kinds, skill: str) -> None:
     p = add_command(kinds, skill, f"evaluate a saved {skill} expert", ROLLOUTS,
@@ -115,6 +194,7 @@ def add_eval_skill(kinds, skill: str) -> None:
                         "straight)")
     _sensor_options(p)
     _velocity_options(p, "beside the policy's folder")
+    _deployment_options(p)
     json_option(p)
     p.set_defaults(func=_cmd_eval_skill)
 
@@ -125,9 +205,12 @@ def _cmd_eval_skill(args: argparse.Namespace) -> int:
 
     policy = load_policy(args.policy)
     folder = Path(args.policy) if Path(args.policy).is_dir() else Path(args.policy).parent
-    config = evaluation_config(policy, args.skill, friction=args.friction, push=args.push, yaw_rate=args.yaw_rate)
+    deployment = _deployment(args)
+    config = evaluation_config(policy, args.skill, friction=args.friction, push=args.push, yaw_rate=args.yaw_rate,
+                               deployment=deployment)
     result = evaluate(config, policy.act, episodes=args.episodes, seed=args.seed, wrap=_sensing(args, folder.parent))
-    return print_result({**result, **_sensing_result(args), "policy": str(args.policy)}, args.json)
+    return print_result({**result, **_sensing_result(args), **_deployment_result(args, deployment),
+                         "policy": str(args.policy)}, args.json)
 
 
 # ---------------------------------------------------------------- eval multiskill, eval switching
@@ -184,6 +267,7 @@ def _goal_options(parser: argparse.ArgumentParser) -> None:
     _episode_options(parser, "; two batches of N")
     _world_options(parser)
     _sensor_options(parser)
+    _deployment_options(parser)
 
 
 def _cmd_eval_goal(args: argparse.Namespace) -> int:
@@ -192,6 +276,7 @@ def _cmd_eval_goal(args: argparse.Namespace) -> int:
     from skillswitch.policies.multiskill import load_multiskill, switching_policy
 
     switching = args.skill == "switching"
+    deployment = _deployment(args)
     if switching:
         policy = switching_policy(args.policy, tuple(args.bands.split(",")), args.x1, args.x2, args.turn_gain)
     else:
@@ -199,8 +284,8 @@ def _cmd_eval_goal(args: argparse.Namespace) -> int:
     moved = (None, None) if switching else (args.x1, args.x2)   # the baseline's are in its metadata
     policies = Path(args.policy) if switching else Path(args.policy).parent
     result = evaluate_multiskill(policy, episodes=args.episodes, seed=args.seed, push=args.push, friction=args.friction,
-                                 thresholds=moved, wrap=_sensing(args, policies))
-    result = {**result, **_sensing_result(args), "policy": str(args.policy)}
+                                 thresholds=moved, wrap=_sensing(args, policies), deployment=deployment)
+    result = {**result, **_sensing_result(args), **_deployment_result(args, deployment), "policy": str(args.policy)}
     if switching:
         from skillswitch.tasks.goal import BANDS
 

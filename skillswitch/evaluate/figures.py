@@ -218,3 +218,34 @@ def bearing_map(by_bearing: Mapping[str, list[dict]], png: str | os.PathLike) ->
                  label="reach (fraction of the cell's episodes)")
     fig.suptitle("goals by |bearing| off the initial heading (deg) and distance (m)", fontsize=10)
     return save_figure(fig, png)
+
+
+def robustness_figure(result: Mapping[str, Any], png: str | os.PathLike) -> Path:
+    """`evaluate.robustness.robustness`'s result as two heat maps, conditions down, policies across: the
+    fall rate (recovery: the share that did not get up), and the quality of what did not fall, each
+    expert's contact match and the composite's goals-ahead reach; annotated, grey where it does not apply."""
+    plt = _pyplot()
+    conditions = result["conditions"]
+    policies = {**result["experts"], **({"composite": result["composite"]} if result["composite"] else {})}
+
+    def falls(name: str, r: dict):
+        return 1.0 - r["recovery_success_rate"] if r.get("recovery_success_rate") is not None else r["fall_rate"]
+
+    def quality(name: str, r: dict):
+        return r["goal_reach_rate_front"] if name == "composite" else r.get("contact_match")
+
+    fig, axes = plt.subplots(1, 2, figsize=(2.0 + 1.1 * len(policies) * 2, 1.0 + 0.42 * len(conditions)))
+    panels = ((falls, "falls (recovery: did not get up)", "Reds"),
+              (quality, "contact match (composite: goals ahead reached)", "Greens"))
+    for ax, (value, title, cmap) in zip(axes, panels):
+        grid = np.array([[np.nan if (v := value(p, policies[p][c["name"]])) is None else v for p in policies]
+                         for c in conditions], dtype=float)
+        ax.imshow(np.ma.masked_invalid(grid), cmap=cmap, vmin=0.0, vmax=1.0, aspect="auto")
+        for (row, col), v in np.ndenumerate(grid):
+            ax.text(col, row, "-" if np.isnan(v) else f"{v:.2f}", ha="center", va="center", fontsize=7,
+                    color="white" if v > 0.6 else "black")
+        ax.set_xticks(range(len(policies)), list(policies), fontsize=8, rotation=30)
+        ax.set_yticks(range(len(conditions)), [c["label"] for c in conditions] if ax is axes[0] else [], fontsize=7)
+        ax.set_title(title, fontsize=9)
+    fig.suptitle(f"deployment conditions: {result['episodes']} episodes per cell, seed {result['seed']}", fontsize=10)
+    return save_figure(fig, png)

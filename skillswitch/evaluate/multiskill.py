@@ -21,6 +21,7 @@ from skillswitch.evaluate.gait_classifier import classify_gait
 from skillswitch.evaluate.rollout import DT
 from skillswitch.evaluate.transitions import transition_statistics
 from skillswitch.policies.multiskill import MultiSkillPolicy, trained_goal_config
+from skillswitch.tasks.deployment import NOMINAL, DeploymentConfig
 from skillswitch.tasks.falls import ON_FEET_HOLD_STEPS, RECOVERY_DEADLINE_S, FallCounter, on_its_feet
 from skillswitch.tasks.goal import BANDS, EXPERTS, GOAL_REACHED_M, SWITCH_PATTERNS, GoalConfig, GoalTask, band_index
 from skillswitch.tasks.objectives import EpisodeTotals
@@ -65,9 +66,10 @@ Wrap = Callable[[GoalTask], GoalTask]   # e.g. tasks.sensors.SensedTask around t
 
 def evaluation_goal_config(policy: MultiSkillPolicy, **overrides) -> GoalConfig:
     """The goal task `policy` was trained on (its metadata's goal_config, defaults where absent),
-    with the experts' own clocks, the policy's switch distances, and standing starts: an
-    evaluation measures falls the policy causes, not ones it is started in."""
-    return trained_goal_config(policy, **{"fallen_start_prob": 0.0, **overrides})
+    with the experts' own clocks, the policy's switch distances, standing starts (an
+    evaluation measures falls the policy causes, not ones it is started in) and the nominal
+    model unless `overrides` name deployment conditions."""
+    return trained_goal_config(policy, **{"fallen_start_prob": 0.0, "deployment": NOMINAL, **overrides})
 
 
 def run_goal_episodes(policy: MultiSkillPolicy, task: GoalTask, steps: int, before_step: StepHook | None = None,
@@ -253,7 +255,8 @@ def goals_by_bearing(r: GoalRollout, reached: np.ndarray, time_to_goal: np.ndarr
 
 def evaluate_multiskill(policy: MultiSkillPolicy, episodes: int = 20, seed: int = 1_000_000, push: float = 0.0,
                         friction: float = 1.0, episode_steps: int | None = None,
-                        thresholds: tuple[float | None, float | None] = (None, None), wrap: Wrap | None = None) -> dict:
+                        thresholds: tuple[float | None, float | None] = (None, None), wrap: Wrap | None = None,
+                        deployment: DeploymentConfig = NOMINAL) -> dict:
     """Deterministic goal-reaching episodes of `policy`, standing starts, as one batch of robots.
 
     The first batch draws goals from the training distribution (d ~ U(0, 15) m,
@@ -264,10 +267,11 @@ def evaluate_multiskill(policy: MultiSkillPolicy, episodes: int = 20, seed: int 
     changes are (`evaluate.transitions`).  `recovered_falls` counts only falls whose outcome
     the episode shows (the robot got up, or had its 3 s to).  `thresholds` (x1, x2), either
     None for the policy's own, move the switches of a gating network that observes them; `wrap`
-    observes the tasks through sensors (`tasks.sensors.sensing`)."""
+    observes the tasks through sensors (`tasks.sensors.sensing`); `deployment`: the conditions
+    drawn per episode (`tasks.deployment`)."""
     if episodes < 1:
         raise SkillswitchError(f"episodes must be >= 1, got {episodes}")
-    overrides = {"friction": friction, "push_force": push}
+    overrides = {"friction": friction, "push_force": push, "deployment": deployment}
     if any(x is not None for x in thresholds):
         if not getattr(policy, "observes_thresholds", False):
             raise SkillswitchError(f"{policy.path}: its gating network does not observe the switch distances "

@@ -38,6 +38,8 @@ from skillswitch.tasks.goal import BANDS, EXPERTS, SWITCH_PATTERNS
 UNSEEN_SEED = 3_000_000
 EXPERT_MEDIA = ("footfalls.png", "learning_curve.png", "video.mp4")
 BEARING_MAP = "goals_by_bearing.png"
+# `skillswitch robustness --policy POLICIES --out POLICIES/deployment.json`: shown when it is there
+DEPLOYMENT_JSON, DEPLOYMENT_FIGURE = "deployment.json", "deployment.png"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -154,10 +156,15 @@ def build_report(policies: str | Path, out: str | Path, settings: ReportSettings
         plot_history(shipped / HISTORY_FILE, out / "multiskill" / "cma_es.png")
     if (shipped / "learning_curve.png").is_file():
         shutil.copyfile(shipped / "learning_curve.png", out / "multiskill" / "learning_curve.png")
+    deployment = _read_json(policies / DEPLOYMENT_JSON)
+    if deployment is not None:
+        from skillswitch.evaluate.figures import robustness_figure
+
+        robustness_figure(deployment, out / DEPLOYMENT_FIGURE)
     report = {"settings": dataclasses.asdict(settings), "quick": settings == QUICK, "policies": str(policies),
               "experts": experts, "composite": results["composite"], "baseline": results["baseline"],
               "baseline_bands": dict(zip(BANDS, baseline.bands)),
-              "composite_shipped": _read_json(shipped / "eval.json"), "showcase": showcases,
+              "composite_shipped": _read_json(shipped / "eval.json"), "showcase": showcases, "deployment": deployment,
               "wall_s": time.monotonic() - start}
     write_text_atomic(out / "report.json", jsonio.dumps(report, indent=2) + "\n")
     write_text_atomic(out / "index.html", render_page(report, out))
@@ -259,6 +266,20 @@ def _bearing_section(report: dict) -> list[str]:
             "episodes.</p>", _media(BEARING_MAP, "reach by goal bearing and distance, composite and baseline")]
 
 
+def _deployment_section(report: dict) -> list[str]:
+    """The policies under each deployment condition (POLICIES/deployment.json), if it was measured."""
+    from skillswitch.evaluate.robustness import format_robustness
+
+    d = report.get("deployment")
+    if d is None:
+        return []
+    return ["<h2>Deployment conditions</h2>",
+            f"<p>Each condition alone at the stated magnitude, then all together, read from the policies' "
+            f"<code>{DEPLOYMENT_JSON}</code> (<code>skillswitch robustness</code>, seed {d['seed']}, {d['episodes']} "
+            "episodes per cell).</p>", _media(DEPLOYMENT_FIGURE, "falls and contact match per deployment condition"),
+            f"<pre>{html.escape(format_robustness(d))}</pre>"]
+
+
 def _pairs(r: dict) -> str:
     return ", ".join(f"{k} {v}" for k, v in r["transitions"]["pairs"].items()) or "none"
 
@@ -306,7 +327,7 @@ def render_page(report: dict, out: Path) -> str:
               "of the trunk's linear velocity at the 25 Hz control rate), the drop in forward speed (mean before, "
               "lowest after), the roll and pitch range, and whether a fall begins within 2 s. Both columns come from "
               "one function on the first batch (see docs/design.md).</p>",
-              *_bearing_section(report)]
+              *_bearing_section(report), *_deployment_section(report)]
     # showcase
     show = report["showcase"]
     parts += [f"<h2>The {st['showcase_s']:g} s showcase</h2>",

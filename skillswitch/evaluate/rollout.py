@@ -17,6 +17,7 @@ from skillswitch.errors import SkillswitchError
 from skillswitch.evaluate.gait_classifier import classify_gait
 from skillswitch.robot.constants import CONTROL_HZ, GRAVITY
 from skillswitch.tasks.config import TaskConfig
+from skillswitch.tasks.deployment import NOMINAL, DeploymentConfig
 from skillswitch.tasks.falls import ON_FEET_HOLD_STEPS, RECOVERY_DEADLINE_S, recovered_upright
 from skillswitch.tasks.runner import Step, run
 from skillswitch.tasks.skills import SkillTask
@@ -143,10 +144,12 @@ def metrics(config: TaskConfig, r: Rollout, warmup_s: float = 1.0) -> dict:
     return out
 
 
-def evaluation_config(policy, skill: str, friction: float = 1.0, push: float = 0.0, yaw_rate: float = 0.0) -> TaskConfig:
+def evaluation_config(policy, skill: str, friction: float = 1.0, push: float = 0.0, yaw_rate: float = 0.0,
+                      deployment: DeploymentConfig = NOMINAL) -> TaskConfig:
     """The task a saved `policy` was trained on, on a fixed floor of `friction`,
-    with random pushes of `push` newtons and, for a turning expert, the turn
-    command fixed at `yaw_rate` rad/s; raises if the policy is for another
+    with random pushes of `push` newtons, under the `deployment` conditions (by default
+    the nominal model, whatever the policy was trained under) and, for a turning expert,
+    the turn command fixed at `yaw_rate` rad/s; raises if the policy is for another
     skill or observation layout."""
     from skillswitch.policies.saved import check_compatible, trained_task_config
 
@@ -158,7 +161,8 @@ def evaluation_config(policy, skill: str, friction: float = 1.0, push: float = 0
         lo, hi = policy.yaw_rate_command_range
         raise SkillswitchError(f"yaw_rate={yaw_rate} lies outside the turn commands policy {policy.path} was trained "
                                f"on, [{lo:g}, {hi:g}] rad/s")
-    overrides = {"friction_range": None, "payload_range": None, "friction": friction, "push_force": push}
+    overrides = {"friction_range": None, "payload_range": None, "friction": friction, "push_force": push,
+                 "deployment": deployment}
     if turning:
         overrides["yaw_rate_command_range"] = (yaw_rate, yaw_rate)
     return trained_task_config(policy, **overrides)

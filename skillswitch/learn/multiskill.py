@@ -318,6 +318,7 @@ class MultiSkillTrainee:
         from skillswitch import __version__
         from skillswitch.policies.composite import composition_formula, export_gating, gating_blocks
         from skillswitch.policies.multiskill import save_multiskill
+        from skillswitch.tasks.deployment import preset_name
 
         layout = self.task.layout
         save_multiskill(out, export_gating(state.actor_params), self.experts, {
@@ -326,7 +327,8 @@ class MultiSkillTrainee:
             "gating_observation_layout": [[name, layout.slice(name).stop - layout.slice(name).start]
                                           for name in gating_blocks(self.config.goal.observe_thresholds)],
             "composition": composition_formula(self.config.composite.weighting),
-            "goal_config": to_dict(self.config.goal), "cma_generations": self.search.generation,
+            "goal_config": to_dict(self.config.goal), "deployment": preset_name(self.config.goal.deployment),
+            "cma_generations": self.search.generation,
             "objective": self.config.switch.fitness, "candidate_fitness": self.config.switch.candidate_fitness,
             "env_steps": env_steps, "epoch": epoch, "code_version": __version__})
 

@@ -3,7 +3,10 @@
 Each robot owns its MjModel copy, so floor friction (and later masses or gains)
 can differ per robot.  A policy step writes desired joint positions to the
 position actuators and calls `mj_step(nstep=40)`: MuJoCo computes
-tau = Kp (qhat - q) - Kd qdot, clamped to +-33.5 N m, at every 1 ms step.
+tau = Kp (qhat - q) - Kd qdot, clamped to +-33.5 N m, at every 1 ms step.  With
+an action delay set (`set_action_delay`, the deployment conditions' latency) the
+PD keeps its previous targets for the first k of those steps, or gets the previous
+policy step's targets; without one a step is exactly the plain one.
 
 The RobotState is read from the model's sensor block.  MuJoCo evaluates sensors
 at the start of each physics step, so after a policy step the snapshot (poses,
@@ -160,6 +163,10 @@ class A1Batch:
         self._start_pool()
         self._push_force = np.zeros((self.num, 3))
         self._push_left = np.zeros(self.num, dtype=np.int64)  # physics steps of push remaining
+        # action delays (`set_action_delay`); None until one is set: a step is then today's, unchanged
+        self._latency = None   # (N,) physics steps each robot's PD keeps its old targets
+        self._late = None      # (N,) bool: the robot's targets reach the PD one policy step late
+        self._pending = None   # (N, 12) the targets a late robot's PD gets next step
         self.stand_height = self._standing_trunk_height(model)
         self.set_friction(np.arange(self.num), friction)
         for i in range(self.num):
@@ -223,6 +230,22 @@ class A1Batch:
             model.body_mass[self._trunk_id] = nominal + extra
             model.body_inertia[self._trunk_id] = self._trunk_inertia * (nominal + extra) / nominal
 
+    def set_action_delay(self, idx, latency_steps, late) -> None:
+        """From the next step on, the new joint targets of robots `idx` reach their PD `latency_steps`
+        physics steps into the policy step (the PD holds the previous targets until then), and for
+        those `late` one whole policy step later still (the previous step's targets arrive instead)."""
+        idx = np.atleast_1d(idx)
+        steps = np.broadcast_to(np.asarray(latency_steps), idx.shape)
+        if steps.dtype.kind not in "iu" or np.any(steps < 0) or np.any(steps >= SUBSTEPS):
+            raise SkillswitchError(f"latency must be a whole number of physics steps in [0, {SUBSTEPS - 1}], "
+                                   f"got {steps.tolist()}")
+        if self._latency is None:
+            self._latency = np.zeros(self.num, dtype=np.int64)
+            self._late = np.zeros(self.num, dtype=bool)
+            self._pending = np.array([ctrl.copy() for ctrl in self._ctrl])
+        self._latency[idx] = steps
+        self._late[idx] = np.broadcast_to(np.asarray(late, dtype=bool), idx.shape)
+
     # ------------------------------------------------------------------ resets
     def _place_standing(self, i: int, rng: np.random.Generator | None, joint_noise: float) -> None:
         model, data = self.models[i], self.datas[i]
@@ -234,7 +257,7 @@ class A1Batch:
         data.qpos[3:7] = (1.0, 0.0, 0.0, 0.0)
         data.qpos[7:] = np.clip(q, JOINT_LOWER, JOINT_UPPER)
         data.ctrl[:] = data.qpos[7:]
-        self._clear_push(i)
+        self._restart_targets(i)
         mujoco.mj_forward(model, data)
 
     def reset_standing(self, idx, rng: np.random.Generator, joint_noise: float = 0.05) -> RobotState:
@@ -263,7 +286,7 @@ class A1Batch:
                 data.qpos[3:7] = _unit_quaternions(rng, 1)[0]
                 data.qpos[7:] = rng.uniform(JOINT_LOWER, JOINT_UPPER)
                 data.ctrl[:] = data.qpos[7:]
-                self._clear_push(i)
+                self._restart_targets(i)
                 self._opts[i].disableflags |= _SENSORS_OFF  # nobody reads the fall itself
                 mujoco.mj_step(model, data, nstep=settle_steps)
                 self._opts[i].disableflags &= ~_SENSORS_OFF
@@ -279,6 +302,12 @@ class A1Batch:
         idx = np.atleast_1d(idx)
         self._push_force[idx] = np.broadcast_to(np.asarray(force, dtype=float), (len(idx), 3))
         self._push_left[idx] = int(round(duration_s / self.models[0].opt.timestep))
+
+    def _restart_targets(self, i: int) -> None:
+        """A reset robot: no push, and a late robot's next targets are the ones it starts holding."""
+        self._clear_push(i)
+        if self._pending is not None:
+            self._pending[i] = self._ctrl[i]
 
     def _clear_push(self, i: int) -> None:
         self._push_left[i] = 0
@@ -307,12 +336,26 @@ class A1Batch:
     def _step_robots(self, robots: range, joint_targets: np.ndarray) -> None:
         for i in robots:
             opt = self._opts[i]
-            self._ctrl[i][:] = joint_targets[i]
             opt.disableflags |= _SENSORS_OFF
-            self._advance(i, SUBSTEPS - 1)
+            if self._latency is None:
+                self._ctrl[i][:] = joint_targets[i]
+                self._advance(i, SUBSTEPS - 1)
+            else:
+                self._advance_delayed(i, joint_targets[i])
             opt.disableflags &= ~_SENSORS_OFF
             self._advance(i, 1)
             self._sensors[i] = self._sensordata[i]
+
+    def _advance_delayed(self, i: int, targets: np.ndarray) -> None:
+        """The first SUBSTEPS - 1 physics steps of robot i under its action delays (`set_action_delay`)."""
+        if self._late[i]:
+            targets, self._pending[i] = self._pending[i].copy(), targets
+        latency = int(self._latency[i])
+        if latency:
+            self._advance(i, latency)
+        self._ctrl[i][:] = targets
+        if latency < SUBSTEPS - 1:
+            self._advance(i, SUBSTEPS - 1 - latency)
 
     def _advance(self, i: int, nstep: int) -> None:
         """`nstep` physics steps of robot i, ending its push when it runs out."""

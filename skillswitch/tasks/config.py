@@ -13,6 +13,7 @@ from skillswitch.config import (PUSH_FORCE_MAX_N, boolean, field, integer, inter
                                 positive_triple, validate)
 from skillswitch.errors import SkillswitchError
 from skillswitch.gaits import PATTERNS
+from skillswitch.tasks.deployment import DeploymentConfig, deployment_field, resolved
 from skillswitch.rewards import ALPHA_VELOCITY, GAIT_WEIGHTS, RECOVERY_WEIGHTS, TERM_NAMES
 
 
@@ -99,9 +100,16 @@ class TaskConfig:
     per_foot_contact_reward: bool = field(False, "reference contact reward as the fraction of matching feet (default: all four must match, Table 1)",
                                           boolean, "true/false")
     weights: dict = field(dict(GAIT_WEIGHTS), "reward weights by term (Table 2)", _is_weights, "a weight >= 0 for each of " + ", ".join(TERM_NAMES))
+    deployment: DeploymentConfig = deployment_field()
 
     def __post_init__(self):
+        resolved(self)
         validate(self)
+        d = self.deployment
+        if self.friction_range is not None and d.friction_range is not None:
+            raise SkillswitchError("friction_range and deployment.friction_range both draw the floor's friction; set one")
+        if self.payload_range is not None and d.link_mass_scale != (1.0, 1.0):
+            raise SkillswitchError("payload_range and deployment.link_mass_scale both set the trunk's mass; set one")
         if (self.gait is None) != (self.name == "recovery"):
             raise SkillswitchError(f"task {self.name!r} needs {'no gait' if self.name == 'recovery' else 'a gait'}, got gait={self.gait!r}")
         if self.yaw_rate_command_range is not None and self.name == "recovery":

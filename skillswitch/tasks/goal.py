@@ -47,6 +47,7 @@ from skillswitch.gaits import PhaseClock, pattern, phase_features
 from skillswitch.robot.constants import NUM_JOINTS
 from skillswitch.sim.physics import A1Batch, RobotState
 from skillswitch.tasks.config import TASK_DEFAULTS, TaskConfig
+from skillswitch.tasks.deployment import DeploymentConfig, deployment_conditions, deployment_field, resolved
 from skillswitch.tasks.pushes import RandomPushes
 from skillswitch.tasks.layout import STATE_BLOCKS, ObservationLayout, write_state
 from skillswitch.tasks.falls import FallCounter, is_fallen, on_its_feet
@@ -158,8 +159,10 @@ class GoalConfig:
     turn_rate_max: float = field(1.0, "largest turn command, rad/s (keep within the experts' trained range)", positive, "> 0")
     clocks: dict = field(_default_clocks(), "phase clock of each periodic expert: pattern, period (s), duty", _is_clocks,
                          "a {pattern, period > 0, duty in (0, 1)} for each of " + ", ".join(PERIODIC_EXPERTS))
+    deployment: DeploymentConfig = deployment_field()
 
     def __post_init__(self):
+        resolved(self)
         validate(self)
         if not self.x1 < self.x2:
             raise SkillswitchError(f"GoalConfig needs x1 < x2, got x1={self.x1}, x2={self.x2}")
@@ -287,6 +290,7 @@ class GoalTask:
         self._standing = np.ones((self.num, 4), dtype=bool)
         self._cos_fall_tilt = np.cos(np.deg2rad(FALL_TILT_DEG))
         self.falls = FallCounter(self.num)
+        self.deployment = deployment_conditions(config.deployment, self.sim, self.rng)
 
     def set_thresholds(self, x1: float, x2: float) -> None:
         """The switch distances the contact reward uses from now on, on every robot (episodes
@@ -329,6 +333,8 @@ class GoalTask:
     def reset(self, idx=None) -> np.ndarray:
         idx = np.arange(self.num) if idx is None else np.atleast_1d(idx)
         c = self.config
+        if self.deployment is not None:
+            self.deployment.reset(idx)
         fallen = self.rng.uniform(size=len(idx)) < c.fallen_start_prob
         if fallen.any():
             self.sim.reset_fallen(idx[fallen], self.rng)

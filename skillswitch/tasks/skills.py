@@ -18,6 +18,7 @@ from skillswitch.robot.constants import CONTROL_HZ, NOMINAL_POSE, NUM_JOINTS
 from skillswitch.sim.physics import A1Batch, RobotState
 from skillswitch.tasks.pushes import RandomPushes
 from skillswitch.tasks.config import TaskConfig
+from skillswitch.tasks.deployment import deployment_conditions, preset_name
 from skillswitch.tasks.falls import is_fallen
 from skillswitch.tasks.layout import skill_layout, write_state
 
@@ -111,6 +112,7 @@ class SkillTask:
         self.set_speed_target(None)   # target_velocity, and the terms' references but the step's (`references`)
         self._never = np.zeros(self.num, dtype=bool)
         self._never.setflags(write=False)
+        self.deployment = deployment_conditions(config.deployment, self.sim, self.rng)
 
     def set_speed_target(self, speed: float | None) -> None:
         """The forward speed the velocity term tracks from now on (None: the config's target_speed), and
@@ -142,6 +144,8 @@ class SkillTask:
             self.sim.set_friction(idx, self.rng.uniform(*c.friction_range, size=len(idx)))
         if c.payload_range is not None:
             self.sim.set_payload(idx, self.rng.uniform(*c.payload_range, size=len(idx)))
+        if self.deployment is not None:
+            self.deployment.reset(idx)
         if c.reset == "fallen":
             self.sim.reset_fallen(idx, self.rng, drop_height=c.drop_height, settle_s=c.settle_s)
         else:
@@ -235,7 +239,7 @@ def policy_metadata(task: SkillTask, run_config: dict | None = None) -> dict:
             "phase_features": "(sin 2 pi phi, cos 2 pi phi), phi advancing dt / period per policy step",
         },
         "sim": {"control_hz": CONTROL_HZ, "physics_hz": PHYSICS_HZ, "kp": float(KP[0]), "kd": float(KD[0]),
-                "torque_limit_nm": float(TORQUE_LIMIT[0])},
+                "torque_limit_nm": float(TORQUE_LIMIT[0]), "deployment": preset_name(c.deployment)},
         "task_config": to_dict(c),
         "run_config": run_config,
         "code_version": __version__,
