@@ -156,7 +156,7 @@ EXTENDS = "extends"   # a config file's key naming the file it builds on
 RECIPES = Path(__file__).resolve().parent / "configs"
 # (section, key) of the run config values that name a file or run: like `extends`, each is relative to
 # the file that names it, so a recipe means the same from any working directory and once installed.
-PATH_KEYS = (("train", "init_from"),)
+PATH_KEYS = (("train", "init_from"), ("task", "estimator"), ("goal", "estimator"))
 
 
 def recipe(name: str) -> Path:

@@ -1,8 +1,10 @@
 """Deployment conditions (tasks.deployment): action latency and delay in the physics, the model
-randomization in each robot's own model, their draws, the configs and the eval / robustness commands."""
+randomization in each robot's own model, their draws, the configs, the eval / robustness commands, and a
+recipe training through the sensors on the estimated velocity."""
 import copy
 import dataclasses
 import json
+import os
 from pathlib import Path
 
 import mujoco
@@ -222,3 +224,90 @@ def test_robustness_json_of_a_shipped_expert_has_every_condition_with_real_value
     assert trot["step_delay"]["contact_match"] < trot["nominal"]["contact_match"]
     everything = result["conditions"][-1]
     assert everything["estimated_velocity"] and everything["deployment"]["latency_ms"] == [0.0, 20.0]
+
+
+def _recipe(tmp_path, task: dict) -> Path:
+    """A tiny trot recipe in tmp_path with `task`; the shipped estimator named relative to it."""
+    path = tmp_path / "trot.yaml"
+    estimator = {"estimator": os.path.relpath(POLICIES / "estimator", tmp_path)} if "velocity" in task else {}
+    path.write_text(json.dumps({"train": {"epoch_steps": 200, "warmup_steps": 100, "num_envs": 2,
+                                          "updates_per_call": 10}, "sac": {"hidden": [16, 16]},
+                                "task": {**task, **estimator}}))
+    return path
+
+
+TRAINED_SENSING = {"sensor_noise": "default", "velocity": "estimated"}
+
+
+def test_a_recipe_trains_through_the_default_noise_on_the_estimated_velocity(tmp_path):
+    from skillswitch.learn.train import SkillTrainee, run_config
+    from skillswitch.tasks.layout import ESTIMATED_BLOCK
+    from skillswitch.tasks.runner import run
+    from skillswitch.tasks.sensors import DEFAULT_NOISE, SensedTask
+
+    config = run_config("trot", _recipe(tmp_path, TRAINED_SENSING), steps=200)
+    assert Path(config.task.estimator).resolve() == (POLICIES / "estimator").resolve()   # relative to the recipe
+    task = SkillTrainee(config).task
+    assert isinstance(task, SensedTask) and task.sensors == DEFAULT_NOISE and task.estimator is not None
+    layout, core, seen = task.layout, task.task, []
+
+    def observed(step) -> None:
+        seen.append((step.next_obs.copy(), core.observe(step.state).copy(), task.estimate.copy()))
+
+    run(task, lambda obs, t: np.zeros((2, 12), np.float32), 5, obs=task.reset(), on_step=observed)
+    joints, velocity = layout.slice("joint_pos_minus_nominal"), layout.slice(ESTIMATED_BLOCK)
+    for obs, exact, estimate in seen:
+        error = obs[:, joints] - exact[:, joints]
+        assert np.all(error != 0) and np.all(np.abs(error) < 6 * DEFAULT_NOISE.joint_pos_noise)
+        np.testing.assert_allclose(obs[:, velocity], estimate, atol=1e-6)   # the estimator's, not the truth
+        assert np.all(obs[:, velocity] != exact[:, velocity])
+    with pytest.raises(SkillswitchError, match="velocity: estimated needs an estimator"):
+        task_config("trot", velocity="estimated")
+    with pytest.raises(SkillswitchError, match="sensor_noise"):
+        task_config("trot", sensor_noise="loud")
+    assert task_config("trot", velocity=True).velocity == "true"   # a recipe's bare `velocity: true`
+
+
+def test_a_run_trained_under_deployment_conditions_and_sensors_records_them_and_resumes_exactly(tmp_path):
+    from skillswitch.learn.train import run_config, train
+    from skillswitch.npzio import load_npz
+
+    recipe = _recipe(tmp_path, {"deployment": "deploy", **TRAINED_SENSING})
+    straight, resumed = tmp_path / "straight", tmp_path / "resumed"
+    train(run_config("trot", recipe, steps=600), straight, progress_bar=False)
+    train(run_config("trot", recipe, steps=400), resumed, progress_bar=False)
+    train(run_config("trot", recipe, steps=600), resumed, resume=True, progress_bar=False)
+    a, b = load_npz(straight / "policy.npz"), load_npz(resumed / "policy.npz")
+    for k in a:   # the third epoch's episodes drew the same conditions and the same noise in both runs
+        np.testing.assert_allclose(a[k], b[k], atol=1e-6)
+    trained = json.loads((straight / "policy.json").read_text())["task_config"]
+    assert trained["sensor_noise"] == "default" and trained["velocity"] == "estimated"
+    assert Path(trained["estimator"]).resolve() == (POLICIES / "estimator").resolve()
+    assert trained["deployment"] == to_dict(DEPLOY)
+
+
+def test_the_composite_trains_and_searches_its_switches_through_the_sensors_and_records_them(tmp_path,
+                                                                                          random_experts_dir):
+    from skillswitch.learn.multiskill import MultiSkillTrainee, multiskill_run_config, train_multiskill
+    from skillswitch.tasks.sensors import SensedTask
+
+    recipe = tmp_path / "multiskill.yaml"
+    recipe.write_text(json.dumps({
+        "train": {"epoch_steps": 80, "warmup_steps": 0, "num_envs": 2, "updates_per_call": 10, "steps": 80},
+        "goal": {"episode_steps": 40, "deployment": "deploy", **TRAINED_SENSING,
+                 "estimator": os.path.relpath(POLICIES / "estimator", tmp_path)},
+        "sac": {"hidden": [16, 16], "batch_size": 32}, "composite": {"gating_hidden": [16, 16]},
+        "switch": {"population": 4, "rl_iterations_per_generation": 1, "candidate_updates": 4, "eval_episodes": 1}}))
+    config = multiskill_run_config(random_experts_dir, recipe)
+    assert isinstance(MultiSkillTrainee(config, tmp_path / "unused").task, SensedTask)
+    train_multiskill(config, tmp_path / "run", progress_bar=False)
+    meta = json.loads((tmp_path / "run" / "multiskill.json").read_text())
+    assert meta["deployment"] == "deploy" and meta["goal_config"]["sensor_noise"] == "default"
+    assert Path(meta["goal_config"]["estimator"]).resolve() == (POLICIES / "estimator").resolve()
+    # the switch search's candidate episodes observe through the sensors as well
+    from skillswitch.learn.fitness import goal_objectives
+    from skillswitch.tasks.sensors import EXACT_SENSING
+
+    sensed = goal_objectives(str(tmp_path / "run"), 1, 0, config.goal)
+    exact = goal_objectives(str(tmp_path / "run"), 1, 0, dataclasses.replace(config.goal, **EXACT_SENSING))
+    assert any(np.any(sensed[k] != exact[k]) for k in sensed)

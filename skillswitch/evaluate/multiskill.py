@@ -25,6 +25,7 @@ from skillswitch.tasks.deployment import NOMINAL, DeploymentConfig
 from skillswitch.tasks.falls import ON_FEET_HOLD_STEPS, RECOVERY_DEADLINE_S, FallCounter, on_its_feet
 from skillswitch.tasks.goal import BANDS, EXPERTS, GOAL_REACHED_M, SWITCH_PATTERNS, GoalConfig, GoalTask, band_index
 from skillswitch.tasks.objectives import EpisodeTotals
+from skillswitch.tasks.sensors import EXACT_SENSING
 from skillswitch.tasks.runner import Step, run
 
 
@@ -68,8 +69,9 @@ def evaluation_goal_config(policy: MultiSkillPolicy, **overrides) -> GoalConfig:
     """The goal task `policy` was trained on (its metadata's goal_config, defaults where absent),
     with the experts' own clocks, the policy's switch distances, standing starts (an
     evaluation measures falls the policy causes, not ones it is started in) and the nominal
-    model unless `overrides` name deployment conditions."""
-    return trained_goal_config(policy, **{"fallen_start_prob": 0.0, "deployment": NOMINAL, **overrides})
+    model unless `overrides` name deployment conditions (the sensing is `wrap`'s)."""
+    return trained_goal_config(policy, **{"fallen_start_prob": 0.0, "deployment": NOMINAL, **EXACT_SENSING,
+                                          **overrides})
 
 
 def run_goal_episodes(policy: MultiSkillPolicy, task: GoalTask, steps: int, before_step: StepHook | None = None,

@@ -19,6 +19,7 @@ from skillswitch.robot.constants import CONTROL_HZ, GRAVITY
 from skillswitch.tasks.config import TaskConfig
 from skillswitch.tasks.deployment import NOMINAL, DeploymentConfig
 from skillswitch.tasks.falls import ON_FEET_HOLD_STEPS, RECOVERY_DEADLINE_S, recovered_upright
+from skillswitch.tasks.sensors import EXACT_SENSING
 from skillswitch.tasks.runner import Step, run
 from skillswitch.tasks.skills import SkillTask
 
@@ -148,9 +149,9 @@ def evaluation_config(policy, skill: str, friction: float = 1.0, push: float = 0
                       deployment: DeploymentConfig = NOMINAL) -> TaskConfig:
     """The task a saved `policy` was trained on, on a fixed floor of `friction`,
     with random pushes of `push` newtons, under the `deployment` conditions (by default
-    the nominal model, whatever the policy was trained under) and, for a turning expert,
-    the turn command fixed at `yaw_rate` rad/s; raises if the policy is for another
-    skill or observation layout."""
+    the nominal model, whatever the policy was trained under; its sensing is the evaluation's
+    `wrap`) and, for a turning expert, the turn command fixed at `yaw_rate` rad/s; raises if
+    the policy is for another skill or observation layout."""
     from skillswitch.policies.saved import check_compatible, trained_task_config
 
     turning = policy.yaw_rate_command_range is not None
@@ -162,7 +163,7 @@ def evaluation_config(policy, skill: str, friction: float = 1.0, push: float = 0
         raise SkillswitchError(f"yaw_rate={yaw_rate} lies outside the turn commands policy {policy.path} was trained "
                                f"on, [{lo:g}, {hi:g}] rad/s")
     overrides = {"friction_range": None, "payload_range": None, "friction": friction, "push_force": push,
-                 "deployment": deployment}
+                 "deployment": deployment, **EXACT_SENSING}
     if turning:
         overrides["yaw_rate_command_range"] = (yaw_rate, yaw_rate)
     return trained_task_config(policy, **overrides)

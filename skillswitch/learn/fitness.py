@@ -33,6 +33,7 @@ from skillswitch.errors import SkillswitchError
 from skillswitch.tasks.goal import COMPONENTS, GoalConfig, GoalTask, goal_bearing, goal_layout, relabel, threshold_features
 from skillswitch.tasks.objectives import EpisodeTotals, objective as objective_named
 from skillswitch.tasks.runner import run
+from skillswitch.tasks.sensors import training_task
 
 CANDIDATE_FITNESSES = ("branch_and_train", "rollout")
 
@@ -76,7 +77,7 @@ def goal_objectives(policy, episodes: int, seed: int, goal: GoalConfig,
     act = _deterministic_act(policy)
     if thresholds is not None:
         goal = dataclasses.replace(goal, x1=float(thresholds[0]), x2=float(thresholds[1]))
-    task = GoalTask(goal, num=episodes, seed=seed)
+    task = training_task(GoalTask(goal, num=episodes, seed=seed))   # observed as the composite trains
     obs = task.reset()
     totals = EpisodeTotals(task)
     run(task, lambda o, t: act(o), goal.episode_steps, obs=obs, on_step=totals.add)

@@ -235,8 +235,9 @@ class Learner:
 
     def progress(self, wall_s: float, summary: dict) -> dict:
         """What a checkpoint keeps besides the state and the buffer."""
+        streams = {name: rng.bit_generator.state for name, rng in _task_streams(self.trainee.task).items()}
         return {"env_steps": self.env_steps, "updates": self.updates, "epoch": self.epoch,
-                "pending_updates": self.pending_updates, "task_rng": self.trainee.task.rng.bit_generator.state,
+                "pending_updates": self.pending_updates, **streams,
                 "sample_rng": self.rng.bit_generator.state, "summary": summary,
                 "wall_s": wall_s}
 
@@ -248,11 +249,27 @@ class Learner:
         self.env_steps, self.updates, self.epoch = prog["env_steps"], prog["updates"], prog["epoch"]
         # without its buffer a run refills it from the restored actor before updates resume
         self.pending_updates = prog["pending_updates"] if prog["replay_saved"] else 0.0
-        self.trainee.task.rng.bit_generator.state = prog["task_rng"]
+        for name, rng in _task_streams(self.trainee.task).items():
+            rng.bit_generator.state = prog[name]
         self.rng.bit_generator.state = prog["sample_rng"]
         self.trainee.load_state_dict(trainee_state)
         self.summary = prog.get("summary", {})
         return prog["wall_s"]
+
+
+def _task_streams(task) -> dict:
+    """The training task's random streams a checkpoint keeps: the task core's; under deployment conditions
+    theirs (`tasks.deployment` draws from a stream of its own, so the episodes stay as they are); and
+    through sensors the noise's (`tasks.sensors.training_task`)."""
+    from skillswitch.tasks.sensors import SensedTask
+
+    core = task.task if isinstance(task, SensedTask) else task
+    streams = {"task_rng": core.rng}
+    if getattr(core, "deployment", None) is not None:
+        streams["deployment_rng"] = core.deployment.rng
+    if core is not task:
+        streams["sensor_rng"] = task.rng
+    return streams
 
 
 def _start_learner(trainee: Trainee, out: Path, resume: bool) -> tuple[Learner, float]:

@@ -42,6 +42,7 @@ from skillswitch.policies.mcp import WEIGHTINGS
 from skillswitch.policies.multiskill import expert_clocks, expert_features, expert_hashes, load_experts
 from skillswitch.tasks.goal import COMPONENTS, EXPERTS, GoalConfig, GoalTask, goal_bearing, relabel
 from skillswitch.tasks.runner import Step
+from skillswitch.tasks.sensors import training_task
 from skillswitch.tasks.skills import DT
 
 SECTIONS = ("train", "goal", "sac", "composite", "switch")
@@ -166,6 +167,7 @@ class MultiSkillTrainee:
             # network is told where: it learns to follow the thresholds it is given
             self.task.threshold_sampler = self.search.sample_thresholds
             self.extra_names = ("distance", "x1", "x2")
+        self.task = training_task(self.task)   # after the sampler: a SensedTask forwards reads, not writes
         self._executor = None
         self.probe_rng = np.random.default_rng([config.train.seed, 2])  # observations the logged expert weights are taken on
         self.expert_inputs = expert_inputs(config.goal.turning_experts, config.goal.previous_action_experts)

@@ -108,11 +108,12 @@ class SkillTrainee:
     extra_names: tuple[str, ...] = ()
 
     def __init__(self, config: RunConfig):
+        from skillswitch.tasks.sensors import training_task
         from skillswitch.tasks.skills import SkillTask, policy_metadata
 
         self.config = config
         self.name, self.train, self.sac = config.skill, config.train, config.sac
-        self.task = SkillTask(config.task, num=config.train.num_envs, seed=config.train.seed)
+        self.task = training_task(SkillTask(config.task, num=config.train.num_envs, seed=config.train.seed))
         self.policy_meta = policy_metadata(self.task, config.to_dict())
         self.speed_target = config.task.speed_curriculum_start if config.task.speed_curriculum else None
         self.obs_mirror = None

@@ -14,6 +14,7 @@ from skillswitch.config import (PUSH_FORCE_MAX_N, boolean, field, integer, inter
 from skillswitch.errors import SkillswitchError
 from skillswitch.gaits import PATTERNS
 from skillswitch.tasks.deployment import DeploymentConfig, deployment_field, resolved
+from skillswitch.tasks.sensors import check_sensing, sensing_field
 from skillswitch.rewards import ALPHA_VELOCITY, GAIT_WEIGHTS, RECOVERY_WEIGHTS, TERM_NAMES
 
 
@@ -101,10 +102,14 @@ class TaskConfig:
                                           boolean, "true/false")
     weights: dict = field(dict(GAIT_WEIGHTS), "reward weights by term (Table 2)", _is_weights, "a weight >= 0 for each of " + ", ".join(TERM_NAMES))
     deployment: DeploymentConfig = deployment_field()
+    sensor_noise: str = sensing_field("sensor_noise")
+    velocity: str = sensing_field("velocity")
+    estimator: str | None = sensing_field("estimator")
 
     def __post_init__(self):
         resolved(self)
         validate(self)
+        check_sensing(self)
         d = self.deployment
         if self.friction_range is not None and d.friction_range is not None:
             raise SkillswitchError("friction_range and deployment.friction_range both draw the floor's friction; set one")

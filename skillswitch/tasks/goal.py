@@ -48,6 +48,7 @@ from skillswitch.robot.constants import NUM_JOINTS
 from skillswitch.sim.physics import A1Batch, RobotState
 from skillswitch.tasks.config import TASK_DEFAULTS, TaskConfig
 from skillswitch.tasks.deployment import DeploymentConfig, deployment_conditions, deployment_field, resolved
+from skillswitch.tasks.sensors import check_sensing, sensing_field
 from skillswitch.tasks.pushes import RandomPushes
 from skillswitch.tasks.layout import STATE_BLOCKS, ObservationLayout, write_state
 from skillswitch.tasks.falls import FallCounter, is_fallen, on_its_feet
@@ -160,10 +161,14 @@ class GoalConfig:
     clocks: dict = field(_default_clocks(), "phase clock of each periodic expert: pattern, period (s), duty", _is_clocks,
                          "a {pattern, period > 0, duty in (0, 1)} for each of " + ", ".join(PERIODIC_EXPERTS))
     deployment: DeploymentConfig = deployment_field()
+    sensor_noise: str = sensing_field("sensor_noise")
+    velocity: str = sensing_field("velocity")
+    estimator: str | None = sensing_field("estimator")
 
     def __post_init__(self):
         resolved(self)
         validate(self)
+        check_sensing(self)
         if not self.x1 < self.x2:
             raise SkillswitchError(f"GoalConfig needs x1 < x2, got x1={self.x1}, x2={self.x2}")
         if self.x2 > self.goal_distance_max:

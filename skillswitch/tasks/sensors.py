@@ -8,6 +8,10 @@ readings are the simulator's state, exactly), and `SensedTask` wraps a task core
 task) so its policy observes the measured state blocks (`tasks.layout.STATE_BLOCKS`) and,
 given a velocity estimator, the estimate instead of the true `lin_vel_heading`.  Rewards,
 terminations and info stay the simulation's: what is judged is what the robot really did.
+
+Both task configs' `sensor_noise`, `velocity` and `estimator` (`sensing_field`) let a recipe
+train through them too: `training_task` wraps the training task (the learners' and the switch
+search's) in a SensedTask when they ask for it, and leaves it as it is when they do not.
 """
 from __future__ import annotations
 
@@ -106,7 +110,7 @@ class SensedTask:
     """
 
     def __init__(self, task, sensors: SensorConfig | None = None, estimator: Estimator | None = None,
-                 seed: int | None = None):
+                 seed: int | np.random.Generator | None = None):
         self.task = task
         self.sensors = sensors or SensorConfig()
         self.estimator = estimator
@@ -186,3 +190,50 @@ def sensing(sensors: SensorConfig, estimator: Estimator | None = None, seed: int
     if sensors.exact and estimator is None:
         return None
     return lambda task: SensedTask(task, sensors, estimator, seed)
+
+
+VELOCITY_SOURCES = ("true", "estimated")
+# The task configs' sensing fields as the simulator gives them: what the evaluations build their task with
+# (they observe through sensors only where `sensing` wraps the task)
+EXACT_SENSING = {"sensor_noise": "none", "velocity": "true", "estimator": None}
+
+
+def sensing_field(name: str):
+    """Field `name` (sensor_noise, velocity, estimator) of both task configs (TaskConfig, GoalConfig): what
+    the policy observes while it trains (`training_task`); a new one per call, as each dataclass needs."""
+    if name == "sensor_noise":
+        return field("none", "sensor noise the policy trains with (tasks.sensors): " + " or ".join(NOISE_PRESETS),
+                     lambda x: x in NOISE_PRESETS, " or ".join(NOISE_PRESETS))
+    if name == "velocity":
+        # YAML reads a bare `true` as the boolean: it means "true" here
+        return field("true", "the trunk velocity the policy trains on: true (the simulator's) or estimated (the "
+                     "estimator's, from the measured history)", lambda x: x is True or x in VELOCITY_SOURCES,
+                     " or ".join(VELOCITY_SOURCES))
+    return field(None, "the velocity estimator's folder (velocity: estimated), relative to the recipe that names it",
+                 lambda x: x is None or (isinstance(x, str) and bool(x)), "None or a folder")
+
+
+def check_sensing(config) -> None:
+    """In a task config's __post_init__, after `validate`: `velocity: true` as the string, and an
+    estimator exactly when the velocity is estimated."""
+    if config.velocity is True:
+        object.__setattr__(config, "velocity", "true")
+    if (config.velocity == "estimated") != (config.estimator is not None):
+        raise SkillswitchError(f"{type(config).__name__}: velocity: estimated needs an estimator folder, and an "
+                               f"estimator is used only then; got velocity={config.velocity!r}, "
+                               f"estimator={config.estimator!r}")
+
+
+def training_task(task):
+    """`task` (a task core) as its policy trains on it: through the sensor noise and with the velocity
+    its config names, or `task` itself for the exact sensors and the true velocity, so a nominal run is
+    today's.  The noise draws from a stream spawned off the task's rng, which that leaves alone."""
+    c = task.config
+    if c.sensor_noise == "none" and c.velocity == "true":
+        return task
+    estimator = None
+    if c.velocity == "estimated":
+        from skillswitch.policies.estimator import load_estimator
+
+        estimator = load_estimator(c.estimator)
+    return SensedTask(task, NOISE_PRESETS[c.sensor_noise], estimator, seed=task.rng.spawn(1)[0])
