@@ -36,7 +36,7 @@ def test_bench_env_cli_json(capsys):
 def test_bench_learner_ratio_is_ours_against_sb3():
     from skillswitch.bench.learner import bench_learner
 
-    result = bench_learner(seconds=0.05, repeats=3)
+    result = bench_learner(seconds=0.05, repeats=3, updates_per_call=5)   # a chunk is the least a round times
     rounds = result["ratio_per_round"]
     assert len(rounds) == 3 and result["ratio"] == sorted(rounds)[1] > 0   # the median round's
     assert result["sb3"]["updates_per_s"] <= max(v for k, v in result["sb3"].items() if k.endswith("_threads"))

@@ -9,6 +9,7 @@ rate measured in the same run.
 """
 from __future__ import annotations
 
+import functools
 import time
 from datetime import datetime, timezone
 
@@ -58,23 +59,35 @@ def matmul_gflops(rows: int, width: int, dtype: str = "float32", seconds: float 
     float32 accumulation, as the learner's bf16 layers compute): 32 products a call, each feeding the
     next as an MLP's layers do, so that neither the call's overhead nor memory traffic counts and
     XLA cannot drop a product."""
+    products, x, w = _matmul_chain(rows, width, dtype)
+    products(x, w).block_until_ready()
+    return 2.0 * rows * width * width * MATMUL_CHAIN * _best_rate(lambda: products(x, w).block_until_ready(),
+                                                                  seconds) / 1e9
+
+
+MATMUL_CHAIN = 32   # products per timed call
+
+
+@functools.lru_cache(maxsize=8)
+def _matmul_chain(rows: int, width: int, dtype: str):
+    """(the jitted chain of products, its operands) for `matmul_gflops`, built once per shape and dtype
+    in a process: a pipeline calibrates at every session's start and end and `bench learner` in every
+    round, and a jit made anew each call is traced and looked up in the compilation cache each time."""
     import jax
     import jax.numpy as jnp
 
-    chain = 32
     dt = jnp.dtype(dtype)
     keys = jax.random.split(jax.random.PRNGKey(0), 2)
     x = jax.random.normal(keys[0], (rows, width), jnp.float32)
-    w = jax.random.normal(keys[1], (chain, width, width), jnp.float32) / np.sqrt(width)   # unit gain per layer
+    w = jax.random.normal(keys[1], (MATMUL_CHAIN, width, width), jnp.float32) / np.sqrt(width)   # unit gain per layer
 
     @jax.jit
     def products(x, w):
-        for i in range(chain):
+        for i in range(MATMUL_CHAIN):
             x = jnp.dot(x.astype(dt), w[i].astype(dt), preferred_element_type=jnp.float32)
         return x
 
-    products(x, w).block_until_ready()
-    return 2.0 * rows * width * width * chain * _best_rate(lambda: products(x, w).block_until_ready(), seconds) / 1e9
+    return products, x, w
 
 
 def machine_calibration(seconds: float = 1.0) -> dict:
