@@ -34,6 +34,15 @@ def tiny_config(tmp_path):
     return path
 
 
+@pytest.fixture
+def wiring_config(tmp_path):
+    """TINY with no CMA-ES generation in its 80 steps, for the tests of what the composite's experts
+    observe: a generation there compiles and runs four candidates' learners that they never look at."""
+    path = tmp_path / "multiskill-wiring.yaml"
+    path.write_text(yaml.safe_dump({**TINY, "switch": {**TINY["switch"], "rl_iterations_per_generation": 1000}}))
+    return path
+
+
 def one_step(trainee, actions):
     """One step of the trainee's task through the episode runner, as training takes it."""
     from skillswitch.tasks.runner import run
@@ -360,7 +369,7 @@ def test_cli_trains_and_names_a_missing_expert(tmp_path, random_experts_dir, tin
     assert "bound" in err and "policy.json" in err and "\n" not in err
 
 
-def test_experts_that_observe_their_previous_action_get_the_composites(tmp_path, tiny_config):
+def test_experts_that_observe_their_previous_action_get_the_composites(tmp_path, wiring_config):
     from conftest import write_random_experts
 
     from skillswitch.policies.composite import expert_inputs
@@ -368,7 +377,7 @@ def test_experts_that_observe_their_previous_action_get_the_composites(tmp_path,
     TURN_OBS = 31   # after the state (21), the goal (2) and four clocks (8)
 
     experts = write_random_experts(tmp_path / "experts", turning=("trot",), previous_action=("pace", "trot"))
-    config = multiskill_run_config(experts, tiny_config)
+    config = multiskill_run_config(experts, wiring_config)
     assert config.goal.previous_action_experts == ("trot", "pace")
     trainee = MultiSkillTrainee(config, tmp_path / "run")
     obs = trainee.task.reset()
@@ -382,7 +391,7 @@ def test_experts_that_observe_their_previous_action_get_the_composites(tmp_path,
     assert inputs["trot"][-13:] == (TURN_OBS, *range(32, 44)) and inputs["pace"][-12:] == tuple(range(32, 44))
     assert len(inputs["bound"]) == 23 and len(inputs["recovery"]) == 21
     run = tmp_path / "run"
-    train_multiskill(multiskill_run_config(experts, tiny_config, steps=80), run, progress_bar=False)
+    train_multiskill(multiskill_run_config(experts, wiring_config, steps=80), run, progress_bar=False)
     policy = load_multiskill(run)
     policy.gating["b2"] = np.array([-50.0, -50.0, 50.0, -50.0, -50.0], np.float32)  # all weight on pace
     mean, _, _ = policy.gaussian(obs)
@@ -390,7 +399,7 @@ def test_experts_that_observe_their_previous_action_get_the_composites(tmp_path,
     np.testing.assert_allclose(mean, want_mean, atol=1e-4)
 
 
-def test_turning_experts_get_the_goal_bearing_as_their_turn_command(tmp_path, tiny_config):
+def test_turning_experts_get_the_goal_bearing_as_their_turn_command(tmp_path, wiring_config):
     from conftest import write_random_experts
 
     from skillswitch.policies.composite import expert_inputs
@@ -400,7 +409,7 @@ def test_turning_experts_get_the_goal_bearing_as_their_turn_command(tmp_path, ti
     TURN_OBS = 31
 
     experts = write_random_experts(tmp_path / "experts", turning=("trot", "bound", "gallop"))
-    config = multiskill_run_config(experts, tiny_config)
+    config = multiskill_run_config(experts, wiring_config)
     assert config.goal.turning_experts == ("trot", "bound", "gallop")
     trainee = MultiSkillTrainee(config, tmp_path / "run")
     obs = trainee.task.reset()
@@ -411,7 +420,7 @@ def test_turning_experts_get_the_goal_bearing_as_their_turn_command(tmp_path, ti
     inputs = dict(zip(EXPERTS, expert_inputs(config.goal.turning_experts)))
     assert inputs["trot"][-1] == TURN_OBS and TURN_OBS not in inputs["pace"] and TURN_OBS not in inputs["recovery"]
     run = tmp_path / "run"
-    train_multiskill(multiskill_run_config(experts, tiny_config, steps=80), run, progress_bar=False)
+    train_multiskill(multiskill_run_config(experts, wiring_config, steps=80), run, progress_bar=False)
     policy = load_multiskill(run)
     # the composite with all weight on trot is trot's own Gaussian on trot's slice, command included
     policy.gating["b2"] = np.array([-50.0, 50.0, -50.0, -50.0, -50.0], np.float32)
