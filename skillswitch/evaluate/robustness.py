@@ -84,21 +84,18 @@ def find_targets(folder: str | os.PathLike) -> Targets:
     return Targets(experts, composite, estimator if (estimator / "estimator.json").is_file() else None)
 
 
-def _evaluate_expert(folder: Path, condition: Condition, wrap, episodes: int, seed: int) -> dict:
+def _evaluate_expert(policy, condition: Condition, wrap, episodes: int, seed: int) -> dict:
     from skillswitch.evaluate.rollout import evaluate, evaluation_config
-    from skillswitch.policies.saved import load_policy
 
-    policy = load_policy(folder)
     config = evaluation_config(policy, policy.skill, deployment=condition.deployment)
     result = evaluate(config, policy.act, episodes=episodes, seed=seed, wrap=wrap)
     return {k: result[k] for k in EXPERT_METRICS if k in result}
 
 
-def _evaluate_composite(folder: Path, condition: Condition, wrap, episodes: int, seed: int) -> dict:
+def _evaluate_composite(policy, condition: Condition, wrap, episodes: int, seed: int) -> dict:
     from skillswitch.evaluate.multiskill import evaluate_multiskill
-    from skillswitch.policies.multiskill import load_multiskill
 
-    result = evaluate_multiskill(load_multiskill(folder), episodes=episodes, seed=seed, wrap=wrap,
+    result = evaluate_multiskill(policy, episodes=episodes, seed=seed, wrap=wrap,
                                  deployment=condition.deployment)
     return {k: result[k] for k in COMPOSITE_METRICS}
 
@@ -112,6 +109,8 @@ def robustness(folder: str | os.PathLike, episodes: int = 10, seed: int = DEFAUL
     from tqdm import tqdm
 
     from skillswitch.policies.estimator import load_estimator
+    from skillswitch.policies.multiskill import load_multiskill
+    from skillswitch.policies.saved import load_policy
     from skillswitch.tasks.sensors import DEFAULT_NOISE, sensing
 
     if episodes < 1:
@@ -120,19 +119,22 @@ def robustness(folder: str | os.PathLike, episodes: int = 10, seed: int = DEFAUL
     targets = find_targets(folder)
     estimator = load_estimator(targets.estimator) if targets.estimator is not None else None
     conditions = [c for c in CONDITIONS if estimator is not None or c.deployment != NOMINAL or not c.estimated_velocity]
-    jobs = [(c, name, path) for c in conditions for name, path in
-            (*targets.experts.items(), *((("composite", targets.composite),) if targets.composite else ()))]
+    # each policy loaded once: every condition evaluates the same weights
+    policies = {name: load_policy(path) for name, path in targets.experts.items()}
+    if targets.composite is not None:
+        policies["composite"] = load_multiskill(targets.composite)
+    jobs = [(c, name, policy) for c in conditions for name, policy in policies.items()]
     experts = {name: {} for name in targets.experts}
     composite = {} if targets.composite else None
     with tqdm(total=len(jobs), desc="robustness", unit="eval", disable=not progress_bar, dynamic_ncols=True) as bar:
-        for condition, name, path in jobs:
+        for condition, name, policy in jobs:
             bar.set_postfix_str(f"{condition.name} {name}")
             estimated = condition.estimated_velocity and estimator is not None
             wrap = sensing(DEFAULT_NOISE, estimator, seed) if estimated else None
             if name == "composite":
-                composite[condition.name] = _evaluate_composite(path, condition, wrap, episodes, seed)
+                composite[condition.name] = _evaluate_composite(policy, condition, wrap, episodes, seed)
             else:
-                experts[name][condition.name] = _evaluate_expert(path, condition, wrap, episodes, seed)
+                experts[name][condition.name] = _evaluate_expert(policy, condition, wrap, episodes, seed)
             bar.update()
     return {"policy": str(folder), "episodes": episodes, "seed": seed,
             "estimator": None if targets.estimator is None else str(targets.estimator),
