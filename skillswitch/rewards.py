@@ -66,7 +66,7 @@ class TermReferences(NamedTuple):
     desired_contact: np.ndarray    # (N, 4) bool: the gait pattern's feet down
     # the task's
     nominal_feet_base: np.ndarray  # (4, 3) the feet in the base frame in the nominal pose
-    target_velocity: np.ndarray    # (3,) m/s
+    target_velocity: np.ndarray    # (N, 3) m/s, each robot's
     yaw_rate_target: np.ndarray    # (N,) rad/s
     height_target: float           # m, the trunk's
     swing_height: float            # m, a moving foot's
@@ -94,7 +94,7 @@ def term_references(num: int, **given) -> TermReferences:
     still = TermReferences(
         action=np.zeros((num, NUM_JOINTS)), previous_action=np.zeros((num, NUM_JOINTS)),
         desired_contact=np.zeros((num, 4), dtype=bool), nominal_feet_base=np.zeros((4, 3)),
-        target_velocity=np.zeros(3), yaw_rate_target=np.zeros(num), height_target=math.nan, swing_height=math.nan,
+        target_velocity=np.zeros((num, 3)), yaw_rate_target=np.zeros(num), height_target=math.nan, swing_height=math.nan,
         speed_cap=math.nan, velocity_alpha=ALPHA_VELOCITY, heading_frame=False, maximize_speed=False,
         feet_under_trunk=True, track_contact=False, per_foot_contact=False)
     return still._replace(**given)
@@ -180,8 +180,7 @@ def velocity(s, r):
     also pays for running backwards and grows without bound."""
     lin_vel = s.lin_vel_heading if r.heading_frame else s.lin_vel_world
     if not r.maximize_speed:
-        return _rbf(_squared_distance(lin_vel, r.target_velocity.reshape((1, r.target_velocity.shape[0]))),
-                    r.velocity_alpha)
+        return _rbf(_squared_distance(lin_vel, r.target_velocity), r.velocity_alpha)
     out = np.empty(lin_vel.shape[0])
     for i in range(lin_vel.shape[0]):
         v_x = min(max(lin_vel[i, 0], 0.0), r.speed_cap)

@@ -68,3 +68,32 @@ def test_a_turning_expert_is_evaluated_at_a_fixed_turn_command_and_follows_it(tm
     untrained_to_turn = load_policy(save_policy(tmp_path / "straight", weights, policy_metadata(straight)))
     with pytest.raises(SkillswitchError, match="trained without a turn command"):
         evaluation_config(untrained_to_turn, "trot", yaw_rate=0.5)
+
+
+def test_a_speed_commanded_expert_is_evaluated_at_its_target_speed_or_the_one_asked(tmp_path):
+    from pathlib import Path
+
+    from skillswitch.errors import SkillswitchError
+    from skillswitch.evaluate.rollout import evaluation_config
+    from skillswitch.policies.saved import load_policy, save_policy
+    from skillswitch.tasks.skills import SkillTask, policy_metadata
+
+    task = SkillTask(task_config("trot", yaw_rate_command_range=(-2.0, 2.0), speed_command_range=(0.0, 0.8)))
+    weights = {"w0": np.zeros((task.obs_dim, 8), np.float32), "b0": np.zeros(8, np.float32),
+               "w1": np.zeros((8, 24), np.float32), "b1": np.zeros(24, np.float32),
+               "log_std_min": np.float32(-5), "log_std_max": np.float32(2)}
+    commanded = load_policy(save_policy(tmp_path / "commanded", weights, policy_metadata(task)))
+    assert commanded.speed_command_range == [0.0, 0.8]
+    nominal = evaluation_config(commanded, "trot")
+    assert nominal.speed_command_range == (0.8, 0.8) and nominal.target_speed == 0.8
+    slow = evaluation_config(commanded, "trot", speed=0.3, yaw_rate=1.5)
+    assert slow.speed_command_range == (0.3, 0.3) and slow.target_speed == 0.3
+    assert slow.yaw_rate_command_range == (1.5, 1.5)
+    result = evaluate(slow, commanded.act, episodes=2, seed=0)
+    assert result["speed_command"] == 0.3 and result["speed_target"] == 0.3
+    with pytest.raises(SkillswitchError, match=r"speed=1.0 lies outside the speed commands .* \[0, 0.8\] m/s"):
+        evaluation_config(commanded, "trot", speed=1.0)
+    trot = load_policy(Path(__file__).resolve().parents[1] / "policies" / "trot")   # one speed, 0.8 m/s
+    with pytest.raises(SkillswitchError, match="trained without a speed command"):
+        evaluation_config(trot, "trot", speed=0.5)
+    assert evaluation_config(trot, "trot").speed_command_range is None

@@ -38,6 +38,28 @@ def test_goal_observation_is_in_the_heading_frame():
     np.testing.assert_allclose(obs[0, GOAL_OBS], [0.0, 6.0 / 15.0], atol=0.01)
 
 
+def test_the_speed_command_slows_a_speed_commanded_expert_with_the_goal_off_the_heading():
+    from skillswitch.policies.composite import expert_inputs
+
+    features = dict(turning_experts=("trot", "pace"), speed_commanded_experts=("trot",))
+    task = GoalTask(goal_config(fallen_start_prob=0.0, speed_turn_rate_max=2.0, speed_command_max=0.8, **features),
+                    num=4, seed=0)
+    task.reset()
+    start = task.sim.state.base_pos[:, :2].copy()
+    for i, bearing in enumerate(np.deg2rad([0.0, 60.0, 90.0, 180.0])):   # off the initial heading, +x
+        task.set_goal(i, start[i] + 3.0 * np.array([np.cos(bearing), np.sin(bearing)]))
+    obs = task.observe(task.sim.state)
+    layout = task.layout
+    assert layout.names[-3:] == ("turn_command", "speed_turn_command", "speed_command")
+    np.testing.assert_allclose(obs[:, layout.slice("speed_command")][:, 0], [0.8, 0.4, 0.0, 0.0], atol=0.02)
+    # the trot turns at up to speed_turn_rate_max, the pace at up to turn_rate_max (default 1)
+    np.testing.assert_allclose(obs[:, layout.slice("speed_turn_command")][:, 0], [0.0, 2.0, 2.0, 2.0], atol=0.05)
+    np.testing.assert_allclose(obs[:, layout.slice("turn_command")][:, 0], [0.0, 1.0, 1.0, 1.0], atol=0.05)
+    trot, pace = expert_inputs(**features)[1:3]   # EXPERTS order: recovery, trot, pace, ...
+    assert trot[-2:] == (layout.slice("speed_turn_command").start, layout.slice("speed_command").start)
+    assert pace[-1] == layout.slice("turn_command").start and len(pace) == 24
+
+
 PAPER = goal_config()
 
 

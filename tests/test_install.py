@@ -16,7 +16,7 @@ import pytest
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
-RECIPE_NAMES = ("recovery", "trot", "trot-stage1", "pace", "bound", "bound-stage1", "gallop", "gallop-stage1",
+RECIPE_NAMES = ("recovery", "trot", "trot-stage1", "trot-command", "pace", "bound", "bound-stage1", "gallop", "gallop-stage1",
                 "multiskill", "pipeline")
 
 

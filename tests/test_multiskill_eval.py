@@ -3,6 +3,7 @@ import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -302,3 +303,19 @@ def test_both_evaluations_report_transitions_by_one_definition(policies_dir, cap
         assert transitions["count"] == sum(transitions["pairs"].values())
     assert main(["eval", "switching", "--policy", str(policies_dir), "--episodes", "2"]) == 0
     assert "gait changes (debounced 0.20 s" in capsys.readouterr().out
+
+
+def test_the_near_goal_probe_times_each_goal_against_a_there_and_back_trot():
+    from skillswitch.evaluate.near_goals import format_near_goals, near_goal_probe, time_allowed_s
+    from skillswitch.policies.multiskill import load_multiskill
+
+    policy = load_multiskill(Path(__file__).resolve().parents[1] / "policies" / "multiskill")
+    probe = near_goal_probe(policy, seed=5, distances_m=(0.6, 3.0), bearings_deg=(0, 180))
+    assert probe["goals"] == 4 and probe["trot_speed"] == 0.8
+    near, far = probe["by_distance"]
+    assert near["time_allowed_s"] == pytest.approx(2 * 0.6 / 0.8 + 2) == time_allowed_s(0.6, 0.8)
+    # ahead: 0.1 m to walk at 0.6 m; 2.5 m at 3 m, at the trot's 0.8 m/s or the mid band's bound (measured 2.24 s)
+    assert near["time_s"][0] <= 0.5 and 1.5 <= far["time_s"][0] <= 4.0
+    assert probe["reach_in_time"] == np.mean([t is not None and t <= row["time_allowed_s"]
+                                              for row in probe["by_distance"] for t in row["time_s"]])
+    assert probe["falls"] == 0.0 and "near goals: reach" in format_near_goals(probe)

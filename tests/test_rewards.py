@@ -63,7 +63,7 @@ def test_height():
 
 def test_velocity_tracking_and_gallop_case():
     s = state(lin_vel_world=[[0.5, 0.1, 0.0]])
-    target = np.array([0.8, 0.0, 0.0])
+    target = np.array([[0.8, 0.0, 0.0]])   # each robot's
     assert R.velocity(s, references(target_velocity=target))[0] == pytest.approx(math.exp(-18.42 * (0.3 ** 2 + 0.1 ** 2)))
     turning = state(lin_vel_heading=[[0.8, 0.0, 0.0]], lin_vel_world=[[0.0, 0.8, 0.0]])   # the heading frame's, if asked
     assert R.velocity(turning, references(target_velocity=target, heading_frame=True))[0] == 1.0
@@ -205,7 +205,7 @@ def assert_terms_match(table_by_name: dict, s: RobotState, r: R.TermReferences, 
 def test_every_variant_of_the_term_table_is_the_closed_form_of_each_term():
     s, rng = random_state(), np.random.default_rng(1)
     gait = references(3, action=rng.uniform(-1, 1, (3, 12)), previous_action=rng.uniform(-1, 1, (3, 12)),
-                      desired_contact=rng.uniform(size=(3, 4)) > 0.5, target_velocity=np.array([0.8, 0.0, 0.0]),
+                      desired_contact=rng.uniform(size=(3, 4)) > 0.5, target_velocity=np.array([[0.8, 0, 0], [0.0, 0, 0], [0.4, 0, 0]]),
                       yaw_rate_target=rng.normal(size=3), velocity_alpha=-5.0, track_contact=True)
     variants = {"gait": gait, "per foot": gait._replace(per_foot_contact=True),
                 "turning": gait._replace(heading_frame=True), "gallop": gait._replace(maximize_speed=True),

@@ -1,4 +1,6 @@
 """The five skill tasks through skillswitch.make / make_vec."""
+import re
+
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
@@ -118,7 +120,7 @@ def test_speed_curriculum_leads_the_measured_speed_and_never_drops():
     env = skillswitch.make("bound", target_speed=1.6, speed_curriculum_lead=0.3, speed_curriculum_start=0.4,
                            velocity_alpha=-6.0)
     c, task = env.config, env.task
-    assert c.speed_curriculum and task.target_velocity[0] == pytest.approx(1.6)  # outside training: the final target
+    assert c.speed_curriculum and (task.target_velocity[:, 0] == 1.6).all()  # outside training: the final target
     assert c.next_speed_target(0.4, 0.05) == pytest.approx(0.4)   # slower than the lead: stays
     assert c.next_speed_target(0.4, 0.5) == pytest.approx(0.8)
     assert c.next_speed_target(0.8, 0.2) == pytest.approx(0.8)    # a bad epoch does not lower it
@@ -169,6 +171,36 @@ def test_a_turn_command_is_observed_tracked_and_recorded():
     assert tuple(policy_metadata(task)["observation_layout"][-1]) == ("yaw_rate_command", 1)
     with pytest.raises(SkillswitchError, match="recovery has no turn command"):
         skillswitch.make("recovery", yaw_rate_command_range=(-1.0, 1.0))
+
+
+def test_a_speed_command_is_drawn_per_episode_observed_and_tracked():
+    task = SkillTask(task_config("trot", yaw_rate_command_range=(-2.0, 2.0), speed_command_range=(0.0, 0.8)),
+                     num=64, seed=0)
+    obs = task.reset()
+    layout = task.layout
+    assert layout.names[-2:] == ("yaw_rate_command", "speed_command") and task.obs_dim == 25
+    command = obs[:, layout.slice("speed_command")][:, 0]
+    np.testing.assert_allclose(command, task.speed_command, rtol=1e-6)
+    assert command.min() >= 0.0 and command.max() <= 0.8 and command.std() > 0.15   # drawn, not fixed
+    np.testing.assert_allclose(task.target_velocity[:, 0], task.speed_command)
+    # standing still: paid fully at a command of 0, at exp(alpha * 0.8^2) at 0.8
+    task.speed_command[:2] = (0.0, 0.8)
+    task.target_velocity[:2, 0] = task.speed_command[:2]
+    velocity = task.reward_terms(task.sim.state, task.previous_action)["velocity"][:2]
+    np.testing.assert_allclose(velocity, [1.0, np.exp(task.config.velocity_alpha * 0.64)], rtol=0.05)
+    task.reset([0])   # a new episode, a new draw; the others keep theirs
+    assert task.target_velocity[0, 0] == task.speed_command[0] and task.speed_command[1] == 0.8
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(name="recovery", speed_command_range=(0.0, 0.5)), "speed_command_range is for a gait"),
+    (dict(name="gallop", speed_command_range=(0.0, 0.5)), "speed_command_range is for a gait"),
+    (dict(name="trot", speed_command_range=(0.0, 0.5)), "target_speed 0.8 (the evaluation's command) lies outside"),
+    (dict(name="trot", speed_command_range=(0.5, 0.2)), "TaskConfig.speed_command_range = (0.5, 0.2) is out of range"),
+])
+def test_bad_speed_commands_name_the_problem(kwargs, message):
+    with pytest.raises(SkillswitchError, match=re.escape(message)):
+        task_config(kwargs.pop("name"), **kwargs)
 
 
 def test_action_rate_term_scores_how_much_the_action_changed():

@@ -192,6 +192,9 @@ def add_eval_skill(kinds, skill: str) -> None:
     p.add_argument("--yaw-rate", type=number(), default=0.0, metavar="R",
                    help="for an expert trained with a turn command: the commanded yaw rate, rad/s (default: 0, "
                         "straight)")
+    p.add_argument("--speed", type=number(0.0), default=None, metavar="V",
+                   help="for an expert trained with a speed command: the commanded forward speed, m/s (default: its "
+                        "target speed)")
     _sensor_options(p)
     _velocity_options(p, "beside the policy's folder")
     _deployment_options(p)
@@ -207,7 +210,7 @@ def _cmd_eval_skill(args: argparse.Namespace) -> int:
     folder = Path(args.policy) if Path(args.policy).is_dir() else Path(args.policy).parent
     deployment = _deployment(args)
     config = evaluation_config(policy, args.skill, friction=args.friction, push=args.push, yaw_rate=args.yaw_rate,
-                               deployment=deployment)
+                               deployment=deployment, speed=args.speed)
     result = evaluate(config, policy.act, episodes=args.episodes, seed=args.seed, wrap=_sensing(args, folder.parent))
     return print_result({**result, **_sensing_result(args), **_deployment_result(args, deployment),
                          "policy": str(args.policy)}, args.json)
@@ -265,6 +268,9 @@ def add_eval_switching(kinds) -> None:
 
 def _goal_options(parser: argparse.ArgumentParser) -> None:
     _episode_options(parser, "; two batches of N")
+    parser.add_argument("--near-goals", action="store_true",
+                        help="also the near-goal ring probe (near_goals): a goal at each of 0.6-4 m x every 30 deg off "
+                             "the initial heading, reached within 2 d / v + 2 s (v: the trot's speed)?")
     _world_options(parser)
     _sensor_options(parser)
     _deployment_options(parser)
@@ -286,15 +292,24 @@ def _cmd_eval_goal(args: argparse.Namespace) -> int:
     result = evaluate_multiskill(policy, episodes=args.episodes, seed=args.seed, push=args.push, friction=args.friction,
                                  thresholds=moved, wrap=_sensing(args, policies), deployment=deployment)
     result = {**result, **_sensing_result(args), **_deployment_result(args, deployment), "policy": str(args.policy)}
+    if args.near_goals:
+        from skillswitch.evaluate.near_goals import near_goal_probe
+
+        result["near_goals"] = near_goal_probe(policy, seed=args.seed, wrap=_sensing(args, policies),
+                                               friction=args.friction, push_force=args.push, deployment=deployment)
     if switching:
         from skillswitch.tasks.goal import BANDS
 
         result["band_experts"] = dict(zip(BANDS, policy.bands))
     if args.json:
         return print_result(result, True)
-    print_result({k: v for k, v in result.items() if k not in ("bands", "transitions", "by_bearing")}, False)
+    print_result({k: v for k, v in result.items() if k not in ("bands", "transitions", "by_bearing", "near_goals")}, False)
     print(format_bands(result["bands"]))
     print(format_by_bearing(result["by_bearing"]))
+    if args.near_goals:
+        from skillswitch.evaluate.near_goals import format_near_goals
+
+        print(format_near_goals(result["near_goals"]))
     print(format_transitions(result["transitions"]))
     return 0
 

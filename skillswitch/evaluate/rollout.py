@@ -118,6 +118,8 @@ def metrics(config: TaskConfig, r: Rollout, warmup_s: float = 1.0) -> dict:
     }
     if config.yaw_rate_command_range is not None:
         out["yaw_rate_command"] = config.yaw_rate_command_range[0]
+    if config.speed_command_range is not None:
+        out["speed_command"] = config.speed_command_range[0]
     if r.desired_contact is not None:
         match = (r.foot_contact == r.desired_contact).all(axis=2)[warm:]
         out["contact_match"] = float((match * alive).sum() / n_alive)
@@ -146,27 +148,39 @@ def metrics(config: TaskConfig, r: Rollout, warmup_s: float = 1.0) -> dict:
 
 
 def evaluation_config(policy, skill: str, friction: float = 1.0, push: float = 0.0, yaw_rate: float = 0.0,
-                      deployment: DeploymentConfig = NOMINAL) -> TaskConfig:
+                      deployment: DeploymentConfig = NOMINAL, speed: float | None = None) -> TaskConfig:
     """The task a saved `policy` was trained on, on a fixed floor of `friction`,
     with random pushes of `push` newtons, under the `deployment` conditions (by default
     the nominal model, whatever the policy was trained under; its sensing is the evaluation's
-    `wrap`) and, for a turning expert, the turn command fixed at `yaw_rate` rad/s; raises if
-    the policy is for another skill or observation layout."""
+    `wrap`), for a turning expert the turn command fixed at `yaw_rate` rad/s and, for a
+    speed-commanded expert, the speed command fixed at `speed` m/s (None: its target speed);
+    raises if the policy is for another skill or observation layout, or a command lies outside
+    the range it was trained on."""
     from skillswitch.policies.saved import check_compatible, trained_task_config
 
-    turning = policy.yaw_rate_command_range is not None
     check_compatible(policy, skill)
-    if yaw_rate and not turning:
-        raise SkillswitchError(f"policy {policy.path} was trained without a turn command; it cannot take yaw_rate={yaw_rate}")
-    if turning and not policy.yaw_rate_command_range[0] <= yaw_rate <= policy.yaw_rate_command_range[1]:
-        lo, hi = policy.yaw_rate_command_range
-        raise SkillswitchError(f"yaw_rate={yaw_rate} lies outside the turn commands policy {policy.path} was trained "
-                               f"on, [{lo:g}, {hi:g}] rad/s")
     overrides = {"friction_range": None, "payload_range": None, "friction": friction, "push_force": push,
                  "deployment": deployment, **EXACT_SENSING}
-    if turning:
-        overrides["yaw_rate_command_range"] = (yaw_rate, yaw_rate)
+    if yaw_rate or policy.yaw_rate_command_range is not None:
+        rate = _fixed_command(policy, "yaw_rate_command_range", yaw_rate, "yaw_rate", "turn command", "rad/s")
+        overrides["yaw_rate_command_range"] = (rate, rate)
+    if speed is not None or policy.speed_command_range is not None:
+        target = trained_task_config(policy).target_speed if speed is None else speed
+        command = _fixed_command(policy, "speed_command_range", target, "speed", "speed command", "m/s")
+        overrides.update(speed_command_range=(command, command), target_speed=command)
     return trained_task_config(policy, **overrides)
+
+
+def _fixed_command(policy, range_name: str, value: float, option: str, command: str, unit: str) -> float:
+    """`value` as the fixed command of `policy`'s `range_name`, checked against the range it trained on."""
+    trained = getattr(policy, range_name)
+    if trained is None:
+        raise SkillswitchError(f"policy {policy.path} was trained without a {command}; it cannot take {option}={value}")
+    lo, hi = trained
+    if not lo <= value <= hi:
+        raise SkillswitchError(f"{option}={value} lies outside the {command}s policy {policy.path} was trained "
+                               f"on, [{lo:g}, {hi:g}] {unit}")
+    return float(value)
 
 
 def evaluate(config: TaskConfig, policy: Policy, episodes: int = 20, seed: int = 1_000_000,

@@ -150,8 +150,7 @@ class BranchAndTrainFitness:
         batches = {**self.batches, "reward": relabel(components, np.asarray(self.batches["distance"]), x1, x2,
                                                      self.goal, bearing).astype(np.float32)}
         if self.goal.observe_thresholds:
-            observed = goal_layout(self.goal.turning_experts, self.goal.previous_action_experts,
-                                   True).slice("switch_distances")
+            observed = goal_layout(**self.goal.expert_features, observe_thresholds=True).slice("switch_distances")
             told = threshold_features((x1, x2), self.goal.goal_distance_max)
             for key in ("obs", "next_obs"):
                 batches[key] = np.array(batches[key])

@@ -170,7 +170,7 @@ class MultiSkillTrainee:
         self.task = training_task(self.task)   # after the sampler: a SensedTask forwards reads, not writes
         self._executor = None
         self.probe_rng = np.random.default_rng([config.train.seed, 2])  # observations the logged expert weights are taken on
-        self.expert_inputs = expert_inputs(config.goal.turning_experts, config.goal.previous_action_experts)
+        self.expert_inputs = expert_inputs(**config.goal.expert_features)
         self.explore_expert = np.full(config.train.num_envs, -1)   # the expert acting alone, -1: the composite
         self.explore_left = np.zeros(config.train.num_envs, dtype=np.int64)
         self.explored_steps = 0
@@ -193,8 +193,8 @@ class MultiSkillTrainee:
 
         g = self.config.goal
         actor = make_composite_actor(self.config.composite.gating_hidden, self.config.composite.weighting,
-                                     expert_inputs(g.turning_experts, g.previous_action_experts),
-                                     gating_inputs(g.turning_experts, g.previous_action_experts, g.observe_thresholds))
+                                     expert_inputs(**g.expert_features),
+                                     gating_inputs(**g.expert_features, observe_thresholds=g.observe_thresholds))
         frozen = tuple(self.experts[name].weights for name in EXPERTS)
         return sac.init(key, self.task.obs_dim, self.task.act_dim, self.sac, actor=actor, frozen=frozen)
 

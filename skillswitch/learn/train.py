@@ -156,7 +156,7 @@ class SkillTrainee:
         return mirror_rows(batches, self.obs_mirror, self.train.mirror_fraction)
 
     def epoch_end(self, epoch: int, state, replay, summary: dict) -> dict:
-        out = {} if self.task.target_velocity is None else {"task/target_speed": float(self.task.target_velocity[0])}
+        out = {} if self.task.target_velocity is None else {"task/target_speed": float(self.task.target_velocity[:, 0].mean())}
         if self.speed_target is not None:
             self.speed_target = self.config.task.next_speed_target(self.speed_target, summary["gait/forward_speed"])
         return out

@@ -29,9 +29,9 @@ def gating_blocks(observe_thresholds: bool = False) -> tuple[str, ...]:
 
 
 def gating_inputs(turning_experts: tuple[str, ...] = (), previous_action_experts: tuple[str, ...] = (),
-                  observe_thresholds: bool = False) -> tuple[int, ...]:
+                  observe_thresholds: bool = False, speed_commanded_experts: tuple[str, ...] = ()) -> tuple[int, ...]:
     """Goal-task observation indices the gating network reads (`gating_blocks`)."""
-    layout = goal_layout(turning_experts, previous_action_experts, observe_thresholds)
+    layout = goal_layout(turning_experts, previous_action_experts, observe_thresholds, speed_commanded_experts)
     return layout.indices(gating_blocks(observe_thresholds))
 
 
@@ -43,14 +43,15 @@ def composition_formula(weighting: str = "product") -> str:
             f"[mean | log_std]; {FORMULAS[weighting]}; action = tanh(mu)")
 
 
-def expert_inputs(turning_experts: tuple[str, ...] = (),
-                  previous_action_experts: tuple[str, ...] = ()) -> tuple[tuple[int, ...], ...]:
+def expert_inputs(turning_experts: tuple[str, ...] = (), previous_action_experts: tuple[str, ...] = (),
+                  speed_commanded_experts: tuple[str, ...] = ()) -> tuple[tuple[int, ...], ...]:
     """Goal-task observation indices each expert reads, in EXPERTS order: the blocks of its own
-    layout (the state, a periodic expert's clock, a turning expert's turn command, and the
-    previous action for an expert that observes it)."""
-    layout = goal_layout(turning_experts, previous_action_experts)
+    layout (the state, a periodic expert's clock, a turning expert's turn command, a
+    speed-commanded expert's speed command, and the previous action for an expert that observes it)."""
+    layout = goal_layout(turning_experts, previous_action_experts, speed_commanded_experts=speed_commanded_experts)
     return tuple(layout.indices(expert_blocks(name, skill_layout(name in PERIODIC_EXPERTS, name in turning_experts,
-                                                                 name in previous_action_experts)))
+                                                                 name in previous_action_experts,
+                                                                 name in speed_commanded_experts)))
                  for name in EXPERTS)
 
 

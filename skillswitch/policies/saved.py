@@ -43,6 +43,11 @@ class SavedPolicy:
         return (self.metadata.get("task_config") or {}).get("yaw_rate_command_range")
 
     @property
+    def speed_command_range(self) -> list | None:
+        """The forward-speed-command range the expert was trained with (None: always its target speed)."""
+        return (self.metadata.get("task_config") or {}).get("speed_command_range")
+
+    @property
     def observes_previous_action(self) -> bool:
         """Whether the expert's observation ends with its previous action."""
         return bool((self.metadata.get("task_config") or {}).get("observe_previous_action", False))
@@ -158,7 +163,7 @@ def check_compatible(policy: SavedPolicy, skill: str) -> None:
     if policy.skill != skill:
         raise SkillswitchError(f"policy {policy.path} was trained for {policy.skill!r}, not {skill!r}")
     layout = list(skill_layout(skill != "recovery", policy.yaw_rate_command_range is not None,
-                               policy.observes_previous_action).blocks)
+                               policy.observes_previous_action, policy.speed_command_range is not None).blocks)
     saved = [tuple(x) for x in policy.metadata["observation_layout"]]
     if saved != [tuple(x) for x in layout]:
         raise SkillswitchError(f"policy {policy.path} expects observation layout {saved}, this task gives {layout}")

@@ -92,10 +92,19 @@ class TaskConfig:
         None, "if set, a commanded yaw rate drawn per episode from [lo, hi] rad/s, observed and tracked (None: hold the heading)",
         lambda x: x is None or (isinstance(x, tuple) and len(x) == 2 and -3.0 <= x[0] <= x[1] <= 3.0),
         "None or [lo, hi] with -3 <= lo <= hi <= 3")
+    # A trot that always runs at target_speed cannot reach a goal inside its turning circle
+    # (docs/experiments.md, "goals by bearing"); with a range set, each episode draws a forward
+    # speed the expert observes (after the yaw-rate command) and the velocity term tracks, so the
+    # goal task can slow it down and turn it on the spot.
+    speed_command_range: tuple[float, float] | None = field(
+        None, "if set, a commanded forward speed drawn per episode from [lo, hi] m/s, observed and tracked "
+        "(None: always target_speed)",
+        lambda x: x is None or (isinstance(x, tuple) and len(x) == 2 and 0.0 <= x[0] <= x[1] <= 4.0),
+        "None or [lo, hi] with 0 <= lo <= hi <= 4")
     # The action-rate term depends on the previous action: observing it makes that reward
     # a function of what the actor and critics see.
     observe_previous_action: bool = field(
-        False, "append the previous policy action (12) to the observation, after the yaw-rate command", boolean, "true/false")
+        False, "append the previous policy action (12) to the observation, after the commands", boolean, "true/false")
     # About the A1's physical top speed.
     speed_cap: float = field(4.0, "cap on the speed in v^2 rewards, m/s", positive, "> 0")
     per_foot_contact_reward: bool = field(False, "reference contact reward as the fraction of matching feet (default: all four must match, Table 1)",
@@ -119,6 +128,13 @@ class TaskConfig:
             raise SkillswitchError(f"task {self.name!r} needs {'no gait' if self.name == 'recovery' else 'a gait'}, got gait={self.gait!r}")
         if self.yaw_rate_command_range is not None and self.name == "recovery":
             raise SkillswitchError("yaw_rate_command_range is for the gaits; recovery has no turn command")
+        if self.speed_command_range is not None and (self.name == "recovery" or self.target_speed is None
+                                                     or self.speed_curriculum_lead):
+            raise SkillswitchError("speed_command_range is for a gait that tracks a target_speed, without a speed curriculum")
+        if self.speed_command_range is not None and not (
+                self.speed_command_range[0] <= self.target_speed <= self.speed_command_range[1]):
+            raise SkillswitchError(f"target_speed {self.target_speed} (the evaluation's command) lies outside "
+                                   f"speed_command_range {list(self.speed_command_range)}")
         if self.speed_curriculum_lead and self.target_speed is None:
             raise SkillswitchError("speed_curriculum_lead needs a target_speed (the gallop maximises speed instead)")
 

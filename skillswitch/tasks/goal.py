@@ -11,8 +11,12 @@ Observation (one flat vector, sliced by the composite policy):
   [23:31]  (sin, cos) of the phase clock of each periodic expert, in
            PERIODIC_EXPERTS order: expert k sees [0:21] + its two clock entries
   [31]     only if some experts turn (`turning_experts`, trained with a yaw-rate
-           command): the turn command clip(turn_gain * goal bearing, +-turn_rate_max),
-           which those experts see after their clock entries
+           command) without a speed command: the turn command clip(turn_gain * goal
+           bearing, +-turn_rate_max), which those experts see after their clock entries
+  [.. +2]  only if some experts take a speed command (`speed_commanded_experts`): their
+           turn command, clipped to +-speed_turn_rate_max instead, and the forward speed
+           command speed_command_max * max(cos(goal bearing), 0): 0 with the goal abeam or
+           behind, so they turn on the spot
   [.. +12] only if some experts observe their previous action
            (`previous_action_experts`): the composite's previous action
   [.. +2]  only with `observe_thresholds`: this robot's switch distances
@@ -57,6 +61,8 @@ from skillswitch.tasks.skills import DT, count_step, joint_targets
 EXPERTS = ("recovery", "trot", "pace", "bound", "gallop")
 PERIODIC_EXPERTS = EXPERTS[1:]
 SWITCH_PATTERNS = ("trot", "bound", "gallop")   # near, mid, far
+# GoalConfig's fields that the experts' policy files set (`policies.multiskill.expert_features`)
+EXPERT_FEATURES = ("turning_experts", "speed_commanded_experts", "previous_action_experts")
 COMPONENTS = ("r_g", "r_e", "match_trot", "match_bound", "match_gallop", "match_stand", "fell")
 FALL_TILT_DEG = TaskConfig().fall_tilt_deg  # a fall means what it means in the single-skill tasks
 R_E_TERMS = ("orientation", "height", "torque", "joint_velocity", "body_contact", "foot_placement", "swing_stance")
@@ -147,6 +153,9 @@ class GoalConfig:
     turning_experts: tuple[str, ...] = field((), "periodic experts trained with a yaw-rate command (from their policy files)",
                                               lambda x: isinstance(x, tuple) and set(x) <= set(PERIODIC_EXPERTS),
                                               "names among " + ", ".join(PERIODIC_EXPERTS))
+    speed_commanded_experts: tuple[str, ...] = field(
+        (), "periodic experts trained with a forward-speed command (from their policy files)",
+        lambda x: isinstance(x, tuple) and set(x) <= set(PERIODIC_EXPERTS), "names among " + ", ".join(PERIODIC_EXPERTS))
     previous_action_experts: tuple[str, ...] = field(
         (), "experts trained observing their previous action (from their policy files)",
         lambda x: isinstance(x, tuple) and set(x) <= set(EXPERTS), "names among " + ", ".join(EXPERTS))
@@ -158,6 +167,13 @@ class GoalConfig:
     # gallop far 0.70 / 0.85 / 0.85 (20 episodes each).
     turn_gain: float = field(4.0, "turn command per radian of goal bearing, 1/s", positive, "> 0")
     turn_rate_max: float = field(1.0, "largest turn command, rad/s (keep within the experts' trained range)", positive, "> 0")
+    # A trot at one speed laps a near goal abeam on its turning circle (docs/experiments.md, "goals
+    # by bearing"); slowed with the cosine of the bearing it turns on the spot towards a goal abeam
+    # or behind and runs at full speed only at a goal ahead.
+    speed_command_max: float = field(0.8, "speed command with the goal straight ahead, m/s (keep within the "
+                                          "speed-commanded experts' trained range)", positive, "> 0")
+    speed_turn_rate_max: float = field(2.0, "largest turn command to the speed-commanded experts, rad/s (keep "
+                                            "within their trained range)", positive, "> 0")
     clocks: dict = field(_default_clocks(), "phase clock of each periodic expert: pattern, period (s), duty", _is_clocks,
                          "a {pattern, period > 0, duty in (0, 1)} for each of " + ", ".join(PERIODIC_EXPERTS))
     deployment: DeploymentConfig = deployment_field()
@@ -176,6 +192,11 @@ class GoalConfig:
                                    f"{self.goal_distance_max}): the far band would never occur")
 
     @property
+    def expert_features(self) -> dict[str, tuple[str, ...]]:
+        """What the experts' policy files say the task must give them, by field (`goal_layout`'s arguments)."""
+        return {name: getattr(self, name) for name in EXPERT_FEATURES}
+
+    @property
     def needs_bearing(self) -> bool:
         """Whether `relabel` needs each transition's goal bearing (the far band asks for the
         bound off the heading)."""
@@ -183,20 +204,25 @@ class GoalConfig:
 
 
 def goal_layout(turning_experts: tuple[str, ...] = (), previous_action_experts: tuple[str, ...] = (),
-                observe_thresholds: bool = False) -> ObservationLayout:
+                observe_thresholds: bool = False, speed_commanded_experts: tuple[str, ...] = ()) -> ObservationLayout:
     """The goal task's observation: the state, the goal in the heading frame / goal_distance_max,
-    each periodic expert's clock, the turn command if any expert turns, the previous action if
-    any expert observes it, and the switch distances / goal_distance_max if the gating network
-    observes them.  Each expert reads its own layout's blocks of it (`expert_blocks`)."""
+    each periodic expert's clock, the turn command if an expert turns without a speed command, the
+    turn and speed commands of the speed-commanded experts, the previous action if any expert
+    observes it, and the switch distances / goal_distance_max if the gating network observes
+    them.  Each expert reads its own layout's blocks of it (`expert_blocks`)."""
+    speed_turning = set(turning_experts) & set(speed_commanded_experts)
     return ObservationLayout(STATE_BLOCKS + (("goal_xy", 2),) + tuple((f"phase_{n}", 2) for n in PERIODIC_EXPERTS)
-                             + (("turn_command", 1),) * bool(turning_experts)
+                             + (("turn_command", 1),) * bool(set(turning_experts) - speed_turning)
+                             + (("speed_turn_command", 1),) * bool(speed_turning)
+                             + (("speed_command", 1),) * bool(speed_commanded_experts)
                              + (("previous_action", NUM_JOINTS),) * bool(previous_action_experts)
                              + (("switch_distances", 2),) * observe_thresholds)
 
 
 def expert_blocks(name: str, own: ObservationLayout) -> tuple[str, ...]:
     """The goal-layout blocks that make up expert `name`'s own observation (`own`), in its order."""
-    renamed = {"phase_sin_cos": f"phase_{name}", "yaw_rate_command": "turn_command"}
+    turn = "speed_turn_command" if "speed_command" in own.names else "turn_command"
+    renamed = {"phase_sin_cos": f"phase_{name}", "yaw_rate_command": turn}
     return tuple(renamed.get(block, block) for block in own.names)
 
 
@@ -283,7 +309,7 @@ class GoalTask:
         self.robot_thresholds = np.tile((config.x1, config.x2), (self.num, 1))   # (N, 2): each robot's episode's
         # callable(rng, n) -> (n, 2) thresholds for episodes that start; None: every robot uses (x1, x2)
         self.threshold_sampler = None
-        self.layout = goal_layout(config.turning_experts, config.previous_action_experts, config.observe_thresholds)
+        self.layout = goal_layout(**config.expert_features, observe_thresholds=config.observe_thresholds)
         self.obs_dim = self.layout.dim
         # where the observation holds the switch distances; None unless the gating network observes them
         self.threshold_slice = self.layout.slice("switch_distances") if config.observe_thresholds else None
@@ -325,9 +351,13 @@ class GoalTask:
         obs[:, goal.start + 1] = (c * delta[:, 1] - si * delta[:, 0]) / norm
         for name in PERIODIC_EXPERTS:
             phase_features(self.clocks[name].phase, out=obs[:, layout.slice(f"phase_{name}")])
-        if self.config.turning_experts:
-            turn = np.clip(self.config.turn_gain * goal_bearing(obs), -self.config.turn_rate_max, self.config.turn_rate_max)
-            obs[:, layout.slice("turn_command")] = turn[:, None]
+        bearing = goal_bearing(obs)
+        c = self.config
+        for block, rate_max in (("turn_command", c.turn_rate_max), ("speed_turn_command", c.speed_turn_rate_max)):
+            if block in layout.names:
+                obs[:, layout.slice(block)] = np.clip(c.turn_gain * bearing, -rate_max, rate_max)[:, None]
+        if c.speed_commanded_experts:
+            obs[:, layout.slice("speed_command")] = (c.speed_command_max * np.maximum(np.cos(bearing), 0.0))[:, None]
         if self.config.previous_action_experts:
             obs[:, layout.slice("previous_action")] = self.previous_action
         if self.threshold_slice is not None:

@@ -24,13 +24,14 @@ from skillswitch.tasks.layout import skill_layout, write_state
 
 DT = 1.0 / CONTROL_HZ
 def observe(s: RobotState, phase: np.ndarray | None, yaw_rate_command: np.ndarray | None = None,
-            previous_action: np.ndarray | None = None) -> np.ndarray:
+            previous_action: np.ndarray | None = None, speed_command: np.ndarray | None = None) -> np.ndarray:
     """The paper's actor input, in `skill_layout`'s blocks: gravity in the base frame (3), base
     angular velocity in the base frame (3), base linear velocity in the heading frame (3),
     joint positions relative to the nominal pose (12), for periodic skills the clock
-    (sin 2 pi phi, cos 2 pi phi) (2), for turning experts the commanded yaw rate, rad/s (1),
-    and if asked the previous action (12)."""
-    layout = skill_layout(phase is not None, yaw_rate_command is not None, previous_action is not None)
+    (sin 2 pi phi, cos 2 pi phi) (2), for turning experts the commanded yaw rate, rad/s (1), for
+    speed-commanded experts the commanded forward speed, m/s (1), and if asked the previous action (12)."""
+    layout = skill_layout(phase is not None, yaw_rate_command is not None, previous_action is not None,
+                          speed_command is not None)
     obs = np.empty((s.num, layout.dim), dtype=np.float32)
     write_state(obs, layout, s)
     slices = layout.slices
@@ -38,6 +39,8 @@ def observe(s: RobotState, phase: np.ndarray | None, yaw_rate_command: np.ndarra
         phase_features(phase, out=obs[:, slices["phase_sin_cos"]])
     if yaw_rate_command is not None:
         obs[:, slices["yaw_rate_command"]] = yaw_rate_command[:, None]
+    if speed_command is not None:
+        obs[:, slices["speed_command"]] = speed_command[:, None]
     if previous_action is not None:
         obs[:, slices["previous_action"]] = previous_action
     return obs
@@ -96,10 +99,12 @@ class SkillTask:
         self.nominal_feet_base = self._nominal_feet_base()
         self.cos_fall_tilt = np.cos(np.deg2rad(config.fall_tilt_deg))
         self.yaw_rate_command = np.zeros(self.num) if config.yaw_rate_command_range is not None else None
+        self.speed_command = (np.full(self.num, config.target_speed) if config.speed_command_range is not None
+                              else None)
         self.act_dim = NUM_JOINTS
         self.previous_action = np.zeros((self.num, self.act_dim))
         self.layout = skill_layout(self.pattern is not None, self.yaw_rate_command is not None,
-                                   config.observe_previous_action)
+                                   config.observe_previous_action, self.speed_command is not None)
         self.obs_dim = self.layout.dim
         self.steps = np.zeros(self.num, dtype=np.int64)
         self.pushes = (RandomPushes(self.num, config.push_force, config.push_duration_s, config.push_interval_s, self.rng)
@@ -115,20 +120,25 @@ class SkillTask:
         self.deployment = deployment_conditions(config.deployment, self.sim, self.rng)
 
     def set_speed_target(self, speed: float | None) -> None:
-        """The forward speed the velocity term tracks from now on (None: the config's target_speed), and
-        `references`, the terms' rewards.TermReferences at it (`term_references` adds the step's)."""
+        """The forward speed the velocity term tracks from now on (None: the config's target_speed, or
+        each robot's speed command), and `references`, the terms' rewards.TermReferences at it
+        (`term_references` adds the step's)."""
         c = self.config
         speed = c.target_speed if speed is None else speed
-        self.target_velocity = None if speed is None else np.array([speed, 0.0, 0.0])
+        # (N, 3), each robot's; a speed command writes its column 0 at every reset
+        self.target_velocity = None if speed is None else np.tile([speed, 0.0, 0.0], (self.num, 1))
+        if self.speed_command is not None:
+            self.target_velocity[:, 0] = self.speed_command
         gait = self.pattern is not None
         self.references = rewards.TermReferences(
             action=self.previous_action, previous_action=self.previous_action, desired_contact=self.desired_contact,
             nominal_feet_base=self.nominal_feet_base,
             # read only while tracking a speed: zeros while maximizing it
-            target_velocity=np.zeros(3) if self.target_velocity is None else self.target_velocity,
+            target_velocity=np.zeros((self.num, 3)) if self.target_velocity is None else self.target_velocity,
             yaw_rate_target=self._yaw_rate_target, height_target=c.base_height_target,
             swing_height=c.foot_swing_height, speed_cap=c.speed_cap, velocity_alpha=c.velocity_alpha,
-            heading_frame=self.yaw_rate_command is not None, maximize_speed=self.target_velocity is None,
+            heading_frame=self.yaw_rate_command is not None or self.speed_command is not None,
+            maximize_speed=self.target_velocity is None,
             feet_under_trunk=gait, track_contact=gait, per_foot_contact=c.per_foot_contact_reward)
 
     def _nominal_feet_base(self) -> np.ndarray:
@@ -159,12 +169,15 @@ class SkillTask:
             self.pushes.reset(idx)
         if self.yaw_rate_command is not None:
             self.yaw_rate_command[idx] = self.rng.uniform(*c.yaw_rate_command_range, size=len(idx))
+        if self.speed_command is not None:
+            self.speed_command[idx] = self.rng.uniform(*c.speed_command_range, size=len(idx))
+            self.target_velocity[idx, 0] = self.speed_command[idx]
         return self.observe(self.sim.state)
 
     def observe(self, s: RobotState) -> np.ndarray:
         """(N, obs_dim) observation of state `s` (the robots' current state after a step or reset)."""
         return observe(s, None if self.clock is None else self.clock.phase, self.yaw_rate_command,
-                       self.previous_action if self.config.observe_previous_action else None)
+                       self.previous_action if self.config.observe_previous_action else None, self.speed_command)
 
     # ---------------------------------------------------------------- stepping
     def reward_terms(self, s: RobotState, actions: np.ndarray) -> dict[str, np.ndarray]:

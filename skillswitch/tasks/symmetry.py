@@ -10,6 +10,7 @@ symmetric.  Each observation block says once how it mirrors (a linear map):
   previous_action, the action     angle changes sign (thigh and calf turn about
                                   the lateral axis and keep theirs);
   yaw_rate_command                changes sign;
+  speed_command                   keeps its value;
   phase_sin_cos                   the clock shifts by the gait's mirror shift: a
                                   contact pattern is symmetric if every leg's stance
                                   offset differs from its mirror leg's by one shift s
@@ -48,6 +49,7 @@ _FIXED_BLOCKS = {
     "joint_pos_minus_nominal": JOINT_MIRROR,
     "previous_action": JOINT_MIRROR,
     "yaw_rate_command": np.array([[-1.0]]),
+    "speed_command": np.array([[1.0]]),
 }
 
 
