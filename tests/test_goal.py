@@ -115,6 +115,21 @@ def test_relabel_asks_for_the_bound_when_a_far_goal_is_off_the_heading():
         relabel(comps, far, 2.0, 5.0, turn)
 
 
+def test_relabel_asks_for_the_trot_in_every_band_when_the_goal_is_behind_when_told():
+    comps = components([1.0, 0.5, 1.0, 0.0, 0.0],    # trotting
+                       [1.0, 0.5, 0.0, 1.0, 0.0],    # bounding
+                       [1.0, 0.5, 0.0, 0.0, 1.0])    # galloping
+    behind, ahead = np.full(3, np.deg2rad(135.0)), np.full(3, np.deg2rad(-60.0))
+    turn = goal_config(gallop_heading_deg=90.0, turn_heading_deg=120.0)
+    for d in (1.0, 3.0, 8.0):   # near, mid, far: turn round on the trot
+        np.testing.assert_allclose(relabel(comps, np.full(3, d), 2.0, 5.0, turn, behind), [0.9, 0.7, 0.7])
+    np.testing.assert_allclose(relabel(comps, np.full(3, 8.0), 2.0, 5.0, turn, ahead), [0.7, 0.7, 0.9])  # gallop
+    np.testing.assert_allclose(relabel(comps, np.full(3, 8.0), 2.0, 5.0, turn, np.full(3, np.deg2rad(100.0))),
+                               [0.7, 0.9, 0.7])   # between the two angles: the bound
+    with pytest.raises(SkillswitchError, match="turn_heading_deg < 180 needs each transition's goal bearing"):
+        relabel(comps, np.full(3, 1.0), 2.0, 5.0, goal_config(turn_heading_deg=120.0))
+
+
 def test_the_env_rewards_the_bound_for_a_far_goal_behind_it_when_told():
     config = goal_config(gallop_heading_deg=90.0, fallen_start_prob=0.0)
     task = GoalTask(config, num=2, seed=0)

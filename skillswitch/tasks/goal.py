@@ -141,6 +141,12 @@ class GoalConfig:
         180.0, "the far band asks for the gallop only while the goal lies within this angle of the heading, "
         "beyond it for the bound, which turns; 180: the paper's gallop whichever way the goal lies",
         lambda x: 0 < x <= 180, "in (0, 180]")
+    # A trot that turns on the spot (a speed-commanded expert, slowed to 0 with the goal abeam or
+    # behind) turns round faster than the bound or the gallop can while running.
+    turn_heading_deg: float = field(
+        180.0, "every band asks for the trot (the near band's pattern) while the goal lies further than this "
+        "angle off the heading, so the composite turns round on the trot; 180: never", lambda x: 0 < x <= 180,
+        "in (0, 180]")
     weight_goal: float = field(0.6, "weight of r_g", non_negative, ">= 0")
     weight_contact: float = field(0.2, "weight of r_f", non_negative, ">= 0")
     weight_rest: float = field(0.2, "weight of r_e", non_negative, ">= 0")
@@ -199,8 +205,8 @@ class GoalConfig:
     @property
     def needs_bearing(self) -> bool:
         """Whether `relabel` needs each transition's goal bearing (the far band asks for the
-        bound off the heading)."""
-        return self.gallop_heading_deg < 180.0
+        bound off the heading, or every band for the trot)."""
+        return self.gallop_heading_deg < 180.0 or self.turn_heading_deg < 180.0
 
 
 def goal_layout(turning_experts: tuple[str, ...] = (), previous_action_experts: tuple[str, ...] = (),
@@ -266,13 +272,17 @@ def relabel(components: Mapping[str, np.ndarray], distance: np.ndarray, x1, x2, 
     named components (COMPONENTS), with r_f the match under the pattern that thresholds (x1, x2)
     choose at each transition's distance to the goal, or the standing pattern within
     `goal.stand_at_goal_m` of it.  x1 and x2 are numbers or arrays like `distance` (each
-    transition's own).  With `goal.gallop_heading_deg` under 180, `bearing` (`goal_bearing` of
-    the next observation, rad) is needed: a far goal further off the heading asks for the bound."""
+    transition's own).  With `goal.gallop_heading_deg` or `goal.turn_heading_deg` under 180,
+    `bearing` (`goal_bearing` of the next observation, rad) is needed: a far goal further off the
+    heading than the first asks for the bound, any goal further than the second for the trot."""
     band = band_index(distance, x1, x2)
     if goal.needs_bearing:
         if bearing is None:
-            raise SkillswitchError("relabel: gallop_heading_deg < 180 needs each transition's goal bearing")
-        band = np.where((band == 2) & (np.abs(bearing) > np.deg2rad(goal.gallop_heading_deg)), 1, band)
+            raise SkillswitchError("relabel: gallop_heading_deg or turn_heading_deg < 180 needs each transition's "
+                                   "goal bearing")
+        off = np.abs(bearing)
+        band = np.where((band == 2) & (off > np.deg2rad(goal.gallop_heading_deg)), 1, band)
+        band = np.where(off > np.deg2rad(goal.turn_heading_deg), 0, band)
     r_f = np.choose(band, [components[f"match_{name}"] for name in SWITCH_PATTERNS])
     if goal.stand_at_goal_m > 0:
         r_f = np.where(distance < goal.stand_at_goal_m, components["match_stand"], r_f)
