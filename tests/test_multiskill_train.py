@@ -490,3 +490,21 @@ def test_the_shipped_composite_recipe_loads_with_the_shipped_experts():
     assert config.switch.fitness in OBJECTIVES and config.switch.fitness != "r"
     assert 90.0 <= config.goal.gallop_heading_deg < 180.0
     assert config.switch.min_gap >= 2.0 and config.switch.bounds[0] >= 0.5
+
+
+def test_the_speed_command_recipe_turns_round_on_the_trot_it_commands(tmp_path):
+    """configs/multiskill-command.yaml over experts whose trot takes a speed command: the trot's
+    turn and speed commands reach it, and every band asks for the trot with the goal behind."""
+    from conftest import write_random_experts
+
+    from skillswitch.policies.composite import expert_inputs
+    from skillswitch.tasks.goal import GoalTask
+
+    experts = write_random_experts(tmp_path / "experts", turning=("pace", "bound", "gallop"), speed_commanded=("trot",))
+    config = multiskill_run_config(str(experts), recipe("multiskill-command"))
+    goal = config.goal
+    assert goal.speed_commanded_experts == ("trot",) and goal.turning_experts == ("trot", "pace", "bound", "gallop")
+    assert goal.turn_heading_deg == 90.0 and goal.needs_bearing and goal.speed_turn_rate_max == 2.0
+    layout = GoalTask(goal, num=1).layout
+    trot = expert_inputs(**goal.expert_features)[1]
+    assert trot[-2:] == (layout.slice("speed_turn_command").start, layout.slice("speed_command").start)
