@@ -66,6 +66,8 @@ def edited_policy(tmp_path, name, edit) -> str:
      "eval multiskill: error: unrecognized arguments: --yaw-rate 1"),
     (["eval", "estimator", "--policy", "policies/estimator", "--push", "5"], "unrecognized arguments: --push 5"),
     (["eval", "multiskill", "--policy", "policies/multiskill", "--x2", "100"], "beyond the farthest goal"),
+    (["eval", "multiskill", "--policy", "policies/multiskill", "--episode-s", "0"], "--episode-s: must be a finite number >= 0.04"),
+    (["eval", "trot", "--policy", "policies/trot", "--speed", "0.5"], "trained without a speed command"),
     (["eval", "walk", "--policy", "policies/trot"], "argument POLICY: invalid choice: 'walk'"),
     (["ship", "walk", "--run", "runs/x"], "argument KIND: invalid choice: 'walk'"),
     (["eval", "trot", "--policy", "policies/trot", "--estimator", "policies/estimator"],

@@ -201,7 +201,10 @@ def test_a_changed_expert_is_an_error_naming_it(tmp_path, capsys):
 def test_eval_multiskill_cli_prints_json_and_a_table(policies_dir, capsys):
     assert main(["eval", "multiskill", "--policy", str(policies_dir / "multiskill"), "--episodes", "2", "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
-    assert EVAL_KEYS <= set(result) and result["episodes"] == 2
+    assert EVAL_KEYS <= set(result) and result["episodes"] == 2 and result["episode_s"] == 10.0
+    assert main(["eval", "multiskill", "--policy", str(policies_dir / "multiskill"), "--episodes", "2", "--json",
+                 "--episode-s", "2"]) == 0
+    assert json.loads(capsys.readouterr().out)["episode_s"] == 2.0
 
 
 def test_switching_baseline_acts_with_the_bands_expert_or_recovery_when_tilted(policies_dir):

@@ -268,6 +268,8 @@ def add_eval_switching(kinds) -> None:
 
 def _goal_options(parser: argparse.ArgumentParser) -> None:
     _episode_options(parser, "; two batches of N")
+    parser.add_argument("--episode-s", type=number(0.04), default=None, metavar="S",
+                        help="episode length, s (default: the goal task's 10 s); far goals behind need more")
     parser.add_argument("--near-goals", action="store_true",
                         help="also the near-goal ring probe (near_goals): a goal at each of 0.6-4 m x every 30 deg off "
                              "the initial heading, reached within 2 d / v + 2 s (v: the trot's speed)?")
@@ -277,6 +279,7 @@ def _goal_options(parser: argparse.ArgumentParser) -> None:
 
 
 def _cmd_eval_goal(args: argparse.Namespace) -> int:
+    from skillswitch.robot.constants import CONTROL_HZ
     from skillswitch.evaluate.multiskill import evaluate_multiskill, format_bands, format_by_bearing
     from skillswitch.evaluate.transitions import format_transitions
     from skillswitch.policies.multiskill import load_multiskill, switching_policy
@@ -289,14 +292,17 @@ def _cmd_eval_goal(args: argparse.Namespace) -> int:
         policy = load_multiskill(args.policy)
     moved = (None, None) if switching else (args.x1, args.x2)   # the baseline's are in its metadata
     policies = Path(args.policy) if switching else Path(args.policy).parent
+    steps = None if args.episode_s is None else int(round(args.episode_s * CONTROL_HZ))
     result = evaluate_multiskill(policy, episodes=args.episodes, seed=args.seed, push=args.push, friction=args.friction,
-                                 thresholds=moved, wrap=_sensing(args, policies), deployment=deployment)
+                                 episode_steps=steps, thresholds=moved, wrap=_sensing(args, policies),
+                                 deployment=deployment)
     result = {**result, **_sensing_result(args), **_deployment_result(args, deployment), "policy": str(args.policy)}
     if args.near_goals:
         from skillswitch.evaluate.near_goals import near_goal_probe
 
         result["near_goals"] = near_goal_probe(policy, seed=args.seed, wrap=_sensing(args, policies),
-                                               friction=args.friction, push_force=args.push, deployment=deployment)
+                                               friction=args.friction, push_force=args.push, deployment=deployment,
+                                               **({} if steps is None else {"episode_steps": steps}))
     if switching:
         from skillswitch.tasks.goal import BANDS
 
