@@ -97,9 +97,9 @@ class PipelineConfig:
 
 
 def pipeline_config(path: str | os.PathLike | None) -> tuple[PipelineConfig, Path]:
-    """The config at `path` (None: the defaults, the installed recipes) and the folder its paths are relative to."""
+    """The config at `path` (None: the installed recipes' pipeline.yaml) and the folder its paths are relative to."""
     if path is None:
-        return PipelineConfig(), RECIPES
+        path = RECIPES / "pipeline.yaml"
     return build(PipelineConfig, load_yaml(path)), Path(path).parent
 
 

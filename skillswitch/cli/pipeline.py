@@ -25,7 +25,7 @@ def add_commands(sub) -> None:
         "then ships the finished run into policies/.",
         epilog="config file keys (paths relative to the config file):\n" + describe(PipelineConfig))
     p.add_argument("--out", required=True, help="the run's directory, e.g. runs/pipeline")
-    p.add_argument("--config", help="pipeline YAML (default: skillswitch/configs/pipeline.yaml's defaults, recipes in skillswitch/configs/)")
+    p.add_argument("--config", help="pipeline YAML (default: the installed skillswitch/configs/pipeline.yaml, its recipes beside it)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
     p.add_argument("--executor", choices=EXECUTORS,
                    help="where independent work runs: the five experts (serial: one after another in this process; "

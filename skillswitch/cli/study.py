@@ -25,7 +25,7 @@ def add_commands(sub) -> None:
     p.add_argument("--seeds", metavar="S,S,...", help="the training seeds, distinct integers >= 0, e.g. 0,1,2,3,4")
     p.add_argument("--out", metavar="DIR", help="the study's directory, e.g. runs/study")
     p.add_argument("--recipe", metavar="YAML", help="the pipeline config every seed runs (default: the installed "
-                                                   "skillswitch/configs/pipeline.yaml's defaults)")
+                                                   "skillswitch/configs/pipeline.yaml)")
     p.add_argument("--resume", action="store_true", help="continue the study in --out")
     p.add_argument("--executor", choices=STUDY_EXECUTORS, default="serial",
                    help="where the seeds run: serial (one after another in this process, the default) or ray (one "
