@@ -310,12 +310,11 @@ def test_a_config_extends_its_base_and_states_only_what_it_changes(tmp_path):
             {k: v for k, v in stage1.task.weights.items() if k != "yaw_rate"}
         assert stage2.train.init_from.endswith(f"{skill}-stage1.yaml") and stage2.train.warmup_steps == 0
         assert stage1.train.steps + stage2.train.steps <= 200_000
-    # the trot's third stage: the second with a speed command and a wider turn command
-    stage2, stage3 = run_config("trot", configs / "trot.yaml"), run_config("trot", configs / "trot-command.yaml")
-    assert stage3.task.speed_command_range == (0.0, 0.8) and stage3.task.yaw_rate_command_range == (-2.0, 2.0)
-    assert stage3.train.init_from.endswith("trot.yaml") and stage3.train.steps == 100_000
-    assert dataclasses.replace(stage3.task, speed_command_range=None, yaw_rate_command_range=(-1.0, 1.0)) == stage2.task
-    assert stage3.sac == stage2.sac
+    # the speed-commanded trot: the trot's second stage with a speed command and a wider turn command
+    stage2, commanded = run_config("trot", configs / "trot.yaml"), run_config("trot", configs / "trot-command.yaml")
+    assert commanded.task.speed_command_range == (0.0, 0.8) and commanded.task.yaw_rate_command_range == (-2.0, 2.0)
+    assert commanded.train == stage2.train and commanded.sac == stage2.sac   # from trot-stage1.yaml, 1e5 steps
+    assert dataclasses.replace(commanded.task, speed_command_range=None, yaw_rate_command_range=(-1.0, 1.0)) == stage2.task
 
 
 def test_both_trainees_are_what_the_training_loop_takes(random_experts_dir, tmp_path):

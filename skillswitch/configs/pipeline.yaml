@@ -3,7 +3,7 @@
 # this file.
 experts:
   recovery: recovery.yaml
-  trot: trot-command.yaml   # three stages: trot-stage1.yaml and trot.yaml first, inside the trot's run
+  trot: trot-command.yaml   # two stages: trot-stage1.yaml first, inside the trot's run; a speed command
   pace: pace.yaml
   bound: bound.yaml         # two stages: bound-stage1.yaml first, inside the bound's run
   gallop: gallop.yaml       # two stages: gallop-stage1.yaml first, inside the gallop's run
