@@ -17,7 +17,7 @@ import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 RECIPE_NAMES = ("recovery", "trot", "trot-stage1", "trot-command", "pace", "bound", "bound-stage1", "gallop", "gallop-stage1",
-                "multiskill", "pipeline")
+                "multiskill", "multiskill-command", "pipeline")
 
 
 @pytest.fixture(scope="module")
