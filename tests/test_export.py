@@ -51,11 +51,31 @@ def test_expert_export_matches_the_numpy_runtime(tmp_path):
     assert len(meta["nominal_pose"]) == 12
 
 
-def test_composite_export_is_one_graph_that_matches_the_numpy_runtime(tmp_path):
-    policy = load_multiskill(POLICIES / "multiskill")
+def speed_commanded_composite(root: Path) -> Path:
+    """A random composite over random experts whose trot takes a speed and a 2 rad/s turn command."""
+    from conftest import write_random_experts
+
+    from skillswitch.policies.composite import gating_inputs
+    from skillswitch.policies.multiskill import expert_features, load_experts, save_multiskill
+
+    write_random_experts(root, turning=("pace", "bound", "gallop"), speed_commanded=("trot",))
+    experts = load_experts(root)
+    rng, hidden = np.random.default_rng(2), 16
+    inputs = len(gating_inputs(**expert_features(experts)))
+    gating = {"w0": rng.normal(0, 0.3, (inputs, hidden)), "b0": np.zeros(hidden),
+              "w1": rng.normal(0, 0.3, (hidden, 5)), "b1": np.zeros(5)}
+    save_multiskill(root / "multiskill", {k: v.astype(np.float32) for k, v in gating.items()}, experts,
+                    {"weighting": "product", "x1": 2.0, "x2": 4.0, "goal_config": {"goal_distance_max": 6.0}})
+    return root / "multiskill"
+
+
+@pytest.mark.parametrize("composite", ["shipped", "speed-commanded trot"])
+def test_composite_export_is_one_graph_that_matches_the_numpy_runtime(tmp_path, composite):
+    folder = POLICIES / "multiskill" if composite == "shipped" else speed_commanded_composite(tmp_path / "policies")
+    policy = load_multiskill(folder)
     obs = recorded(GoalTask(evaluation_goal_config(policy), 4, seed=3), policy.act, steps=20)
     out = tmp_path / "ms.onnx"
-    assert main(["export", "--policy", str(POLICIES / "multiskill"), "--out", str(out)]) == 0
+    assert main(["export", "--policy", str(folder), "--out", str(out)]) == 0
     sess, meta = session(out)
     action, mean, log_std, weights = sess.run(["action", "mean", "log_std", "weights"], {"obs": obs})
     want_mean, want_log_std, want_weights = policy.gaussian(obs)
