@@ -151,6 +151,15 @@ def _resolved_recipe(path: str | None) -> dict:
     return data
 
 
+def _recipe_chain(path: str | None) -> list[dict]:
+    """A staged recipe's stages as their trainer reads them, first first, each with its own
+    `train.init_from` left as `_resolved_recipe` gives it; a one-stage recipe is one."""
+    chain = [_resolved_recipe(path)]
+    while isinstance((chain[0].get("train") or {}).get("init_from"), dict):
+        chain.insert(0, chain[0]["train"]["init_from"])
+    return chain
+
+
 def _sha256(obj: Any) -> str:
     return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()
 
@@ -300,8 +309,8 @@ class Pipeline:
             row["seed"] = stage.seed
             if stage.kind == "multiskill":
                 row["cma_seed"] = stage.cma_seed
-            if data["init_from"] is not None:   # a staged recipe: its first stage is a row of its own
-                stages.append(self._first_stage_row(stage, row))
+            if data["init_from"] is not None:   # a staged recipe: each earlier stage is a row of its own
+                stages.extend(self._earlier_stage_rows(stage, row))
             stages.append(row)
         record = {"run": self.root.name, "commit": self.commit, "config_sha256": self.config_sha, "seed": self.seed,
                   "started": self.started, "stages": stages,
@@ -328,33 +337,35 @@ class Pipeline:
                       total_reference_wall_clock_s=round(before + scaled_to_reference(
                           record["total_wall_clock_s"] - self._wall_before, rate), 1))
 
-    def _first_stage_row(self, stage: Stage, row: dict) -> dict:
-        """The first stage of a staged expert recipe (trained in the expert's init-run/), taken out of `row`."""
-        first = self.root / "experts" / stage.skill / "init-run"
-        m = last_metrics(first)
-        steps, updates, wall = int(m.get("env_steps", 0)), int(m.get("train/updates", 0)), float(m.get("wall_s", 0.0))
-        second_started = bool(last_metrics(first.parent))
-        row.update(env_steps=row["env_steps"] - steps, updates=row["updates"] - updates,
-                   wall_clock_s=max(0.0, row["wall_clock_s"] - wall) if second_started else 0.0)
-        recipe = _resolved_recipe(stage.recipe)["train"]["init_from"]   # trained with the expert's seed
-        return {"name": row["init_from"], "status": "done" if second_started else row["status"],
-                "config_sha256": _sha256(recipe if self.seed is None else {"recipe": recipe, "seed": stage.seed}),
-                "init_from": None, "env_steps": steps, "updates": updates,
-                "wall_clock_s": wall if second_started else row["wall_clock_s"], "seed": stage.seed}
+    def _earlier_stage_rows(self, stage: Stage, row: dict) -> list[dict]:
+        """The earlier stages of a staged expert recipe, first first, taken out of `row`: stage k of n
+        trained in the expert's init-run/ nested n - k deep, with the expert's seed, and is named
+        `<stage>/stage<k>` (the final stage keeps the stage's own name)."""
+        from skillswitch.learn.train import INIT_RUN
+
+        recipes = _recipe_chain(stage.recipe)[:-1]
+        folders = [self.root / "experts" / stage.skill / Path(*[INIT_RUN] * depth)
+                   for depth in range(len(recipes), 0, -1)]
+        rows = []
+        for k, (recipe, folder) in enumerate(zip(recipes, folders), start=1):
+            m = last_metrics(folder)
+            steps, updates, wall = int(m.get("env_steps", 0)), int(m.get("train/updates", 0)), float(m.get("wall_s", 0.0))
+            next_started = bool(last_metrics(folder.parent))
+            rows.append({"name": f"{stage.name}/stage{k}", "status": "done" if next_started else row["status"],
+                         "config_sha256": _sha256(recipe if self.seed is None else {"recipe": recipe, "seed": stage.seed}),
+                         "init_from": rows[-1]["name"] if rows else None, "env_steps": steps, "updates": updates,
+                         "wall_clock_s": wall if next_started else row["wall_clock_s"], "seed": stage.seed})
+            row.update(env_steps=row["env_steps"] - steps, updates=row["updates"] - updates,
+                       wall_clock_s=max(0.0, row["wall_clock_s"] - wall) if next_started else 0.0)
+        return rows
 
     def total_steps(self) -> int:
         """Env steps of every training stage's recipe (the run's progress bar counts these)."""
         from skillswitch.learn.train import TrainConfig
 
-        total = 0
-        for stage in self.stages:
-            if stage.kind in ("expert", "multiskill"):
-                recipe = _resolved_recipe(stage.recipe)
-                first = (recipe.get("train") or {}).get("init_from")
-                for part in (recipe, first if isinstance(first, dict) else None):
-                    if part is not None:
-                        total += int((part.get("train") or {}).get("steps", TrainConfig().steps))
-        return total
+        return sum(int((part.get("train") or {}).get("steps", TrainConfig().steps))
+                   for stage in self.stages if stage.kind in ("expert", "multiskill")
+                   for part in _recipe_chain(stage.recipe))
 
     # ------------------------------------------------------------ run
     def run(self, stop_after: str | None = None) -> dict:

@@ -99,12 +99,15 @@ def last_metrics(run: Path) -> dict:
 
 
 def _training_counts(run: Path) -> dict:
-    """env_steps and updates of a run, its staged first stage's included."""
+    """env_steps and updates of a run, those of its staged recipe's earlier stages included (each in the
+    init-run/ of the stage after it)."""
     counts = {"env_steps": 0, "updates": 0}
-    for folder in (run / "init-run", run):
+    folder = run
+    while folder.is_dir():
         m = last_metrics(folder)
         counts["env_steps"] += int(m.get("env_steps", 0))
         counts["updates"] += int(m.get("train/updates", 0))
+        folder = folder / "init-run"
     return counts
 
 
@@ -139,8 +142,11 @@ def run_stage(stage: Stage, sha: str, root: str, config: PipelineConfig, executo
         recipe = run_config(stage.skill, stage.recipe, seed=stage.seed)   # a staged recipe's first stage too
         staged = is_run_config(recipe.train.init_from)
         resume = has_checkpoint(run) or (staged and has_checkpoint(run / INIT_RUN))
-        if staged:
-            record.data["init_from"] = f"{stage.name}/stage1"
+        earlier, part = 0, recipe
+        while is_run_config(part.train.init_from):   # a chain of stages: the last before this is stage<n>
+            earlier, part = earlier + 1, run_config(stage.skill, part.train.init_from)
+        if earlier:
+            record.data["init_from"] = f"{stage.name}/stage{earlier}"
         _drive(skill_epochs(recipe, run, resume=resume, progress_bar=progress_bar, position=position),
                record, run, on_epoch)
         ship_policy(stage.skill, run, policies / stage.skill, episodes=config.report_episodes, force=True,

@@ -30,18 +30,22 @@ COMPOSITE = {"train": {"steps": 160, "epoch_steps": 40, "warmup_steps": 0, "num_
                         "fitness": "r_task", "executor": "serial"}}
 ESTIMATOR = {"train": {"pairs": 1200, "robots": 2, "validation_robots": 1, "epochs": 2, "hidden": [16, 16],
                        "batch_size": 128}}
-RUN_STAGES = [*(f"expert/{n}" for n in EXPERTS[:-1]), "expert/gallop/stage1", "expert/gallop", "multiskill",
+RUN_STAGES = [*(f"expert/{n}" for n in EXPERTS[:-1]), "expert/gallop/stage1", "expert/gallop/stage2", "expert/gallop",
+              "multiskill",
               "estimator", "report"]
 
 
 def write_recipes(folder):
-    """Tiny recipes for every stage; the gallop staged (its first stage a recipe of its own)."""
+    """Tiny recipes for every stage; the gallop in three stages (each earlier stage a recipe of its own)."""
     folder.mkdir(parents=True, exist_ok=True)
     for name in EXPERTS:
         (folder / f"{name}.yaml").write_text(yaml.safe_dump(EXPERT))
     (folder / "pace.yaml").write_text(yaml.safe_dump({**EXPERT, "train": {**EXPERT["train"], "seed": 3}}))
     (folder / "gallop.yaml").write_text(yaml.safe_dump(
         {**EXPERT, "train": {**EXPERT["train"], "steps": 100, "warmup_steps": 0,
+                             "init_from": str(folder / "gallop-stage2.yaml")}}))
+    (folder / "gallop-stage2.yaml").write_text(yaml.safe_dump(
+        {**EXPERT, "train": {**EXPERT["train"], "steps": 60, "warmup_steps": 0,
                              "init_from": str(folder / "gallop-stage1.yaml")}}))
     (folder / "gallop-stage1.yaml").write_text(yaml.safe_dump(EXPERT))
     (folder / "multiskill.yaml").write_text(yaml.safe_dump(COMPOSITE))
@@ -80,9 +84,10 @@ def test_one_command_trains_and_ships_every_policy_and_records_each_stage(finish
     for name in EXPERTS[:-1]:
         assert rows[f"expert/{name}"]["env_steps"] == 200 and rows[f"expert/{name}"]["updates"] == 100
         assert rows[f"expert/{name}"]["init_from"] is None
-    # the staged gallop: its first stage a row of its own, named by the second's init_from
-    assert rows["expert/gallop"]["init_from"] == "expert/gallop/stage1"
-    assert (rows["expert/gallop/stage1"]["env_steps"], rows["expert/gallop"]["env_steps"]) == (200, 100)
+    # the gallop's three stages: each a row of its own, named by the next one's init_from
+    assert [rows[f"expert/gallop{s}"]["init_from"] for s in ("/stage1", "/stage2", "")] == \
+        [None, "expert/gallop/stage1", "expert/gallop/stage2"]
+    assert [rows[f"expert/gallop{s}"]["env_steps"] for s in ("/stage1", "/stage2", "")] == [200, 60, 100]
     assert rows["multiskill"]["env_steps"] == 160 and rows["multiskill"]["updates"] > 0
     assert all(s["wall_clock_s"] > 0 for s in record["stages"])
     # the machine measured at the session's start and end; every time also as the reference machine's
@@ -181,7 +186,7 @@ def test_resume_retrains_a_changed_recipe_and_what_is_built_on_it_only(finished,
     assert "recipe changed for expert/pace: retraining expert/pace, multiskill, estimator, report" in said
     assert after["expert/pace"]["env_steps"] == 300
     assert after["expert/pace"]["config_sha256"] != before["expert/pace"]["config_sha256"]
-    for name in ("expert/trot", "expert/gallop", "expert/gallop/stage1"):
+    for name in ("expert/trot", "expert/gallop", "expert/gallop/stage1", "expert/gallop/stage2"):
         assert after[name] == before[name]
     assert after["multiskill"]["config_sha256"] != before["multiskill"]["config_sha256"]
     superseded = sorted(p.name for p in (out / "superseded").iterdir())

@@ -182,10 +182,10 @@ def test_a_speed_command_is_drawn_per_episode_observed_and_tracked():
     command = obs[:, layout.slice("speed_command")][:, 0]
     np.testing.assert_allclose(command, task.speed_command, rtol=1e-6)
     assert command.min() >= 0.0 and command.max() <= 0.8 and command.std() > 0.15   # drawn, not fixed
-    np.testing.assert_allclose(task.target_velocity[:, 0], task.speed_command)
+    # the command is the speed the velocity term tracks: one array, not two kept in step
+    assert np.shares_memory(task.speed_command, task.target_velocity)
     # standing still: paid fully at a command of 0, at exp(alpha * 0.8^2) at 0.8
     task.speed_command[:2] = (0.0, 0.8)
-    task.target_velocity[:2, 0] = task.speed_command[:2]
     velocity = task.reward_terms(task.sim.state, task.previous_action)["velocity"][:2]
     np.testing.assert_allclose(velocity, [1.0, np.exp(task.config.velocity_alpha * 0.64)], rtol=0.05)
     task.reset([0])   # a new episode, a new draw; the others keep theirs

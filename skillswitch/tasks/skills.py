@@ -99,12 +99,10 @@ class SkillTask:
         self.nominal_feet_base = self._nominal_feet_base()
         self.cos_fall_tilt = np.cos(np.deg2rad(config.fall_tilt_deg))
         self.yaw_rate_command = np.zeros(self.num) if config.yaw_rate_command_range is not None else None
-        self.speed_command = (np.full(self.num, config.target_speed) if config.speed_command_range is not None
-                              else None)
         self.act_dim = NUM_JOINTS
         self.previous_action = np.zeros((self.num, self.act_dim))
         self.layout = skill_layout(self.pattern is not None, self.yaw_rate_command is not None,
-                                   config.observe_previous_action, self.speed_command is not None)
+                                   config.observe_previous_action, config.speed_command_range is not None)
         self.obs_dim = self.layout.dim
         self.steps = np.zeros(self.num, dtype=np.int64)
         self.pushes = (RandomPushes(self.num, config.push_force, config.push_duration_s, config.push_interval_s, self.rng)
@@ -119,16 +117,20 @@ class SkillTask:
         self._never.setflags(write=False)
         self.deployment = deployment_conditions(config.deployment, self.sim, self.rng)
 
+    @property
+    def speed_command(self) -> np.ndarray | None:
+        """Each robot's forward-speed command, None without `speed_command_range`: a view of
+        `target_velocity`'s column 0, so the command observed is the speed the velocity term tracks."""
+        return self.target_velocity[:, 0] if self.config.speed_command_range is not None else None
+
     def set_speed_target(self, speed: float | None) -> None:
         """The forward speed the velocity term tracks from now on (None: the config's target_speed, or
         each robot's speed command), and `references`, the terms' rewards.TermReferences at it
         (`term_references` adds the step's)."""
         c = self.config
         speed = c.target_speed if speed is None else speed
-        # (N, 3), each robot's; a speed command writes its column 0 at every reset
+        # (N, 3), each robot's; a speed command is its column 0 (`speed_command`), drawn at every reset
         self.target_velocity = None if speed is None else np.tile([speed, 0.0, 0.0], (self.num, 1))
-        if self.speed_command is not None:
-            self.target_velocity[:, 0] = self.speed_command
         gait = self.pattern is not None
         self.references = rewards.TermReferences(
             action=self.previous_action, previous_action=self.previous_action, desired_contact=self.desired_contact,
@@ -137,7 +139,7 @@ class SkillTask:
             target_velocity=np.zeros((self.num, 3)) if self.target_velocity is None else self.target_velocity,
             yaw_rate_target=self._yaw_rate_target, height_target=c.base_height_target,
             swing_height=c.foot_swing_height, speed_cap=c.speed_cap, velocity_alpha=c.velocity_alpha,
-            heading_frame=self.yaw_rate_command is not None or self.speed_command is not None,
+            heading_frame=self.yaw_rate_command is not None or c.speed_command_range is not None,
             maximize_speed=self.target_velocity is None,
             feet_under_trunk=gait, track_contact=gait, per_foot_contact=c.per_foot_contact_reward)
 
@@ -171,7 +173,6 @@ class SkillTask:
             self.yaw_rate_command[idx] = self.rng.uniform(*c.yaw_rate_command_range, size=len(idx))
         if self.speed_command is not None:
             self.speed_command[idx] = self.rng.uniform(*c.speed_command_range, size=len(idx))
-            self.target_velocity[idx, 0] = self.speed_command[idx]
         return self.observe(self.sim.state)
 
     def observe(self, s: RobotState) -> np.ndarray:
