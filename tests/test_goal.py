@@ -30,6 +30,25 @@ def test_goals_cover_the_training_distribution():
     assert theta.min() < -150 and theta.max() > 150
 
 
+def test_near_goal_episodes_draw_from_the_near_range_and_only_in_training():
+    plain = GoalTask(goal_config(fallen_start_prob=0.0), num=400, seed=1)
+    plain.reset()
+    config = goal_config(fallen_start_prob=0.0, near_goal_fraction=0.3, near_goal_distance_m=2.0)
+    near = GoalTask(config, num=400, seed=1)
+    near.reset()
+    d, d0 = near.drawn_goal_distance, plain.drawn_goal_distance
+    scaled = np.isclose(d, d0 * 2.0 / 15.0) & ~np.isclose(d, d0)
+    # the same draw, scaled into [0, 2] m for about 30% of the episodes; the rest unchanged
+    assert 0.22 < scaled.mean() < 0.38 and np.allclose(d[~scaled], d0[~scaled])
+    assert d[scaled].max() <= 2.0 and (d < 2.0).mean() > 0.3
+    # the search and every evaluation draw the task's own goals, not the training device's
+    assert config.task_distribution().near_goal_fraction == 0.0 and config.near_goal_fraction == 0.3
+    with pytest.raises(SkillswitchError, match="near_goal_distance_m = 20.0 lies beyond"):
+        goal_config(near_goal_distance_m=20.0)
+    with pytest.raises(SkillswitchError, match="near_goal_fraction"):
+        goal_config(near_goal_fraction=1.5)
+
+
 def test_goal_observation_is_in_the_heading_frame():
     task = GoalTask(goal_config(fallen_start_prob=0.0), num=1, seed=0)
     task.reset()

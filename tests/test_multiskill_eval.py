@@ -141,6 +141,22 @@ def test_a_standing_composite_spends_every_step_in_the_band_of_its_goals_distanc
     assert (result["fall_rate"], result["falls"], result["recovered_falls"]) == (0.0, 0, None)
 
 
+def test_evaluations_draw_the_tasks_own_goals_whatever_training_oversampled(tmp_path):
+    from skillswitch.policies.multiskill import trained_goal_config
+
+    experts = save_experts(tmp_path, scale=0.0)
+    oversampled = {**METADATA, "goal_config": {**METADATA["goal_config"], "near_goal_fraction": 0.5,
+                                               "near_goal_distance_m": 1.0}}
+    save_multiskill(tmp_path / "multiskill", gating_weights(np.random.default_rng(1)), experts, oversampled)
+    policy = load_multiskill(tmp_path / "multiskill")
+    assert trained_goal_config(policy).near_goal_fraction == 0.5
+    config = evaluation_goal_config(policy)
+    assert config.near_goal_fraction == 0.0 and config.fallen_start_prob == 0.0
+    task = GoalTask(config, num=200, seed=3)
+    task.reset()
+    assert (task.drawn_goal_distance > 1.0).mean() > 0.75   # U(0, 6): 5/6 beyond 1 m
+
+
 def test_by_bearing_puts_each_goal_in_its_cell_with_its_own_reach(tmp_path):
     """A standing robot reaches exactly the goals drawn within 0.5 m (seed 17: three, all at 45-90 deg), so
     each cell's episodes and reach follow from the goals the task drew, counted here cell by cell."""

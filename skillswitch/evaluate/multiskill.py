@@ -70,7 +70,8 @@ def evaluation_goal_config(policy: MultiSkillPolicy, **overrides) -> GoalConfig:
     with the experts' own clocks, the policy's switch distances, standing starts (an
     evaluation measures falls the policy causes, not ones it is started in) and the nominal
     model unless `overrides` name deployment conditions (the sensing is `wrap`'s)."""
-    return trained_goal_config(policy, **{"fallen_start_prob": 0.0, "deployment": NOMINAL, **EXACT_SENSING,
+    return trained_goal_config(policy, **{"fallen_start_prob": 0.0, "near_goal_fraction": 0.0, "deployment": NOMINAL,
+                                          **EXACT_SENSING,
                                           **overrides})
 
 

@@ -300,7 +300,7 @@ class MultiSkillTrainee:
         replay batches (common random numbers)."""
         c = self.config.switch
         if c.candidate_fitness == "rollout":
-            fitness = RolloutFitness(state, self.config.goal, c.fitness)
+            fitness = RolloutFitness(state, self.config.goal.task_distribution(), c.fitness)
         else:
             batches = replay.sample(np.random.default_rng(self.search.generation_seed()), self.sac.batch_size,
                                     c.candidate_updates)

@@ -377,7 +377,7 @@ def search_policy(policy_dir: str | os.PathLike, config: SwitchSearchConfig, his
     from skillswitch.policies.multiskill import load_multiskill, trained_goal_config
 
     policy = load_multiskill(policy_dir)
-    fitness = RolloutFitness(str(policy.path), trained_goal_config(policy), config.fitness)
+    fitness = RolloutFitness(str(policy.path), trained_goal_config(policy).task_distribution(), config.fitness)
     search = SwitchSearch.resume(config, history_path)
     generations = config.generations
     with tqdm(total=generations, initial=min(search.generation, generations), desc="CMA-ES", unit="gen",

@@ -38,6 +38,8 @@ which is what CMA-ES scores candidates with.  With `fall_penalty`, each fall
 """
 from __future__ import annotations
 
+import dataclasses
+
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -98,6 +100,14 @@ class GoalConfig:
     x2: float = field(5.0, "bound -> gallop switch distance, m (CMA-ES moves it)", non_negative, ">= 0")
     episode_steps: int = field(250, "policy steps per episode (250 = 10 s)", integer(1), "integer >= 1")
     fallen_start_prob: float = field(0.2, "fraction of episodes that start fallen (exercises recovery)", lambda x: non_negative(x) and x <= 1, "in [0, 1]")
+    # d ~ U(0, 15) m puts a goal within 1 m of the start in one episode of 15, most of them reached by the
+    # first steps; a composite trained on it alone stood 0.6 m short of goals beside it, the recovery
+    # expert leading (docs/experiments.md, "near goals and turning on the spot")
+    near_goal_fraction: float = field(
+        0.0, "fraction of training episodes whose goal is drawn at d ~ U(0, near_goal_distance_m) instead; "
+        "evaluations and the switch search draw every goal from U(0, goal_distance_max)",
+        lambda x: non_negative(x) and x <= 1, "in [0, 1]")
+    near_goal_distance_m: float = field(2.0, "the farthest goal of a near_goal_fraction episode, m", positive, "> 0")
     reset_joint_noise: float = field(0.05, "standing reset: uniform joint noise, rad", non_negative, ">= 0")
     friction: float = field(1.0, "floor friction coefficient", positive, "> 0")
     push_force: float = field(0.0, "random horizontal pushes on the trunk, N (0: none), as in the single-skill tasks",
@@ -193,6 +203,9 @@ class GoalConfig:
         check_sensing(self)
         if not self.x1 < self.x2:
             raise SkillswitchError(f"GoalConfig needs x1 < x2, got x1={self.x1}, x2={self.x2}")
+        if self.near_goal_distance_m > self.goal_distance_max:
+            raise SkillswitchError(f"GoalConfig.near_goal_distance_m = {self.near_goal_distance_m} lies beyond the "
+                                   f"farthest goal (goal_distance_max = {self.goal_distance_max})")
         if self.x2 > self.goal_distance_max:
             raise SkillswitchError(f"GoalConfig.x2 = {self.x2} lies beyond the farthest goal (goal_distance_max = "
                                    f"{self.goal_distance_max}): the far band would never occur")
@@ -201,6 +214,11 @@ class GoalConfig:
     def expert_features(self) -> dict[str, tuple[str, ...]]:
         """What the experts' policy files say the task must give them, by field (`goal_layout`'s arguments)."""
         return {name: getattr(self, name) for name in EXPERT_FEATURES}
+
+    def task_distribution(self) -> GoalConfig:
+        """This config with every goal drawn from U(0, goal_distance_max), the task's own distribution: what
+        the switch search scores candidates on (near_goal_fraction is a training device)."""
+        return dataclasses.replace(self, near_goal_fraction=0.0)
 
     @property
     def needs_bearing(self) -> bool:
@@ -386,6 +404,9 @@ class GoalTask:
         if (~fallen).any():
             self.sim.reset_standing(idx[~fallen], self.rng, joint_noise=c.reset_joint_noise)
         d = self.rng.uniform(0.0, c.goal_distance_max, size=len(idx))
+        if c.near_goal_fraction > 0:   # the same draw scaled: no fraction, no extra draws, the same episodes
+            near = self.rng.uniform(size=len(idx)) < c.near_goal_fraction
+            d = np.where(near, d * (c.near_goal_distance_m / c.goal_distance_max), d)
         theta_deg = self.rng.uniform(-c.goal_angle_max_deg, c.goal_angle_max_deg, size=len(idx))
         theta = np.deg2rad(theta_deg)
         start = self.sim.state.base_pos[idx, :2]
