@@ -44,7 +44,8 @@ def test_near_goal_episodes_draw_from_the_near_range_and_only_in_training():
     # the search and every evaluation draw the task's own goals, not the training device's
     assert config.task_distribution().near_goal_fraction == 0.0 and config.near_goal_fraction == 0.3
     with pytest.raises(SkillswitchError, match="near_goal_distance_m = 20.0 lies beyond"):
-        goal_config(near_goal_distance_m=20.0)
+        goal_config(near_goal_fraction=0.1, near_goal_distance_m=20.0)
+    assert goal_config(goal_distance_max=1.0, x1=0.3, x2=0.6).near_goal_distance_m == 2.0   # unused: no near episodes
     with pytest.raises(SkillswitchError, match="near_goal_fraction"):
         goal_config(near_goal_fraction=1.5)
 

@@ -203,7 +203,7 @@ class GoalConfig:
         check_sensing(self)
         if not self.x1 < self.x2:
             raise SkillswitchError(f"GoalConfig needs x1 < x2, got x1={self.x1}, x2={self.x2}")
-        if self.near_goal_distance_m > self.goal_distance_max:
+        if self.near_goal_fraction > 0 and self.near_goal_distance_m > self.goal_distance_max:
             raise SkillswitchError(f"GoalConfig.near_goal_distance_m = {self.near_goal_distance_m} lies beyond the "
                                    f"farthest goal (goal_distance_max = {self.goal_distance_max})")
         if self.x2 > self.goal_distance_max:
