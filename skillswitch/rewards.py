@@ -372,10 +372,18 @@ def term_slots(names) -> np.ndarray:
     return np.array([names.index(name) if name in names else -1 for name in TERM_NAMES])
 
 
+def _one_type(fields: tuple) -> tuple:
+    """`fields` with every array C-contiguous and every float array float64: numba compiles a kernel
+    once per combination of its arguments' types, so a float32 action or a strided view of the state
+    would each cost another compile of every term (seconds each, on every fresh install)."""
+    return tuple(np.ascontiguousarray(f, np.float64 if f.dtype.kind == "f" else None) if isinstance(f, np.ndarray)
+                 else f for f in fields)
+
+
 def term_table(s: RobotState, r: TermReferences, slots: np.ndarray) -> np.ndarray:
     """The unweighted terms that `slots` (`term_slots(names)`) names, of state s under references r, in
     one compiled call of the terms: (len(names), N), rows in names' order."""
-    return _term_table(slots, _term_state(s), tuple(r))
+    return _term_table(slots, _one_type(_term_state(s)), _one_type(tuple(r)))
 
 
 def term_values(s: RobotState, r: TermReferences, names=TERM_NAMES) -> dict[str, np.ndarray]:

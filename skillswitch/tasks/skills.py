@@ -54,7 +54,8 @@ def joint_targets(actions: np.ndarray, action_scale: np.ndarray, num: int) -> np
     if actions.shape != (num, NUM_JOINTS) or actions.dtype.kind not in "biuf":
         raise SkillswitchError(f"actions must be numbers of shape ({num}, {NUM_JOINTS}), got {actions.dtype} "
                                f"of shape {actions.shape}")
-    targets, finite = _joint_targets(actions, action_scale, NOMINAL_POSE)
+    # one argument type, one compile: float32 policy actions and float64 ones alike
+    targets, finite = _joint_targets(np.ascontiguousarray(actions, np.float64), action_scale, NOMINAL_POSE)
     if not finite:
         bad = np.flatnonzero(~np.isfinite(actions).all(axis=1)).tolist()
         raise SkillswitchError(f"actions must be finite; robot(s) {bad} got NaN or infinite values")
@@ -68,7 +69,7 @@ def _joint_targets(actions, action_scale, nominal):
     finite = True
     for i in range(actions.shape[0]):
         for j in range(actions.shape[1]):
-            a = actions[i, j] + 0.0   # a float64 of any dtype (float() takes no bool in numba)
+            a = actions[i, j]
             finite = finite and math.isfinite(a)
             targets[i, j] = min(max(a, -1.0), 1.0) * action_scale[j] + nominal[j]
     return targets, finite
