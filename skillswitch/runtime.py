@@ -24,6 +24,7 @@ def configure() -> None:
     _choose_headless_gl()
     _enable_compilation_cache()
     _add_acting_device()
+    _compile_at_o1()
 
 
 def worker_environment() -> dict[str, str]:
@@ -76,3 +77,13 @@ def _add_acting_device() -> None:
     flags = os.environ.get("XLA_FLAGS", "")
     if "jax" not in sys.modules and "xla_force_host_platform_device_count" not in flags:
         os.environ["XLA_FLAGS"] = (flags + f" --xla_force_host_platform_device_count={XLA_HOST_DEVICES}").strip()
+
+
+def _compile_at_o1() -> None:
+    """XLA's LLVM backend at -O1 rather than its default: the SAC update at 256x256, batch 128 runs as
+    fast (its matmuls are library calls; 600 updates in 2.3-3.2 s either way), compiles 12% faster,
+    and the actor 3x faster; at the tests' 32x32 an update compiles 35% faster (docs/experiments.md,
+    "The test suite's cold start").  A user's XLA_FLAGS that sets the level is kept."""
+    flags = os.environ.get("XLA_FLAGS", "")
+    if "jax" not in sys.modules and "xla_backend_optimization_level" not in flags:
+        os.environ["XLA_FLAGS"] = (flags + " --xla_backend_optimization_level=1").strip()

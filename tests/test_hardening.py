@@ -335,7 +335,8 @@ def test_a_remote_worker_gets_the_settings_but_not_this_machines_folders():
     out = subprocess.run([sys.executable, "-c", code], env=environment, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert json.loads(out.stdout) == {"OPENBLAS_NUM_THREADS": "1", "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0",
-                                      "XLA_FLAGS": f"--xla_force_host_platform_device_count={runtime.XLA_HOST_DEVICES}"}
+                                      "XLA_FLAGS": f"--xla_force_host_platform_device_count={runtime.XLA_HOST_DEVICES} "
+                                                   "--xla_backend_optimization_level=1"}
 
 
 def test_rendering_finds_a_headless_backend_with_the_entry_points_settings():
