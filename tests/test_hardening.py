@@ -373,3 +373,17 @@ def test_human_render_mode_opens_the_mujoco_viewer_where_a_display_exists(tmp_pa
     finally:
         server.terminate()
         server.wait()
+
+
+def test_a_run_log_writes_tensorboard_scalars_without_importing_torch(tmp_path):
+    """tensorboardX would import torch (~3 s a training process) only to accept torch tensors."""
+    code = ("import sys; from pathlib import Path; from skillswitch.learn.run_log import RunLog; "
+            f"log = RunLog(Path({str(tmp_path)!r}), 'env_steps', 0, False, 10, 'step', 'x', progress_bar=False); "
+            "log.write(5, {}, {'episode/return': 1.5}); log.close(); print('torch' in sys.modules); "
+            "import torch; print(torch.__name__)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["False", "torch"]   # not imported by the log, importable after it
+    events = list((tmp_path / "tb").glob("events.out.tfevents.*"))
+    assert len(events) == 1 and b"episode/return" in events[0].read_bytes()
+    assert json.loads((tmp_path / "metrics.jsonl").read_text()) == {"env_steps": 5, "episode/return": 1.5}

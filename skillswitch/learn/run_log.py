@@ -4,10 +4,26 @@ resumed run's curves are an uninterrupted run's."""
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 from skillswitch import jsonio
 from skillswitch.npzio import write_text_atomic
+
+
+def _summary_writer_class():
+    """tensorboardX's SummaryWriter, imported without torch: tensorboardX imports torch whenever it is
+    installed (it is, with the `dev` extra, for Stable-Baselines3) only to accept torch tensors, and
+    that import costs every training process ~3 s.  We log floats; a later `import torch` works."""
+    if "tensorboardX" in sys.modules or "torch" in sys.modules:
+        from tensorboardX import SummaryWriter
+        return SummaryWriter
+    sys.modules["torch"] = None   # `import torch` raises ImportError while tensorboardX is imported
+    try:
+        from tensorboardX import SummaryWriter
+    finally:
+        del sys.modules["torch"]
+    return SummaryWriter
 
 
 class RunLog:
@@ -16,8 +32,9 @@ class RunLog:
 
     def __init__(self, out: Path, step_name: str, step: int, resume: bool, total: int, unit: str, desc: str,
                  progress_bar: bool = True, position: int = 0):
-        from tensorboardX import SummaryWriter
         from tqdm import tqdm
+
+        SummaryWriter = _summary_writer_class()
 
         self.step_name = step_name
         self.writer = SummaryWriter(str(out / "tb"), purge_step=step if resume else None)
