@@ -51,8 +51,8 @@ from skillswitch.config import RECIPES, boolean, build, field, integer, load_yam
 from skillswitch.errors import SkillswitchError
 from skillswitch.learn.executors import EXECUTORS, executor_options, make_executor
 from skillswitch.npzio import write_text_atomic
-from skillswitch.pipeline_stages import (CMA_SEED_NAME, Stage, StageRecord, last_metrics, read_stage_record, run_stage,
-                                         stage_record_path, stage_seed)
+from skillswitch.pipeline_stages import (CMA_SEED_NAME, Stage, StageRecord, last_metrics, read_stage_record, recipe_chain,
+                                         resolved_recipe, run_stage, stage_record_path, stage_seed)
 from skillswitch.tasks.goal import EXPERTS
 
 RECORD = "pipeline.json"
@@ -133,31 +133,11 @@ def _recipe_seeds(stage: Stage) -> dict:
 
     if stage.kind == "report":
         return {}
-    recipe = _resolved_recipe(stage.recipe)
+    recipe = resolved_recipe(stage.recipe)
     default = EstimatorConfig().seed if stage.kind == "estimator" else TrainConfig().seed
     return {"seed": (recipe.get("train") or {}).get("seed", default),
             "cma_seed": (recipe.get("switch") or {}).get("seed", SwitchSearchConfig().seed)
             if stage.kind == "multiskill" else None}
-
-
-def _resolved_recipe(path: str | None) -> dict:
-    """A run config file as its trainer reads it: `extends` merged, a staged recipe's first stage read in."""
-    if path is None:
-        return {}
-    data = load_yaml(path)
-    first = (data.get("train") or {}).get("init_from")
-    if isinstance(first, str) and first.endswith((".yaml", ".yml")):
-        data = {**data, "train": {**data["train"], "init_from": _resolved_recipe(first)}}
-    return data
-
-
-def _recipe_chain(path: str | None) -> list[dict]:
-    """A staged recipe's stages as their trainer reads them, first first, each with its own
-    `train.init_from` left as `_resolved_recipe` gives it; a one-stage recipe is one."""
-    chain = [_resolved_recipe(path)]
-    while isinstance((chain[0].get("train") or {}).get("init_from"), dict):
-        chain.insert(0, chain[0]["train"]["init_from"])
-    return chain
 
 
 def _sha256(obj: Any) -> str:
@@ -185,7 +165,7 @@ def fingerprints(stages: list[Stage], config: PipelineConfig, seed: int | None =
                 "estimator": ("estimator_pairs", "report_episodes"), "report": ("report_quick",)}
     out: dict[str, str] = {}
     for s in stages:
-        hashed = {"kind": s.kind, "skill": s.skill, "recipe": _resolved_recipe(s.recipe),
+        hashed = {"kind": s.kind, "skill": s.skill, "recipe": resolved_recipe(s.recipe),
                   "settings": {k: getattr(config, k) for k in settings[s.kind]}, "after": [out[a] for a in s.after]}
         if seed is not None:
             hashed["seeds"] = {"seed": s.seed, "cma_seed": s.cma_seed}
@@ -343,7 +323,7 @@ class Pipeline:
         `<stage>/stage<k>` (the final stage keeps the stage's own name)."""
         from skillswitch.learn.train import INIT_RUN
 
-        recipes = _recipe_chain(stage.recipe)[:-1]
+        recipes = recipe_chain(stage.recipe)[:-1]
         folders = [self.root / "experts" / stage.skill / Path(*[INIT_RUN] * depth)
                    for depth in range(len(recipes), 0, -1)]
         rows = []
@@ -365,7 +345,7 @@ class Pipeline:
 
         return sum(int((part.get("train") or {}).get("steps", TrainConfig().steps))
                    for stage in self.stages if stage.kind in ("expert", "multiskill")
-                   for part in _recipe_chain(stage.recipe))
+                   for part in recipe_chain(stage.recipe))
 
     # ------------------------------------------------------------ run
     def run(self, stop_after: str | None = None) -> dict:

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from skillswitch import jsonio
+from skillswitch.config import load_yaml
 from skillswitch.errors import SkillswitchError
 from skillswitch.learn.executors import executor_options, make_executor
 from skillswitch.npzio import write_text_atomic
@@ -98,6 +99,26 @@ def last_metrics(run: Path) -> dict:
     return {}
 
 
+def resolved_recipe(path: str | None) -> dict:
+    """A run config file as its trainer reads it: `extends` merged, a staged recipe's first stage read in."""
+    if path is None:
+        return {}
+    data = load_yaml(path)
+    first = (data.get("train") or {}).get("init_from")
+    if isinstance(first, str) and first.endswith((".yaml", ".yml")):
+        data = {**data, "train": {**data["train"], "init_from": resolved_recipe(first)}}
+    return data
+
+
+def recipe_chain(path: str | None) -> list[dict]:
+    """A staged recipe's stages as their trainer reads them, first first, each with its own
+    `train.init_from` left as `resolved_recipe` gives it; a one-stage recipe is one."""
+    chain = [resolved_recipe(path)]
+    while isinstance((chain[0].get("train") or {}).get("init_from"), dict):
+        chain.insert(0, chain[0]["train"]["init_from"])
+    return chain
+
+
 def _training_counts(run: Path) -> dict:
     """env_steps and updates of a run, those of its staged recipe's earlier stages included (each in the
     init-run/ of the stage after it)."""
@@ -142,11 +163,8 @@ def run_stage(stage: Stage, sha: str, root: str, config: PipelineConfig, executo
         recipe = run_config(stage.skill, stage.recipe, seed=stage.seed)   # a staged recipe's first stage too
         staged = is_run_config(recipe.train.init_from)
         resume = has_checkpoint(run) or (staged and has_checkpoint(run / INIT_RUN))
-        earlier, part = 0, recipe
-        while is_run_config(part.train.init_from):   # a chain of stages: the last before this is stage<n>
-            earlier, part = earlier + 1, run_config(stage.skill, part.train.init_from)
-        if earlier:
-            record.data["init_from"] = f"{stage.name}/stage{earlier}"
+        if staged:   # a chain of stages: the last before this one is stage<n>
+            record.data["init_from"] = f"{stage.name}/stage{len(recipe_chain(stage.recipe)) - 1}"
         _drive(skill_epochs(recipe, run, resume=resume, progress_bar=progress_bar, position=position),
                record, run, on_epoch)
         ship_policy(stage.skill, run, policies / stage.skill, episodes=config.report_episodes, force=True,

@@ -74,9 +74,7 @@ def _add_acting_device() -> None:
     """Two XLA CPU devices instead of one: XLA runs one device's computations in order, so a behaviour
     policy on the second device acts while the first is still computing the learner's updates
     (`learn.loop.Learner`).  With JAX imported first there is one device and acting waits its turn."""
-    flags = os.environ.get("XLA_FLAGS", "")
-    if "jax" not in sys.modules and "xla_force_host_platform_device_count" not in flags:
-        os.environ["XLA_FLAGS"] = (flags + f" --xla_force_host_platform_device_count={XLA_HOST_DEVICES}").strip()
+    _add_xla_flag("xla_force_host_platform_device_count", XLA_HOST_DEVICES)
 
 
 def _compile_at_o1() -> None:
@@ -84,6 +82,12 @@ def _compile_at_o1() -> None:
     fast (its matmuls are library calls; 600 updates in 2.3-3.2 s either way), compiles 12% faster,
     and the actor 3x faster; at the tests' 32x32 an update compiles 35% faster (docs/experiments.md,
     "The test suite's cold start").  A user's XLA_FLAGS that sets the level is kept."""
+    _add_xla_flag("xla_backend_optimization_level", 1)
+
+
+def _add_xla_flag(name: str, value) -> None:
+    """--name=value appended to XLA_FLAGS, unless the user's flags name it or JAX, imported already, has
+    read them."""
     flags = os.environ.get("XLA_FLAGS", "")
-    if "jax" not in sys.modules and "xla_backend_optimization_level" not in flags:
-        os.environ["XLA_FLAGS"] = (flags + " --xla_backend_optimization_level=1").strip()
+    if "jax" not in sys.modules and name not in flags:
+        os.environ["XLA_FLAGS"] = (flags + f" --{name}={value}").strip()

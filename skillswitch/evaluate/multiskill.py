@@ -71,8 +71,7 @@ def evaluation_goal_config(policy: MultiSkillPolicy, **overrides) -> GoalConfig:
     evaluation measures falls the policy causes, not ones it is started in) and the nominal
     model unless `overrides` name deployment conditions (the sensing is `wrap`'s)."""
     return trained_goal_config(policy, **{"fallen_start_prob": 0.0, "near_goal_fraction": 0.0, "deployment": NOMINAL,
-                                          **EXACT_SENSING,
-                                          **overrides})
+                                          **EXACT_SENSING, **overrides})
 
 
 def run_goal_episodes(policy: MultiSkillPolicy, task: GoalTask, steps: int, before_step: StepHook | None = None,

@@ -38,10 +38,8 @@ which is what CMA-ES scores candidates with.  With `fall_penalty`, each fall
 """
 from __future__ import annotations
 
-import dataclasses
-
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -218,7 +216,7 @@ class GoalConfig:
     def task_distribution(self) -> GoalConfig:
         """This config with every goal drawn from U(0, goal_distance_max), the task's own distribution: what
         the switch search scores candidates on (near_goal_fraction is a training device)."""
-        return dataclasses.replace(self, near_goal_fraction=0.0)
+        return replace(self, near_goal_fraction=0.0)
 
     @property
     def needs_bearing(self) -> bool:
