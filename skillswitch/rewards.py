@@ -72,6 +72,8 @@ class TermReferences(NamedTuple):
     swing_height: float            # m, a moving foot's
     speed_cap: float               # m/s, where the gallop's v_x^2 stops growing
     velocity_alpha: float          # the velocity term's RBF alpha (Table 1: ALPHA_VELOCITY)
+    foot_placement_alpha: float    # the foot-placement term's RBF alpha (Table 1: ALPHA_FOOT_PLACEMENT)
+    foot_placement_upright: bool   # recovery's foot placement paid in proportion to the trunk's uprightness
     heading_frame: bool            # velocity in the heading frame (a turning robot), else the world frame
     maximize_speed: bool           # the gallop's v_x^2 instead of tracking target_velocity
     feet_under_trunk: bool         # foot placement: the gaits' mean foot under the trunk, else nominal_feet_base
@@ -95,7 +97,8 @@ def term_references(num: int, **given) -> TermReferences:
         action=np.zeros((num, NUM_JOINTS)), previous_action=np.zeros((num, NUM_JOINTS)),
         desired_contact=np.zeros((num, 4), dtype=bool), nominal_feet_base=np.zeros((4, 3)),
         target_velocity=np.zeros((num, 3)), yaw_rate_target=np.zeros(num), height_target=math.nan, swing_height=math.nan,
-        speed_cap=math.nan, velocity_alpha=ALPHA_VELOCITY, heading_frame=False, maximize_speed=False,
+        speed_cap=math.nan, velocity_alpha=ALPHA_VELOCITY,
+        foot_placement_alpha=ALPHA_FOOT_PLACEMENT, foot_placement_upright=False, heading_frame=False, maximize_speed=False,
         feet_under_trunk=True, track_contact=False, per_foot_contact=False)
     return still._replace(**given)
 
@@ -254,13 +257,25 @@ def _feet_off_nominal(foot_pos, base_pos, base_rot, nominal_feet_base):
     return out
 
 
+@njit(cache=True)
+def _upright_fraction(base_rot):
+    """The trunk's up axis against the world's, clipped at 0: 1 upright, 0 on its side or back."""
+    out = np.empty(base_rot.shape[0])
+    for i in range(base_rot.shape[0]):
+        out[i] = max(base_rot[i, 2, 2], 0.0)
+    return out
+
+
 @reward_term
 def foot_placement(s, r):
     """w_pf: the gaits' mean foot position under the trunk, or (recovery, not `feet_under_trunk`) the
-    feet in the base frame against their nominal-pose positions."""
+    feet in the base frame against their nominal-pose positions; with `foot_placement_upright`, paid
+    in proportion to how upright the trunk is (in the base frame a robot on its back can hold its feet
+    in the standing pose, and a kernel wide enough to reach a sitting robot would pay it for that)."""
     if r.feet_under_trunk:
-        return _rbf(_mean_foot_off_trunk(s.foot_pos, s.base_pos), ALPHA_FOOT_PLACEMENT)
-    return _rbf(_feet_off_nominal(s.foot_pos, s.base_pos, s.base_rot, r.nominal_feet_base), ALPHA_FOOT_PLACEMENT)
+        return _rbf(_mean_foot_off_trunk(s.foot_pos, s.base_pos), r.foot_placement_alpha)
+    placed = _rbf(_feet_off_nominal(s.foot_pos, s.base_pos, s.base_rot, r.nominal_feet_base), r.foot_placement_alpha)
+    return placed * _upright_fraction(s.base_rot) if r.foot_placement_upright else placed
 
 
 @reward_term

@@ -107,6 +107,18 @@ def test_foot_placement_of_recovery_is_in_the_base_frame():
     off = nominal.copy()
     off[0, 2] += 0.1
     assert R.foot_placement(s, recovery._replace(nominal_feet_base=off))[0] == pytest.approx(math.exp(-51.16 * 0.01))
+    wide = recovery._replace(nominal_feet_base=off, foot_placement_alpha=-12.79)
+    assert R.foot_placement(s, wide)[0] == pytest.approx(math.exp(-12.79 * 0.01))
+    # on its back with its feet in the standing pose (the base frame's): paid in full as Table 1 has it,
+    # nothing with foot_placement_upright; on its side nothing, at 60 deg of roll half
+    for roll, paid in ((math.pi, 0.0), (math.pi / 2, 0.0), (math.pi / 3, 0.5)):
+        c, s_ = math.cos(roll), math.sin(roll)
+        rolled = np.array([[[1.0, 0.0, 0.0], [0.0, c, -s_], [0.0, s_, c]]])
+        feet = s.base_pos[:, None] + np.einsum("nij,nkj->nki", rolled, s.foot_pos - s.base_pos[:, None])
+        rolled_state = state(base_rot=rolled, foot_pos=feet)
+        assert R.foot_placement(rolled_state, recovery)[0] == pytest.approx(1.0)
+        assert R.foot_placement(rolled_state, recovery._replace(foot_placement_upright=True))[0] == \
+            pytest.approx(paid, abs=1e-12)
 
 
 def test_swing_and_stance():
@@ -186,8 +198,10 @@ def closed_form_terms(s: RobotState, r: R.TermReferences) -> dict[str, np.ndarra
         "joint_velocity": phi(sq(s.joint_vel), -0.032),
         "body_contact": 1.0 - s.body_contact,
         "foot_contact": s.foot_contact.any(axis=1).astype(float),
-        "foot_placement": phi(sq(s.base_pos[:, :2] - s.foot_pos[:, :, :2].mean(axis=1)) if r.feet_under_trunk
-                              else sq(feet_base - r.nominal_feet_base), -51.16),
+        "foot_placement": (phi(sq(s.base_pos[:, :2] - s.foot_pos[:, :, :2].mean(axis=1)), r.foot_placement_alpha)
+                           if r.feet_under_trunk else
+                           phi(sq(feet_base - r.nominal_feet_base), r.foot_placement_alpha)
+                           * (np.maximum(s.base_rot[:, 2, 2], 0.0) if r.foot_placement_upright else 1.0)),
         "swing_stance": phi(sq((s.foot_pos[..., 2] - r.swing_height) * speed), -460.5),
         "yaw_rate": phi((s.yaw_rate - r.yaw_rate_target) ** 2, -7.47),
         "reference_contact": (0.0 * matched if not r.track_contact else matched if r.per_foot_contact
@@ -211,6 +225,8 @@ def test_every_variant_of_the_term_table_is_the_closed_form_of_each_term():
                 "turning": gait._replace(heading_frame=True), "gallop": gait._replace(maximize_speed=True),
                 "recovery": gait._replace(track_contact=False, feet_under_trunk=False,
                                           nominal_feet_base=rng.normal(scale=0.2, size=(4, 3)))}
+    variants["recovery, upright-paid"] = variants["recovery"]._replace(foot_placement_upright=True,
+                                                                        foot_placement_alpha=-12.79)
     for context, r in variants.items():
         assert_terms_match(R.term_values(s, r), s, r, context)
         assert_terms_match({name: R.TERMS[name](s, r) for name in R.TERM_NAMES}, s, r, context + " by name")

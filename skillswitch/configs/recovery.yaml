@@ -8,6 +8,10 @@
 # LayerNorm critics (docs/design.md, "SAC budgets").  init_alpha 0.05: rewards are at most ~1 per
 # step, so alpha = 1 would let the entropy bonus swamp them for the ~10k updates auto-tuning needs
 # to bring it down.
+# foot_placement_alpha -12.79 (Table 1's -51.16 over four feet, i.e. the per-foot mean), the term paid
+# in proportion to how upright the trunk is: at Table 1's kernel one training seed of two sat crouched
+# at 0.21 m with its feet 0.1-0.2 m off the standing pose, where the term pays nothing (success 0.00);
+# wider and upright-gated, 20/20 on both (docs/experiments.md, 2026-12-24, "recovery").
 skill: recovery
 train:
   steps: 200000
@@ -49,6 +53,8 @@ task:
   target_speed: 0.0
   speed_cap: 4.0
   per_foot_contact_reward: false
+  foot_placement_alpha: -12.79
+  foot_placement_upright: true
   weights:
     orientation: 0.189
     height: 0.189
