@@ -122,13 +122,15 @@ def recipe_chain(path: str | None) -> list[dict]:
 def _training_counts(run: Path) -> dict:
     """env_steps and updates of a run, those of its staged recipe's earlier stages included (each in the
     init-run/ of the stage after it)."""
+    from skillswitch.learn.loop import INIT_RUN
+
     counts = {"env_steps": 0, "updates": 0}
     folder = run
     while folder.is_dir():
         m = last_metrics(folder)
         counts["env_steps"] += int(m.get("env_steps", 0))
         counts["updates"] += int(m.get("train/updates", 0))
-        folder = folder / "init-run"
+        folder = folder / INIT_RUN
     return counts
 
 

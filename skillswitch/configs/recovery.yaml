@@ -9,9 +9,9 @@
 # step, so alpha = 1 would let the entropy bonus swamp them for the ~10k updates auto-tuning needs
 # to bring it down.
 # foot_placement_alpha -12.79 (Table 1's -51.16 over four feet, i.e. the per-foot mean), the term paid
-# in proportion to how upright the trunk is: at Table 1's kernel one training seed of two sat crouched
-# at 0.21 m with its feet 0.1-0.2 m off the standing pose, where the term pays nothing (success 0.00);
-# wider and upright-gated, 20/20 on both (docs/experiments.md, 2026-12-24, "recovery").
+# in proportion to how upright the trunk is (foot_placement_upright): at Table 1's kernel a training
+# seed sat crouched with its feet off the standing pose, where the term pays nothing (docs/design.md,
+# "recovery's foot placement"; the runs in docs/experiments.md, "a recovery recipe that stands up").
 skill: recovery
 train:
   steps: 200000

@@ -139,8 +139,10 @@ class SkillTask:
             # read only while tracking a speed: zeros while maximizing it
             target_velocity=np.zeros((self.num, 3)) if self.target_velocity is None else self.target_velocity,
             yaw_rate_target=self._yaw_rate_target, height_target=c.base_height_target,
-            swing_height=c.foot_swing_height, speed_cap=c.speed_cap, velocity_alpha=c.velocity_alpha,
-            foot_placement_alpha=float(c.foot_placement_alpha), foot_placement_upright=c.foot_placement_upright,
+            swing_height=c.foot_swing_height, speed_cap=c.speed_cap,
+            # floats, whatever the YAML wrote: an int would compile every term again (`rewards._one_type`)
+            velocity_alpha=float(c.velocity_alpha), foot_placement_alpha=float(c.foot_placement_alpha),
+            foot_placement_upright=c.foot_placement_upright,
             heading_frame=self.yaw_rate_command is not None or c.speed_command_range is not None,
             maximize_speed=self.target_velocity is None,
             feet_under_trunk=gait, track_contact=gait, per_foot_contact=c.per_foot_contact_reward)
