@@ -47,7 +47,7 @@ from typing import Any
 
 from skillswitch import jsonio
 from skillswitch.bench.calibration import REFERENCE_POLICY_STEPS_PER_S, machine_calibration, scaled_to_reference
-from skillswitch.config import RECIPES, boolean, build, field, integer, load_yaml, positive, to_dict
+from skillswitch.config import RECIPES, boolean, build, field, integer, load_yaml, non_negative, positive, to_dict
 from skillswitch.errors import SkillswitchError
 from skillswitch.learn.executors import EXECUTORS, executor_options, make_executor
 from skillswitch.npzio import write_text_atomic
@@ -80,9 +80,10 @@ class PipelineConfig:
                                         lambda x: x is None or integer(1)(x), "an integer >= 1 or null")
     report_episodes: int = field(20, "evaluation episodes of each shipped policy's eval.json", integer(1),
                                  "integer >= 1")
-    video_seconds: float = field(8.0, "length of each expert's video, s (the composite's showcase is 20 s)",
-                                 positive, "> 0")
-    showcase_seconds: float = field(20.0, "length of the composite's showcase run and video, s", positive, "> 0")
+    video_seconds: float = field(8.0, "length of each expert's video (and footfalls.png), s; 0: neither",
+                                 non_negative, ">= 0")
+    showcase_seconds: float = field(20.0, "length of the composite's showcase run and video, s; 0: no showcase",
+                                    non_negative, ">= 0")
     landscape_episodes: int = field(50, "episodes of each cell of the composite's shipped landscape (sweep.json, "
                                     "landscape.png: its start, its switch distances and a 5x5 grid); 0: none",
                                     integer(0), "integer >= 0")

@@ -6,11 +6,12 @@ before anything is copied, and evaluated as it lies in `dest` (what ships is wha
   an expert (kind: its skill)  policy.npz + policy.json, config.yaml, eval.json (`skillswitch eval SKILL
                                --json`), robustness.json (the same under 50 N pushes, on friction 0.5 and,
                                for a turning expert, turning each way), learning_curve.png, footfalls.png
-                               and video.mp4 of one deterministic episode;
+                               and video.mp4 of one deterministic episode (none with a video length of 0);
   multiskill                   gating.npz + multiskill.json (expert paths rewritten relative to `dest`,
                                hashes kept), config.yaml, cma_history.json and cma_es.png, eval.json,
                                learning_curve.png, and from a showcase run (a goal jumping away, one forced
-                               fall) showcase.png, weight_bars.png, footfalls.png and video.mp4;
+                               fall) showcase.png, weight_bars.png, footfalls.png and video.mp4 (none with a
+                               showcase length of 0);
   estimator                    estimator.npz + estimator.json, config.yaml, eval.json and estimate.png,
                                both with the default sensor noise (the readings a deployed estimator gets).
 
@@ -37,6 +38,9 @@ SHIP_KINDS = (*TASK_NAMES, "multiskill", "estimator")
 # The skills issue's robustness bar: moderate pushes, and floor friction down to 0.5.
 ROBUSTNESS_PUSH_N = 50.0
 ROBUSTNESS_FRICTION = 0.5
+# the files of one episode's media: an expert's deterministic episode, the composite's showcase run
+EXPERT_EPISODE_MEDIA = ("footfalls.png", "video.mp4")
+SHOWCASE_MEDIA = ("showcase.png", "weight_bars.png", "footfalls.png", "video.mp4")
 # what `skillswitch train-multiskill` logs to metrics.jsonl, per epoch
 MULTISKILL_CURVES = (("episode/return", "episode return"), ("goal/distance", "mean distance to the goal, m"),
                      ("goal/within_0.5m", "fraction of steps within 0.5 m of the goal"),
@@ -48,7 +52,8 @@ def ship_policy(kind: str, run: str | os.PathLike, dest: str | os.PathLike, *, e
     """Ship the policy trained in `run` into `dest`; returns what its eval.json holds.
 
     `kind`: a skill (recovery, trot, pace, bound, gallop), multiskill or estimator.  `options`, by kind:
-    an expert's `video_s` (video length, default 8 s); the composite's `showcase_s` (default 20 s),
+    an expert's `video_s` (video length, default 8 s; 0: no episode media); the composite's `showcase_s`
+    (default 20 s; 0: no showcase),
     `video_size` (default (640, 480)) and `episode_steps` (its evaluation's episode length, default the
     task's); the estimator's `experts` (the folder of the five experts and multiskill/ whose episodes it
     is evaluated on, default `dest`'s parent)."""
@@ -111,6 +116,12 @@ def _copy(run: Path, out: Path, names) -> None:
             shutil.copyfile(run / name, out / name)
 
 
+def _remove(out: Path, names) -> None:
+    """Remove those of `names` that `out` holds: media a policy ships without must not be an older one's."""
+    for name in names:
+        (out / name).unlink(missing_ok=True)
+
+
 def _write_json(path: Path, result: dict) -> None:
     write_text_atomic(path, jsonio.dumps(result, indent=2) + "\n")
 
@@ -132,7 +143,10 @@ def _ship_expert(skill: str, run: Path, out: Path, episodes: int, force: bool, v
     _write_json(out / "robustness.json", _robustness(policy, skill, episodes))
     if (run / "metrics.jsonl").is_file():
         learning_curve(run / "metrics.jsonl", out / "learning_curve.png", title=skill)
-    _expert_episode_media(policy, skill, out, video_s)
+    if video_s > 0:
+        _expert_episode_media(policy, skill, out, video_s)
+    else:
+        _remove(out, EXPERT_EPISODE_MEDIA)
     return result
 
 
@@ -198,6 +212,9 @@ def _ship_multiskill(run: Path, out: Path, episodes: int, force: bool, showcase_
         plot_history(out / HISTORY_FILE, out / "cma_es.png")
     if (run / "metrics.jsonl").is_file():
         learning_curve(run / "metrics.jsonl", out / "learning_curve.png", title="multiskill", panels=MULTISKILL_CURVES)
+    if showcase_s <= 0:
+        _remove(out, SHOWCASE_MEDIA)
+        return result
     show = showcase_run(policy, seconds=showcase_s)
     showcase_figure(show, out / "showcase.png")
     weight_bars_figure(show, out / "weight_bars.png")

@@ -17,6 +17,7 @@ from skillswitch.errors import SkillswitchError
 from skillswitch.evaluate.rollout import evaluate, evaluation_config
 from skillswitch.pipeline import Pipeline, run_pipeline, stage_seed
 from skillswitch.policies.saved import load_policy, policy_files_sha256
+from skillswitch.ship import EXPERT_EPISODE_MEDIA
 from skillswitch.tasks.goal import EXPERTS
 
 EXPERT = {"train": {"steps": 200, "epoch_steps": 100, "warmup_steps": 100, "num_envs": 2, "updates_per_call": 10},
@@ -35,8 +36,10 @@ RUN_STAGES = [*(f"expert/{n}" for n in EXPERTS[:-1]), "expert/gallop/stage1", "e
               "estimator", "report"]
 
 
-def write_recipes(folder):
-    """Tiny recipes for every stage; the gallop in three stages (each earlier stage a recipe of its own)."""
+def write_recipes(folder, media: bool = True):
+    """Tiny recipes for every stage; the gallop in three stages (each earlier stage a recipe of its own).
+    `media` False: the policies ship without their episodes' footfalls, videos and showcase (a test of
+    the run's wiring, not of its media)."""
     folder.mkdir(parents=True, exist_ok=True)
     for name in EXPERTS:
         (folder / f"{name}.yaml").write_text(yaml.safe_dump(EXPERT))
@@ -51,9 +54,9 @@ def write_recipes(folder):
     (folder / "multiskill.yaml").write_text(yaml.safe_dump(COMPOSITE))
     (folder / "estimator.yaml").write_text(yaml.safe_dump(ESTIMATOR))
     config = folder / "pipeline.yaml"
-    config.write_text(yaml.safe_dump({"estimator": "estimator.yaml", "report_episodes": 1, "video_seconds": 0.2,
-                                      "showcase_seconds": 1.0, "report_quick": True, "calibration_seconds": 0.2,
-                                      "landscape_episodes": 2}))
+    config.write_text(yaml.safe_dump({"estimator": "estimator.yaml", "report_episodes": 1,
+                                      "video_seconds": 0.2 if media else 0.0, "showcase_seconds": 1.0 if media else 0.0,
+                                      "report_quick": True, "calibration_seconds": 0.2, "landscape_episodes": 2}))
     return config
 
 
@@ -104,6 +107,8 @@ def test_one_command_trains_and_ships_every_policy_and_records_each_stage(finish
         policy = load_policy(shipped / name)
         again = evaluate(evaluation_config(policy, name), policy.act, episodes=ev["episodes"], seed=ev["seed"])
         assert ev["episodes"] == 1 and {k: v for k, v in ev.items() if k != "policy"} == json.loads(jsonio.dumps(again))
+    for folder in [*(shipped / name for name in EXPERTS), shipped / "multiskill"]:   # their episodes' media
+        assert all((folder / n).stat().st_size > 1000 for n in ("footfalls.png", "video.mp4")), folder
     composite = json.loads((shipped / "multiskill" / "multiskill.json").read_text())
     assert composite["objective"] == "r_task" and composite["cma_generations"] == 2
     # searched after training, the policy fixed: its landscape ships beside it, on its own objective
@@ -196,13 +201,15 @@ def test_resume_retrains_a_changed_recipe_and_what_is_built_on_it_only(finished,
 def test_a_run_seed_derives_each_stages_seeds_and_a_run_keeps_its_seed(tmp_path, capsys):
     import numpy as np
 
-    config = write_recipes(tmp_path / "configs")
+    config = write_recipes(tmp_path / "configs", media=False)
     weights = {}
     for seed in (7, 8):
         record = run_pipeline(tmp_path / f"seed{seed}", config, progress_bar=False, stop_after="expert/recovery",
                               seed=seed)
         with np.load(tmp_path / f"seed{seed}" / "policies" / "recovery" / "policy.npz") as policy:
             weights[seed] = {k: policy[k] for k in policy.files}
+    shipped = tmp_path / "seed8" / "policies" / "recovery"   # shipped without media (video_seconds 0)
+    assert (shipped / "eval.json").is_file() and not any((shipped / n).exists() for n in EXPERT_EPISODE_MEDIA)
     rows = stage_rows(record)   # seed 8's
     assert record["seed"] == 8 and rows["report"]["seed"] is None
     assert {n: r["seed"] for n, r in rows.items() if n != "report"} == {n: stage_seed(8, n) for n in rows if n != "report"}
@@ -236,7 +243,7 @@ def test_the_help_documents_the_seed(capsys):
 
 
 def test_kill_9_in_a_stage_then_resume_finishes_it_without_redoing_steps(tmp_path):
-    config = write_recipes(tmp_path / "configs")
+    config = write_recipes(tmp_path / "configs", media=False)
     out = tmp_path / "run"
     stage = out / "stages" / "expert-recovery.json"
     proc = subprocess.Popen([sys.executable, "-m", "skillswitch.cli", "pipeline", "--out", str(out), "--config",
@@ -259,7 +266,7 @@ def test_kill_9_in_a_stage_then_resume_finishes_it_without_redoing_steps(tmp_pat
 
 def test_the_experts_run_as_parallel_ray_tasks(tmp_path):
     pytest.importorskip("ray")
-    config = write_recipes(tmp_path / "configs")
+    config = write_recipes(tmp_path / "configs", media=False)
     out = tmp_path / "run"
     rows = stage_rows(run_pipeline(out, config, executor="ray", progress_bar=False, stop_after="experts"))
     assert all(rows[f"expert/{n}"]["status"] == "done" for n in EXPERTS) and rows["multiskill"]["status"] == "pending"

@@ -133,7 +133,7 @@ def test_bars_pass_and_fail_per_seed_on_a_synthetic_table():
 # ---------------------------------------------------------------------- running a study
 @pytest.fixture
 def recipe(tmp_path):
-    return write_recipes(tmp_path / "configs")
+    return write_recipes(tmp_path / "configs", media=False)
 
 
 def test_a_serial_study_runs_a_pipeline_per_seed_and_resume_skips_the_finished(tmp_path, recipe, capsys):

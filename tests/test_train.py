@@ -190,6 +190,13 @@ def test_ship_writes_a_self_describing_folder(tmp_path, tiny_config):
     robustness = json.loads((out / "robustness.json").read_text())
     assert robustness["push_50n"]["push_n"] == 50.0 and robustness["friction_0.5"]["friction"] == 0.5
     assert load_policy(out).skill == "pace"
+    # shipped again with a video length of 0: no episode media, and none left from the first
+    from skillswitch.ship import ship_policy
+
+    again = ship_policy("pace", run, out, episodes=2, force=True, video_s=0.0)
+    assert again == {**json.loads((out / "eval.json").read_text()), "policy": str(out)}
+    assert not (out / "footfalls.png").exists() and not (out / "video.mp4").exists()
+    assert (out / "learning_curve.png").stat().st_size > 0
 
 
 def test_speed_curriculum_follows_the_robot_and_resumes_exactly(tmp_path):

@@ -31,8 +31,8 @@ def add_ship(sub) -> None:
                         "under 50 N pushes, on friction 0.5 and, for a turning expert, turning each way), "
                         "learning_curve.png, footfalls.png and video.mp4.")
         _ship_options(p, skill, "run directory of `skillswitch train`")
-        p.add_argument("--video-seconds", type=number(0.0, 60.0, lo_open=True), default=8.0, metavar="S",
-                       help="length of video.mp4 (default: 8 s)")
+        p.add_argument("--video-seconds", type=number(0.0, 60.0), default=8.0, metavar="S",
+                       help="length of the episode footfalls.png and video.mp4 show (default: 8 s; 0: neither)")
     p = add_command(kinds, "multiskill", "ship a composite trained by `skillswitch train-multiskill`", SHIPPED,
                     "Writes gating.npz, multiskill.json (expert paths rewritten relative to --out, hashes kept), "
                     "config.yaml, cma_history.json and cma_es.png (if the run has a CMA-ES history), "
@@ -41,8 +41,8 @@ def add_ship(sub) -> None:
                     "weight_bars.png, footfalls.png and video.mp4.")
     _ship_options(p, "multiskill", "the folder with gating.npz, multiskill.json and config.yaml (a "
                                    "`train-multiskill` run)")
-    p.add_argument("--video-seconds", type=number(0.0, 60.0, lo_open=True), default=20.0, metavar="S",
-                   help="length of the showcase run its figures and video show (default: 20 s)")
+    p.add_argument("--video-seconds", type=number(0.0, 60.0), default=20.0, metavar="S",
+                   help="length of the showcase run its figures and video show (default: 20 s; 0: no showcase)")
     p = add_command(kinds, "estimator", "ship a velocity estimator trained by `skillswitch train-estimator`", SHIPPED,
                     "Writes estimator.npz, estimator.json, config.yaml, eval.json and estimate.png, both with the "
                     "default sensor noise (the readings a deployed estimator gets).")
