@@ -98,7 +98,8 @@ def term_references(num: int, **given) -> TermReferences:
         desired_contact=np.zeros((num, 4), dtype=bool), nominal_feet_base=np.zeros((4, 3)),
         target_velocity=np.zeros((num, 3)), yaw_rate_target=np.zeros(num), height_target=math.nan, swing_height=math.nan,
         speed_cap=math.nan, velocity_alpha=ALPHA_VELOCITY, foot_placement_alpha=ALPHA_FOOT_PLACEMENT,
-        foot_placement_upright=False, heading_frame=False, maximize_speed=False, feet_under_trunk=True, track_contact=False, per_foot_contact=False)
+        foot_placement_upright=False, heading_frame=False, maximize_speed=False, feet_under_trunk=True,
+        track_contact=False, per_foot_contact=False)
     return still._replace(**given)
 
 

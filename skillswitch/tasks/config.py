@@ -22,6 +22,10 @@ def _is_range(x) -> bool:
     return x is None or (isinstance(x, tuple) and len(x) == 2 and 0 < x[0] <= x[1])
 
 
+def _is_rbf_alpha(x) -> bool:
+    return isinstance(x, (int, float)) and x < 0
+
+
 def _is_weights(x) -> bool:
     return isinstance(x, dict) and set(x) == set(TERM_NAMES) and all(non_negative(v) for v in x.values())
 
@@ -76,17 +80,17 @@ class TaskConfig:
     # stands still sees no slope towards a 0.8 m/s (let alone 1.6 m/s) target; a
     # wider kernel and the speed curriculum below give it one.
     velocity_alpha: float = field(ALPHA_VELOCITY, "RBF coefficient of the velocity-tracking term (Table 1: -18.42)",
-                                  lambda x: isinstance(x, (int, float)) and x < 0, "< 0")
+                                  _is_rbf_alpha, "< 0")
     # Table 1's -51.16 over the four feet's summed squared error pays nothing to a recovery that
     # sits with its feet 0.1-0.2 m off their standing positions, so it never learns to stand up
     # straight from there; a wider kernel gives that pose a slope.  In the base frame a robot on
     # its back can hold its feet in the standing pose, so a wide kernel is paid only upright.
     foot_placement_alpha: float = field(ALPHA_FOOT_PLACEMENT, "RBF coefficient of the foot-placement term "
                                                               "(Table 1: -51.16)",
-                                        lambda x: isinstance(x, (int, float)) and x < 0, "< 0")
+                                        _is_rbf_alpha, "< 0")
     foot_placement_upright: bool = field(False, "recovery's foot-placement term paid in proportion to how upright "
                                                 "the trunk is (its up axis against the world's, clipped at 0)",
-                                         lambda x: isinstance(x, bool), "true or false")
+                                         boolean, "true/false")
     # The target leads what the robot already does: a fixed ramp outruns a policy that learns
     # slower than planned (bound: target 1.4 m/s at 0.3 m/s, where the kernel pays ~0 again).
     speed_curriculum_lead: float = field(0.0, "if > 0: training starts the speed target at speed_curriculum_start and "
