@@ -36,10 +36,11 @@ RUN_STAGES = [*(f"expert/{n}" for n in EXPERTS[:-1]), "expert/gallop/stage1", "e
               "estimator", "report"]
 
 
-def write_recipes(folder, media: bool = True):
+def write_recipes(folder, media: bool = True, workers: int = 1):
     """Tiny recipes for every stage; the gallop in three stages (each earlier stage a recipe of its own).
     `media` False: the policies ship without their episodes' footfalls, videos and showcase (a test of
-    the run's wiring, not of its media)."""
+    the run's wiring, not of its media).  `workers` 1: the composite's landscape runs in this process,
+    whose composite is compiled already, not in two spawned workers that import and compile it again."""
     folder.mkdir(parents=True, exist_ok=True)
     for name in EXPERTS:
         (folder / f"{name}.yaml").write_text(yaml.safe_dump(EXPERT))
@@ -56,7 +57,8 @@ def write_recipes(folder, media: bool = True):
     config = folder / "pipeline.yaml"
     config.write_text(yaml.safe_dump({"estimator": "estimator.yaml", "report_episodes": 1,
                                       "video_seconds": 0.2 if media else 0.0, "showcase_seconds": 1.0 if media else 0.0,
-                                      "report_quick": True, "calibration_seconds": 0.2, "landscape_episodes": 2}))
+                                      "report_quick": True, "calibration_seconds": 0.2, "landscape_episodes": 2,
+                                      "workers": workers}))
     return config
 
 
@@ -266,7 +268,7 @@ def test_kill_9_in_a_stage_then_resume_finishes_it_without_redoing_steps(tmp_pat
 
 def test_the_experts_run_as_parallel_ray_tasks(tmp_path):
     pytest.importorskip("ray")
-    config = write_recipes(tmp_path / "configs", media=False)
+    config = write_recipes(tmp_path / "configs", media=False, workers=2)
     out = tmp_path / "run"
     rows = stage_rows(run_pipeline(out, config, executor="ray", progress_bar=False, stop_after="experts"))
     assert all(rows[f"expert/{n}"]["status"] == "done" for n in EXPERTS) and rows["multiskill"]["status"] == "pending"

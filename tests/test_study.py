@@ -181,8 +181,7 @@ def test_a_serial_study_runs_a_pipeline_per_seed_and_resume_skips_the_finished(t
 @pytest.mark.filterwarnings("ignore:os.fork\\(\\) was called:RuntimeWarning")
 def test_a_study_on_a_local_ray_runs_each_seed_as_a_task(tmp_path, recipe):
     pytest.importorskip("ray")
-    config = yaml.safe_load(recipe.read_text())
-    recipe.write_text(yaml.safe_dump({**config, "workers": 1}))   # a seed asks for 1 CPU: both run at once
+    assert yaml.safe_load(recipe.read_text())["workers"] == 1   # a seed asks for 1 CPU: both run at once
     out = tmp_path / "study"
     assert main(["study", "--seeds", "4,5", "--out", str(out), "--recipe", str(recipe), "--executor", "ray",
                  *TINY]) == 0
