@@ -314,8 +314,8 @@ def test_a_config_extends_its_base_and_states_only_what_it_changes(tmp_path):
     assert (stage1.task.weights["velocity"], stage2.task.weights["velocity"]) == (0.4, 0.8)
     assert (stage1.task.weights["yaw_rate"], stage2.task.weights["yaw_rate"]) == (0.15, 0.6)
     assert stage1.task.gait_duty == stage2.task.gait_duty == 0.35   # the stance the gallop holds at speed
-    # 2e5 env steps for the other experts; the gallop's stage 2 runs 1.5e5, its speed budget-bound
-    # at 1e5 (docs/experiments.md), and its 73.5k updates stay under the pace's 117k
+    # 2e5 env steps for the other experts; the gallop's stage 2 runs 1.5e5 (its speed is
+    # budget-bound at 1e5), and its updates stay under the pace's
     assert stage1.train.steps + stage2.train.steps <= 250_000
     assert updates(stage1.train) + updates(stage2.train) < updates(run_config("pace", configs / "pace.yaml").train)
     for skill in ("bound", "trot"):   # pattern and speed, then the turn

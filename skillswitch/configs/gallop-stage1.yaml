@@ -9,10 +9,9 @@
 # both at Table 2's weights the gallop learned its pattern only in 400k steps; in one stage with
 # speed first (0.8) it ran fast and unclassified (docs/experiments.md, "Training speed").
 # A yaw-rate command in [-1, 1] rad/s (tracking weighted 0.15) lets the multi-skill stage steer it.
-# The transverse gallop at duty 0.35, not gaits.py's 0.4: at 2.2-2.5 m/s trained gallops keep each
-# foot down 0.20-0.34 of the stride, so against 0.4 the all-four match sat at 0.57-0.61 on five
-# training seeds; at 0.35, 0.66-0.73 on six of eight tuning seeds, 0.57 / 0.60 on two that settled
-# into a lopsided gallop (docs/experiments.md, "the gallop's contact match").
+# The transverse gallop at duty 0.35, not gaits.py's 0.4: at full speed the trained gallops keep
+# each foot down for less than 0.4 of the stride, so the all-four match against 0.4 stayed under
+# its bar (docs/experiments.md, "the gallop's contact match").
 skill: gallop
 train:
   steps: 100000

@@ -5,9 +5,8 @@
 # unasked (docs/experiments.md, "Training speed"), and at 0.3 the gallop did not steer (yaw rate
 # within +-0.06 rad/s at commands of +-1), so the composite could only run it straight past goals
 # off its heading; at 0.6 it steers over -0.55..+0.41 rad/s (docs/experiments.md, "Training speed").
-# Stage 2 runs 1.5e5 env steps: the curriculum still raises the speed ~0.1 m/s every 15k steps at
-# 1e5, where the duty-0.35 gallop ran 1.97-2.25 m/s on three tuning seeds; at 1.5e5, 2.30-2.55
-# on six of eight (docs/experiments.md, "the gallop's contact match").  73.5k updates in all.
+# Stage 2 runs 1.5e5 env steps: at 1e5 the speed curriculum was still raising the duty-0.35
+# gallop's speed, under 2 m/s on some seeds (docs/experiments.md, "the gallop's contact match").
 # Everything else is stage 1's (`extends`).
 extends: gallop-stage1.yaml
 train:

@@ -11,10 +11,9 @@ goal:
   # search still draw every goal from U(0, 15) m)
   near_goal_fraction: 0.2
   near_goal_distance_m: 2.0
-  # each fall costs 10, not multiskill.yaml's 3: on the same experts and seeds a fall cost of 3 fell
-  # in 14 of 300 episodes (11 falls within 2 s of a gait change), 10 in 8 (3), and reached 0.957 of
-  # the goals against 0.907; the mid and far bands' leads fell from 0.89 / 0.86 to 0.77 / 0.72
-  # (docs/experiments.md, "a from-scratch pipeline on training seed 3, with a fall cost of 10")
+  # each fall costs 10, not multiskill.yaml's 3: at 3 this composite fell more often, most of all
+  # just after a gait change (docs/experiments.md, "a from-scratch pipeline on training seed 3,
+  # with a fall cost of 10")
   fall_penalty: 10.0
 switch:
   # x1 at least 1 m, a near band of at least 0.5 m beyond the 0.5 m that counts as reached: the search
