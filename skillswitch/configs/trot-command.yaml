@@ -5,9 +5,9 @@
 # and turns at most 0.93 rad/s, so the composite laps a near goal abeam on a 0.9 m circle and never
 # reaches it; commanded to 0 m/s this one turns on the spot (docs/experiments.md, "near goals and
 # turning on the spot").  The new speed-command entry starts with zero weights.
-# Speed tracking weighted 0.34 instead of the trot's 0.17: at 0.17 the trot ran at 0.8 of its
-# command (0.57-0.64 m/s at 0.8) and held its pattern instead (docs/experiments.md, "the trot's
-# speed command").
+# Speed tracking weighted 0.34 instead of the trot's 0.17: at 0.17 the second stage kept the
+# pattern and ran short of its command, over the 0.2 m/s bar on some seeds (docs/experiments.md,
+# "the trot's speed command").
 extends: trot.yaml
 task:
   yaw_rate_command_range: [-2.0, 2.0]
