@@ -331,11 +331,9 @@ def test_a_config_extends_its_base_and_states_only_what_it_changes(tmp_path):
     assert commanded.task.speed_command_range == (0.0, 0.8) and commanded.task.yaw_rate_command_range == (-2.0, 2.0)
     assert commanded.train == stage2.train and commanded.sac == stage2.sac   # from trot-stage1.yaml, 1e5 steps
     # and speed tracking weighted twice the trot's, which held its pattern at 0.8 of the commanded speed
-    assert (stage2.task.weights["velocity"], commanded.task.weights["velocity"]) == (0.17, 0.34)
+    assert commanded.task.weights["velocity"] == 0.34
     assert dataclasses.replace(commanded.task, speed_command_range=None, yaw_rate_command_range=(-1.0, 1.0),
-                               weights=stage2.task.weights) == stage2.task
-    assert {k: v for k, v in commanded.task.weights.items() if k != "velocity"} == \
-        {k: v for k, v in stage2.task.weights.items() if k != "velocity"}
+                               weights={**commanded.task.weights, "velocity": 0.17}) == stage2.task
 
 
 def test_both_trainees_are_what_the_training_loop_takes(random_experts_dir, tmp_path):
