@@ -48,6 +48,18 @@ def test_bench_learner_ratio_is_ours_against_sb3():
     assert roofline["bf16_matmul_gflops"] > 1 and 0 < roofline["fraction_of_peak"] < 2
 
 
+def test_bench_composite_times_the_update_on_kept_expert_outputs_against_rerunning_the_experts():
+    from skillswitch.bench.learner import bench_composite
+
+    result = bench_composite(seconds=0.05, repeats=3, updates_per_call=2)
+    rounds = result["speedup_per_round"]
+    assert len(rounds) == 3 and result["speedup"] == sorted(rounds)[1] > 0
+    assert result["kept"]["updates_per_s"] > 0 and result["recomputed"]["updates_per_s"] > 0
+    # the shipped experts (5 x 256x256) at batch 128 on the obs and the next obs: ~0.2 of ~0.53 GFLOP
+    kept, recomputed = result["kept"]["gflop_per_update"], result["recomputed"]["gflop_per_update"]
+    assert 0.45 < recomputed < 0.6 and 0.15 < recomputed - kept < 0.25
+
+
 def test_unknown_task_is_one_error_line():
     out = run("bench", "env", "--task", "walk", "--seconds", "0.1")
     assert out.returncode == 2

@@ -17,6 +17,7 @@ from skillswitch.learn.executors import make_executor
 from skillswitch.learn.fitness import BranchAndTrainFitness, Candidate, RolloutFitness, goal_objectives
 from skillswitch.learn.switching import score_candidate
 from skillswitch.npzio import load_npz
+from skillswitch.policies.composite import unpack_expert_gaussians
 from skillswitch.policies.multiskill import load_multiskill
 from skillswitch.tasks.goal import COMPONENTS, EXPERTS, goal_config, relabel
 
@@ -210,7 +211,8 @@ def test_candidate_fitness_follows_its_thresholds_identically_in_a_worker_proces
     replay_task = trainee.task
     from skillswitch.learn.replay import ReplayBuffer
 
-    replay = ReplayBuffer(10_000, replay_task.obs_dim, replay_task.act_dim, trainee.component_names, trainee.extra_names)
+    replay = ReplayBuffer(10_000, replay_task.obs_dim, replay_task.act_dim, trainee.component_names, trainee.extra_names,
+                          trainee.extra_shapes)
     obs = replay_task.reset()
     rng = np.random.default_rng(0)
     for _ in range(60):
@@ -241,13 +243,21 @@ def test_an_observing_gating_trains_on_each_episodes_own_thresholds(tmp_path, ra
     config.write_text(yaml.safe_dump({**TINY, "goal": {**TINY["goal"], "observe_thresholds": True}}))
     run_config = multiskill_run_config(random_experts_dir, config)
     trainee = MultiSkillTrainee(run_config, tmp_path / "run")
-    assert trainee.extra_names == ("distance", "x1", "x2")
+    assert trainee.extra_names == ("distance", "x1", "x2", "actor_inputs", "next_actor_inputs")
     obs = trainee.task.reset()
     told = trainee.task.robot_thresholds
     assert told.shape == (2, 2) and np.all(told[:, 0] < told[:, 1]) and not np.allclose(told, (2.0, 5.0))
     np.testing.assert_allclose(obs[:, -2:], told / 15.0, rtol=1e-6)
-    comps, extras, _ = trainee.record(one_step(trainee, np.zeros((2, 12), np.float32)))
+    step = one_step(trainee, np.zeros((2, 12), np.float32))
+    comps, extras, _ = trainee.record(step)
     np.testing.assert_allclose(np.stack((extras["x1"], extras["x2"]), axis=1), told)
+    # the experts' Gaussians the update takes from the replay are the experts' own on each observation
+    for key, obs_key in (("actor_inputs", "obs"), ("next_actor_inputs", "next_obs")):
+        means, log_stds = unpack_expert_gaussians(extras[key], len(EXPERTS))
+        for k, name in enumerate(EXPERTS):
+            mean, log_std = trainee.experts[name].gaussian(getattr(step, obs_key)[:, trainee.expert_inputs[k]])
+            np.testing.assert_allclose(means[k], mean, rtol=1e-5, atol=1e-6)
+            np.testing.assert_allclose(log_stds[k], log_std, rtol=1e-5, atol=1e-6)
     columns = np.stack([comps[name] for name in COMPONENTS], axis=-1)
     batch = {"reward_components": columns, "distance": extras["distance"], "x1": extras["x1"], "x2": extras["x2"]}
     np.testing.assert_allclose(trainee.prepare_batches(batch)["reward"],

@@ -228,6 +228,29 @@ def test_replay_wraps_around_and_samples_stacked_batches(tmp_path):
         ReplayBuffer(4, 2, 1).sample(np.random.default_rng(0), 2)
 
 
+def test_replay_keeps_row_extras_of_their_declared_shape_through_a_checkpoint(tmp_path):
+    buffer = ReplayBuffer(4, 2, 1, extra_names=["distance", "actor_inputs"], extra_shapes={"actor_inputs": (3,)})
+    i = np.arange(6, dtype=np.float32)
+    rows = np.stack([i, 10 * i, 100 * i], 1)
+    buffer.add_batch(np.zeros((6, 2)), np.zeros((6, 1)), i, np.zeros((6, 2)), np.zeros(6), distance=i, actor_inputs=rows)
+    batch = buffer.sample(np.random.default_rng(0), batch_size=5, n_batches=2)
+    assert batch["actor_inputs"].shape == (2, 5, 3) and batch["distance"].shape == (2, 5)
+    np.testing.assert_array_equal(batch["actor_inputs"], batch["reward"][..., None] * [1, 10, 100])
+    np.savez(tmp_path / "replay.npz", **buffer.state_dict())
+    with np.load(tmp_path / "replay.npz") as data:
+        restored = ReplayBuffer(4, 2, 1, extra_names=["distance", "actor_inputs"], extra_shapes={"actor_inputs": (3,)})
+        restored.load_state_dict(dict(data))
+        np.testing.assert_array_equal(restored.state_dict()["actor_inputs"][:, 2], [200, 300, 400, 500])
+        with pytest.raises(SkillswitchError, match="layout"):   # the same names, another row shape
+            ReplayBuffer(4, 2, 1, extra_names=["distance", "actor_inputs"],
+                         extra_shapes={"actor_inputs": (2,)}).load_state_dict(dict(data))
+    with pytest.raises(SkillswitchError, match="actor_inputs.*shape"):
+        buffer.add_batch(np.zeros((1, 2)), np.zeros((1, 1)), np.zeros(1), np.zeros((1, 2)), np.zeros(1),
+                         distance=np.zeros(1), actor_inputs=np.zeros((1, 2)))
+    with pytest.raises(SkillswitchError, match="not among the extras"):
+        ReplayBuffer(4, 2, 1, extra_names=["distance"], extra_shapes={"actor_inputs": (3,)})
+
+
 @pytest.mark.parametrize("values, match", [
     ({"tau": 1.5}, r"SACConfig\.tau = 1\.5 is out of range; valid: a number in \(0, 1\]"),
     ({"gamma": 1.0}, r"SACConfig\.gamma = 1\.0 is out of range; valid: a number in \[0, 1\)"),

@@ -89,6 +89,27 @@ def test_updates_train_the_gating_only_and_leave_the_experts_bit_identical():
     assert float(m_other["actor_loss"]) != float(m_same["actor_loss"])
 
 
+def test_updates_on_the_experts_outputs_kept_per_transition_equal_updates_that_run_the_experts():
+    """The replay buffer keeps each transition's experts' Gaussians (`packed_expert_gaussians`); an
+    update given them must be the update that runs the experts itself, with fewer FLOPs."""
+    from skillswitch.bench.learner import update_flops
+    from skillswitch.policies.composite import packed_expert_gaussians
+
+    experts, batches = random_experts(), random_batches(3)
+    pack = lambda obs: packed_expert_gaussians(experts, obs.reshape(-1, OBS), expert_inputs()).reshape(K, B, -1)
+    kept = {**batches, "actor_inputs": pack(batches["obs"]), "next_actor_inputs": pack(batches["next_obs"])}
+    assert kept["actor_inputs"].shape == (K, B, 2 * len(EXPERTS) * ACT)
+    state = composite_state()
+    flops_recomputed, flops_kept = update_flops(state, batches), update_flops(state, kept)
+    ran, ran_metrics = sac.update_many(sac.copy_state(state), batches)
+    took, took_metrics = sac.update_many(sac.copy_state(state), kept)
+    for name in ran_metrics:
+        np.testing.assert_allclose(float(took_metrics[name]), float(ran_metrics[name]), rtol=1e-5, err_msg=name)
+    for x, y in zip(leaves(took.actor_params), leaves(ran.actor_params)):
+        np.testing.assert_allclose(x, y, rtol=1e-4, atol=1e-6)
+    assert flops_kept < 0.9 * flops_recomputed   # even these 16-wide experts cost a tenth of the update
+
+
 def numeric_log_density(u, obs, gating, experts):
     """log p(tanh(u)) in float64 without MCP's closed form nor the tanh identity.
 

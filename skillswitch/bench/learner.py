@@ -1,4 +1,6 @@
-"""SAC update throughput: ours (JAX) against Stable-Baselines3, on the trot task's sizes.
+"""SAC update throughput: ours (JAX) against Stable-Baselines3, on the trot task's sizes; and the
+composite's update with its experts' outputs taken from the replay buffer against running the
+experts on every sampled batch (`bench_composite`).
 
 All learners use 256x256 MLPs, batch 128 and a replay buffer pre-filled with
 random transitions. Their timing windows are interleaved over the repeats, so
@@ -50,7 +52,7 @@ def update_flops(state, batches) -> float:
     `update_many` counts its body once, so one update is what a compiled call reports)."""
     from skillswitch.learn import sac
 
-    cost = sac._update_many.lower(state, sac.Batch(*(batches[n] for n in sac.Batch._fields))).compile().cost_analysis()
+    cost = sac._update_many.lower(state, sac.Batch.of(batches)).compile().cost_analysis()
     return float((cost[0] if isinstance(cost, list) else cost)["flops"])
 
 
@@ -173,3 +175,72 @@ def bench_learner(seconds: float = 3.0, repeats: int = 3, updates_per_call: int 
                   act_dim=ACT_DIM, repeats=repeats, seconds_per_measurement=seconds, cpu_count=cores,
                   load_avg_1min=os.getloadavg()[0])
     return result
+
+
+def bench_composite(experts: str = "policies", seconds: float = 3.0, repeats: int = 3,
+                    updates_per_call: int = 50) -> dict:
+    """The composite's SAC updates/s (the gating network over the frozen experts in folder `experts`,
+    the installed multiskill-command recipe's networks and batch) in `repeats` interleaved rounds:
+    taking each transition's experts' Gaussians from the batch, as training does (the replay buffer
+    keeps them, `learn.multiskill`), against running the five experts on every sampled batch, as
+    acting does.  Both updates compute the same thing; reported are each one's rate and XLA's FLOPs,
+    and the median of the rounds' ratios."""
+    import tempfile
+
+    import jax
+
+    from skillswitch.config import recipe
+    from skillswitch.learn import sac
+    from skillswitch.learn.multiskill import MultiSkillTrainee, multiskill_run_config
+    from skillswitch.policies.composite import packed_expert_gaussians
+
+    config = multiskill_run_config(experts, recipe("multiskill-command"))
+    with tempfile.TemporaryDirectory() as out:
+        trainee = MultiSkillTrainee(config, out)
+    rng = np.random.default_rng(0)
+    start = trainee.task.reset()   # goal-task observations, jittered: the experts' inputs in their range
+    obs_dim, batch = trainee.task.obs_dim, config.sac.batch_size
+
+    def observations():
+        rows = start[rng.integers(0, len(start), (updates_per_call, batch))]
+        return (rows + rng.normal(0, 0.05, rows.shape)).astype(np.float32)
+
+    def kept(obs):
+        return packed_expert_gaussians(trainee.expert_weights, obs.reshape(-1, obs_dim),
+                                       trainee.expert_inputs).reshape(*obs.shape[:2], -1)
+
+    stacks = []
+    for _ in range(4):   # a few distinct stacks, already on the device, cycled through
+        obs, next_obs = observations(), observations()
+        stacks.append(jax.device_put({
+            "obs": obs, "next_obs": next_obs, "reward": rng.normal(size=obs.shape[:2]).astype(np.float32),
+            "action": rng.uniform(-1, 1, (*obs.shape[:2], trainee.task.act_dim)).astype(np.float32),
+            "terminated": np.zeros(obs.shape[:2], np.float32),
+            "actor_inputs": kept(obs), "next_actor_inputs": kept(next_obs)}))
+    recomputed = [{k: v for k, v in b.items() if k not in ("actor_inputs", "next_actor_inputs")} for b in stacks]
+    state = trainee.init_state(jax.random.PRNGKey(0))
+    flops = {"kept": update_flops(state, stacks[0]), "recomputed": update_flops(state, recomputed[0])}
+
+    def runner(batches: list[dict]) -> Callable[[], int]:
+        holder = {"state": sac.copy_state(state), "calls": 0}
+
+        def run_chunk() -> int:
+            holder["state"], metrics = sac.update_many(holder["state"], batches[holder["calls"] % len(batches)])
+            holder["calls"] += 1
+            jax.block_until_ready(metrics)
+            return updates_per_call
+        run_chunk()  # compile
+        return run_chunk
+
+    runners = {"kept": runner(stacks), "recomputed": runner(recomputed)}
+    rates: dict[str, list[float]] = {name: [] for name in runners}
+    for _ in range(repeats):
+        for name, run_chunk in runners.items():
+            rates[name].append(_rate(run_chunk, seconds))
+    median = statistics.median
+    return {"speedup": median(k / r for k, r in zip(rates["kept"], rates["recomputed"])),
+            "speedup_per_round": [k / r for k, r in zip(rates["kept"], rates["recomputed"])],
+            **{name: {"updates_per_s": median(rates[name]), "gflop_per_update": flops[name] / 1e9}
+               for name in runners},
+            "experts": str(experts), "batch_size": batch, "updates_per_call": updates_per_call, "repeats": repeats,
+            "seconds_per_measurement": seconds, "cpu_count": os.cpu_count() or 1, "load_avg_1min": os.getloadavg()[0]}

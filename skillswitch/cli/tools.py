@@ -32,8 +32,9 @@ def _cmd_info(args: argparse.Namespace) -> int:
 
 
 def add_bench(sub) -> None:
-    """`skillswitch bench env` and `bench learner`, and their options."""
-    bench = add_command(sub, "bench", "measure throughput (env: our env vs raw MuJoCo; learner: our SAC vs SB3)")
+    """`skillswitch bench env`, `bench learner` and `bench composite`, and their options."""
+    bench = add_command(sub, "bench", "measure throughput (env: our env vs raw MuJoCo; learner: our SAC vs SB3; "
+                        "composite: the composite's update with and without its experts' outputs kept)")
     what = subcommands(bench, "what", "WHAT")
     env = add_command(what, "env", "env steps per second of our env against raw MuJoCo's, at batch 1 and 8",
                       "Env steps per second of our env against raw MuJoCo stepping the same model, at batch 1 and 8, "
@@ -42,7 +43,15 @@ def add_bench(sub) -> None:
     learner = add_command(what, "learner", "SAC updates per second of our learner against Stable-Baselines3's",
                           "SAC updates per second of our JAX learner, at the shipped recipes' matmul dtype, against "
                           "Stable-Baselines3's on the same network.")
-    for parser in (env, learner):
+    composite = add_command(what, "composite", "the composite's SAC updates per second, its experts' outputs taken "
+                            "from the replay buffer against run on every batch",
+                            "SAC updates per second of the composite (the gating network over frozen experts, the "
+                            "multiskill-command recipe's networks and batch): with each transition's experts' Gaussians "
+                            "taken from the batch, as training does, against running the five experts on every sampled "
+                            "batch; the same update either way. With XLA's FLOPs per update.")
+    composite.add_argument("--experts", default="policies",
+                           help="folder holding recovery/, trot/, pace/, bound/, gallop/ (default: policies)")
+    for parser in (env, learner, composite):
         parser.add_argument("--seconds", type=number(0.0, lo_open=True), default=3.0,
                             help="time per measurement, seconds (default: 3)")
         parser.add_argument("--repeats", type=integer(1), default=3,
@@ -56,10 +65,14 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         from skillswitch.bench.env import bench_env
 
         result = bench_env(task=args.task, seconds=args.seconds, repeats=args.repeats)
-    else:
+    elif args.what == "learner":
         from skillswitch.bench.learner import bench_learner
 
         result = bench_learner(seconds=args.seconds, repeats=args.repeats)
+    else:
+        from skillswitch.bench.learner import bench_composite
+
+        result = bench_composite(experts=args.experts, seconds=args.seconds, repeats=args.repeats)
     return print_result(result, args.json)
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import flax.linen as nn
 import jax.numpy as jnp
 
-from skillswitch.policies.gaussian import numpy_actor_forward
+from skillswitch.policies.composite import expert_gaussians, unpack_expert_gaussians
 from skillswitch.policies.mcp import compose
 from skillswitch.tasks.goal import EXPERTS
 
@@ -23,15 +23,17 @@ class CompositeActor(nn.Module):
     gating_input: tuple[int, ...]        # the gating network's (`composite.gating_inputs`)
 
     @nn.compact
-    def __call__(self, obs, experts):
+    def __call__(self, obs, experts, packed_experts=None):
+        """`packed_experts`: the experts' Gaussians on `obs` already computed
+        (`policies.composite.packed_expert_gaussians`, as the replay buffer keeps them), else
+        the experts run here."""
         x = obs[..., jnp.asarray(self.gating_input)]
         for width in self.hidden:
             x = nn.relu(nn.Dense(width)(x))
         weights = nn.softmax(nn.Dense(len(EXPERTS))(x))
         self.sow("intermediates", "expert_weights", weights)
-        means, log_stds = [], []
-        for expert, idx in zip(experts, self.inputs):
-            mean, log_std = numpy_actor_forward(expert, obs[..., jnp.asarray(idx)], jnp)
-            means.append(mean)
-            log_stds.append(log_std)
-        return compose(jnp.stack(means), jnp.stack(log_stds), weights, self.weighting, jnp)
+        if packed_experts is None:
+            means, log_stds = expert_gaussians(experts, obs, jnp, self.inputs)
+        else:
+            means, log_stds = unpack_expert_gaussians(packed_experts, len(EXPERTS), jnp)
+        return compose(means, log_stds, weights, self.weighting, jnp)

@@ -91,6 +91,7 @@ class Trainee(Protocol):
     task: Any                          # a task core: obs_dim, act_dim, rng, reset(idx), step (tasks.runner)
     component_names: tuple[str, ...]   # the reward components the replay buffer keeps per transition
     extra_names: tuple[str, ...]       # further per-transition arrays (e.g. the distance to the goal)
+    extra_shapes: dict[str, tuple[int, ...]]   # the shape of each extra that is not a scalar
 
     def config_dict(self) -> dict:
         """The run config, as config.yaml holds it."""
@@ -195,7 +196,7 @@ class Learner:
         self.trainee, self.state = trainee, state
         self.rng = np.random.default_rng([tc.seed, 1])
         self.replay = ReplayBuffer(tc.replay_size, task.obs_dim, task.act_dim, component_names=trainee.component_names,
-                                   extra_names=trainee.extra_names)
+                                   extra_names=trainee.extra_names, extra_shapes=trainee.extra_shapes)
         self.acting_device = jax.devices()[-1]
         self.act_key = jax.device_put(jax.random.PRNGKey(tc.seed + 1_000_003), self.acting_device)
         self._acting_copy = sac.acting_copy

@@ -9,7 +9,10 @@ The same training loop as the single skills (`loop.training_epochs`) with a
     learns, the experts ride in the learner state as frozen data;
   - the replay buffer keeps each transition's reward components and distance to
     the goal, and every sampled batch is relabelled for the current thresholds
-    (older transitions were collected under older ones);
+    (older transitions were collected under older ones); it also keeps the frozen
+    experts' Gaussians on the observation and the next (`actor_inputs`,
+    `next_actor_inputs`), computed once per transition, which the update takes
+    instead of running the experts on every sampled batch;
   - every `switch.rl_iterations_per_generation` epochs one CMA-ES generation runs
     (`learn.switching`): each candidate is scored on the objective `switch.fitness`
     over E evaluation episodes, either of the current policy told its thresholds
@@ -37,7 +40,7 @@ from skillswitch.learn.fitness import BranchAndTrainFitness, RolloutFitness
 from skillswitch.learn.replay import named_components
 from skillswitch.learn.switching import HISTORY_FILE, SwitchSearch, SwitchSearchConfig
 from skillswitch.learn.train import TrainConfig, is_run_config, run_epochs, training_epochs
-from skillswitch.policies.composite import expert_inputs
+from skillswitch.policies.composite import expert_inputs, packed_expert_gaussians
 from skillswitch.policies.mcp import WEIGHTINGS
 from skillswitch.policies.multiskill import expert_clocks, expert_features, expert_hashes, load_experts
 from skillswitch.tasks.goal import COMPONENTS, EXPERTS, GoalConfig, GoalTask, goal_bearing, relabel
@@ -171,6 +174,10 @@ class MultiSkillTrainee:
         self._executor = None
         self.probe_rng = np.random.default_rng([config.train.seed, 2])  # observations the logged expert weights are taken on
         self.expert_inputs = expert_inputs(**config.goal.expert_features)
+        self.expert_weights = tuple(self.experts[name].weights for name in EXPERTS)
+        packed = (2 * len(EXPERTS) * self.task.act_dim,)
+        self.extra_names = (*self.extra_names, "actor_inputs", "next_actor_inputs")
+        self.extra_shapes = {"actor_inputs": packed, "next_actor_inputs": packed}
         self.explore_expert = np.full(config.train.num_envs, -1)   # the expert acting alone, -1: the composite
         self.explore_left = np.zeros(config.train.num_envs, dtype=np.int64)
         self.explored_steps = 0
@@ -195,8 +202,7 @@ class MultiSkillTrainee:
         actor = make_composite_actor(self.config.composite.gating_hidden, self.config.composite.weighting,
                                      expert_inputs(**g.expert_features),
                                      gating_inputs(**g.expert_features, observe_thresholds=g.observe_thresholds))
-        frozen = tuple(self.experts[name].weights for name in EXPERTS)
-        return sac.init(key, self.task.obs_dim, self.task.act_dim, self.sac, actor=actor, frozen=frozen)
+        return sac.init(key, self.task.obs_dim, self.task.act_dim, self.sac, actor=actor, frozen=self.expert_weights)
 
     def start_from_policy(self, state, source: str):
         """`state` with the gating network of the shipped composite in folder `source` (multiskill.json +
@@ -256,7 +262,10 @@ class MultiSkillTrainee:
         sums = {"goal/distance": float(distance.sum()), "goal/within_0.5m": float((distance < 0.5).sum()),
                 "goal/fallen": float(self.task.fallen(s).sum()),
                 "goal/forward_speed": float(s.lin_vel_heading[:, 0].sum())}
-        extras = {"distance": distance}
+        num = len(distance)
+        packed = packed_expert_gaussians(self.expert_weights, np.concatenate([step.obs, step.next_obs]),
+                                         self.expert_inputs)
+        extras = {"distance": distance, "actor_inputs": packed[:num], "next_actor_inputs": packed[num:]}
         if "x1" in self.extra_names:
             extras.update(x1=self.task.robot_thresholds[:, 0].copy(), x2=self.task.robot_thresholds[:, 1].copy())
         return step.info["components"], extras, sums
@@ -305,7 +314,8 @@ class MultiSkillTrainee:
             batches = replay.sample(np.random.default_rng(self.search.generation_seed()), self.sac.batch_size,
                                     c.candidate_updates)
             fitness = BranchAndTrainFitness(state, {k: batches[k] for k in ("obs", "action", "next_obs", "terminated",
-                                                                            "reward", "reward_components", "distance")},
+                                                                            "reward", "reward_components", "distance",
+                                                                            "actor_inputs", "next_actor_inputs")},
                                             COMPONENTS, self.config.goal, objective=c.fitness)
         if self._executor is None:  # kept for the run: workers keep their imports and compiled updates
             self._executor = make_executor(c.executor, **c.executor_options())

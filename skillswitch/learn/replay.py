@@ -4,8 +4,9 @@ Besides the SAC fields (obs, action, reward, next_obs, terminated) every
 transition stores its named reward components (one float32 row, columns in
 `component_names` order; `named_components` reads a sampled batch's back by
 name), so rewards can be recomputed later with other weights or thresholds
-(CMA-ES relabelling), and any number of named float32 scalar extras (e.g. the
-goal distance).
+(CMA-ES relabelling), and any number of named float32 extras: scalars (e.g. the
+goal distance) or fixed-shape rows (`extra_shapes`, e.g. the composite's experts'
+outputs).
 """
 
 from __future__ import annotations
@@ -24,7 +25,9 @@ class ReplayBuffer:
     """Fixed-capacity FIFO of transitions; the oldest are overwritten first."""
 
     def __init__(self, capacity: int, obs_dim: int, act_dim: int,
-                 component_names: Sequence[str] = (), extra_names: Sequence[str] = ()):
+                 component_names: Sequence[str] = (), extra_names: Sequence[str] = (),
+                 extra_shapes: Mapping[str, tuple[int, ...]] | None = None):
+        """`extra_shapes`: the per-transition shape of each extra that is not a scalar."""
         if not 1 <= capacity <= 10_000_000:
             raise SkillswitchError(f"replay capacity must be in [1, 1e7], got {capacity}")
         names = [*CORE_FIELDS, "reward_components", *extra_names]
@@ -37,11 +40,15 @@ class ReplayBuffer:
         self.act_dim = int(act_dim)
         self.component_names = tuple(component_names)
         self.extra_names = tuple(extra_names)
+        self.extra_shapes = {name: tuple(int(n) for n in shape) for name, shape in (extra_shapes or {}).items()}
+        if set(self.extra_shapes) - set(self.extra_names):
+            raise SkillswitchError(f"replay extra_shapes names {sorted(set(self.extra_shapes) - set(self.extra_names))}, "
+                                   f"which are not among the extras {list(self.extra_names)}")
         # np.zeros maps pages lazily: a 1e6 buffer costs memory only as it fills.
         self._shapes = {"obs": (obs_dim,), "action": (act_dim,), "reward": (),
                         "next_obs": (obs_dim,), "terminated": (),
                         "reward_components": (len(self.component_names),),
-                        **{name: () for name in self.extra_names}}
+                        **{name: self.extra_shapes.get(name, ()) for name in self.extra_names}}
         self._data = {name: np.zeros((self.capacity, *shape), np.float32)
                       for name, shape in self._shapes.items()}
         self._ptr = 0
@@ -58,7 +65,7 @@ class ReplayBuffer:
         `terminated` is true only for real episode ends, not time-limit
         truncations. `reward_components` maps each of `component_names` to
         shape (N,) and may be omitted only when the buffer has none; every
-        extra named at construction must be given, shape (N,).
+        extra named at construction must be given, shape (N, *its extra_shapes entry).
         """
         if set(extras) != set(self.extra_names):
             raise SkillswitchError(
@@ -146,7 +153,8 @@ class ReplayBuffer:
     def _layout(self) -> dict:
         return {"obs_dim": self.obs_dim, "act_dim": self.act_dim,
                 "component_names": list(self.component_names),
-                "extra_names": list(self.extra_names)}
+                "extra_names": list(self.extra_names),
+                **({"extra_shapes": {k: list(v) for k, v in self.extra_shapes.items()}} if self.extra_shapes else {})}
 
 
 def named_components(columns: np.ndarray, names: Sequence[str]) -> dict[str, np.ndarray]:

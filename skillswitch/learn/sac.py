@@ -23,7 +23,11 @@ pre-tanh (mean, log_std), e.g. the multi-skill composite of
 `skillswitch.policies.composite.make_composite_actor`. `frozen` (e.g. the five
 expert networks) is a pytree of arrays that rides in the state as data: saved,
 copied and passed into the jitted update with it, but never differentiated nor
-given optimizer state (so neither Adam nor weight decay touches it).
+given optimizer state (so neither Adam nor weight decay touches it).  A batch
+may carry `actor_inputs` / `next_actor_inputs`: per-transition arrays the actor
+takes as a third argument, `actor.apply(params, obs, frozen, inputs)` (the
+composite's experts' outputs, computed once per transition instead of on every
+sampled batch); acting passes none.
 """
 
 from __future__ import annotations
@@ -82,14 +86,24 @@ class Batch(NamedTuple):
     reward: jax.Array
     next_obs: jax.Array
     terminated: jax.Array
+    # what the actor takes besides obs / next_obs, precomputed per transition (the module docstring)
+    actor_inputs: jax.Array | None = None
+    next_actor_inputs: jax.Array | None = None
+
+    @classmethod
+    def of(cls, batches: Mapping[str, Any]) -> "Batch":
+        """The fields of `batches` (a dict of arrays, `ReplayBuffer.sample`'s); the optional ones may be absent."""
+        return cls(*(batches[name] if name not in cls._field_defaults else batches.get(name) for name in cls._fields))
 
 
-def _apply_actor(actor: nn.Module, params: Any, frozen: Any, obs: jax.Array,
+def _apply_actor(actor: nn.Module, params: Any, frozen: Any, obs: jax.Array, inputs: jax.Array | None = None,
                  **kwargs: Any) -> Any:
-    """`actor.apply(params, obs[, frozen])`: the frozen pytree is an argument, never differentiated."""
+    """`actor.apply(params, obs[, frozen[, inputs]])`: the frozen pytree is an argument, never differentiated."""
     if frozen is None:
         return actor.apply(params, obs, **kwargs)
-    return actor.apply(params, obs, jax.lax.stop_gradient(frozen), **kwargs)
+    if inputs is None:
+        return actor.apply(params, obs, jax.lax.stop_gradient(frozen), **kwargs)
+    return actor.apply(params, obs, jax.lax.stop_gradient(frozen), inputs, **kwargs)
 
 
 def optimizers(config: SACConfig) -> tuple[optax.GradientTransformation, ...]:
@@ -121,12 +135,12 @@ def squashed_gaussian_log_prob(u: jax.Array, mean: jax.Array, log_std: jax.Array
 
 
 def _sample_action(actor: nn.Module, params: Any, frozen: Any, obs: jax.Array,
-                   key: jax.Array) -> tuple[jax.Array, jax.Array]:
+                   key: jax.Array, inputs: jax.Array | None = None) -> tuple[jax.Array, jax.Array]:
     """A reparameterised squashed-Gaussian action and its log-probability.
 
     `u = mean + std * eps` with `eps = normal(key, mean.shape)`, action `tanh(u)`.
     """
-    mean, log_std = _apply_actor(actor, params, frozen, obs)
+    mean, log_std = _apply_actor(actor, params, frozen, obs, inputs)
     u = mean + jnp.exp(log_std) * jax.random.normal(key, mean.shape, mean.dtype)
     return jnp.tanh(u), squashed_gaussian_log_prob(u, mean, log_std)
 
@@ -232,7 +246,8 @@ def _critic_step(state: SACState, batch: Batch, key: jax.Array) -> tuple[Any, An
     (critic params, critic optimizer state, loss, Q of the batch)."""
     config, critic = state.config, twin_critic(state.config)
     _, critic_tx, _ = optimizers(config)
-    next_action, next_logp = _sample_action(state.actor, state.actor_params, state.frozen, batch.next_obs, key)
+    next_action, next_logp = _sample_action(state.actor, state.actor_params, state.frozen, batch.next_obs, key,
+                                            batch.next_actor_inputs)
     next_q = critic.apply(state.target_critic_params, batch.next_obs, next_action)
     discount = config.gamma * (1.0 - batch.terminated)
     target = jax.lax.stop_gradient(
@@ -248,14 +263,15 @@ def _critic_step(state: SACState, batch: Batch, key: jax.Array) -> tuple[Any, An
     return {"params": optax.apply_updates(params, updates)}, opt_state, loss, q
 
 
-def _actor_and_temperature_step(state: SACState, critic_params: Any, obs: jax.Array, key: jax.Array) -> tuple:
+def _actor_and_temperature_step(state: SACState, critic_params: Any, obs: jax.Array, key: jax.Array,
+                                inputs: jax.Array | None = None) -> tuple:
     """The actor's step against `critic_params` and the temperature's towards the target entropy:
     (actor params, actor optimizer state, log alpha, alpha optimizer state, actor loss, entropy)."""
     actor_tx, _, alpha_tx = optimizers(state.config)
     critic, alpha = twin_critic(state.config), jnp.exp(state.log_alpha)
 
     def actor_loss(params):
-        action, logp = _sample_action(state.actor, params, state.frozen, obs, key)
+        action, logp = _sample_action(state.actor, params, state.frozen, obs, key, inputs)
         q_pi = jnp.min(critic.apply(critic_params, obs, action), axis=0)
         return jnp.mean(alpha * logp - q_pi), logp
 
@@ -276,7 +292,7 @@ def _update(state: SACState, batch: Batch) -> tuple[SACState, dict[str, jax.Arra
     critic_params, critic_opt_state, critic_loss, q = _critic_step(state, batch, k_next)
 
     def actor_step(_):
-        return _actor_and_temperature_step(state, critic_params, batch.obs, k_pi)
+        return _actor_and_temperature_step(state, critic_params, batch.obs, k_pi, batch.actor_inputs)
 
     def unchanged(_):   # NaN metrics: update_many averages the steps that did update
         nan = jnp.full((), jnp.nan, jnp.float32)
@@ -307,9 +323,10 @@ def update_many(state: SACState, batches: Mapping[str, Any]) -> tuple[SACState, 
     """Run K SAC updates in one jitted call, one per leading-axis slice of `batches`.
 
     `batches` maps obs (K, B, obs_dim), action (K, B, act_dim), reward (K, B),
-    next_obs (K, B, obs_dim) and terminated (K, B) to float32 arrays; other keys
-    (e.g. reward components from the replay buffer) are ignored. Returns the new
+    next_obs (K, B, obs_dim) and terminated (K, B) to float32 arrays, and optionally
+    actor_inputs / next_actor_inputs (K, B, ...); other keys (e.g. reward components
+    from the replay buffer) are ignored. Returns the new
     state and the metrics averaged over the K updates. `state` is donated and must
     not be used afterwards.
     """
-    return _update_many(state, Batch(*(batches[name] for name in Batch._fields)))
+    return _update_many(state, Batch.of(batches))

@@ -106,6 +106,7 @@ class SkillTrainee:
 
     component_names = TERM_NAMES
     extra_names: tuple[str, ...] = ()
+    extra_shapes: dict[str, tuple[int, ...]] = {}
 
     def __init__(self, config: RunConfig):
         from skillswitch.tasks.sensors import training_task

@@ -70,15 +70,35 @@ def composite_gaussian(gating: Mapping[str, np.ndarray], experts: Sequence[Mappi
     return (*compose_experts(experts, obs, weights, weighting, xp, inputs), weights)
 
 
-def compose_experts(experts: Sequence[Mapping[str, np.ndarray]], obs, weights, weighting: str = "product", xp=np,
-                    inputs: tuple[tuple[int, ...], ...] | None = None):
-    """(mean, log_std) of the experts, each on its slice of goal-task `obs`, composed with `weights` (..., 5)."""
+def expert_gaussians(experts: Sequence[Mapping[str, np.ndarray]], obs, xp=np,
+                     inputs: tuple[tuple[int, ...], ...] | None = None):
+    """(means, log_stds), each (E, ..., A): every expert on its slice of goal-task `obs`."""
     means, log_stds = [], []
     for expert, idx in zip(experts, inputs or expert_inputs()):
         mean, log_std = numpy_actor_forward(expert, obs[..., np.asarray(idx)], xp)
         means.append(mean)
         log_stds.append(log_std)
-    return compose(xp.stack(means), xp.stack(log_stds), weights, weighting, xp)
+    return xp.stack(means), xp.stack(log_stds)
+
+
+def packed_expert_gaussians(experts: Sequence[Mapping[str, np.ndarray]], obs, inputs: tuple[tuple[int, ...], ...]):
+    """`expert_gaussians` of (N, obs_dim) `obs` as one (N, 2 * E * A) float32 row per observation
+    (means, then log-stds, expert by expert): what the composite's replay buffer keeps so that the
+    learner need not run the frozen experts again on every sampled batch (`unpack_expert_gaussians`)."""
+    packed = np.stack(expert_gaussians(experts, obs, np, inputs))   # (2, E, N, A)
+    return np.ascontiguousarray(np.moveaxis(packed, 2, 0).reshape(len(obs), -1), dtype=np.float32)
+
+
+def unpack_expert_gaussians(packed, num_experts: int, xp=np):
+    """(means, log_stds), each (E, ..., A), from `packed_expert_gaussians`' rows (..., 2 * E * A)."""
+    split = packed.reshape(*packed.shape[:-1], 2, num_experts, -1)
+    return xp.moveaxis(split[..., 0, :, :], -2, 0), xp.moveaxis(split[..., 1, :, :], -2, 0)
+
+
+def compose_experts(experts: Sequence[Mapping[str, np.ndarray]], obs, weights, weighting: str = "product", xp=np,
+                    inputs: tuple[tuple[int, ...], ...] | None = None):
+    """(mean, log_std) of the experts, each on its slice of goal-task `obs`, composed with `weights` (..., 5)."""
+    return compose(*expert_gaussians(experts, obs, xp, inputs), weights, weighting, xp)
 
 
 def make_composite_actor(hidden: tuple[int, ...] = (256, 256), weighting: str = "product",
