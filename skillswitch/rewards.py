@@ -63,6 +63,7 @@ class TermReferences(NamedTuple):
     # the fields that change every step (`at_step`)
     action: np.ndarray             # (N, 12) the action of this step
     previous_action: np.ndarray    # (N, 12) the action of the step before
+    action_before_previous: np.ndarray   # (N, 12) the action two steps before
     desired_contact: np.ndarray    # (N, 4) bool: the gait pattern's feet down
     # the task's
     nominal_feet_base: np.ndarray  # (4, 3) the feet in the base frame in the nominal pose
@@ -80,9 +81,9 @@ class TermReferences(NamedTuple):
     track_contact: bool            # false (recovery): no contact pattern, the reference-contact term is 0
     per_foot_contact: bool         # reference contact as the fraction of matching feet, not all four
 
-    def at_step(self, action, previous_action, desired_contact) -> TermReferences:
-        """These references with this step's action, the one before it and the contact pattern."""
-        return self._make((action, previous_action, desired_contact) + self[3:])
+    def at_step(self, action, previous_action, action_before_previous, desired_contact) -> TermReferences:
+        """These references with this step's action, the two before it and the contact pattern."""
+        return self._make((action, previous_action, action_before_previous, desired_contact) + self[4:])
 
 
 def term_references(num: int, **given) -> TermReferences:
@@ -95,6 +96,7 @@ def term_references(num: int, **given) -> TermReferences:
                                f"valid: {', '.join(TermReferences._fields)}")
     still = TermReferences(
         action=np.zeros((num, NUM_JOINTS)), previous_action=np.zeros((num, NUM_JOINTS)),
+        action_before_previous=np.zeros((num, NUM_JOINTS)),
         desired_contact=np.zeros((num, 4), dtype=bool), nominal_feet_base=np.zeros((4, 3)),
         target_velocity=np.zeros((num, 3)), yaw_rate_target=np.zeros(num), height_target=math.nan, swing_height=math.nan,
         speed_cap=math.nan, velocity_alpha=ALPHA_VELOCITY, foot_placement_alpha=ALPHA_FOOT_PLACEMENT,
@@ -333,6 +335,24 @@ def action_rate(s, r):
     """Not in Table 2 (weight 0 there): phi(a_t, a_{t-1}), how little the policy's action changed
     since the last step; smooth actions, against 25 Hz contact chatter."""
     return _rbf(_squared_distance(r.action, r.previous_action), ALPHA_ACTION_RATE)
+
+
+@reward_term
+def action_acceleration(s, r):
+    """Not in Table 2: phi(a_t - 2 a_{t-1} + a_{t-2}, 0), how little the action's change changed.  Against
+    control-rate chatter (an action flipping sign every step) with less cost to a stride than the
+    action rate's: chatter's second difference is 4x its amplitude (first: 2x), a 0.4 s stride's
+    (2 pi dt / 0.4 s)^2 = 0.37x (first: 0.61x), so per squared unit charged to chatter a stride
+    pays ~10x less, and standing still saves the policy less."""
+    action, previous, before = r.action, r.previous_action, r.action_before_previous
+    error = np.empty(action.shape[0])
+    for i in range(action.shape[0]):
+        total = 0.0
+        for j in range(action.shape[1]):
+            d = action[i, j] - 2.0 * previous[i, j] + before[i, j]
+            total += d * d
+        error[i] = total
+    return _rbf(error, ALPHA_ACTION_RATE)
 
 
 TERM_NAMES = tuple(TERMS)   # Table 2's columns

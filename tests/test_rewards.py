@@ -148,12 +148,13 @@ def test_reference_contact():
 
 
 def test_weight_rows_are_table_2():
-    """By name, every term in each row; the action rate (not in Table 2) weighs 0."""
+    """By name, every term in each row; the action rate and acceleration (not in Table 2) weigh 0."""
     row = lambda weights: [weights[name] for name in ("orientation", "height", "velocity", "torque", "joint_velocity",
                                                       "body_contact", "foot_contact", "foot_placement", "swing_stance",
-                                                      "yaw_rate", "reference_contact", "action_rate")]
-    assert row(R.RECOVERY_WEIGHTS) == [0.189, 0.189, 0.114, 0.076, 0.076, 0.083, 0.083, 0.189, 0, 0, 0, 0]
-    assert row(R.GAIT_WEIGHTS) == [0.068, 0.068, 0.170, 0.017, 0.017, 0.048, 0, 0.034, 0.034, 0.068, 0.476, 0]
+                                                      "yaw_rate", "reference_contact", "action_rate",
+                                                      "action_acceleration")]
+    assert row(R.RECOVERY_WEIGHTS) == [0.189, 0.189, 0.114, 0.076, 0.076, 0.083, 0.083, 0.189, 0, 0, 0, 0, 0]
+    assert row(R.GAIT_WEIGHTS) == [0.068, 0.068, 0.170, 0.017, 0.017, 0.048, 0, 0.034, 0.034, 0.068, 0.476, 0, 0]
     assert tuple(R.GAIT_WEIGHTS) == tuple(R.RECOVERY_WEIGHTS) == R.TERM_NAMES == tuple(R.TERMS)
     with pytest.raises(SkillswitchError, match="unknown reward term.*'heigth'"):
         R.weights_by_name(heigth=1.0)
@@ -207,6 +208,7 @@ def closed_form_terms(s: RobotState, r: R.TermReferences) -> dict[str, np.ndarra
         "reference_contact": (0.0 * matched if not r.track_contact else matched if r.per_foot_contact
                               else (matched == 1.0).astype(float)),
         "action_rate": phi(sq(r.action - r.previous_action), -1.0),
+        "action_acceleration": phi(sq(r.action - 2.0 * r.previous_action + r.action_before_previous), -1.0),
     }
 
 
@@ -219,6 +221,7 @@ def assert_terms_match(table_by_name: dict, s: RobotState, r: R.TermReferences, 
 def test_every_variant_of_the_term_table_is_the_closed_form_of_each_term():
     s, rng = random_state(), np.random.default_rng(1)
     gait = references(3, action=rng.uniform(-1, 1, (3, 12)), previous_action=rng.uniform(-1, 1, (3, 12)),
+                      action_before_previous=rng.uniform(-1, 1, (3, 12)),
                       desired_contact=rng.uniform(size=(3, 4)) > 0.5, target_velocity=np.array([[0.8, 0, 0], [0.0, 0, 0], [0.4, 0, 0]]),
                       yaw_rate_target=rng.normal(size=3), velocity_alpha=-5.0, track_contact=True)
     variants = {"gait": gait, "per foot": gait._replace(per_foot_contact=True),

@@ -224,6 +224,25 @@ def test_action_rate_term_scores_how_much_the_action_changed():
     assert action_rate(task.sim.state, task.term_references(same)).shape == (2,)
 
 
+def test_action_acceleration_term_charges_chatter_and_spares_a_steady_change():
+    """phi of the action's second difference: 1 for an action changing at a steady rate, e^(-12 * 4^2 a^2)
+    for one flipping sign each step; an episode starts from two nominal-pose actions."""
+    assert GAIT_WEIGHTS["action_acceleration"] == 0.0
+    task = SkillTask(task_config("pace", weights={"action_acceleration": 0.1}), num=2, seed=0)
+    task.reset()
+    terms = lambda a: task.step(np.full((2, 12), a, np.float32))[4]["reward_terms"]
+    assert terms(0.1)["action_acceleration"] == pytest.approx(np.exp(-12 * 0.1 ** 2))   # 0.1 - 0 + 0
+    ramp = terms(0.2)   # 0.2 - 2 * 0.1 + 0: a steady change costs nothing, the action rate charges it
+    assert ramp["action_acceleration"] == pytest.approx(1.0) and ramp["action_rate"] == pytest.approx(np.exp(-12 * 0.01))
+    assert terms(-0.2)["action_acceleration"] == pytest.approx(np.exp(-12 * 0.5 ** 2))   # -0.2 - 2 * 0.2 + 0.1
+    chatter = terms(0.2)   # 0.2 - 2 * (-0.2) + 0.2: flipping sign, 4x the amplitude (the action rate sees 2x)
+    assert chatter["action_acceleration"] == pytest.approx(np.exp(-12 * 0.8 ** 2))
+    assert chatter["action_rate"] == pytest.approx(np.exp(-12 * 0.4 ** 2))
+    task.reset([0])   # robot 0 starts again from the nominal pose's action, robot 1 goes on
+    first = terms(0.2)["action_acceleration"]
+    assert first[0] == pytest.approx(np.exp(-12 * 0.2 ** 2)) and first[1] == pytest.approx(np.exp(-12 * 0.4 ** 2))
+
+
 def test_previous_action_is_observed_last_when_asked():
     task = SkillTask(task_config("pace", yaw_rate_command_range=(0.5, 0.5), observe_previous_action=True), num=2, seed=0)
     obs = task.reset()

@@ -192,7 +192,6 @@ def bench_composite(experts: str = "policies", seconds: float = 3.0, repeats: in
     from skillswitch.config import recipe
     from skillswitch.learn import sac
     from skillswitch.learn.multiskill import MultiSkillTrainee, multiskill_run_config
-    from skillswitch.policies.composite import packed_expert_gaussians
 
     config = multiskill_run_config(experts, recipe("multiskill-command"))
     with tempfile.TemporaryDirectory() as out:
@@ -206,8 +205,7 @@ def bench_composite(experts: str = "policies", seconds: float = 3.0, repeats: in
         return (rows + rng.normal(0, 0.05, rows.shape)).astype(np.float32)
 
     def kept(obs):
-        return packed_expert_gaussians(trainee.expert_weights, obs.reshape(-1, obs_dim),
-                                       trainee.expert_inputs).reshape(*obs.shape[:2], -1)
+        return np.asarray(trainee.pack_experts(obs.reshape(-1, obs_dim))).reshape(*obs.shape[:2], -1)
 
     stacks = []
     for _ in range(4):   # a few distinct stacks, already on the device, cycled through

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -175,6 +176,7 @@ class MultiSkillTrainee:
         self.probe_rng = np.random.default_rng([config.train.seed, 2])  # observations the logged expert weights are taken on
         self.expert_inputs = expert_inputs(**config.goal.expert_features)
         self.expert_weights = tuple(self.experts[name].weights for name in EXPERTS)
+        self._pack_experts = None   # jitted on first use: `record`
         packed = (2 * len(EXPERTS) * self.task.act_dim,)
         self.extra_names = (*self.extra_names, "actor_inputs", "next_actor_inputs")
         self.extra_shapes = {"actor_inputs": packed, "next_actor_inputs": packed}
@@ -263,12 +265,24 @@ class MultiSkillTrainee:
                 "goal/fallen": float(self.task.fallen(s).sum()),
                 "goal/forward_speed": float(s.lin_vel_heading[:, 0].sum())}
         num = len(distance)
-        packed = packed_expert_gaussians(self.expert_weights, np.concatenate([step.obs, step.next_obs]),
-                                         self.expert_inputs)
+        packed = np.asarray(self.pack_experts(np.concatenate([step.obs, step.next_obs]).astype(np.float32)))
         extras = {"distance": distance, "actor_inputs": packed[:num], "next_actor_inputs": packed[num:]}
         if "x1" in self.extra_names:
             extras.update(x1=self.task.robot_thresholds[:, 0].copy(), x2=self.task.robot_thresholds[:, 1].copy())
         return step.info["components"], extras, sums
+
+    def pack_experts(self, obs: np.ndarray):
+        """The experts' `packed_expert_gaussians` on (N, obs_dim) `obs`, jitted on the acting device:
+        numpy's fifteen small products cost a step ~5x as much (docs/design.md, "Training throughput")."""
+        if self._pack_experts is None:
+            import jax
+            import jax.numpy as jnp
+
+            device = jax.devices()[-1]   # the acting device (`loop.Learner`): the update runs on the first
+            weights = jax.device_put(self.expert_weights, device)
+            packed = jax.jit(partial(packed_expert_gaussians, inputs=self.expert_inputs, xp=jnp))
+            self._pack_experts = lambda rows: packed(weights, jax.device_put(rows, device))
+        return self._pack_experts(obs)
 
     def prepare_batches(self, batches: dict) -> dict:
         """Rewards relabelled for the thresholds training uses now, or, for a gating network that

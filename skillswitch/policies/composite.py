@@ -81,12 +81,13 @@ def expert_gaussians(experts: Sequence[Mapping[str, np.ndarray]], obs, xp=np,
     return xp.stack(means), xp.stack(log_stds)
 
 
-def packed_expert_gaussians(experts: Sequence[Mapping[str, np.ndarray]], obs, inputs: tuple[tuple[int, ...], ...]):
-    """`expert_gaussians` of (N, obs_dim) `obs` as one (N, 2 * E * A) float32 row per observation
-    (means, then log-stds, expert by expert): what the composite's replay buffer keeps so that the
-    learner need not run the frozen experts again on every sampled batch (`unpack_expert_gaussians`)."""
-    packed = np.stack(expert_gaussians(experts, obs, np, inputs))   # (2, E, N, A)
-    return np.ascontiguousarray(np.moveaxis(packed, 2, 0).reshape(len(obs), -1), dtype=np.float32)
+def packed_expert_gaussians(experts: Sequence[Mapping[str, np.ndarray]], obs, inputs: tuple[tuple[int, ...], ...],
+                            xp=np):
+    """`expert_gaussians` of (N, obs_dim) `obs` as one (N, 2 * E * A) row per observation (means, then
+    log-stds, expert by expert): what the composite's replay buffer keeps so that the learner need
+    not run the frozen experts again on every sampled batch (`unpack_expert_gaussians`)."""
+    packed = xp.stack(expert_gaussians(experts, obs, xp, inputs))   # (2, E, N, A)
+    return xp.moveaxis(packed, 2, 0).reshape(obs.shape[0], -1)
 
 
 def unpack_expert_gaussians(packed, num_experts: int, xp=np):

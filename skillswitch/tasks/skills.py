@@ -102,6 +102,7 @@ class SkillTask:
         self.yaw_rate_command = np.zeros(self.num) if config.yaw_rate_command_range is not None else None
         self.act_dim = NUM_JOINTS
         self.previous_action = np.zeros((self.num, self.act_dim))
+        self.action_before_previous = np.zeros((self.num, self.act_dim))
         self.layout = skill_layout(self.pattern is not None, self.yaw_rate_command is not None,
                                    config.observe_previous_action, config.speed_command_range is not None)
         self.obs_dim = self.layout.dim
@@ -134,7 +135,8 @@ class SkillTask:
         self.target_velocity = None if speed is None else np.tile([speed, 0.0, 0.0], (self.num, 1))
         gait = self.pattern is not None
         self.references = rewards.TermReferences(
-            action=self.previous_action, previous_action=self.previous_action, desired_contact=self.desired_contact,
+            action=self.previous_action, previous_action=self.previous_action,
+            action_before_previous=self.action_before_previous, desired_contact=self.desired_contact,
             nominal_feet_base=self.nominal_feet_base,
             # read only while tracking a speed: zeros while maximizing it
             target_velocity=np.zeros((self.num, 3)) if self.target_velocity is None else self.target_velocity,
@@ -171,6 +173,7 @@ class SkillTask:
             self.desired_contact[idx] = self.pattern.desired_contact(self.clock.phase[idx])
         self.steps[idx] = 0
         self.previous_action[idx] = 0.0  # the nominal pose's action
+        self.action_before_previous[idx] = 0.0
         if self.pushes is not None:
             self.pushes.reset(idx)
         if self.yaw_rate_command is not None:
@@ -195,7 +198,7 @@ class SkillTask:
 
     def term_references(self, actions: np.ndarray) -> rewards.TermReferences:
         """What this task's terms compare the state after `actions` with: its Table 1 variants and references."""
-        return self.references.at_step(actions, self.previous_action, self.desired_contact)
+        return self.references.at_step(actions, self.previous_action, self.action_before_previous, self.desired_contact)
 
     def fallen(self, s: RobotState) -> np.ndarray:
         return is_fallen(s, self.cos_fall_tilt)
@@ -212,6 +215,7 @@ class SkillTask:
         s = self.sim.step(joint_targets(actions, self.action_scale, self.num))
         truncated = count_step(self.steps, self.config.episode_steps)
         table = self.term_table(s, actions)
+        self.action_before_previous = self.previous_action
         self.previous_action = np.array(actions, dtype=float)
         info = {"reward_terms": dict(zip(rewards.TERM_NAMES, table))}
         if self.clock is not None:
