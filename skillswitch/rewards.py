@@ -7,7 +7,8 @@ robots' state s (a `RobotState`, or its `TermState` fields) and the task's
 is the order of registration.  Continuous terms
 use the RBF kernel phi(x, xhat, alpha) = exp(alpha * |xhat - x|^2) with Table
 1's (negative) alpha: 1 at the reference, falling off with the squared error
-summed over the quantity's components.  A task evaluates the terms it names in
+summed over the quantity's components (the action acceleration, not in the
+paper, is a penalty instead: see its text).  A task evaluates the terms it names in
 one compiled call of those same functions (`term_table`); a test calls each
 one by name.  Table 2's rows are weights by term name (`weights_by_name`).
 """
@@ -339,20 +340,21 @@ def action_rate(s, r):
 
 @reward_term
 def action_acceleration(s, r):
-    """Not in Table 2: phi(a_t - 2 a_{t-1} + a_{t-2}, 0), how little the action's change changed.  Against
-    control-rate chatter (an action flipping sign every step) with less cost to a stride than the
-    action rate's: chatter's second difference is 4x its amplitude (first: 2x), a 0.4 s stride's
-    (2 pi dt / 0.4 s)^2 = 0.37x (first: 0.61x), so per squared unit charged to chatter a stride
-    pays ~10x less, and standing still saves the policy less."""
+    """Not in Table 2, and not a kernel: -|a_t - 2 a_{t-1} + a_{t-2}|^2, a penalty on how much the
+    action's change changed (<= 0; its weight charges it).  Against control-rate chatter: an
+    action flipping sign every step has a second difference of 4x its amplitude, a 0.4 s stride's
+    (2 pi dt / 0.4 s)^2 = 0.39x, so a stride pays ~100x less than chatter, and a steady change
+    nothing.  A kernel exp(-alpha |.|^2) has no gradient once the actions chatter
+    (docs/experiments.md): the penalty keeps one everywhere."""
     action, previous, before = r.action, r.previous_action, r.action_before_previous
-    error = np.empty(action.shape[0])
+    out = np.empty(action.shape[0])
     for i in range(action.shape[0]):
         total = 0.0
         for j in range(action.shape[1]):
             d = action[i, j] - 2.0 * previous[i, j] + before[i, j]
             total += d * d
-        error[i] = total
-    return _rbf(error, ALPHA_ACTION_RATE)
+        out[i] = -total
+    return out
 
 
 TERM_NAMES = tuple(TERMS)   # Table 2's columns

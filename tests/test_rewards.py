@@ -208,7 +208,7 @@ def closed_form_terms(s: RobotState, r: R.TermReferences) -> dict[str, np.ndarra
         "reference_contact": (0.0 * matched if not r.track_contact else matched if r.per_foot_contact
                               else (matched == 1.0).astype(float)),
         "action_rate": phi(sq(r.action - r.previous_action), -1.0),
-        "action_acceleration": phi(sq(r.action - 2.0 * r.previous_action + r.action_before_previous), -1.0),
+        "action_acceleration": -sq(r.action - 2.0 * r.previous_action + r.action_before_previous),
     }
 
 

@@ -34,7 +34,8 @@ def test_random_rollout_of_250_steps_has_no_nans(name):
         terms = info["reward_terms"]
         assert set(terms) == set(TERM_NAMES) and np.all(np.isfinite(obs)) and np.isfinite(reward)
         assert reward == pytest.approx(sum(w * terms[name] for name, w in env.config.weights.items()))
-        assert all(0 <= v <= (np.inf if name == "velocity" else 1.0) for name, v in terms.items())
+        bounds = {"velocity": (0.0, np.inf), "action_acceleration": (-np.inf, 0.0)}   # the gallop's v^2, a penalty
+        assert all(bounds.get(name, (0.0, 1.0))[0] <= v <= bounds.get(name, (0.0, 1.0))[1] for name, v in terms.items())
         if terminated or truncated:
             obs, _ = env.reset()
 
@@ -225,22 +226,23 @@ def test_action_rate_term_scores_how_much_the_action_changed():
 
 
 def test_action_acceleration_term_charges_chatter_and_spares_a_steady_change():
-    """phi of the action's second difference: 1 for an action changing at a steady rate, e^(-12 * 4^2 a^2)
-    for one flipping sign each step; an episode starts from two nominal-pose actions."""
+    """-|a_t - 2 a_{t-1} + a_{t-2}|^2: 0 for an action changing at a steady rate, -12 (4 a)^2 for one
+    flipping sign each step; an episode starts from two nominal-pose actions."""
     assert GAIT_WEIGHTS["action_acceleration"] == 0.0
     task = SkillTask(task_config("pace", weights={"action_acceleration": 0.1}), num=2, seed=0)
     task.reset()
     terms = lambda a: task.step(np.full((2, 12), a, np.float32))[4]["reward_terms"]
-    assert terms(0.1)["action_acceleration"] == pytest.approx(np.exp(-12 * 0.1 ** 2))   # 0.1 - 0 + 0
+    assert terms(0.1)["action_acceleration"] == pytest.approx(-12 * 0.1 ** 2)   # 0.1 - 0 + 0
     ramp = terms(0.2)   # 0.2 - 2 * 0.1 + 0: a steady change costs nothing, the action rate charges it
-    assert ramp["action_acceleration"] == pytest.approx(1.0) and ramp["action_rate"] == pytest.approx(np.exp(-12 * 0.01))
-    assert terms(-0.2)["action_acceleration"] == pytest.approx(np.exp(-12 * 0.5 ** 2))   # -0.2 - 2 * 0.2 + 0.1
+    assert ramp["action_acceleration"] == pytest.approx(0.0, abs=1e-12)
+    assert ramp["action_rate"] == pytest.approx(np.exp(-12 * 0.01))
+    assert terms(-0.2)["action_acceleration"] == pytest.approx(-12 * 0.5 ** 2)   # -0.2 - 2 * 0.2 + 0.1
     chatter = terms(0.2)   # 0.2 - 2 * (-0.2) + 0.2: flipping sign, 4x the amplitude (the action rate sees 2x)
-    assert chatter["action_acceleration"] == pytest.approx(np.exp(-12 * 0.8 ** 2))
+    assert chatter["action_acceleration"] == pytest.approx(-12 * 0.8 ** 2)
     assert chatter["action_rate"] == pytest.approx(np.exp(-12 * 0.4 ** 2))
     task.reset([0])   # robot 0 starts again from the nominal pose's action, robot 1 goes on
     first = terms(0.2)["action_acceleration"]
-    assert first[0] == pytest.approx(np.exp(-12 * 0.2 ** 2)) and first[1] == pytest.approx(np.exp(-12 * 0.4 ** 2))
+    assert first[0] == pytest.approx(-12 * 0.2 ** 2) and first[1] == pytest.approx(-12 * 0.4 ** 2)
 
 
 def test_previous_action_is_observed_last_when_asked():
