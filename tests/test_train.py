@@ -334,6 +334,12 @@ def test_a_config_extends_its_base_and_states_only_what_it_changes(tmp_path):
     assert commanded.task.weights["velocity"] == 0.34
     assert dataclasses.replace(commanded.task, speed_command_range=None, yaw_rate_command_range=(-1.0, 1.0),
                                weights={**commanded.task.weights, "velocity": 0.17}) == stage2.task
+    # the pace: against chatter both the action rate and the action's second difference, and no other
+    # expert pays the second difference
+    pace = run_config("pace", configs / "pace.yaml").task
+    assert (pace.weights["action_rate"], pace.weights["action_acceleration"], pace.observe_previous_action) == (0.2, 0.01, True)
+    for name in ("recovery", "trot-command", "bound", "gallop"):
+        assert run_config(name.split("-")[0], configs / f"{name}.yaml").task.weights["action_acceleration"] == 0.0
 
 
 def test_both_trainees_are_what_the_training_loop_takes(random_experts_dir, tmp_path):

@@ -9,9 +9,12 @@
 # most ~1 per step, so alpha = 1 would let the entropy bonus swamp them for the ~10k updates
 # auto-tuning needs to bring it down.
 # Against control-rate chatter (stance feet tapping at 12.5 Hz, knee targets flipping
-# sign every 40 ms): the previous action is observed and the action-rate term weighted
-# 0.2. A yaw-rate command in [-1, 1] rad/s (tracking weighted 0.15) lets the
-# multi-skill stage steer it.
+# sign every 40 ms): the previous action is observed, the action-rate term weighted
+# 0.2 and the action's second difference penalised (action_acceleration 0.01): with the
+# action rate alone some training seeds still chattered, and a heavier action rate made
+# others stand still; the second difference charges chatter and hardly a stride
+# (docs/experiments.md, "the pace's chatter").  A yaw-rate command in [-1, 1] rad/s
+# (tracking weighted 0.15) lets the multi-skill stage steer it.
 skill: pace
 train:
   steps: 200000
@@ -69,6 +72,7 @@ task:
     yaw_rate: 0.15
     reference_contact: 0.476
     action_rate: 0.2
+    action_acceleration: 0.01
   yaw_rate_command_range:
   - -1.0
   - 1.0
