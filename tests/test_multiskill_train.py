@@ -78,6 +78,11 @@ def test_training_exports_the_composite_logs_expert_weights_runs_cma_es_and_resu
 
     # stopped after the first epoch and resumed on another executor, it ends where the run above did
     train_multiskill(multiskill_run_config(random_experts_dir, tiny_config, steps=80), resumed, progress_bar=False)
+    # the checkpoint leaves out the experts' outputs its replay kept (they are computed again on resume)
+    from skillswitch.learn.run_checkpoints import latest_checkpoint
+
+    saved = load_npz(latest_checkpoint(resumed) / "replay.npz")
+    assert "obs" in saved and not {"actor_inputs", "next_actor_inputs"} & set(saved)
     train_multiskill(multiskill_run_config(random_experts_dir, tiny_config, executor="process"), resumed, resume=True,
                      progress_bar=False)
     a, b = load_npz(run / "gating.npz"), load_npz(resumed / "gating.npz")

@@ -251,6 +251,27 @@ def test_replay_keeps_row_extras_of_their_declared_shape_through_a_checkpoint(tm
         ReplayBuffer(4, 2, 1, extra_names=["distance"], extra_shapes={"actor_inputs": (3,)})
 
 
+
+def test_replay_leaves_derived_extras_out_of_a_checkpoint_and_computes_them_again(tmp_path):
+    """A derived extra (e.g. frozen networks' outputs on the observations) is not saved; a restore derives it."""
+    derive = lambda columns: {"double": 2 * np.asarray(columns["obs"])}
+    make = lambda capacity: ReplayBuffer(capacity, 2, 1, extra_names=["double"], extra_shapes={"double": (2,)},
+                                         derive=derive, derived_names=["double"])
+    buffer = make(4)
+    obs = np.arange(12, dtype=np.float32).reshape(6, 2)
+    buffer.add_batch(obs, np.zeros((6, 1)), np.arange(6.0), obs + 1, np.zeros(6), double=2 * obs)
+    state = buffer.state_dict()
+    assert "double" not in state and len(state["obs"]) == 4
+    for capacity in (4, 8):   # the same rows back, or re-added into a buffer of another size
+        restored = make(capacity)
+        restored.load_state_dict(state)
+        batch = restored.sample(np.random.default_rng(0), 16)
+        np.testing.assert_array_equal(batch["double"], 2 * batch["obs"])
+        assert set(np.unique(batch["reward"])) <= {2, 3, 4, 5}
+    with pytest.raises(SkillswitchError, match="need `derive`"):
+        ReplayBuffer(4, 2, 1, extra_names=["double"], derived_names=["double"])
+
+
 @pytest.mark.parametrize("values, match", [
     ({"tau": 1.5}, r"SACConfig\.tau = 1\.5 is out of range; valid: a number in \(0, 1\]"),
     ({"gamma": 1.0}, r"SACConfig\.gamma = 1\.0 is out of range; valid: a number in \[0, 1\)"),

@@ -92,6 +92,7 @@ class Trainee(Protocol):
     component_names: tuple[str, ...]   # the reward components the replay buffer keeps per transition
     extra_names: tuple[str, ...]       # further per-transition arrays (e.g. the distance to the goal)
     extra_shapes: dict[str, tuple[int, ...]]   # the shape of each extra that is not a scalar
+    derived_names: tuple[str, ...]     # extras checkpoints leave out: `derive_extras` computes them again
 
     def config_dict(self) -> dict:
         """The run config, as config.yaml holds it."""
@@ -111,6 +112,9 @@ class Trainee(Protocol):
     def record(self, step) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray], dict[str, float]]:
         """What the replay buffer and the logs keep of a `tasks.runner.Step`: reward components by
         name (`component_names`), extras by name and per-step sums for the logs."""
+
+    def derive_extras(self, columns: dict) -> dict:
+        """The `derived_names` extras of stored transitions (`columns`: the replay's other fields by name)."""
 
     def prepare_batches(self, batches: dict) -> dict:
         """Sampled batches as the update takes them (e.g. rewards relabelled)."""
@@ -196,7 +200,8 @@ class Learner:
         self.trainee, self.state = trainee, state
         self.rng = np.random.default_rng([tc.seed, 1])
         self.replay = ReplayBuffer(tc.replay_size, task.obs_dim, task.act_dim, component_names=trainee.component_names,
-                                   extra_names=trainee.extra_names, extra_shapes=trainee.extra_shapes)
+                                   extra_names=trainee.extra_names, extra_shapes=trainee.extra_shapes,
+                                   derive=trainee.derive_extras, derived_names=trainee.derived_names)
         self.acting_device = jax.devices()[-1]
         self.act_key = jax.device_put(jax.random.PRNGKey(tc.seed + 1_000_003), self.acting_device)
         self._acting_copy = sac.acting_copy

@@ -180,6 +180,8 @@ class MultiSkillTrainee:
         packed = (2 * len(EXPERTS) * self.task.act_dim,)
         self.extra_names = (*self.extra_names, "actor_inputs", "next_actor_inputs")
         self.extra_shapes = {"actor_inputs": packed, "next_actor_inputs": packed}
+        # a checkpoint leaves them out (3x the replay's bytes, written every epoch): recomputed on --resume
+        self.derived_names = ("actor_inputs", "next_actor_inputs")
         self.explore_expert = np.full(config.train.num_envs, -1)   # the expert acting alone, -1: the composite
         self.explore_left = np.zeros(config.train.num_envs, dtype=np.int64)
         self.explored_steps = 0
@@ -265,24 +267,37 @@ class MultiSkillTrainee:
                 "goal/fallen": float(self.task.fallen(s).sum()),
                 "goal/forward_speed": float(s.lin_vel_heading[:, 0].sum())}
         num = len(distance)
-        packed = np.asarray(self.pack_experts(np.concatenate([step.obs, step.next_obs]).astype(np.float32)))
+        packed = self.pack_experts(np.concatenate([step.obs, step.next_obs]))
         extras = {"distance": distance, "actor_inputs": packed[:num], "next_actor_inputs": packed[num:]}
         if "x1" in self.extra_names:
             extras.update(x1=self.task.robot_thresholds[:, 0].copy(), x2=self.task.robot_thresholds[:, 1].copy())
         return step.info["components"], extras, sums
 
-    def pack_experts(self, obs: np.ndarray):
-        """The experts' `packed_expert_gaussians` on (N, obs_dim) `obs`, jitted on the acting device:
-        numpy's fifteen small products cost a step ~5x as much (docs/design.md, "Training throughput")."""
+    def pack_experts(self, obs: np.ndarray) -> np.ndarray:
+        """The experts' `packed_expert_gaussians` on (N, obs_dim) `obs`, jitted on the acting device
+        (numpy's fifteen small products cost a step ~5x as much; docs/design.md, "Training
+        throughput"), in calls of one shape, a step's 2 x num_envs rows, the last one padded: a
+        restored replay's (`derive_extras`) are then the bits recorded (XLA's sums may change with
+        the shape), and a resumed run is the uninterrupted one."""
+        import jax
+
         if self._pack_experts is None:
-            import jax
             import jax.numpy as jnp
 
             device = jax.devices()[-1]   # the acting device (`loop.Learner`): the update runs on the first
             weights = jax.device_put(self.expert_weights, device)
             packed = jax.jit(partial(packed_expert_gaussians, inputs=self.expert_inputs, xp=jnp))
             self._pack_experts = lambda rows: packed(weights, jax.device_put(rows, device))
-        return self._pack_experts(obs)
+        rows, n = 2 * self.train.num_envs, len(obs)
+        padded = np.zeros((-(-n // rows) * rows, obs.shape[1]), np.float32)
+        padded[:n] = obs
+        return np.concatenate([np.asarray(self._pack_experts(padded[i:i + rows])) for i in range(0, len(padded), rows)]
+                              or [np.zeros((0, *self.extra_shapes["actor_inputs"]), np.float32)])[:n]
+
+    def derive_extras(self, columns: dict) -> dict:
+        """The experts' Gaussians on a restored replay's observations and next observations."""
+        return {"actor_inputs": self.pack_experts(np.asarray(columns["obs"])),
+                "next_actor_inputs": self.pack_experts(np.asarray(columns["next_obs"]))}
 
     def prepare_batches(self, batches: dict) -> dict:
         """Rewards relabelled for the thresholds training uses now, or, for a gating network that

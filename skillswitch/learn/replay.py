@@ -12,7 +12,7 @@ outputs).
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -26,8 +26,13 @@ class ReplayBuffer:
 
     def __init__(self, capacity: int, obs_dim: int, act_dim: int,
                  component_names: Sequence[str] = (), extra_names: Sequence[str] = (),
-                 extra_shapes: Mapping[str, tuple[int, ...]] | None = None):
-        """`extra_shapes`: the per-transition shape of each extra that is not a scalar."""
+                 extra_shapes: Mapping[str, tuple[int, ...]] | None = None,
+                 derive: Callable[[Mapping[str, np.ndarray]], Mapping[str, np.ndarray]] | None = None,
+                 derived_names: Sequence[str] = ()):
+        """`extra_shapes`: the per-transition shape of each extra that is not a scalar.
+        `derived_names`: extras that are a function of the others (`derive(columns) -> {name: array}`,
+        e.g. frozen networks' outputs on the observations): `state_dict` leaves them out and
+        `load_state_dict` computes them again, so a checkpoint does not carry them."""
         if not 1 <= capacity <= 10_000_000:
             raise SkillswitchError(f"replay capacity must be in [1, 1e7], got {capacity}")
         names = [*CORE_FIELDS, "reward_components", *extra_names]
@@ -44,6 +49,10 @@ class ReplayBuffer:
         if set(self.extra_shapes) - set(self.extra_names):
             raise SkillswitchError(f"replay extra_shapes names {sorted(set(self.extra_shapes) - set(self.extra_names))}, "
                                    f"which are not among the extras {list(self.extra_names)}")
+        self.derived_names = tuple(derived_names)
+        if set(self.derived_names) - set(self.extra_names) or (self.derived_names and derive is None):
+            raise SkillswitchError(f"replay derived_names {list(self.derived_names)} must be extras and need `derive`")
+        self._derive = derive
         # np.zeros maps pages lazily: a 1e6 buffer costs memory only as it fills.
         self._shapes = {"obs": (obs_dim,), "action": (act_dim,), "reward": (),
                         "next_obs": (obs_dim,), "terminated": (),
@@ -117,7 +126,7 @@ class ReplayBuffer:
         """The filled part, oldest first, plus the layout and the write position;
         save it with `np.savez`."""
         index = self._chronological()
-        state = {name: array[index] for name, array in self._data.items()}
+        state = {name: array[index] for name, array in self._data.items() if name not in self.derived_names}
         state["layout"] = np.asarray(json.dumps(self._layout()))
         state["position"] = np.asarray([self._ptr, self.capacity])
         return state
@@ -134,6 +143,8 @@ class ReplayBuffer:
         if saved != self._layout():
             raise SkillswitchError(
                 f"replay buffer layout differs: saved {saved}, this buffer {self._layout()}")
+        if self.derived_names:
+            state = {**state, **{name: np.asarray(v, np.float32) for name, v in self._derive(state).items()}}
         ptr, capacity = (int(v) for v in state["position"]) if "position" in state else (0, -1)
         size = len(state["reward"])
         if capacity == self.capacity and size == capacity:
@@ -154,6 +165,7 @@ class ReplayBuffer:
         return {"obs_dim": self.obs_dim, "act_dim": self.act_dim,
                 "component_names": list(self.component_names),
                 "extra_names": list(self.extra_names),
+                **({"derived_names": list(self.derived_names)} if self.derived_names else {}),
                 **({"extra_shapes": {k: list(v) for k, v in self.extra_shapes.items()}} if self.extra_shapes else {})}
 
 

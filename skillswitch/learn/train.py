@@ -107,6 +107,7 @@ class SkillTrainee:
     component_names = TERM_NAMES
     extra_names: tuple[str, ...] = ()
     extra_shapes: dict[str, tuple[int, ...]] = {}
+    derived_names: tuple[str, ...] = ()
 
     def __init__(self, config: RunConfig):
         from skillswitch.tasks.sensors import training_task
@@ -148,6 +149,9 @@ class SkillTrainee:
         matched = (s.foot_contact == step.info["desired_contact"]).all(axis=1).sum() if self.task.pattern else 0.0
         sums = {"gait/contact_match": float(matched), "gait/forward_speed": float(s.lin_vel_heading[:, 0].sum())}
         return step.info["reward_terms"], {}, sums
+
+    def derive_extras(self, columns: dict) -> dict:
+        return {}   # no derived extras
 
     def prepare_batches(self, batches: dict) -> dict:
         if self.obs_mirror is None:
