@@ -279,9 +279,8 @@ class MultiSkillTrainee:
         throughput"), in calls of one shape, a step's 2 x num_envs rows, the last one padded: a
         restored replay's (`derive_extras`) are then the bits recorded (XLA's sums may change with
         the shape), and a resumed run is the uninterrupted one."""
-        import jax
-
         if self._pack_experts is None:
+            import jax
             import jax.numpy as jnp
 
             device = jax.devices()[-1]   # the acting device (`loop.Learner`): the update runs on the first
