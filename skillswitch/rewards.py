@@ -346,15 +346,8 @@ def action_acceleration(s, r):
     (2 pi dt / 0.4 s)^2 = 0.39x, so a stride pays ~100x less than chatter, and a steady change
     nothing.  A kernel exp(-alpha |.|^2) has no gradient once the actions chatter
     (docs/experiments.md): the penalty keeps one everywhere."""
-    action, previous, before = r.action, r.previous_action, r.action_before_previous
-    out = np.empty(action.shape[0])
-    for i in range(action.shape[0]):
-        total = 0.0
-        for j in range(action.shape[1]):
-            d = action[i, j] - 2.0 * previous[i, j] + before[i, j]
-            total += d * d
-        out[i] = -total
-    return out
+    # (a_t - a_{t-1}) - (a_{t-1} - a_{t-2}): this step's change against the last one
+    return -_squared_distance(r.action - r.previous_action, r.previous_action - r.action_before_previous)
 
 
 TERM_NAMES = tuple(TERMS)   # Table 2's columns

@@ -67,9 +67,18 @@ def _ours(updates_per_call: int, seed: int) -> tuple[Callable[[], int], float]:
     buffer.add_batch(**_random_transitions(rng, FILL))
     # A few distinct stacks, already on the device, cycled through.
     stacks = [jax.device_put(buffer.sample(rng, BATCH, updates_per_call)) for _ in range(4)]
-    config = sac.SACConfig(batch_size=BATCH)
-    holder = {"state": sac.init(jax.random.PRNGKey(seed), OBS_DIM, ACT_DIM, config), "calls": 0}
-    flops = update_flops(holder["state"], stacks[0])
+    state = sac.init(jax.random.PRNGKey(seed), OBS_DIM, ACT_DIM, sac.SACConfig(batch_size=BATCH))
+    return _update_runner(state, stacks), update_flops(state, stacks[0])
+
+
+def _update_runner(state, stacks: list) -> Callable[[], int]:
+    """A chunk runner (for `_rate`) of `update_many` on a copy of `state`, cycling through `stacks` of
+    batches (K, B, ...); it has run once, so its compile is not timed."""
+    import jax
+
+    from skillswitch.learn import sac
+
+    holder = {"state": sac.copy_state(state), "calls": 0}
 
     def run_chunk() -> int:
         batches = stacks[holder["calls"] % len(stacks)]
@@ -77,10 +86,10 @@ def _ours(updates_per_call: int, seed: int) -> tuple[Callable[[], int], float]:
         holder["calls"] += 1
         # Wait for the result so the time counted is compute, not queueing.
         jax.block_until_ready(metrics)
-        return updates_per_call
+        return len(batches["reward"])
 
     run_chunk()  # compile
-    return run_chunk, flops
+    return run_chunk
 
 
 def _dummy_env():
@@ -190,7 +199,6 @@ def bench_composite(experts: str = "policies", seconds: float = 3.0, repeats: in
     import jax
 
     from skillswitch.config import recipe
-    from skillswitch.learn import sac
     from skillswitch.learn.multiskill import MultiSkillTrainee, multiskill_run_config
 
     config = multiskill_run_config(experts, recipe("multiskill-command"))
@@ -219,18 +227,7 @@ def bench_composite(experts: str = "policies", seconds: float = 3.0, repeats: in
     state = trainee.init_state(jax.random.PRNGKey(0))
     flops = {"kept": update_flops(state, stacks[0]), "recomputed": update_flops(state, recomputed[0])}
 
-    def runner(batches: list[dict]) -> Callable[[], int]:
-        holder = {"state": sac.copy_state(state), "calls": 0}
-
-        def run_chunk() -> int:
-            holder["state"], metrics = sac.update_many(holder["state"], batches[holder["calls"] % len(batches)])
-            holder["calls"] += 1
-            jax.block_until_ready(metrics)
-            return updates_per_call
-        run_chunk()  # compile
-        return run_chunk
-
-    runners = {"kept": runner(stacks), "recomputed": runner(recomputed)}
+    runners = {"kept": _update_runner(state, stacks), "recomputed": _update_runner(state, recomputed)}
     rates: dict[str, list[float]] = {name: [] for name in runners}
     for _ in range(repeats):
         for name, run_chunk in runners.items():

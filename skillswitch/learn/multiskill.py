@@ -288,10 +288,12 @@ class MultiSkillTrainee:
             packed = jax.jit(partial(packed_expert_gaussians, inputs=self.expert_inputs, xp=jnp))
             self._pack_experts = lambda rows: packed(weights, jax.device_put(rows, device))
         rows, n = 2 * self.train.num_envs, len(obs)
+        if n == 0:
+            return np.zeros((0, *self.extra_shapes["actor_inputs"]), np.float32)
         padded = np.zeros((-(-n // rows) * rows, obs.shape[1]), np.float32)
         padded[:n] = obs
-        return np.concatenate([np.asarray(self._pack_experts(padded[i:i + rows])) for i in range(0, len(padded), rows)]
-                              or [np.zeros((0, *self.extra_shapes["actor_inputs"]), np.float32)])[:n]
+        return np.concatenate([np.asarray(self._pack_experts(padded[i:i + rows]))
+                               for i in range(0, len(padded), rows)])[:n]
 
     def derive_extras(self, columns: dict) -> dict:
         """The experts' Gaussians on a restored replay's observations and next observations."""
