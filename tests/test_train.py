@@ -53,6 +53,28 @@ def test_robots_act_on_their_own_device_with_the_actor_from_before_each_update_c
         assert not np.array_equal(np.asarray(jax.tree.leaves(after)[0]), jax.tree.leaves(before)[0])
 
 
+def test_a_warm_started_run_warms_up_on_its_own_policy_and_a_fresh_one_on_random_actions(tiny_config):
+    """Warm-up steps fill the buffer before learning: uniform random actions from scratch, the
+    warm-started policy's own actions (its sampled ones, as after the warm-up) with init_from."""
+    import jax
+
+    from skillswitch.learn.loop import Learner
+    from skillswitch.learn.train import SkillTrainee
+
+    def first_actions(**train):
+        config = run_config("trot", tiny_config)
+        config = dataclasses.replace(config, train=dataclasses.replace(config.train, **train))
+        trainee = SkillTrainee(config)
+        learner = Learner(trainee, trainee.init_state(jax.random.PRNGKey(0)))
+        return learner.act(trainee.task.reset(), 0)
+
+    warm = "a run"   # act() only reads whether the run was warm-started
+    np.testing.assert_array_equal(first_actions(init_from=warm, warmup_steps=200),
+                                  first_actions(init_from=warm, warmup_steps=0))
+    fresh, learning = first_actions(warmup_steps=200), first_actions(warmup_steps=0)
+    assert np.abs(fresh - learning).max() > 0.1 and np.abs(fresh).max() > 0.5   # uniform in [-1, 1]
+
+
 def test_train_exports_a_loadable_policy_and_eval_reads_it(tmp_path, tiny_config, capsys):
     run = tmp_path / "run"
     summary = train(run_config("trot", tiny_config, steps=800), run, progress_bar=False)

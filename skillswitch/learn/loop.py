@@ -213,7 +213,7 @@ class Learner:
 
     def act(self, obs: np.ndarray, t: int) -> np.ndarray:
         tc = self.trainee.train
-        if self.env_steps < tc.warmup_steps:
+        if self.env_steps < tc.warmup_steps and tc.init_from is None:
             return self.rng.uniform(-1.0, 1.0, size=(tc.num_envs, self.trainee.task.act_dim)).astype(np.float32)
         if self.policy is None:
             self.policy = self._acting_copy(self.state, self.acting_device)

@@ -42,7 +42,10 @@ class TrainConfig:
     num_envs: int = field(4, "robots stepped together", integer(1), "integer >= 1")
     # paper: 5000 steps per epoch = 20 episodes of 10 s
     epoch_steps: int = field(5000, "env steps per epoch (log, checkpoint, export)", integer(1), "integer >= 1")
-    warmup_steps: int = field(5000, "env steps of uniform random actions before learning starts", integer(0), "integer >= 0")
+    # A warm-started run's first updates would otherwise fit its critic, still valued on the first
+    # stage's rewards, to the few hundred transitions of a fresh buffer (docs/experiments.md).
+    warmup_steps: int = field(5000, "env steps before learning starts: uniform random actions, or with init_from "
+                              "the warm-started policy's own", integer(0), "integer >= 0")
     updates_per_step: float = field(1.0, "SAC updates per env step (update-to-data ratio)", positive, "> 0")
     updates_per_call: int = field(50, "SAC updates per jitted call (lax.scan length)", integer(1), "integer >= 1")
     replay_size: int = field(1_000_000, "replay buffer capacity, transitions", integer(1), "integer >= 1")
