@@ -19,17 +19,19 @@ from skillswitch.tasks.skills import SkillTask, policy_metadata
 
 def write_random_experts(directory: Path, seed: int = 0, hidden: int = 16, turning: tuple[str, ...] = (),
                          scale: float = 0.3, previous_action: tuple[str, ...] = (),
-                         speed_commanded: tuple[str, ...] = ()) -> Path:
+                         speed_commanded: tuple[str, ...] = (), desired_contact: tuple[str, ...] = ()) -> Path:
     """`directory/<skill>/policy.*` for the five experts, with random weights of std `scale`
     (0: every action 0, the robot stands) and real metadata; the experts named in `turning`
     take a yaw-rate command, those in `speed_commanded` a forward-speed command (and a yaw-rate
-    command in [-2, 2] rad/s), those in `previous_action` observe their previous action."""
+    command in [-2, 2] rad/s), those in `previous_action` observe their previous action, those in
+    `desired_contact` their pattern's feet down."""
     rng = np.random.default_rng(seed)
     for name in EXPERTS:
         turn = {"yaw_rate_command_range": (-1.0, 1.0)} if name in turning else {}
         if name in speed_commanded:
             turn = {"yaw_rate_command_range": (-2.0, 2.0), "speed_command_range": (0.0, task_config(name).target_speed)}
-        meta = policy_metadata(SkillTask(task_config(name, **turn, observe_previous_action=name in previous_action)))
+        meta = policy_metadata(SkillTask(task_config(name, **turn, observe_previous_action=name in previous_action,
+                                                     observe_desired_contact=name in desired_contact)))
         weights = {"w0": rng.normal(0, scale, (meta["obs_dim"], hidden)).astype(np.float32),
                    "b0": rng.normal(0, scale / 3, hidden).astype(np.float32),
                    "w1": rng.normal(0, scale, (hidden, 2 * meta["act_dim"])).astype(np.float32),

@@ -414,6 +414,29 @@ def test_experts_that_observe_their_previous_action_get_the_composites(tmp_path,
     np.testing.assert_allclose(mean, want_mean, atol=1e-4)
 
 
+def test_experts_that_observe_their_pattern_get_it_at_their_own_clock(tmp_path, wiring_config):
+    from conftest import write_random_experts
+
+    from skillswitch.gaits import phase_features
+    from skillswitch.policies.composite import expert_inputs
+
+    experts = write_random_experts(tmp_path / "experts", turning=("gallop",), desired_contact=("bound", "gallop"))
+    config = multiskill_run_config(experts, wiring_config)
+    assert config.goal.desired_contact_experts == ("bound", "gallop")
+    task = MultiSkillTrainee(config, tmp_path / "run").task
+    inputs = dict(zip(EXPERTS, expert_inputs(**config.goal.expert_features)))
+    assert [len(inputs[n]) for n in EXPERTS] == [21, 23, 23, 27, 28]   # + clock, feet down, turn command
+    obs, seen = task.reset(), []
+    for _ in range(10):
+        for name in ("bound", "gallop"):   # the expert's own observation, as its single-skill task lays it out
+            own = obs[:, list(inputs[name])]
+            np.testing.assert_allclose(own[:, 21:23], phase_features(task.clocks[name].phase), atol=1e-6)
+            np.testing.assert_array_equal(own[:, 23:27], task.patterns[name].desired_contact(task.clocks[name].phase))
+            seen.append(own[:, 23:27])
+        obs = task.step(np.zeros((2, 12), np.float32))[0]
+    assert 0.2 < np.mean(seen) < 0.6
+
+
 def test_turning_experts_get_the_goal_bearing_as_their_turn_command(tmp_path, wiring_config):
     from conftest import write_random_experts
 

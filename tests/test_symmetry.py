@@ -21,7 +21,8 @@ def test_a_patterns_mirror_shift(gait, shift):
 @pytest.mark.parametrize("skill", ["recovery", "trot", "pace", "bound"])
 def test_the_observation_mirror_is_an_involution(skill):
     turning = {} if skill == "recovery" else {"yaw_rate_command_range": (-1.0, 1.0)}
-    task = SkillTask(task_config(skill, observe_previous_action=True, **turning))
+    task = SkillTask(task_config(skill, observe_previous_action=True, observe_desired_contact=skill != "recovery",
+                                 **turning))
     m = observation_mirror(task.layout, task.pattern)
     np.testing.assert_allclose(m @ m, np.eye(task.obs_dim), atol=1e-12)
     np.testing.assert_array_equal(JOINT_MIRROR @ JOINT_MIRROR, np.eye(12))
@@ -54,7 +55,7 @@ def _mirror_world(a: SkillTask, b: SkillTask) -> None:
 @pytest.mark.parametrize("skill", ["trot", "bound"])
 def test_a_mirrored_transition_is_the_simulators_with_the_same_reward(skill):
     config = task_config(skill, yaw_rate_command_range=(-1.0, 1.0), observe_previous_action=True,
-                         friction_range=None)
+                         observe_desired_contact=True, friction_range=None)
     a, b = SkillTask(config, seed=1), SkillTask(config, seed=2)
     for task in (a, b):   # the trunk's centre of mass sits 2 mm off the sagittal plane: put it on it
         model = task.sim.models[0]

@@ -245,6 +245,22 @@ def test_action_acceleration_term_charges_chatter_and_spares_a_steady_change():
     assert first[0] == pytest.approx(-12 * 0.2 ** 2) and first[1] == pytest.approx(-12 * 0.4 ** 2)
 
 
+def test_the_patterns_feet_down_are_observed_after_the_clock_when_asked():
+    """The pattern at the clock's phase: the phase the next action is taken for, whose feet the
+    contact term then compares with."""
+    task = SkillTask(task_config("gallop", yaw_rate_command_range=(0.5, 0.5), observe_desired_contact=True), num=3, seed=0)
+    assert [name for name, _ in task.layout.blocks][-3:] == ["phase_sin_cos", "desired_contact", "yaw_rate_command"]
+    obs, seen = task.reset(), []
+    for _ in range(12):
+        np.testing.assert_array_equal(obs[:, 23:27], task.pattern.desired_contact(task.clock.phase))
+        seen.append(obs[:, 23:27])
+        obs, _, _, _, info = task.step(np.zeros((3, 12), np.float32))
+    assert task.obs_dim == 21 + 2 + 4 + 1 and obs[0, 27] == pytest.approx(0.5)
+    assert 0.2 < np.mean(seen) < 0.5   # the gallop's duty, 0.35: each foot both down and up
+    with pytest.raises(SkillswitchError, match="observe_desired_contact is for the gaits"):
+        task_config("recovery", observe_desired_contact=True)
+
+
 def test_previous_action_is_observed_last_when_asked():
     task = SkillTask(task_config("pace", yaw_rate_command_range=(0.5, 0.5), observe_previous_action=True), num=2, seed=0)
     obs = task.reset()

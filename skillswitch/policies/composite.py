@@ -29,9 +29,11 @@ def gating_blocks(observe_thresholds: bool = False) -> tuple[str, ...]:
 
 
 def gating_inputs(turning_experts: tuple[str, ...] = (), previous_action_experts: tuple[str, ...] = (),
-                  observe_thresholds: bool = False, speed_commanded_experts: tuple[str, ...] = ()) -> tuple[int, ...]:
+                  observe_thresholds: bool = False, speed_commanded_experts: tuple[str, ...] = (),
+                  desired_contact_experts: tuple[str, ...] = ()) -> tuple[int, ...]:
     """Goal-task observation indices the gating network reads (`gating_blocks`)."""
-    layout = goal_layout(turning_experts, previous_action_experts, observe_thresholds, speed_commanded_experts)
+    layout = goal_layout(turning_experts, previous_action_experts, observe_thresholds, speed_commanded_experts,
+                         desired_contact_experts)
     return layout.indices(gating_blocks(observe_thresholds))
 
 
@@ -44,14 +46,18 @@ def composition_formula(weighting: str = "product") -> str:
 
 
 def expert_inputs(turning_experts: tuple[str, ...] = (), previous_action_experts: tuple[str, ...] = (),
-                  speed_commanded_experts: tuple[str, ...] = ()) -> tuple[tuple[int, ...], ...]:
+                  speed_commanded_experts: tuple[str, ...] = (),
+                  desired_contact_experts: tuple[str, ...] = ()) -> tuple[tuple[int, ...], ...]:
     """Goal-task observation indices each expert reads, in EXPERTS order: the blocks of its own
-    layout (the state, a periodic expert's clock, a turning expert's turn command, a
-    speed-commanded expert's speed command, and the previous action for an expert that observes it)."""
-    layout = goal_layout(turning_experts, previous_action_experts, speed_commanded_experts=speed_commanded_experts)
+    layout (the state, a periodic expert's clock and if it observes them its pattern's feet down,
+    a turning expert's turn command, a speed-commanded expert's speed command, and the previous
+    action for an expert that observes it)."""
+    layout = goal_layout(turning_experts, previous_action_experts, speed_commanded_experts=speed_commanded_experts,
+                         desired_contact_experts=desired_contact_experts)
     return tuple(layout.indices(expert_blocks(name, skill_layout(name in PERIODIC_EXPERTS, name in turning_experts,
                                                                  name in previous_action_experts,
-                                                                 name in speed_commanded_experts)))
+                                                                 name in speed_commanded_experts,
+                                                                 name in desired_contact_experts)))
                  for name in EXPERTS)
 
 

@@ -55,11 +55,13 @@ def load_experts(directory: str | os.PathLike) -> dict[str, SavedPolicy]:
 def expert_features(experts: dict[str, SavedPolicy]) -> dict[str, tuple[str, ...]]:
     """What the goal task must give the experts, from their policy files: `turning_experts`
     (periodic experts trained with a yaw-rate command), `speed_commanded_experts` (with a
-    forward-speed command) and `previous_action_experts` (experts that observe their previous
-    action), as GoalConfig fields (`tasks.goal.EXPERT_FEATURES`)."""
+    forward-speed command), `previous_action_experts` (experts that observe their previous
+    action) and `desired_contact_experts` (periodic experts that observe their pattern's feet
+    down), as GoalConfig fields (`tasks.goal.EXPERT_FEATURES`)."""
     return {"turning_experts": tuple(n for n in PERIODIC_EXPERTS if experts[n].yaw_rate_command_range is not None),
             "speed_commanded_experts": tuple(n for n in PERIODIC_EXPERTS if experts[n].speed_command_range is not None),
-            "previous_action_experts": tuple(n for n in EXPERTS if experts[n].observes_previous_action)}
+            "previous_action_experts": tuple(n for n in EXPERTS if experts[n].observes_previous_action),
+            "desired_contact_experts": tuple(n for n in PERIODIC_EXPERTS if experts[n].observes_desired_contact)}
 
 
 def expert_clocks(experts: dict[str, SavedPolicy]) -> dict:

@@ -52,6 +52,11 @@ class SavedPolicy:
         """Whether the expert's observation ends with its previous action."""
         return bool((self.metadata.get("task_config") or {}).get("observe_previous_action", False))
 
+    @property
+    def observes_desired_contact(self) -> bool:
+        """Whether the expert observes its gait pattern's feet down after its clock."""
+        return bool((self.metadata.get("task_config") or {}).get("observe_desired_contact", False))
+
     def gaussian(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Pre-tanh mean and log-std (for composition of experts)."""
         return numpy_actor_forward(self.weights, obs)
@@ -163,7 +168,8 @@ def check_compatible(policy: SavedPolicy, skill: str) -> None:
     if policy.skill != skill:
         raise SkillswitchError(f"policy {policy.path} was trained for {policy.skill!r}, not {skill!r}")
     layout = list(skill_layout(skill != "recovery", policy.yaw_rate_command_range is not None,
-                               policy.observes_previous_action, policy.speed_command_range is not None).blocks)
+                               policy.observes_previous_action, policy.speed_command_range is not None,
+                               policy.observes_desired_contact).blocks)
     saved = [tuple(x) for x in policy.metadata["observation_layout"]]
     if saved != [tuple(x) for x in layout]:
         raise SkillswitchError(f"policy {policy.path} expects observation layout {saved}, this task gives {layout}")

@@ -119,6 +119,12 @@ class TaskConfig:
     # a function of what the actor and critics see.
     observe_previous_action: bool = field(
         False, "append the previous policy action (12) to the observation, after the commands", boolean, "true/false")
+    # The all-four contact term pays only steps where every foot matches the pattern; from the
+    # clock's (sin, cos) the actor must learn each foot's stance window, a step function of the
+    # phase, itself (docs/experiments.md, "the gallop's lopsided seeds").
+    observe_desired_contact: bool = field(
+        False, "observe the gait pattern's feet down at the clock's phase (4: 1 down, 0 up), after the clock",
+        boolean, "true/false")
     # About the A1's physical top speed.
     speed_cap: float = field(4.0, "cap on the speed in v^2 rewards, m/s", positive, "> 0")
     per_foot_contact_reward: bool = field(False, "reference contact reward as the fraction of matching feet (default: all four must match, Table 1)",
@@ -140,6 +146,8 @@ class TaskConfig:
             raise SkillswitchError("payload_range and deployment.link_mass_scale both set the trunk's mass; set one")
         if (self.gait is None) != (self.name == "recovery"):
             raise SkillswitchError(f"task {self.name!r} needs {'no gait' if self.name == 'recovery' else 'a gait'}, got gait={self.gait!r}")
+        if self.observe_desired_contact and self.name == "recovery":
+            raise SkillswitchError("observe_desired_contact is for the gaits; recovery has no contact pattern")
         if self.yaw_rate_command_range is not None and self.name == "recovery":
             raise SkillswitchError("yaw_rate_command_range is for the gaits; recovery has no turn command")
         if self.speed_command_range is not None and (self.name == "recovery" or self.target_speed is None

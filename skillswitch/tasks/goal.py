@@ -10,7 +10,10 @@ Observation (one flat vector, sliced by the composite policy):
            goal distance range (15 m): the gating network sees [0:23]
   [23:31]  (sin, cos) of the phase clock of each periodic expert, in
            PERIODIC_EXPERTS order: expert k sees [0:21] + its two clock entries
-  [31]     only if some experts turn (`turning_experts`, trained with a yaw-rate
+  [.. +4]  for each periodic expert that observes its pattern's feet down
+           (`desired_contact_experts`), in PERIODIC_EXPERTS order: that pattern at
+           its clock's phase, which it sees after its clock entries
+  [..]     only if some experts turn (`turning_experts`, trained with a yaw-rate
            command) without a speed command: the turn command clip(turn_gain * goal
            bearing, +-turn_rate_max), which those experts see after their clock entries
   [.. +2]  only if some experts take a speed command (`speed_commanded_experts`): their
@@ -62,7 +65,7 @@ EXPERTS = ("recovery", "trot", "pace", "bound", "gallop")
 PERIODIC_EXPERTS = EXPERTS[1:]
 SWITCH_PATTERNS = ("trot", "bound", "gallop")   # near, mid, far
 # GoalConfig's fields that the experts' policy files set (`policies.multiskill.expert_features`)
-EXPERT_FEATURES = ("turning_experts", "speed_commanded_experts", "previous_action_experts")
+EXPERT_FEATURES = ("turning_experts", "speed_commanded_experts", "previous_action_experts", "desired_contact_experts")
 COMPONENTS = ("r_g", "r_e", "match_trot", "match_bound", "match_gallop", "match_stand", "fell")
 FALL_TILT_DEG = TaskConfig().fall_tilt_deg  # a fall means what it means in the single-skill tasks
 R_E_TERMS = ("orientation", "height", "torque", "joint_velocity", "body_contact", "foot_placement", "swing_stance")
@@ -173,6 +176,9 @@ class GoalConfig:
     previous_action_experts: tuple[str, ...] = field(
         (), "experts trained observing their previous action (from their policy files)",
         lambda x: isinstance(x, tuple) and set(x) <= set(EXPERTS), "names among " + ", ".join(EXPERTS))
+    desired_contact_experts: tuple[str, ...] = field(
+        (), "periodic experts trained observing their pattern's feet down (from their policy files)",
+        lambda x: isinstance(x, tuple) and set(x) <= set(PERIODIC_EXPERTS), "names among " + ", ".join(PERIODIC_EXPERTS))
     # A proportional heading controller: the gating network picks the gait, the turn command
     # points the turning experts at the goal (at most 1 rad/s).  The experts turn at a fraction
     # of their command (trot +0.42 rad/s at 0.5), so the gain saturates the command from 0.25 rad
@@ -226,14 +232,17 @@ class GoalConfig:
 
 
 def goal_layout(turning_experts: tuple[str, ...] = (), previous_action_experts: tuple[str, ...] = (),
-                observe_thresholds: bool = False, speed_commanded_experts: tuple[str, ...] = ()) -> ObservationLayout:
+                observe_thresholds: bool = False, speed_commanded_experts: tuple[str, ...] = (),
+                desired_contact_experts: tuple[str, ...] = ()) -> ObservationLayout:
     """The goal task's observation: the state, the goal in the heading frame / goal_distance_max,
-    each periodic expert's clock, the turn command if an expert turns without a speed command, the
+    each periodic expert's clock, the pattern's feet down of each expert that observes them, the
+    turn command if an expert turns without a speed command, the
     turn and speed commands of the speed-commanded experts, the previous action if any expert
     observes it, and the switch distances / goal_distance_max if the gating network observes
     them.  Each expert reads its own layout's blocks of it (`expert_blocks`)."""
     speed_turning = set(turning_experts) & set(speed_commanded_experts)
     return ObservationLayout(STATE_BLOCKS + (("goal_xy", 2),) + tuple((f"phase_{n}", 2) for n in PERIODIC_EXPERTS)
+                             + tuple((f"desired_contact_{n}", 4) for n in PERIODIC_EXPERTS if n in desired_contact_experts)
                              + (("turn_command", 1),) * bool(set(turning_experts) - speed_turning)
                              + (("speed_turn_command", 1),) * bool(speed_turning)
                              + (("speed_command", 1),) * bool(speed_commanded_experts)
@@ -244,7 +253,7 @@ def goal_layout(turning_experts: tuple[str, ...] = (), previous_action_experts: 
 def expert_blocks(name: str, own: ObservationLayout) -> tuple[str, ...]:
     """The goal-layout blocks that make up expert `name`'s own observation (`own`), in its order."""
     turn = "speed_turn_command" if "speed_command" in own.names else "turn_command"
-    renamed = {"phase_sin_cos": f"phase_{name}", "yaw_rate_command": turn}
+    renamed = {"phase_sin_cos": f"phase_{name}", "desired_contact": f"desired_contact_{name}", "yaw_rate_command": turn}
     return tuple(renamed.get(block, block) for block in own.names)
 
 
@@ -377,6 +386,8 @@ class GoalTask:
         obs[:, goal.start + 1] = (c * delta[:, 1] - si * delta[:, 0]) / norm
         for name in PERIODIC_EXPERTS:
             phase_features(self.clocks[name].phase, out=obs[:, layout.slice(f"phase_{name}")])
+        for name in self.config.desired_contact_experts:
+            obs[:, layout.slice(f"desired_contact_{name}")] = self.patterns[name].desired_contact(self.clocks[name].phase)
         bearing = goal_bearing(obs)
         c = self.config
         for block, rate_max in (("turn_command", c.turn_rate_max), ("speed_turn_command", c.speed_turn_rate_max)):

@@ -141,10 +141,12 @@ def write_estimator_input(x, history) -> None:
 
 @cache   # every observation asks for its layout: build each once
 def skill_layout(periodic: bool, turning: bool = False, previous_action: bool = False,
-                 speed_commanded: bool = False) -> ObservationLayout:
+                 speed_commanded: bool = False, desired_contact: bool = False) -> ObservationLayout:
     """A single skill's observation: the state, for periodic skills the clock (sin 2 pi phi,
-    cos 2 pi phi), for turning experts the commanded yaw rate, for speed-commanded experts the
-    commanded forward speed, and if asked the previous action."""
-    return ObservationLayout(STATE_BLOCKS + (("phase_sin_cos", 2),) * periodic + (("yaw_rate_command", 1),) * turning
+    cos 2 pi phi) and if asked the pattern's feet down at it, for turning experts the commanded
+    yaw rate, for speed-commanded experts the commanded forward speed, and if asked the previous
+    action."""
+    return ObservationLayout(STATE_BLOCKS + (("phase_sin_cos", 2),) * periodic
+                             + (("desired_contact", 4),) * desired_contact + (("yaw_rate_command", 1),) * turning
                              + (("speed_command", 1),) * speed_commanded
                              + (("previous_action", NUM_JOINTS),) * previous_action)

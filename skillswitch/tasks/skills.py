@@ -24,19 +24,23 @@ from skillswitch.tasks.layout import skill_layout, write_state
 
 DT = 1.0 / CONTROL_HZ
 def observe(s: RobotState, phase: np.ndarray | None, yaw_rate_command: np.ndarray | None = None,
-            previous_action: np.ndarray | None = None, speed_command: np.ndarray | None = None) -> np.ndarray:
+            previous_action: np.ndarray | None = None, speed_command: np.ndarray | None = None,
+            desired_contact: np.ndarray | None = None) -> np.ndarray:
     """The paper's actor input, in `skill_layout`'s blocks: gravity in the base frame (3), base
     angular velocity in the base frame (3), base linear velocity in the heading frame (3),
     joint positions relative to the nominal pose (12), for periodic skills the clock
-    (sin 2 pi phi, cos 2 pi phi) (2), for turning experts the commanded yaw rate, rad/s (1), for
-    speed-commanded experts the commanded forward speed, m/s (1), and if asked the previous action (12)."""
+    (sin 2 pi phi, cos 2 pi phi) (2) and if asked the pattern's feet down at phi (4, 1 down), for
+    turning experts the commanded yaw rate, rad/s (1), for speed-commanded experts the commanded
+    forward speed, m/s (1), and if asked the previous action (12)."""
     layout = skill_layout(phase is not None, yaw_rate_command is not None, previous_action is not None,
-                          speed_command is not None)
+                          speed_command is not None, desired_contact is not None)
     obs = np.empty((s.num, layout.dim), dtype=np.float32)
     write_state(obs, layout, s)
     slices = layout.slices
     if phase is not None:
         phase_features(phase, out=obs[:, slices["phase_sin_cos"]])
+    if desired_contact is not None:
+        obs[:, slices["desired_contact"]] = desired_contact
     if yaw_rate_command is not None:
         obs[:, slices["yaw_rate_command"]] = yaw_rate_command[:, None]
     if speed_command is not None:
@@ -104,7 +108,8 @@ class SkillTask:
         self.previous_action = np.zeros((self.num, self.act_dim))
         self.action_before_previous = np.zeros((self.num, self.act_dim))
         self.layout = skill_layout(self.pattern is not None, self.yaw_rate_command is not None,
-                                   config.observe_previous_action, config.speed_command_range is not None)
+                                   config.observe_previous_action, config.speed_command_range is not None,
+                                   config.observe_desired_contact)
         self.obs_dim = self.layout.dim
         self.steps = np.zeros(self.num, dtype=np.int64)
         self.pushes = (RandomPushes(self.num, config.push_force, config.push_duration_s, config.push_interval_s, self.rng)
@@ -184,8 +189,10 @@ class SkillTask:
 
     def observe(self, s: RobotState) -> np.ndarray:
         """(N, obs_dim) observation of state `s` (the robots' current state after a step or reset)."""
+        # desired_contact is the pattern at the clock's phase now: the phase the next action is for
         return observe(s, None if self.clock is None else self.clock.phase, self.yaw_rate_command,
-                       self.previous_action if self.config.observe_previous_action else None, self.speed_command)
+                       self.previous_action if self.config.observe_previous_action else None, self.speed_command,
+                       self.desired_contact if self.config.observe_desired_contact else None)
 
     # ---------------------------------------------------------------- stepping
     def reward_terms(self, s: RobotState, actions: np.ndarray) -> dict[str, np.ndarray]:

@@ -11,6 +11,8 @@ symmetric.  Each observation block says once how it mirrors (a linear map):
                                   the lateral axis and keep theirs);
   yaw_rate_command                changes sign;
   speed_command                   keeps its value;
+  desired_contact                 feet swap (FR <-> FL, RR <-> RL): the mirrored
+                                  pattern at the shifted clock is the mirror legs';
   phase_sin_cos                   the clock shifts by the gait's mirror shift: a
                                   contact pattern is symmetric if every leg's stance
                                   offset differs from its mirror leg's by one shift s
@@ -50,6 +52,7 @@ _FIXED_BLOCKS = {
     "previous_action": JOINT_MIRROR,
     "yaw_rate_command": np.array([[-1.0]]),
     "speed_command": np.array([[1.0]]),
+    "desired_contact": np.eye(len(LEGS))[[LEGS.index(MIRROR_LEG[leg]) for leg in LEGS]],
 }
 
 
