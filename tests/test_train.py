@@ -336,6 +336,9 @@ def test_a_config_extends_its_base_and_states_only_what_it_changes(tmp_path):
     assert (stage1.task.weights["velocity"], stage2.task.weights["velocity"]) == (0.4, 0.8)
     assert (stage1.task.weights["yaw_rate"], stage2.task.weights["yaw_rate"]) == (0.15, 0.6)
     assert stage1.task.gait_duty == stage2.task.gait_duty == 0.35   # the stance the gallop holds at speed
+    assert stage1.task.observe_desired_contact and stage2.task.observe_desired_contact   # the gallop's alone
+    assert not any(run_config(skill, configs / f"{skill}.yaml").task.observe_desired_contact
+                   for skill in ("trot", "pace", "bound"))
     # 2e5 env steps for the other experts; the gallop's stage 2 runs 1.5e5 (its speed is
     # budget-bound at 1e5), and its updates stay under the pace's
     assert stage1.train.steps + stage2.train.steps <= 250_000

@@ -12,6 +12,10 @@
 # The transverse gallop at duty 0.35, not gaits.py's 0.4: at full speed the trained gallops keep
 # each foot down for less than 0.4 of the stride, so the all-four match against 0.4 stayed under
 # its bar (docs/experiments.md, "the gallop's contact match").
+# The pattern's feet down observed beside the clock (observe_desired_contact): the all-four contact
+# term pays only steps where every foot is right, and from the clock alone two of five tuning seeds
+# settled into a lopsided gallop under the match and speed bars (docs/experiments.md, "the gallop's
+# lopsided seeds").
 skill: gallop
 train:
   steps: 100000
@@ -56,6 +60,7 @@ task:
   speed_curriculum_start: 0.5
   speed_cap: 4.0
   per_foot_contact_reward: false
+  observe_desired_contact: true
   weights:
     orientation: 0.068
     height: 0.068
