@@ -254,7 +254,7 @@ def test_the_patterns_feet_down_are_observed_after_the_clock_when_asked():
     for _ in range(12):
         np.testing.assert_array_equal(obs[:, 23:27], task.pattern.desired_contact(task.clock.phase))
         seen.append(obs[:, 23:27])
-        obs, _, _, _, info = task.step(np.zeros((3, 12), np.float32))
+        obs = task.step(np.zeros((3, 12), np.float32))[0]
     assert task.obs_dim == 21 + 2 + 4 + 1 and obs[0, 27] == pytest.approx(0.5)
     assert 0.2 < np.mean(seen) < 0.5   # the gallop's duty, 0.35: each foot both down and up
     with pytest.raises(SkillswitchError, match="observe_desired_contact is for the gaits"):
