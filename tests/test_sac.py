@@ -251,7 +251,6 @@ def test_replay_keeps_row_extras_of_their_declared_shape_through_a_checkpoint(tm
         ReplayBuffer(4, 2, 1, extra_names=["distance"], extra_shapes={"actor_inputs": (3,)})
 
 
-
 def test_replay_leaves_derived_extras_out_of_a_checkpoint_and_computes_them_again(tmp_path):
     """A derived extra (e.g. frozen networks' outputs on the observations) is not saved; a restore derives it."""
     derive = lambda columns: {"double": 2 * np.asarray(columns["obs"])}
