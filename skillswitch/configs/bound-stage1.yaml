@@ -1,5 +1,5 @@
 # Stage 1 of the bound recipe (`bound.yaml` runs it first, into OUT/init-run): the pattern
-# and the speed, from scratch, 1e5 env steps at 0.3 updates per env step.  Sections: train (the
+# and the speed, from scratch, 1e5 env steps at 0.5 updates per env step.  Sections: train (the
 # loop), task (skillswitch.tasks.TaskConfig), sac (skillswitch.learn.sac.SACConfig).
 # Paper defaults but lr 1e-3 and tau 5e-3 (the paper's 3e-4 and 1e-3 need ~3x the updates):
 # batch 128, weight decay 1e-6, gamma 0.955, 5000 env steps per epoch.  LayerNorm critics
@@ -11,13 +11,18 @@
 # 0.8 m/s.  Against control-rate chatter the previous action is observed and the action-rate term
 # weighted 0.4.  A yaw-rate command in [-1, 1] rad/s, tracked at weight 0.15 here; stage 2 weights
 # it 0.4 so that the multi-skill stage can steer the bound (docs/experiments.md, "Training speed").
+# The pattern's feet down observed beside the clock (observe_desired_contact) and 0.5 updates per env
+# step instead of 0.3: the match is counted at the policy steps, and from the clock alone the feet's
+# stances straddled the steps, the rear pair's always one step short, and tuning seeds scattered
+# around the match bar; observing the pattern, each stance lands on the steps (docs/experiments.md,
+# "the bound's match is counted in whole steps").
 skill: bound
 train:
   steps: 100000
   num_envs: 8
   epoch_steps: 5000
   warmup_steps: 5000
-  updates_per_step: 0.3
+  updates_per_step: 0.5
   updates_per_call: 50
   replay_size: 1000000
   save_replay: true
@@ -72,6 +77,7 @@ task:
   - -1.0
   - 1.0
   observe_previous_action: true
+  observe_desired_contact: true
 sac:
   hidden:
   - 256
