@@ -336,10 +336,10 @@ def test_a_config_extends_its_base_and_states_only_what_it_changes(tmp_path):
     assert (stage1.task.weights["velocity"], stage2.task.weights["velocity"]) == (0.4, 0.8)
     assert (stage1.task.weights["yaw_rate"], stage2.task.weights["yaw_rate"]) == (0.15, 0.6)
     assert stage1.task.gait_duty == stage2.task.gait_duty == 0.35   # the stance the gallop holds at speed
-    assert stage1.task.observe_desired_contact and stage2.task.observe_desired_contact   # the gallop's and the bound's
+    assert stage1.task.observe_desired_contact and stage2.task.observe_desired_contact   # the gallop's (and the bound's, below)
     assert not any(run_config(skill, configs / f"{skill}.yaml").task.observe_desired_contact for skill in ("trot", "pace"))
-    # 2e5 env steps for the other experts; the gallop's stage 2 runs 1.5e5 (its speed is
-    # budget-bound at 1e5), and its updates stay under the pace's
+    # the gallop's stage 2 runs 1.5e5 env steps (its speed is budget-bound at 1e5), and its updates
+    # stay under the pace's
     assert stage1.train.steps + stage2.train.steps <= 250_000
     assert updates(stage1.train) + updates(stage2.train) < updates(run_config("pace", configs / "pace.yaml").train)
     # pattern and speed, then the turn; the bound's stage 2 also weights speed 0.6 (from 0.4) for 1.5e5 steps
