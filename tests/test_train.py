@@ -336,14 +336,16 @@ def test_a_config_extends_its_base_and_states_only_what_it_changes(tmp_path):
     assert (stage1.task.weights["velocity"], stage2.task.weights["velocity"]) == (0.4, 0.8)
     assert (stage1.task.weights["yaw_rate"], stage2.task.weights["yaw_rate"]) == (0.15, 0.6)
     assert stage1.task.gait_duty == stage2.task.gait_duty == 0.35   # the stance the gallop holds at speed
-    assert stage1.task.observe_desired_contact and stage2.task.observe_desired_contact   # the gallop's (and the bound's, below)
-    assert not any(run_config(skill, configs / f"{skill}.yaml").task.observe_desired_contact for skill in ("trot", "pace"))
+    assert stage1.task.observe_desired_contact and stage2.task.observe_desired_contact   # and the bound's, below
+    assert not run_config("pace", configs / "pace.yaml").task.observe_desired_contact
     # the gallop's stage 2 runs 1.5e5 env steps (its speed is budget-bound at 1e5), and its updates
     # stay under the pace's
     assert stage1.train.steps + stage2.train.steps <= 250_000
     assert updates(stage1.train) + updates(stage2.train) < updates(run_config("pace", configs / "pace.yaml").train)
-    # pattern and speed, then the turn; the bound's stage 2 also weights speed 0.6 (from 0.4) for 1.5e5 steps
-    for skill, speed_weights, steps in (("bound", (0.4, 0.6), 250_000), ("trot", (0.17, 0.17), 200_000)):
+    # pattern and speed, then the turn; the bound's stage 2 also weights speed 0.6 (from 0.4) for 1.5e5
+    # steps, and the bound observes its pattern at 0.5 updates per env step
+    for skill, speed_weights, steps, updates_per_step, observes_pattern in (
+            ("bound", (0.4, 0.6), 250_000, 0.5, True), ("trot", (0.17, 0.17), 200_000, 0.3, False)):
         stage1, stage2 = run_config(skill, configs / f"{skill}-stage1.yaml"), run_config(skill, configs / f"{skill}.yaml")
         assert stage2.sac == stage1.sac and stage2.task.gait == stage1.task.gait == skill
         assert (stage1.task.weights["yaw_rate"], stage2.task.weights["yaw_rate"]) == (0.15, 0.4)
@@ -352,9 +354,8 @@ def test_a_config_extends_its_base_and_states_only_what_it_changes(tmp_path):
             {k: v for k, v in stage1.task.weights.items() if k not in ("yaw_rate", "velocity")}
         assert stage2.train.init_from.endswith(f"{skill}-stage1.yaml") and stage2.train.warmup_steps == 0
         assert stage1.train.steps + stage2.train.steps == steps
-    bound1, bound2 = run_config("bound", configs / "bound-stage1.yaml"), run_config("bound", configs / "bound.yaml")
-    assert bound1.task.observe_desired_contact and bound2.task.observe_desired_contact
-    assert bound1.train.updates_per_step == bound2.train.updates_per_step == 0.5
+        assert stage1.train.updates_per_step == stage2.train.updates_per_step == updates_per_step
+        assert stage1.task.observe_desired_contact == stage2.task.observe_desired_contact == observes_pattern
     # the speed-commanded trot: the trot's second stage with a speed command and a wider turn command
     stage2, commanded = run_config("trot", configs / "trot.yaml"), run_config("trot", configs / "trot-command.yaml")
     assert commanded.task.speed_command_range == (0.0, 0.8) and commanded.task.yaw_rate_command_range == (-2.0, 2.0)
